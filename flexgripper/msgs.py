@@ -44,7 +44,7 @@ from typing import Any, NamedTuple
 from .errors import InputError
 
 __all__ = [
-    "Time", "Duration", "Header", "Float64", "MultiArrayDimension", "MultiArrayLayout",
+    "Time", "Duration", "Header", "Float64", "String", "MultiArrayDimension", "MultiArrayLayout",
     "Float64MultiArray", "ColorRGBA", "Point", "Quaternion", "Pose", "PoseStamped", "Vector3",
     "CompressedImage", "JointState", "UVCoordinate", "MeshFile", "Marker", "MarkerArray",
     "KeyValue", "DiagnosticStatus", "DiagnosticArray", "Clock",
@@ -283,6 +283,13 @@ class Float64(_Message):
     """One double-precision value (e.g. a setpoint [m])."""
 
     data: float = 0.0
+
+
+@_message("std_msgs/msg/String", "string data\n")
+class String(_Message):
+    """One string (e.g. a device description as YAML)."""
+
+    data: str = ""
 
 
 @_message("std_msgs/msg/MultiArrayDimension", "string label\nuint32 size\nuint32 stride\n")

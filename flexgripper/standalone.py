@@ -82,6 +82,8 @@ class Standalone:
         self.sim_node = node
         node.subscribe("force_command",
                        lambda m: self.device.on_force_command(m, self.bus.now_ns))
+        node.subscribe("joint_command",
+                       lambda m: self.device.on_joint_command(m, self.bus.now_ns))
         node.timer(self.params["publish_rate"], lambda now: node.publish_all(
             self.device.on_timer(now)))
         if self.params["marker_rate"] > 0:
@@ -107,6 +109,7 @@ class Standalone:
             self.recorder = RecorderNode(record, topics, meta, overwrite=overwrite)
             self.bus.listen(self.recorder.on_message)
         self.bus.listen(self._collect)
+        node.publish_all(self.device.description(str(self.mechanism_path)))
         ctrl, self.axis = self.model.spec.controlled_output
         self.rest = next(o.point for o in self.model.spec.outputs if o.name == ctrl)
         self.wall_time = 0.0
@@ -140,9 +143,9 @@ class Standalone:
             L.t.append(msgs.to_ns(msg.header.stamp) * 1e-9)
             L.y.append((p.x, p.y)[self.axis] - self.rest[self.axis] if self.axis < 2 else
                        2.0 * np.arctan2(msg.pose.orientation.z, msg.pose.orientation.w))
-        elif name == "force_command":
+        elif name in ("force_command", "joint_command"):
             L.cmd_t.append(now_ns * 1e-9)
-            L.cmd.append(list(msg.data))
+            L.cmd.append(list(msg.data if name == "force_command" else msg.effort))
         elif name == "setpoint":
             L.sp_t.append(now_ns * 1e-9)
             L.sp.append(msg.data)

@@ -220,7 +220,7 @@ def test_from_dict_is_lenient_on_numbers_and_strict_on_names():
     with pytest.raises(InputError, match=r"JointState.position\[1\]"):
         m.from_dict(m.JointState, {"position": [1.0, "a"]})
     with pytest.raises(InputError, match="not a flexgripper message type"):
-        m.from_dict("std_msgs/msg/String", {})
+        m.from_dict("std_msgs/msg/Bool", {})
 
 
 def test_time_helpers():

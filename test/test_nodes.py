@@ -41,7 +41,7 @@ def test_command_in_state_out(model):
         out = dict(node.on_timer(k * 1_000_000))
     js, pc = out["joint_states"], out["point_c"]
     assert list(js.name) == joint_names(model) == [f"{h.name}_{a}" for h in model.hinges
-                                                   for a in ("x", "y", "theta")]
+                                                   for a in ("x", "y", "theta")] + ["piezo"]
     assert js.header.frame_id == pc.header.frame_id == "gripper_base"
     assert msgs.to_ns(pc.header.stamp) == 2_000_000_000
     st = static_response(model, [0.05])
@@ -53,6 +53,12 @@ def test_command_in_state_out(model):
     assert js.position[i] == pytest.approx(st.hinge_deflection["pivot_r"][2], rel=1e-7)
     assert js.effort[i] == pytest.approx(st.hinge_load["pivot_r"][2], rel=1e-6)
     assert abs(js.velocity[i]) < 1e-9
+    # the actuator joint: its point along its direction, B_u^T K^-1 B_u f, and the force
+    a = list(js.name).index("piezo")
+    B = model.input_matrix
+    x_act = float(B[:, 0] @ np.linalg.solve(model.K, B[:, 0] * 0.05))
+    assert x_act > 0 and js.position[a] == pytest.approx(x_act, rel=1e-7)
+    assert js.effort[a] == 0.05 and abs(js.velocity[a]) < 1e-9
 
 
 def test_command_takes_effect_when_it_arrives(model):

@@ -48,6 +48,7 @@ __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_
 ROLES = {
     "point_c": "geometry_msgs/msg/PoseStamped",
     "force_command": "std_msgs/msg/Float64MultiArray",
+    "joint_command": "sensor_msgs/msg/JointState",    # stamped force commands
     "setpoint": "std_msgs/msg/Float64",
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "joint_states": "sensor_msgs/msg/JointState",
@@ -185,6 +186,10 @@ def find_topics(summary, namespace: str | None = None) -> tuple[dict, list]:
             typed = pick
         if typed:
             roles[role] = typed[0].name
+    stamped = roles.pop("joint_command", None)
+    if stamped is not None and summary.topics[stamped].count and not (
+            "force_command" in roles and summary.topics[roles["force_command"]].count):
+        roles["force_command"] = stamped      # the force commands came stamped
     return roles, notes
 
 
@@ -246,7 +251,11 @@ def _pose(msg) -> Pose:
 
 
 def _values(msg):
-    return tuple(msg) if isinstance(msg, tuple) else tuple(getattr(msg, "data", ()))
+    """The forces of a command: Float64MultiArray's data, or JointState's effort (a fast
+    decoded JointState is (stamp, names, position, velocity, effort))."""
+    if isinstance(msg, tuple):
+        return msg[4] if len(msg) == 5 and isinstance(msg[1], tuple) else msg
+    return tuple(getattr(msg, "data", None) or getattr(msg, "effort", ()))
 
 
 def _number(msg) -> float:

@@ -277,6 +277,7 @@ def _file_sha256(paths) -> str:
 
 
 _FORCE_TOPIC, _POINT_TOPIC = "/gripper/force_command", "/gripper/point_c"
+_STAMPED_TOPIC = "/gripper/joint_command"
 
 
 def recorded_spec(meta: dict | None, where: str = "recording"):
@@ -338,6 +339,12 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     where = str(path)
     reader = BagReader(path)
     summary = reader.summary()
+    if force_topic == _FORCE_TOPIC and not any(
+            t.endswith("/force_command") and summary.topics[t].count for t in summary.topics):
+        try:                        # the force commands came stamped (lockstep, ros2_control)
+            force_topic = _pick_topic(summary.topics, _STAMPED_TOPIC, _STAMPED_TOPIC, where)
+        except InputError:
+            pass
     ft = _pick_topic(summary.topics, force_topic, _FORCE_TOPIC, where)
     pt = _pick_topic(summary.topics, point_topic, _POINT_TOPIC, where)
     spec, _ = recorded_spec(summary.run_metadata, where)
@@ -358,7 +365,9 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     for i, m in enumerate(reader.messages(ft)):
         data = getattr(m.msg, "data", None)
         if data is None:
-            raise InputError([f"{ft}: message {i} is not a Float64MultiArray "
+            data = getattr(m.msg, "effort", None)
+        if data is None:
+            raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
                               f"(type {m.type})"], where=where)
         vals = list(data)
         if len(vals) <= actuator:

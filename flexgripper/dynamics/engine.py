@@ -123,6 +123,9 @@ class Engine:
         for name, rows in model.outputs.items():
             add(("pos", name), disp(rows))
             add(("vel", name), rate(rows))
+        # each actuator's point along its direction: the work-conjugate of its force, B_u^T u
+        add(("actuator", "pos"), disp(model.input_matrix.T))
+        add(("actuator", "vel"), rate(model.input_matrix.T))
         for h in model.hinges:
             add(("defl", h.name), disp(h.deflection))
             add(("rate", h.name), rate(h.deflection))
@@ -233,6 +236,8 @@ class Outputs:
     stress_ratio: dict               # name -> peak stress / yield strength
     saturated: np.ndarray
     yielded: bool                    # a hinge is (or was, since the last reset) past yield
+    actuator_position: np.ndarray    # per actuator: its point's displacement along its
+    actuator_rate: np.ndarray        # direction [m], and its rate [m/s]
 
     @property
     def max_stress_ratio(self) -> float:
@@ -468,7 +473,8 @@ class Simulator:
         load = {h.name: y[ix[("load", h.name)]] for h in model.hinges}
         stress = {h.name: float(np.abs(y[ix[("stress", h.name)]]).max()) for h in model.hinges}
         return Outputs(self.time, self.command.copy(), pts, vel, defl, rate, load, stress,
-                       self.saturated.copy(), self.yielded)
+                       self.saturated.copy(), self.yielded, y[ix[("actuator", "pos")]],
+                       y[ix[("actuator", "vel")]])
 
     def state(self) -> np.ndarray:
         """Physical displacements and velocities u, u' (ndof each) from the modal state."""

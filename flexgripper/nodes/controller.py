@@ -24,10 +24,12 @@ previous setpoint stays.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from ..control.controller import design_controller, design_pid
 from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
+from ..msgs import time_from_ns
 from . import diag
 
 __all__ = ["ControllerNode"]
@@ -53,16 +55,27 @@ class ControllerNode:
         self.law = self.design.new()
         (f_yield, hinge), = yield_forces(model)[actuator:actuator + 1]
         self.f_yield, self.yield_hinge = f_yield, hinge
-        self.f_allowed = (max(u_min, -params["yield_fraction"] * f_yield),
-                          min(u_max, params["yield_fraction"] * f_yield))
+        self.u_limits = (u_min, u_max)
         name, self.axis = model.spec.controlled_output
         self.rest = next(o.point for o in model.spec.outputs if o.name == name)
         self.setpoint = float(params["initial_setpoint"])
+        # (stamp of the first sample answered with it [ns], setpoint), the newest 1000
+        self.adopted = deque(maxlen=1000)
+        self._pending = True
         self.y = None
+        self.sample_ns = None             # stamp of the point-C sample being answered
         self.last_u = 0.0
         self.refused = 0
         self.saturations = 0
         self.max_abs_error = 0.0
+
+    @property
+    def f_allowed(self) -> tuple[float, float]:
+        """Static forces a setpoint may need [N]: the actuator's limits and
+        ``yield_fraction`` of the yield force (read now: the parameter can change)."""
+        frac = self.params["yield_fraction"]
+        return (max(self.u_limits[0], -frac * self.f_yield),
+                min(self.u_limits[1], frac * self.f_yield))
 
     # ---------------------------------------------------------------- inputs
     def static_force(self, r: float) -> float:
@@ -91,11 +104,14 @@ class ControllerNode:
                              f"{self.setpoint:.6g} m")
             return False
         self.setpoint = r
+        self._pending = True
         return True
 
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
         p = msg.pose.position
+        st = msg.header.stamp
+        self.sample_ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
         if self.axis < 2:
             self.y = (p.x, p.y)[self.axis] - self.rest[self.axis]
         else:
@@ -107,19 +123,32 @@ class ControllerNode:
 
     # ---------------------------------------------------------------- output
     def on_timer(self, now_ns: int) -> list:
-        """[("force_command", msg)] for this control period (nothing before point C is seen)."""
+        """[(command_topic, msg)] for this control period (nothing before point C is seen).
+
+        ``joint_command`` is stamped with the point-C sample it answers (trigger point_c)
+        or with ``now_ns`` (trigger timer)."""
         if self.y is None:
             return []
         u = self.law.step(self.setpoint, self.y)
+        stamp = self.sample_ns if self.params["trigger"] == "point_c" else now_ns
+        if self._pending:
+            self.adopted.append((stamp, self.setpoint))
+            self._pending = False
         if self.law.saturated:
             self.saturations += 1
         self.max_abs_error = max(self.max_abs_error, abs(self.law.y_ref - self.y))
         self.last_u = u
-        msg = self.msgs.Float64MultiArray()
         data = [0.0] * self.n_act
         data[self.actuator] = float(u)
-        msg.data = data
-        return [("force_command", msg)]
+        if self.params["command_topic"] == "joint_command":
+            msg = self.msgs.JointState()
+            time_from_ns(stamp, out=msg.header.stamp)
+            msg.name = list(self.model.actuator_names)
+            msg.effort = data
+        else:
+            msg = self.msgs.Float64MultiArray()
+            msg.data = data
+        return [(self.params["command_topic"], msg)]
 
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()

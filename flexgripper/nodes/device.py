@@ -1,19 +1,32 @@
 """The simulated device's node logic, the same over rclpy and over the in-process bus.
 
 The transport (``flexgripper.ros.sim_node`` or ``flexgripper.standalone``) subscribes
-``force_command`` to :meth:`DeviceNode.on_force_command`, calls :meth:`DeviceNode.on_timer`
-at ``publish_rate`` (and :meth:`markers`, :meth:`diagnostics` at theirs), serves ``~/reset``
-with :meth:`on_reset`, and publishes what they return. Messages are built with the classes
-of the ``msgs`` namespace it is given: flexgripper.msgs (standalone) or the rclpy message
-modules (ROS); both have the same fields, so this code does not know which it runs on.
+``force_command`` to :meth:`DeviceNode.on_force_command` and ``joint_command`` to
+:meth:`DeviceNode.on_joint_command`, calls :meth:`DeviceNode.on_timer` at ``publish_rate``
+(and :meth:`markers`, :meth:`diagnostics` at theirs), serves ``~/reset`` with
+:meth:`on_reset`, and publishes what they return (and :meth:`description` once, latched).
+Messages are built with the classes of the ``msgs`` namespace it is given: flexgripper.msgs
+(standalone) or the rclpy message modules (ROS); both have the same fields, so this code
+does not know which it runs on.
 
-Time: in ``external`` mode the simulation follows the clock the transport passes in (the ROS
-clock, or the bus's simulated clock) and stamps messages with it; in ``simulated`` mode
-(``real_time_factor`` != 1 or ``step_mode`` fixed under ROS) it stamps with its own time
-from 0 and publishes ``/clock``, advancing ``real_time_factor`` simulated seconds per second
-of the transport's clock -- or, with ``step_mode`` fixed, exactly one period per tick, a
-command acting from the last tick. Either way
-each step is exact for whatever interval elapsed (timer jitter costs no accuracy); a tick
+Time, by ``step_mode``:
+
+- ``elapsed``: in ``external`` clock mode the simulation follows the clock the transport
+  passes in (the ROS clock, or the bus's simulated clock) and stamps messages with it; in
+  ``simulated`` mode (``real_time_factor`` != 1 under ROS) it stamps with its own time from
+  0 and publishes ``/clock``, advancing ``real_time_factor`` simulated seconds per second
+  of the transport's clock. A command acts from the moment it arrives.
+- ``fixed`` (``simulated`` clock): exactly one period per tick, a command acting from the
+  last tick.
+- ``lockstep``: sample k (stamped t_k = k / publish_rate) is followed by sample k+1 only
+  once the command answering sample k has arrived, or ``lockstep_timeout`` has passed
+  (see :mod:`flexgripper.nodes.lockstep`); the command acts over [t_k, t_k+1). Under ROS
+  the transport calls :meth:`lockstep_poll` after each command and on a wall timer, and the
+  device publishes ``/clock``; on the in-process bus (instantaneous delivery) the period
+  timer calls :meth:`on_timer`, which is the same step. Markers and diagnostics then come
+  at their rates in simulated time, from the step itself.
+
+Each step is exact for whatever interval elapsed (timer jitter costs no accuracy); a tick
 later than 1.5 periods counts as an overrun.
 """
 
@@ -23,14 +36,16 @@ import math
 import time as _time
 from dataclasses import dataclass
 
-import numpy as np
+import yaml
 
+from .. import __version__
 from ..dynamics import CommandError, Engine
 from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
-from ..mechanism.draw import deformed_points
-from ..msgs import time_from_ns
+from ..msgs import time_from_ns, to_ns
 from . import diag
+from .lockstep import Gate, Offer
+from .markers import marker_array
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
@@ -38,8 +53,17 @@ JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 
 
 def joint_names(model: Model) -> list[str]:
-    """``<hinge>_x``, ``<hinge>_y``, ``<hinge>_theta`` for every hinge (SPEC section 4)."""
-    return [f"{h.name}_{a}" for h in model.hinges for a in JOINT_AXES]
+    """``<hinge>_x``, ``<hinge>_y``, ``<hinge>_theta`` for every hinge (SPEC section 4),
+    then one joint per actuator (its name: the actuator's point along its direction, as
+    ros2_control's topic-based interface reads the joints it commands)."""
+    names = [f"{h.name}_{a}" for h in model.hinges for a in JOINT_AXES]
+    names += list(model.actuator_names)
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise CommandError([f"joint names: {', '.join(dup)} would name two joints (an "
+                            f"actuator named like a hinge joint); rename it in the "
+                            f"mechanism file"])
+    return names
 
 
 @dataclass
@@ -71,11 +95,14 @@ class DeviceNode:
         # (on the in-process bus the ticks are exact already: there it changes nothing)
         self.fixed = (params["step_mode"] == "fixed"
                       and clock_mode == "simulated")
+        self.gate = (Gate(params["lockstep_timeout"]) if params["step_mode"] == "lockstep"
+                     else None)
         self.period = 1.0 / params["publish_rate"]
         self.frame = params["frame_id"]
         self.wall_clock = wall_clock
         self.names = joint_names(model)
         self.n_act = len(model.actuator_names)
+        self.actuator_index = {a: i for i, a in enumerate(model.actuator_names)}
         ctrl, axis = model.spec.controlled_output
         self.point_name = ctrl
         self.rest = {o.name: o.point for o in model.spec.outputs}
@@ -87,37 +114,91 @@ class DeviceNode:
         self.saturation_events = 0
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
+        self._k = 0                       # lockstep: samples since _base_ns
+        self._base_ns = 0
+        self._due = {"markers": 0, "diagnostics": 0}
 
     # ------------------------------------------------------------------ commands
     def on_force_command(self, msg, now_ns: int | None = None) -> None:
         """A std_msgs/Float64MultiArray of actuator forces [N], one per actuator.
 
         With ``now_ns`` the simulation first advances to the moment the command arrived, so
-        the force takes effect exactly then (not at the next tick).
+        the force takes effect exactly then (not at the next tick). In lockstep it answers
+        the newest sample, if nothing has yet.
         """
-        if now_ns is not None and not self.fixed:
-            self._advance_to(now_ns)
+        self._arrived(now_ns)
         data = list(msg.data)
+        if len(data) != self.n_act:
+            return self._refuse(CommandError([
+                f"force_command: {len(data)} value(s), the device has {self.n_act} "
+                f"actuator(s) ({', '.join(self.model.actuator_names)}); keeping "
+                f"{self.sim.command.tolist()} N"]))
+        if self._apply(data) and self.gate is not None:
+            self.gate.offer(None)
+
+    def on_joint_command(self, msg, now_ns: int | None = None) -> None:
+        """A sensor_msgs/JointState: ``name`` = actuators, ``effort`` = their forces [N],
+        ``header.stamp`` = the sample it answers (ros2_control's topic-based hardware
+        interface). Actuators not named keep their force; position and velocity are
+        ignored (the actuators are force-driven)."""
+        self._arrived(now_ns)
+        forces = self._joint_forces(list(msg.name), list(msg.effort))
+        if isinstance(forces, CommandError):
+            return self._refuse(forces)
+        stamp = to_ns(msg.header.stamp)
+        if self.gate is not None and self.gate.stamp_ns is not None \
+                and stamp > self.gate.stamp_ns:
+            return self._refuse(CommandError([
+                f"joint_command: stamped {stamp * 1e-9:.9f} s, after the newest sample "
+                f"({self.gate.stamp_ns * 1e-9:.9f} s); a command answers a sample it has "
+                f"seen (header.stamp = that sample's stamp)"]))
+        if self._apply(forces) and self.gate is not None:
+            self.gate.offer(stamp)
+
+    def _joint_forces(self, names: list, effort: list):
+        """The full force vector a joint_command asks for, or the CommandError saying why not."""
+        if not names:
+            return CommandError([f"joint_command: no joint names; name the actuators "
+                                 f"({', '.join(self.model.actuator_names)})"])
+        if len(effort) != len(names):
+            return CommandError([f"joint_command: {len(names)} name(s) but {len(effort)} "
+                                 f"effort value(s); one force [N] per named actuator"])
+        unknown = [n for n in names if n not in self.actuator_index]
+        if unknown:
+            return CommandError([f"joint_command: {', '.join(map(repr, unknown))} is not an "
+                                 f"actuator (actuators: "
+                                 f"{', '.join(self.model.actuator_names)})"])
+        if len(set(names)) != len(names):
+            return CommandError([f"joint_command: an actuator is named twice: {names}"])
+        forces = self.sim.command.tolist()
+        for n, f in zip(names, effort):
+            forces[self.actuator_index[n]] = f
+        return forces
+
+    def _arrived(self, now_ns: int | None) -> None:
+        if now_ns is not None and not self.fixed and self.gate is None:
+            self._advance_to(now_ns)
+
+    def _apply(self, forces) -> bool:
         try:
-            if len(data) != self.n_act:
-                raise CommandError([f"force_command: {len(data)} value(s), the device has "
-                                    f"{self.n_act} actuator(s) "
-                                    f"({', '.join(self.model.actuator_names)}); keeping "
-                                    f"{self.sim.command.tolist()} N"])
-            status = self.sim.set_force(data)
+            status = self.sim.set_force(forces)
         except CommandError as exc:
-            self.refused += 1
-            self._bad_burst += 1
-            if self._bad_burst == 1:   # once per burst: a flood of bad commands is one line
-                self.log("warn", f"refused {exc} (further bad commands are counted, not "
-                                 f"logged, until a good one arrives)")
-            return
+            self._refuse(exc)
+            return False
         if self._bad_burst > 1:
             self.log("info", f"good command again after {self._bad_burst} malformed force "
                              f"commands in a row")
         self._bad_burst = 0
         if status.saturated.any():
             self.saturation_events += 1
+        return True
+
+    def _refuse(self, exc: CommandError) -> None:
+        self.refused += 1
+        self._bad_burst += 1
+        if self._bad_burst == 1:   # once per burst: a flood of bad commands is one line
+            self.log("warn", f"refused {exc} (further bad commands are counted, not "
+                             f"logged, until a good one arrives)")
 
     def on_reset(self) -> tuple[bool, str]:
         """std_srvs/Trigger ``~/reset``: back to the undeformed state."""
@@ -125,15 +206,101 @@ class DeviceNode:
         self.sim.reset()
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
+        self._k, self._base_ns = 0, 0
+        self._due = {"markers": 0, "diagnostics": 0}
+        if self.gate is not None:
+            self.gate.reset()
         return True, f"reset to the undeformed state (was at simulated t = {t:.6f} s)"
 
+    def description(self, mechanism_path: str = "") -> list:
+        """``device_description`` (std_msgs/String, latched): the mechanism file and the
+        node's parameters as YAML, what a recording needs to re-simulate the device."""
+        msg = self.msgs.String()
+        msg.data = yaml.safe_dump({
+            "mechanism": self.model.spec.source_text, "mechanism_path": str(mechanism_path),
+            "parameters": dict(self.params), "package_version": __version__},
+            sort_keys=False, allow_unicode=True)
+        return [("device_description", msg)]
+
+    def reconfigure(self, params: dict) -> None:
+        """Parameters changed at run time: take the new values and what derives from them
+        (the period; in lockstep the timeout, and the stamps continue from the newest)."""
+        if self.gate is not None:
+            self._base_ns, self._k = self._lockstep_stamp(), 0
+            self.gate.timeout = float(params["lockstep_timeout"])
+        self.params.update(params)
+        self.period = 1.0 / params["publish_rate"]
+
     # ------------------------------------------------------------------ time
+    def _lockstep_stamp(self) -> int:
+        return self._base_ns + self._k * int(round(self.period * 1e9))
+
     def sim_time_ns(self) -> int:
         return int(round(self.sim.time * 1e9))
 
     def on_timer(self, now_ns: int) -> list:
         """Advance to ``now_ns`` and return [(topic, message)] to publish."""
-        out = []
+        if self.gate is not None:           # the bus: the next period is the deadline
+            if self.gate.stamp_ns is None:
+                return self._sample()
+            return self._lockstep_step(self.gate.deadline())
+        self._tick_stats(now_ns)
+        first = self._last_tick is None
+        self._last_tick = now_ns
+        if self.fixed:
+            if not first:                 # one period per tick, whenever the tick comes
+                self._step(self.period)
+        else:
+            self._advance_to(now_ns)
+        return self._sample(now_ns if self.clock_mode == "external" else self.sim_time_ns())
+
+    def lockstep_poll(self) -> list:
+        """Lockstep under ROS (after each command, and on a wall timer): the next sample
+        if the newest one was answered or timed out, else nothing."""
+        if self.gate.stamp_ns is None:
+            return self._sample()
+        late = self.gate.due(self.wall_clock())
+        if late is None:
+            return []
+        return self._lockstep_step(late)
+
+    def _lockstep_step(self, late: bool) -> list:
+        if late and self.gate.late == 1:
+            self.log("warn", f"lockstep: no command answered the sample at "
+                             f"{self.gate.stamp_ns * 1e-9:.6f} s within "
+                             f"{self.gate.timeout:g} s; stepping with the held command "
+                             f"(late commands are counted in diagnostics)")
+        wall = self.wall_clock()
+        if self._last_tick is not None:   # wall time between steps (the loop's pace)
+            w, since = self._window, wall - self._last_tick
+            w.steps, w.dt_sum, w.dt_max = w.steps + 1, w.dt_sum + since, max(w.dt_max, since)
+        self._last_tick = wall
+        self._step(self.period)
+        self._k += 1
+        out = self._sample()
+        t = self.sim_time_ns()
+        for topic, rate in (("markers", self.params["marker_rate"]),
+                            ("diagnostics", self.params["diagnostics_rate"])):
+            if rate > 0 and t >= self._due[topic]:
+                self._due[topic] = t + int(round(1e9 / rate))
+                out += self.markers(t) if topic == "markers" else self.diagnostics(t)
+        return out
+
+    def _sample(self, stamp: int | None = None) -> list:
+        """joint_states and point_c (and /clock with the device's own clock) at ``stamp``
+        (lockstep: k periods)."""
+        if self.gate is not None:
+            stamp = self._lockstep_stamp()
+            self.gate.published(stamp, self.wall_clock())
+        js, pc = self.state_messages(stamp)
+        out = [("joint_states", js), ("point_c", pc)]
+        if self.clock_mode == "simulated":
+            clk = self.msgs.Clock()
+            time_from_ns(stamp, out=clk.clock)
+            out.append(("/clock", clk))
+        return out
+
+    def _tick_stats(self, now_ns: int) -> None:
         if self._last_tick is not None:
             since = (now_ns - self._last_tick) * 1e-9
             w = self._window
@@ -142,37 +309,24 @@ class DeviceNode:
             w.dt_max = max(w.dt_max, since)
             if since > 1.5 * self.period:
                 self.overruns += 1
-        first = self._last_tick is None
-        self._last_tick = now_ns
-        if self.fixed:
-            if not first:                 # one period per tick, whenever the tick comes
-                c0 = _time.perf_counter()
-                self.sim.step(self.period)
-                self._window.cpu += _time.perf_counter() - c0
-        else:
-            self._advance_to(now_ns)
-        stamp = now_ns if self.clock_mode == "external" else self.sim_time_ns()
-        js, pc = self.state_messages(stamp)
-        out.append(("joint_states", js))
-        out.append(("point_c", pc))
-        if self.clock_mode == "simulated":
-            clk = self.msgs.Clock()
-            time_from_ns(stamp, out=clk.clock)
-            out.append(("/clock", clk))
-        return out
+
+    def _step(self, dt: float) -> None:
+        c0 = _time.perf_counter()
+        self.sim.step(dt)
+        self._window.cpu += _time.perf_counter() - c0
 
     def _advance_to(self, now_ns: int) -> None:
         if self._last_now is not None:
             elapsed = (now_ns - self._last_now) * 1e-9
             if elapsed > 0:
-                c0 = _time.perf_counter()
-                self.sim.step(elapsed * self.rtf)
-                self._window.cpu += _time.perf_counter() - c0
+                self._step(elapsed * self.rtf)
             elif elapsed < 0:
                 return                    # a message stamped before the last step: ignore time
         self._last_now = now_ns
 
     def stamp_ns(self, now_ns: int) -> int:
+        if self.gate is not None:
+            return self._lockstep_stamp()
         return now_ns if self.clock_mode == "external" else self.sim_time_ns()
 
     # ------------------------------------------------------------------ messages
@@ -188,6 +342,9 @@ class DeviceNode:
             pos.extend(o.hinge_deflection[h.name].tolist())
             vel.extend(o.hinge_rate[h.name].tolist())
             eff.extend(o.hinge_load[h.name].tolist())
+        pos.extend(o.actuator_position.tolist())
+        vel.extend(o.actuator_rate.tolist())
+        eff.extend(o.force.tolist())
         js.position, js.velocity, js.effort = pos, vel, eff
         pc = m.PoseStamped()
         time_from_ns(stamp_ns, out=pc.header.stamp)
@@ -203,55 +360,11 @@ class DeviceNode:
 
     def markers(self, now_ns: int):
         """visualization_msgs/MarkerArray: the deformed mechanism, exaggerated."""
-        m = self.msgs
-        stamp = self.stamp_ns(now_ns)
         u = self.sim.state()[:self.model.ndof]
-        bodies, hinges = deformed_points(self.model, u, self.params["marker_exaggeration"],
-                                         hinge_points=24)
-        arr = m.MarkerArray()
-        items = []
-        k = 0
-        for name, pts in bodies.items():
-            grounded = next(b.grounded for b in self.model.spec.bodies if b.name == name)
-            items.append(self._strip(stamp, "bodies", k, pts,
-                                     (0.6, 0.6, 0.6) if grounded else (0.2, 0.45, 0.75)))
-            k += 1
-        for name, pts in hinges.items():
-            items.append(self._strip(stamp, "hinges", k, pts, (0.9, 0.4, 0.1)))
-            k += 1
-        o = self.sim.outputs()
-        sph = m.Marker()
-        time_from_ns(stamp, out=sph.header.stamp)
-        sph.header.frame_id = self.frame
-        sph.ns, sph.id, sph.type, sph.action = "point_c", 0, m.Marker.SPHERE, m.Marker.ADD
-        d = o.points[self.point_name] * self.params["marker_exaggeration"]
-        rest = self.rest[self.point_name]
-        sph.pose.position.x = float(rest[0] + d[0])
-        sph.pose.position.y = float(rest[1] + d[1])
-        sph.pose.orientation.w = 1.0
-        sph.scale.x = sph.scale.y = sph.scale.z = 0.15e-3
-        sph.color.r, sph.color.g, sph.color.b, sph.color.a = 0.5, 0.1, 0.6, 1.0
-        items.append(sph)
-        arr.markers = items
-        return [("markers", arr)]
-
-    def _strip(self, stamp, ns, ident, pts, rgb):
-        m = self.msgs
-        mk = m.Marker()
-        time_from_ns(stamp, out=mk.header.stamp)
-        mk.header.frame_id = self.frame
-        mk.ns, mk.id, mk.type, mk.action = ns, ident, m.Marker.LINE_STRIP, m.Marker.ADD
-        mk.pose.orientation.w = 1.0
-        mk.scale.x = 0.02e-3                     # line width [m]
-        mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgb[0], rgb[1], rgb[2], 1.0
-        ring = np.vstack([pts, pts[:1]])
-        points = []
-        for x, y in ring:
-            p = m.Point()
-            p.x, p.y = float(x), float(y)
-            points.append(p)
-        mk.points = points
-        return mk
+        d = self.sim.outputs().points[self.point_name]
+        return [("markers", marker_array(self.msgs, self.model, u, self.point_name, d,
+                                         self.params["marker_exaggeration"],
+                                         self.stamp_ns(now_ns), self.frame))]
 
     def diagnostics(self, now_ns: int):
         """diagnostic_msgs/DiagnosticArray: stress, actuator, timing."""
@@ -291,9 +404,12 @@ class DeviceNode:
                         for a, s in zip(self.model.actuator_names, o.saturated)]
                      + [("refused_commands", float(self.refused)),
                         ("saturation_events", float(self.saturation_events))])
-        timing = status("gripper_sim: timing", S.WARN if self.overruns else S.OK,
-                        f"real-time factor {rtf:.3g}",
+        timing = status("gripper_sim: timing", S.WARN if self.overruns or self._late() else
+                        S.OK, self._timing_message(rtf),
                         [("real_time_factor", rtf), ("overruns", float(self.overruns)),
+                         ("step_mode", self.params["step_mode"]),
+                         ("late_commands", float(self._late())),
+                         ("stale_commands", float(self.gate.stale if self.gate else 0)),
                          ("steps", float(w.steps)),
                          ("mean_period", w.dt_sum / w.steps if w.steps else math.nan),
                          ("max_period", w.dt_max),
@@ -301,3 +417,14 @@ class DeviceNode:
                          ("simulated_time", self.sim.time)])
         self._window = _Window(wall, self.sim.time)
         return [("diagnostics", diag.array(m, stamp, [stress, act, timing]))]
+
+    def _late(self) -> int:
+        return self.gate.late if self.gate is not None else 0
+
+    def _timing_message(self, rtf: float) -> str:
+        text = f"real-time factor {rtf:.3g}"
+        if self.gate is None:
+            return text
+        if not self.gate.started:
+            return text + "; lockstep: waiting for a first command"
+        return text + f"; lockstep, {self.gate.late} late command(s)"

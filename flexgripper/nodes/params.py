@@ -66,15 +66,22 @@ SIM_PARAMS = (
     Param("real_time_factor", 1.0, "simulated seconds per wall-clock second; != 1 publishes "
                                    "/clock with the simulated time [-]", 0.01, 1000.0,
           read_only=True),
-    Param("step_mode", "elapsed", "how far a publish tick advances the device: elapsed (the "
-                                  "time since the last tick times real_time_factor: the "
-                                  "device keeps to the clock however late a tick comes) or "
+    Param("step_mode", "elapsed", "how the device advances: elapsed (each publish tick by "
+                                  "the time since the last one times real_time_factor: the "
+                                  "device keeps to the clock however late a tick comes), "
                                   "fixed (exactly 1/publish_rate per tick: samples exactly "
                                   "periodic in simulated time, a command acts from the tick "
-                                  "before its arrival -- a clean sampled loop for a "
-                                  "controller -- and slower than real time when the machine "
-                                  "cannot keep up; stamps with its own time, publishes /clock)",
-          choices=("elapsed", "fixed"), read_only=True),
+                                  "before its arrival; own clock on /clock) or lockstep (one "
+                                  "period only once the command answering the last sample "
+                                  "has arrived -- a joint_command stamped with that sample, "
+                                  "or any force_command after it -- or lockstep_timeout has "
+                                  "passed: a loop over topics equal to the in-process loop on "
+                                  "any machine; own clock on /clock, every other node "
+                                  "use_sim_time)",
+          choices=("elapsed", "fixed", "lockstep"), read_only=True),
+    Param("lockstep_timeout", 1.0, "lockstep: wall-clock time to wait for the command that "
+                                   "answers a sample before stepping with the held command "
+                                   "and counting a late command [s]", 1e-4, 3600.0),
     Param("max_frequency", 20000.0, "modes up to this frequency are integrated, the others "
                                     "enter through the static correction [Hz]", 1.0, 1e9,
           read_only=True),
@@ -90,6 +97,12 @@ CONTROLLER_PARAMS = (
                            "force); empty: the installed config/gripper.yaml", read_only=True),
     Param("control_rate", 1000.0, "rate of the control law and of force_command [Hz]",
           10.0, 20000.0, read_only=True),
+    Param("command_topic", "force_command", "where the force goes: force_command "
+                                            "(std_msgs/Float64MultiArray) or joint_command "
+                                            "(sensor_msgs/JointState, stamped with the point_c "
+                                            "sample it answers: the lockstep device's and "
+                                            "ros2_control's topic convention)",
+          choices=("force_command", "joint_command"), read_only=True),
     Param("trigger", "point_c", "what runs a control step: point_c (each sample the device "
                                 "publishes, so the loop runs in step with the device, which "
                                 "must publish at control_rate) or timer (the node's own timer "
@@ -114,8 +127,8 @@ CONTROLLER_PARAMS = (
 RECORDER_PARAMS = (
     Param("bag", "", "bag folder to write; empty: flexgripper_YYYYmmdd_HHMMSS in the "
                      "working directory", read_only=True),
-    Param("topics", ["force_command", "joint_states", "point_c", "markers", "diagnostics",
-                     "setpoint"],
+    Param("topics", ["force_command", "joint_command", "joint_states", "point_c", "markers",
+                     "diagnostics", "setpoint", "device_description"],
           "topics to record, relative to the node's namespace (absolute names allowed)",
           read_only=True),
     Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none"),

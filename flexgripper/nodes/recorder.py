@@ -17,7 +17,7 @@ from ..msgs import message_class
 from ..recording import BagWriter
 from .topics import topic_qos, topic_type
 
-__all__ = ["RecorderNode", "default_bag_name", "run_metadata"]
+__all__ = ["RecorderNode", "default_bag_name", "run_metadata", "device_metadata"]
 
 
 def default_bag_name() -> str:
@@ -32,6 +32,25 @@ def run_metadata(mechanism_text: str, parameters: dict, **extra) -> dict:
     out.update({k: v if isinstance(v, str) else json.dumps(v, default=str)
                 for k, v in extra.items()})
     return out
+
+
+def device_metadata(text: str) -> dict:
+    """Run metadata from a ``device_description`` (the sim node's mechanism and parameters,
+    YAML): ``mechanism``, ``parameters`` (JSON), ``mechanism_path``, ``device_version``; a
+    description that does not parse gives ``device_description_error`` instead."""
+    import yaml
+
+    try:
+        d = yaml.safe_load(text)
+        if not (isinstance(d, dict) and isinstance(d.get("mechanism"), str)
+                and isinstance(d.get("parameters"), dict)):
+            raise ValueError("not a mapping with 'mechanism' (text) and 'parameters'")
+    except (yaml.YAMLError, ValueError) as exc:
+        return {"device_description_error": f"device_description not understood: {exc}"}
+    return {"mechanism": d["mechanism"],
+            "parameters": json.dumps(d["parameters"], sort_keys=True, default=str),
+            "mechanism_path": str(d.get("mechanism_path", "")),
+            "device_version": str(d.get("package_version", ""))}
 
 
 class RecorderNode:
@@ -49,10 +68,20 @@ class RecorderNode:
     def on_message(self, topic: str, msg, now_ns: int) -> None:
         if topic in self.topics:
             self.writer.write(topic, msg, now_ns, now_ns)
+            if topic.endswith("/device_description"):
+                self.writer.update_run_metadata(device_metadata(msg.data))
 
     def on_serialized(self, topic: str, data: bytes, log_time_ns: int,
                       publish_time_ns: int | None = None) -> None:
         self.writer.write_cdr(topic, data, log_time_ns, publish_time_ns)
+        if topic.endswith("/device_description"):
+            from ..msgs import String, from_cdr
+
+            try:
+                text = from_cdr(String, bytes(data)).data
+            except Exception as exc:  # noqa: BLE001 -- reported in the bag, not fatal
+                text = f"!!undecodable {exc}"
+            self.writer.update_run_metadata(device_metadata(text))
 
     def close(self) -> None:
         self.writer.close()

@@ -2,7 +2,7 @@
 
 QoS, and why:
 
-- ``force_command``, ``setpoint``: reliable, keep last 10 — commands must not be dropped
+- ``force_command``, ``joint_command``, ``setpoint``: reliable, keep last 10 — commands must not be dropped
   (ros2_control's forward-command controllers subscribe reliably too);
 - ``joint_states``: reliable, keep last 10 — the ROS convention (joint_state_broadcaster),
   so that robot_state_publisher and ros2_control's topic-based interfaces connect;
@@ -11,6 +11,8 @@ QoS, and why:
   subscriber does not match it (``ros2 bag record`` adapts to what is offered);
 - ``markers``, ``diagnostics``: reliable, keep last 10 — low rate, and RViz and the
   diagnostic aggregator subscribe reliably;
+- ``device_description``: reliable, transient local, keep last 1 — latched like
+  ``robot_description``: a recorder or tool that starts later still gets it;
 - ``/clock``: reliable, keep last 1 — only the newest time matters; rclpy's time source
   subscribes with a compatible (best-effort) profile.
 """
@@ -28,11 +30,13 @@ RECORDER_NODE = "gripper_recorder"
 #: name (relative to the namespace, or absolute) -> (ROS type, QoS preset, depth)
 TOPICS = {
     "force_command": ("std_msgs/msg/Float64MultiArray", "reliable", 10),
+    "joint_command": ("sensor_msgs/msg/JointState", "reliable", 10),
     "joint_states": ("sensor_msgs/msg/JointState", "reliable", 10),
     "point_c": ("geometry_msgs/msg/PoseStamped", "sensor_data", 5),
     "markers": ("visualization_msgs/msg/MarkerArray", "reliable", 10),
     "diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable", 10),
     "setpoint": ("std_msgs/msg/Float64", "reliable", 10),
+    "device_description": ("std_msgs/msg/String", "latched", 1),
     "/clock": ("rosgraph_msgs/msg/Clock", "reliable", 1),
 }
 

@@ -61,6 +61,11 @@ QOS_PRESETS = {
                     "durability": "volatile", "deadline": _INFINITE, "lifespan": _INFINITE,
                     "liveliness": "automatic", "liveliness_lease_duration": _INFINITE,
                     "avoid_ros_namespace_conventions": False},
+    # transient local (robot_description's QoS): the last message is kept for late joiners.
+    "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
+                "durability": "transient_local", "deadline": _INFINITE, "lifespan": _INFINITE,
+                "liveliness": "automatic", "liveliness_lease_duration": _INFINITE,
+                "avoid_ros_namespace_conventions": False},
 }
 
 # Policy names rmw (qos_string_conversions.c) and rosbag2 (version 9) use.
@@ -289,15 +294,21 @@ class BagWriter:
         self._mcap = McapWriter(self._file, chunk_size=chunk_size,
                                 compression=_COMPRESSION[compression])
         self._mcap.start(profile="ros2", library=_library())
-        self._mcap.add_metadata(RUN_METADATA_NAME,
-                                {**run, "flexgripper_version": run.get("flexgripper_version",
-                                                                       __version__)})
+        self._run = {**run, "flexgripper_version": run.get("flexgripper_version", __version__)}
+        self._mcap.add_metadata(RUN_METADATA_NAME, self._run)
         self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
                                 {"serialized_metadata": dump_yaml(self._metadata(False))})
         self._position = self._file.tell()
         self._write_metadata_yaml()
 
     # ---------------------------------------------------------------------------------------
+    def update_run_metadata(self, values: Mapping[str, str]) -> None:
+        """Add to the run configuration (e.g. the device's own description, received after
+        the start): a new ``flexgripper`` Metadata record with every key, which readers take
+        over the earlier one."""
+        self._run = {**self._run, **_check_strings(values, "metadata")}
+        self._mcap.add_metadata(RUN_METADATA_NAME, self._run)
+
 
     def add_topic(self, name: str, msg_class, qos="reliable") -> None:
         """Declare a topic: fully qualified ``name``, a flexgripper message class (or its

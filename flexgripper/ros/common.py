@@ -16,9 +16,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import InputError
 from ..nodes.params import Param, validate
-from ..nodes.topics import TOPICS
+from ..nodes.topics import topic_qos, topic_type
 
-__all__ = ["ros_msgs", "qos_for", "declare", "on_set_guard", "spin", "main_for"]
+__all__ = ["ros_msgs", "qos_for", "ros_type", "topic_class", "declare", "on_set_guard", "spin",
+           "main_for"]
 
 
 def ros_msgs() -> SimpleNamespace:
@@ -27,24 +28,38 @@ def ros_msgs() -> SimpleNamespace:
     from geometry_msgs.msg import Point, PoseStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, Float64MultiArray
+    from std_msgs.msg import Float64, Float64MultiArray, String
     from visualization_msgs.msg import Marker, MarkerArray
 
     return SimpleNamespace(DiagnosticArray=DiagnosticArray, DiagnosticStatus=DiagnosticStatus,
                            KeyValue=KeyValue, Point=Point, PoseStamped=PoseStamped, Clock=Clock,
-                           JointState=JointState, Float64=Float64,
+                           JointState=JointState, Float64=Float64, String=String,
                            Float64MultiArray=Float64MultiArray, Marker=Marker,
                            MarkerArray=MarkerArray)
 
 
+def ros_type(type_name: str):
+    """The rclpy message class of e.g. 'std_msgs/msg/Float64'."""
+    import importlib
+
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def topic_class(topic: str):
+    """The rclpy message class of a topic of the interface (the table in nodes.topics)."""
+    return ros_type(topic_type(topic))
+
+
 def qos_for(topic: str) -> QoSProfile:
     """The QoS of a topic of the interface (flexgripper.nodes.topics says which and why)."""
-    key = topic if topic in TOPICS else topic.rsplit("/", 1)[-1]
-    _, preset, depth = TOPICS[key]
-    reliability = (ReliabilityPolicy.RELIABLE if preset == "reliable"
+    q = topic_qos(topic)
+    reliability = (ReliabilityPolicy.RELIABLE if q["reliability"] == "reliable"
                    else ReliabilityPolicy.BEST_EFFORT)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
-                      durability=DurabilityPolicy.VOLATILE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if q["durability"] == "transient_local"
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q["depth"], reliability=reliability,
+                      durability=durability)
 
 
 def _descriptor(p: Param) -> ParameterDescriptor:

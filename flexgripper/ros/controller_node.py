@@ -2,8 +2,10 @@
 
 Subscribes ``setpoint`` (std_msgs/Float64, desired displacement of point C from rest along
 its controlled axis [m]) and ``point_c`` (geometry_msgs/PoseStamped); publishes
-``force_command`` (std_msgs/Float64MultiArray [N]) in reply to each point-C sample (or at
-``control_rate``: parameter ``trigger``) and its state in ``diagnostics``. The design and the control law are ``flexgripper.nodes.controller``
+``force_command`` (std_msgs/Float64MultiArray [N]) or, with ``command_topic``
+joint_command, ``joint_command`` (sensor_msgs/JointState, stamped with the sample it
+answers) in reply to each point-C sample (or at ``control_rate``: parameter ``trigger``)
+and its state in ``diagnostics``. The design and the control law are ``flexgripper.nodes.controller``
 (tested without ROS); this module only declares the parameters and wires the topics.
 """
 
@@ -13,7 +15,7 @@ import sys
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from ..control.identification import load_identified
@@ -22,7 +24,7 @@ from ..nodes.controller import ControllerNode
 from ..nodes.params import CONTROLLER_PARAMS
 from ..nodes.topics import CONTROLLER_NODE, NAMESPACE
 from ..paths import config_path, resolve_mechanism
-from .common import declare, main_for, on_set_guard, qos_for, ros_msgs
+from .common import declare, main_for, on_set_guard, qos_for, ros_msgs, topic_class
 
 __all__ = ["ControllerRosNode", "main"]
 
@@ -36,8 +38,8 @@ class ControllerRosNode(Node):
         tf_path = params["tf_file"] or str(config_path("identified_tf.yaml"))
         plant = load_identified(tf_path).tf
         self.logic = ControllerNode(model, plant, params, ros_msgs(), log=self._log)
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "force_command",
-                                             qos_for("force_command"))
+        cmd = params["command_topic"]
+        self.pub_cmd = self.create_publisher(topic_class(cmd), cmd, qos_for(cmd))
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics",
                                               qos_for("diagnostics"))

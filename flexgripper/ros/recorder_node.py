@@ -19,19 +19,11 @@ from ..errors import InputError
 from ..nodes.params import RECORDER_PARAMS
 from ..nodes.recorder import RecorderNode as RecorderLogic
 from ..nodes.recorder import default_bag_name, run_metadata
-from ..nodes.topics import NAMESPACE, RECORDER_NODE, TOPICS, topic_type
+from ..nodes.topics import NAMESPACE, RECORDER_NODE, TOPICS
 from ..paths import resolve_mechanism
-from .common import declare, main_for, qos_for
+from .common import declare, main_for, qos_for, topic_class
 
 __all__ = ["RecorderRosNode", "main"]
-
-
-def _ros_type(type_name: str):
-    """The rclpy message class of e.g. 'std_msgs/msg/Float64'."""
-    import importlib
-
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 class RecorderRosNode(Node):
@@ -61,7 +53,7 @@ class RecorderRosNode(Node):
                                    compression=params["compression"],
                                    chunk_size=params["chunk_size"])
         for full, key in names:
-            self.create_subscription(_ros_type(topic_type(key)), full,
+            self.create_subscription(topic_class(key), full,
                                      self._writer(full), qos_for(key), raw=True)
         self.get_logger().info(f"recording {', '.join(f for f, _ in names)} to {bag}")
 

@@ -1,12 +1,18 @@
 """``ros2 run flexgripper sim_node``: the virtual gripper on ROS 2 (a thin rclpy adapter).
 
-Subscribes ``force_command`` (std_msgs/Float64MultiArray [N]); publishes ``joint_states``
-(sensor_msgs/JointState), ``point_c`` (geometry_msgs/PoseStamped, frame ``gripper_base``)
-at ``publish_rate``, ``markers`` (visualization_msgs/MarkerArray) at ``marker_rate``,
-``diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate`` and, when
-``real_time_factor`` != 1, ``/clock`` (rosgraph_msgs/Clock); serves ``~/reset``
-(std_srvs/Trigger). Everything else — the physics, the messages' content, the handling of bad
-commands — is ``flexgripper.nodes.device.DeviceNode``, tested without ROS.
+Subscribes ``force_command`` (std_msgs/Float64MultiArray [N]) and ``joint_command``
+(sensor_msgs/JointState: actuator names, effort [N], stamped with the sample answered);
+publishes ``joint_states`` (sensor_msgs/JointState), ``point_c`` (geometry_msgs/PoseStamped,
+frame ``gripper_base``) at ``publish_rate``, ``markers`` (visualization_msgs/MarkerArray) at
+``marker_rate``, ``diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate``,
+``device_description`` (std_msgs/String, latched) once and, with its own clock
+(``step_mode`` fixed or lockstep, or ``real_time_factor`` != 1), ``/clock``
+(rosgraph_msgs/Clock); serves ``~/reset`` (std_srvs/Trigger).
+
+In lockstep a sample follows the command that answers the last one at once, from the
+command's callback; a wall-clock timer publishes the first sample and steps on a timeout.
+Everything else — the physics, the messages' content, the handling of bad commands — is
+``flexgripper.nodes.device.DeviceNode``, tested without ROS.
 """
 
 from __future__ import annotations
@@ -14,7 +20,6 @@ from __future__ import annotations
 import sys
 
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from ..errors import InputError
@@ -23,52 +28,57 @@ from ..nodes.device import DeviceNode
 from ..nodes.params import SIM_PARAMS
 from ..nodes.topics import NAMESPACE, SIM_NODE
 from ..paths import resolve_mechanism
-from .common import declare, main_for, on_set_guard, qos_for, ros_msgs
+from .common import declare, main_for, on_set_guard, qos_for, ros_msgs, topic_class
 
 __all__ = ["SimNode", "main"]
+
+_PUBLISHED = ("joint_states", "point_c", "markers", "diagnostics", "device_description")
 
 
 class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__(SIM_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
         params = declare(self, SIM_PARAMS)
-        use_sim_time = self.get_parameter("use_sim_time").value
-        fixed = params["step_mode"] == "fixed"
-        mode = "simulated" if params["real_time_factor"] != 1.0 or fixed else "external"
-        if mode == "simulated" and use_sim_time:
-            raise InputError([("step_mode: fixed" if fixed else "real_time_factor: != 1")
+        step_mode = params["step_mode"]
+        own_clock = params["real_time_factor"] != 1.0 or step_mode != "elapsed"
+        if own_clock and self.get_parameter("use_sim_time").value:
+            raise InputError([(f"step_mode: {step_mode}" if step_mode != "elapsed" else
+                               "real_time_factor: != 1")
                               + " makes this node publish /clock; it cannot also follow "
                               "/clock (use_sim_time: true)"])
         path = resolve_mechanism(params["mechanism"] or "gripper")
         self.model = load_model(path)
-        self.logic = DeviceNode(self.model, params, ros_msgs(), log=self._log, clock_mode=mode)
-        self.pubs = {name: self.create_publisher(self._type(name), name, qos_for(name))
-                     for name in ("joint_states", "point_c", "markers", "diagnostics")}
-        if mode == "simulated":
-            from rosgraph_msgs.msg import Clock
-            self.pubs["/clock"] = self.create_publisher(Clock, "/clock", qos_for("/clock"))
-        self.create_subscription(Float64MultiArray, "force_command", self._on_command,
-                                 qos_for("force_command"))
+        self.logic = DeviceNode(self.model, params, ros_msgs(), log=self._log,
+                                clock_mode="simulated" if own_clock else "external")
+        self.lockstep = self.logic.gate is not None
+        self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
+                     for name in _PUBLISHED + (("/clock",) if own_clock else ())}
+        for topic, handler in (("force_command", self.logic.on_force_command),
+                               ("joint_command", self.logic.on_joint_command)):
+            self.create_subscription(topic_class(topic), topic, self._command(handler),
+                                     qos_for(topic))
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self._publish(self.logic.description(str(path)))
         self.timers_ = []
         self._start_timers(params)
         on_set_guard(self, SIM_PARAMS, self._on_params)
         self.get_logger().info(
             f"{self.model.spec.name} from {path}: {self.model.ndof} dofs, "
             f"{self.logic.engine.size} modes integrated, first mode "
-            f"{self.model.frequencies[0]:.1f} Hz; publishing at {params['publish_rate']:g} Hz"
-            + (", one period per tick (step_mode fixed), simulated time on /clock" if fixed
-               else f", real-time factor {params['real_time_factor']:g} on /clock"
-               if mode == "simulated" else ""))
+            f"{self.model.frequencies[0]:.1f} Hz; " + self._pace(params))
 
     @staticmethod
-    def _type(name):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseStamped
-        from sensor_msgs.msg import JointState
-        from visualization_msgs.msg import MarkerArray
-        return {"joint_states": JointState, "point_c": PoseStamped, "markers": MarkerArray,
-                "diagnostics": DiagnosticArray}[name]
+    def _pace(params) -> str:
+        rate = f"{params['publish_rate']:g} Hz"
+        if params["step_mode"] == "lockstep":
+            return (f"lockstep at {rate} in simulated time on /clock: a sample per answered "
+                    f"command (timeout {params['lockstep_timeout']:g} s)")
+        if params["step_mode"] == "fixed":
+            return f"publishing at {rate}, one period per tick, simulated time on /clock"
+        if params["real_time_factor"] != 1.0:
+            return f"publishing at {rate}, real-time factor {params['real_time_factor']:g} " \
+                   f"on /clock"
+        return f"publishing at {rate}"
 
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -82,9 +92,24 @@ class SimNode(Node):
         for topic, msg in items:
             self.pubs[topic].publish(msg)
 
+    def _command(self, handler):
+        if self.lockstep:
+            def on_command(msg):
+                handler(msg)
+                self._publish(self.logic.lockstep_poll())
+        else:
+            def on_command(msg):
+                handler(msg, self._now())
+        return on_command
+
     def _start_timers(self, params):
         for t in self.timers_:
             self.destroy_timer(t)
+        if self.lockstep:                  # the first sample, and the timeouts
+            poll = min(0.01, params["lockstep_timeout"] / 4)
+            self.timers_ = [self.create_timer(poll, lambda: self._publish(
+                self.logic.lockstep_poll()))]
+            return                         # markers and diagnostics come with the steps
         speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
         self.timers_ = [self.create_timer(1.0 / (params["publish_rate"] * speed),
                                           lambda: self._publish(self.logic.on_timer(self._now())))]
@@ -96,13 +121,9 @@ class SimNode(Node):
             lambda: self._publish(self.logic.diagnostics(self._now()))))
 
     def _on_params(self, valid, changed):
-        self.logic.params.update(valid)
-        if {"publish_rate", "marker_rate", "diagnostics_rate"} & set(changed):
-            self.logic.period = 1.0 / valid["publish_rate"]
+        self.logic.reconfigure(valid)
+        if {"publish_rate", "marker_rate", "diagnostics_rate", "lockstep_timeout"} & set(changed):
             self._start_timers(valid)
-
-    def _on_command(self, msg):
-        self.logic.on_force_command(msg, self._now())
 
     def _on_reset(self, request, response):
         response.success, response.message = self.logic.on_reset()

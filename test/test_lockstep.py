@@ -1,0 +1,264 @@
+"""Lockstep and stamped commands, without ROS: the node logic the rclpy sim node runs.
+
+The device in lockstep publishes sample k stamped k periods and steps to k+1 only with the
+command that answers k; what a client gets must equal the exact zero-order-hold
+simulation of the same forces, on the ROS path (``lockstep_poll``) as on the bus.
+"""
+
+import numpy as np
+import pytest
+
+from flexgripper import msgs
+from flexgripper.mechanism import load_model
+from flexgripper.nodes.device import DeviceNode
+from flexgripper.nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, validate
+from flexgripper.paths import config_path
+from flexgripper.standalone import Standalone
+
+MS = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model(config_path("gripper.yaml"))
+
+
+class Wall:
+    """A wall clock the test moves."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def lockstep_device(model, **over):
+    wall, logs = Wall(), []
+    node = DeviceNode(model, validate({"step_mode": "lockstep", **over}, SIM_PARAMS), msgs,
+                      log=lambda lvl, txt: logs.append((lvl, txt)), clock_mode="simulated",
+                      wall_clock=wall)
+    return node, wall, logs
+
+
+def joint_command(stamp_ns, forces, names=("piezo",)):
+    m = msgs.JointState()
+    msgs.time_from_ns(stamp_ns, out=m.header.stamp)
+    m.name, m.effort = list(names), [float(f) for f in forces]
+    return m
+
+
+def force_command(*forces):
+    m = msgs.Float64MultiArray()
+    m.data = [float(f) for f in forces]
+    return m
+
+
+def sample(out):
+    d = dict(out)
+    return msgs.to_ns(d["point_c"].header.stamp), d["point_c"].pose.position.x, d
+
+
+def reference(node, forces):
+    """Point C's x at samples 0..N of the exact ZOH batch run (an independent path:
+    scipy lfilter per mode, not the per-step transition)."""
+    tr = node.engine.new().run(np.asarray(forces)[:, None], node.period, record="all")
+    i = node.engine._out["index"][("pos", "C")].start
+    rest = node.rest["C"][0]
+    return rest + tr.outputs[i]
+
+
+def test_stamped_commands_step_exactly_one_period_each(model):
+    node, wall, _ = lockstep_device(model)
+    stamp, x0, first = sample(node.lockstep_poll())
+    assert stamp == 0 and "/clock" in first
+    assert node.lockstep_poll() == []              # nothing answered: it waits
+    forces = np.random.default_rng(7).uniform(0.0, 0.06, 300)
+    xs, stamps = [x0], [stamp]
+    for k, f in enumerate(forces):
+        node.on_joint_command(joint_command(k * MS, [f]))
+        stamp, x, d = sample(node.lockstep_poll())
+        assert msgs.to_ns(d["/clock"].clock) == stamp
+        xs.append(x)
+        stamps.append(stamp)
+        wall.t += 1e-4                               # fast replies: never a timeout
+    assert stamps == [k * MS for k in range(301)]  # exactly one period apart
+    ref = reference(node, forces)
+    err = np.max(np.abs(np.array(xs) - ref)) / np.max(np.abs(ref - node.rest["C"][0]))
+    assert err < 1e-9
+    assert node.gate.late == 0 and node.gate.stale == 0 and node.refused == 0
+    # the actuator joint carries the force applied over the last step
+    js = d["joint_states"]
+    assert js.effort[list(js.name).index("piezo")] == pytest.approx(forces[-1])
+
+
+def test_any_force_command_after_a_sample_answers_it(model):
+    a, _, _ = lockstep_device(model)
+    b, _, _ = lockstep_device(model)
+    a.lockstep_poll()
+    b.lockstep_poll()
+    for k, f in enumerate([0.02, 0.05, 0.01, 0.0, 0.04]):
+        a.on_force_command(force_command(f))
+        b.on_joint_command(joint_command(k * MS, [f]))
+        sa, xa, _ = sample(a.lockstep_poll())
+        sb, xb, _ = sample(b.lockstep_poll())
+        assert sa == sb == (k + 1) * MS and xa == xb
+
+
+def test_a_second_command_for_an_answered_sample_waits_for_the_next(model):
+    node, _, _ = lockstep_device(model)
+    node.lockstep_poll()
+    node.on_force_command(force_command(0.05))
+    node.on_force_command(force_command(0.01))     # before the step: the newest holds
+    sample(node.lockstep_poll())
+    assert node.sim.command.tolist() == [0.01]
+    assert node.lockstep_poll() == []              # sample 1 is not answered yet
+
+
+def test_timeout_steps_with_the_held_command_and_counts_late_ones(model):
+    node, wall, logs = lockstep_device(model, lockstep_timeout=0.5)
+    node.lockstep_poll()
+    wall.t = 0.6                                     # nobody commands yet: idle, not late
+    stamp, _, _ = sample(node.lockstep_poll())
+    assert stamp == MS and node.gate.late == 0
+    node.on_joint_command(joint_command(MS, [0.03]))
+    sample(node.lockstep_poll())
+    wall.t = 0.9                                     # 0.3 s: still waiting
+    assert node.lockstep_poll() == []
+    wall.t = 1.2
+    stamp, _, d = sample(node.lockstep_poll())       # timed out: held 0.03 N, one late
+    assert stamp == 3 * MS and node.gate.late == 1
+    assert node.sim.command.tolist() == [0.03]
+    assert any("lockstep" in t and "held command" in t for _, t in logs)
+    diag = dict(node.diagnostics(0))["diagnostics"]
+    timing = next(s for s in diag.status if s.name.endswith("timing"))
+    values = {kv.key: kv.value for kv in timing.values}
+    assert values["late_commands"] == "1" and values["step_mode"] == "lockstep"
+    assert "1 late" in timing.message
+
+
+def test_stale_and_early_stamps(model):
+    node, _, logs = lockstep_device(model)
+    node.lockstep_poll()
+    node.on_joint_command(joint_command(0, [0.02]))
+    sample(node.lockstep_poll())                     # sample 1 out
+    node.on_joint_command(joint_command(0, [0.04]))  # answers sample 0 again: stale
+    assert node.gate.stale == 1 and node.lockstep_poll() == []
+    assert node.sim.command.tolist() == [0.04]      # but the newest force holds
+    node.on_joint_command(joint_command(5 * MS, [0.01]))   # a sample not yet published
+    assert node.refused == 1 and node.sim.command.tolist() == [0.04]
+    assert any("after the newest sample" in t for _, t in logs)
+
+
+@pytest.mark.parametrize("names, effort, why", [
+    ([], [0.1], "no joint names"),
+    (["piezo"], [0.1, 0.2], "1 name(s) but 2 effort"),
+    (["piezo", "piezo"], [0.1, 0.2], "named twice"),
+    (["pivot_r_x"], [0.1], "'pivot_r_x' is not an actuator"),
+    (["piezo"], [float("nan")], "must be finite"),
+])
+def test_malformed_joint_commands_are_refused_with_the_reason(model, names, effort, why):
+    node, _, logs = lockstep_device(model)
+    node.lockstep_poll()
+    node.on_joint_command(joint_command(0, [0.02]))
+    node.lockstep_poll()
+    node.on_joint_command(joint_command(MS, effort, names))
+    assert node.refused == 1 and node.sim.command.tolist() == [0.02]
+    assert node.lockstep_poll() == []               # a refused command answers nothing
+    assert any(why in t for _, t in logs), logs
+
+
+def test_runtime_rate_change_keeps_stamps_increasing(model):
+    node, _, _ = lockstep_device(model)
+    node.lockstep_poll()
+    node.on_force_command(force_command(0.01))
+    sample(node.lockstep_poll())
+    node.reconfigure(validate({"step_mode": "lockstep", "publish_rate": 500.0}, SIM_PARAMS))
+    node.on_force_command(force_command(0.01))
+    stamp, _, _ = sample(node.lockstep_poll())
+    assert stamp == 3 * MS                           # 1 ms, then a 2 ms period
+
+
+def closed_loop(step_mode, command_topic, setpoints):
+    from flexgripper.standalone import controller_parameters, sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"step_mode": step_mode}),
+                     controller=controller_parameters(overrides={"command_topic":
+                                                                 command_topic}))
+    for t, r in setpoints:
+        run.setpoint_at(t, r)
+    log = run.run(0.06)
+    return run, np.asarray(log.t), np.asarray(log.y)
+
+
+def test_bus_lockstep_with_stamped_commands_equals_the_default_loop():
+    sp = [(0.005, 20e-6), (0.03, 10e-6)]
+    base, t0, y0 = closed_loop("elapsed", "force_command", sp)
+    lock, t1, y1 = closed_loop("lockstep", "joint_command", sp)
+    np.testing.assert_array_equal(t0, t1)
+    assert np.max(np.abs(y1 - y0)) <= 1e-12 * np.max(np.abs(y0))
+    assert lock.device.gate.late == 0 and lock.device.refused == 0
+    # the controller answered each sample with its stamp: it adopted each setpoint at the
+    # first sample after it
+    assert [s for _, s in lock.controller.adopted] == [0.0, 20e-6, 10e-6]
+    assert [t for t, _ in lock.controller.adopted][1:] == [6 * MS, 31 * MS]
+
+
+def test_controller_stamps_joint_commands_with_the_sample_it_answers(model):
+    from flexgripper.control.identification import load_identified
+    from flexgripper.nodes.controller import ControllerNode
+
+    plant = load_identified(config_path("identified_tf.yaml")).tf
+    c = ControllerNode(model, plant, validate({"command_topic": "joint_command"},
+                                              CONTROLLER_PARAMS), msgs)
+    pc = msgs.PoseStamped()
+    msgs.time_from_ns(1_234_000_000, out=pc.header.stamp)
+    pc.pose.position.x = next(o.point for o in model.spec.outputs if o.name == "C")[0]
+    (topic, cmd), = c.on_point_c(pc, 99)
+    assert topic == "joint_command" and msgs.to_ns(cmd.header.stamp) == 1_234_000_000
+    assert list(cmd.name) == ["piezo"] and len(cmd.effort) == 1
+
+
+def test_yield_fraction_changed_at_run_time_is_enforced(model):
+    from flexgripper.control.identification import load_identified
+    from flexgripper.nodes.controller import ControllerNode
+
+    plant = load_identified(config_path("identified_tf.yaml")).tf
+    c = ControllerNode(model, plant, validate({}, CONTROLLER_PARAMS), msgs)
+    sp = msgs.Float64()
+    sp.data = 0.6 * 0.8 * c.f_yield * c.design.K_dc     # 60 % of the allowed force
+    assert c.on_setpoint(sp)
+    c.params["yield_fraction"] = 0.1
+    assert not c.on_setpoint(sp) and c.refused == 1
+
+
+def test_a_recording_with_stamped_commands_is_analysed_and_knows_the_device(tmp_path):
+    """The bag of a lockstep loop with joint_command: the analysis takes the force from it,
+    and the device's description (parameters, mechanism) is in the run metadata."""
+    import json
+
+    from flexgripper.analysis.replay import analyze
+    from flexgripper.recording import BagReader
+    from flexgripper.standalone import controller_parameters, sim_parameters
+
+    results = {}
+    for mode, topic in (("elapsed", "force_command"), ("lockstep", "joint_command")):
+        run = Standalone(params=sim_parameters(overrides={"step_mode": mode,
+                                                          "max_frequency": 5000.0}),
+                         controller=controller_parameters(overrides={"command_topic": topic}),
+                         record=tmp_path / mode)
+        run.setpoint_at(0.005, 20e-6)
+        run.run(0.04)
+        run.close()
+        results[mode] = analyze(tmp_path / mode, resimulate=True)
+    a, b = results["elapsed"], results["lockstep"]
+    assert b.topics["force_command"] == "/gripper/joint_command"
+    assert a.steps[0]["overshoot"] == pytest.approx(b.steps[0]["overshoot"], abs=1e-12)
+    assert a.effort["actuators"][0]["peak"] == pytest.approx(b.effort["actuators"][0]["peak"])
+    assert b.resimulation["max_difference_of_peak"] < 1e-12     # the same engine
+    meta = BagReader(tmp_path / "lockstep").run_metadata()
+    params = json.loads(meta["parameters"])
+    assert params["step_mode"] == "lockstep" and params["max_frequency"] == 5000.0
+    assert "reduced (modes <= 5000 Hz)" in b.resimulation["engine"]
+    assert BagReader(tmp_path / "lockstep").summary().topics[
+        "/gripper/device_description"].count == 1
