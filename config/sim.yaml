@@ -9,7 +9,8 @@
     diagnostics_rate: 1.0         # [Hz]
     marker_exaggeration: 50.0     # displacement scale of the markers [-]
     real_time_factor: 1.0         # simulated s per wall-clock s; != 1 publishes /clock
-    step_mode: elapsed            # elapsed: keep to the clock; fixed: one period per tick (closed loop over ROS)
+    step_mode: elapsed            # elapsed: keep to the clock; fixed: one period per tick; lockstep: a period per answered command (the launch file's default)
+    lockstep_timeout: 1.0         # lockstep: wall seconds to wait for a command before stepping with the held one [s]
     max_frequency: 20000.0        # modes above enter through the static correction [Hz]
     full_model: false             # integrate every mode
     frame_id: gripper_base

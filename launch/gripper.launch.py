@@ -1,9 +1,15 @@
 """The virtual gripper: simulation node, recorder (optional) and controller (optional).
 
-    ros2 launch flexgripper gripper.launch.py
+    ros2 launch flexgripper gripper.launch.py controller:=true
     ros2 launch flexgripper gripper.launch.py record:=false namespace:=left_gripper
     ros2 launch flexgripper gripper.launch.py mechanism:=/path/to/my_gripper.yaml \\
         bag:=runs/today controller:=true
+    ros2 launch flexgripper gripper.launch.py step_mode:=elapsed   # real time, wall clock
+
+By default the device runs in lockstep: it publishes /clock, every node follows it
+(use_sim_time), and a sample follows the command that answers the last one, so the loop
+is the designed sampled loop whatever the machine. ``step_mode:=elapsed`` keeps to the
+wall clock instead (a real-time device, no /clock); ``fixed`` steps one period per tick.
 """
 
 import os
@@ -12,7 +18,7 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 
@@ -21,6 +27,9 @@ def generate_launch_description():
     config = os.path.join(share, "config")
     namespace = LaunchConfiguration("namespace")
     mechanism = LaunchConfiguration("mechanism")
+    step_mode = LaunchConfiguration("step_mode")
+    # the device keeps its own clock (and publishes /clock) unless it follows the wall clock
+    sim_time = PythonExpression(["'", step_mode, "' != 'elapsed'"])
     args = [
         DeclareLaunchArgument("namespace", default_value="gripper",
                               description="namespace of all nodes and topics"),
@@ -34,25 +43,29 @@ def generate_launch_description():
                               description="bag folder (default: flexgripper_<date>_<time>)"),
         DeclareLaunchArgument("controller", default_value="false",
                               description="start the closed-loop controller of point C"),
-        DeclareLaunchArgument("use_sim_time", default_value="false",
-                              description="controller and recorder follow /clock (set it when "
-                                          "the sim node runs with real_time_factor != 1)"),
+        DeclareLaunchArgument("step_mode", default_value="lockstep",
+                              choices=["lockstep", "fixed", "elapsed"],
+                              description="lockstep: a sample per answered command, simulated "
+                                          "time on /clock, use_sim_time everywhere (any "
+                                          "machine); fixed: a period per tick on /clock; "
+                                          "elapsed: real time on the wall clock"),
         DeclareLaunchArgument("controller_params",
                               default_value=os.path.join(config, "controller.yaml"),
                               description="parameters of the controller node"),
     ]
     sim = Node(package="flexgripper", executable="sim_node", name="gripper_sim",
                namespace=namespace, output="screen",
-               parameters=[LaunchConfiguration("sim_params"), {"mechanism": mechanism}])
+               parameters=[LaunchConfiguration("sim_params"),
+                           {"mechanism": mechanism, "step_mode": step_mode}])
     recorder = Node(package="flexgripper", executable="recorder_node", name="gripper_recorder",
                     namespace=namespace, output="screen",
                     parameters=[{"bag": LaunchConfiguration("bag"), "mechanism": mechanism,
-                                 "use_sim_time": LaunchConfiguration("use_sim_time")}],
+                                 "use_sim_time": sim_time}],
                     condition=IfCondition(LaunchConfiguration("record")))
     controller = Node(package="flexgripper", executable="controller_node",
                       name="gripper_controller", namespace=namespace, output="screen",
                       parameters=[LaunchConfiguration("controller_params"),
-                                  {"mechanism": mechanism,
-                                   "use_sim_time": LaunchConfiguration("use_sim_time")}],
+                                  {"mechanism": mechanism, "command_topic": "joint_command",
+                                   "use_sim_time": sim_time}],
                       condition=IfCondition(LaunchConfiguration("controller")))
     return LaunchDescription(args + [sim, recorder, controller])

@@ -200,6 +200,12 @@ class Engine:
     def output_matrix(self) -> np.ndarray:
         return self._out["Y"]
 
+    def output_rows(self, *keys) -> np.ndarray:
+        """Row indices of the output matrix for ``keys``, in order: ("pos" | "vel", output
+        point), ("defl" | "rate" | "load", hinge), ("actuator", "pos" | "vel")."""
+        ix = self._out["index"]
+        return np.concatenate([np.arange(ix[k].start, ix[k].stop) for k in keys])
+
     @property
     def size(self) -> int:
         return int(self.kept.size)

@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import math
 import time as _time
+from array import array
 from dataclasses import dataclass
 
+import numpy as np
 import yaml
 
 from .. import __version__
@@ -82,7 +84,10 @@ class DeviceNode:
     """Node logic of the virtual gripper (see the module docstring)."""
 
     def __init__(self, model: Model, params: dict, msgs, log=None, clock_mode="external",
-                 wall_clock=_time.monotonic):
+                 wall_clock=_time.monotonic, reuse_messages=False):
+        """``reuse_messages``: fill the same joint_states and point_c messages at every
+        sample (a transport that serialises on publish, as rclpy does, can; the bus hands
+        the objects on, so it must not)."""
         self.model = model
         self.params = params
         self.msgs = msgs
@@ -114,6 +119,8 @@ class DeviceNode:
         self.saturation_events = 0
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
+        self._state_map = self._build_state_map()
+        self._reuse = (self._new_state_messages() if reuse_messages else None)
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
         self._due = {"markers": 0, "diagnostics": 0}
@@ -330,32 +337,42 @@ class DeviceNode:
         return now_ns if self.clock_mode == "external" else self.sim_time_ns()
 
     # ------------------------------------------------------------------ messages
-    def state_messages(self, stamp_ns: int):
-        o = self.sim.outputs()
-        m = self.msgs
-        js = m.JointState()
-        time_from_ns(stamp_ns, out=js.header.stamp)
-        js.header.frame_id = self.frame
+    def _build_state_map(self) -> np.ndarray:
+        """One matrix from the simulator's state to what a sample publishes, in order: the
+        joints' positions, velocities and efforts (hinge loads; the actuators' force is the
+        state's own), then point C (x, y, theta)."""
+        eng, hinges = self.engine, [h.name for h in self.model.hinges]
+        rows = eng.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
+                               *[("rate", h) for h in hinges], ("actuator", "vel"),
+                               *[("load", h) for h in hinges], ("pos", self.point_name))
+        Y = eng.output_matrix[rows]
+        na = self.n_act
+        force = np.zeros((na, Y.shape[1]))
+        force[:, Y.shape[1] - na:] = np.eye(na)      # the state ends with the held force
+        nh = 3 * len(hinges)
+        return np.vstack([Y[:2 * (nh + na) + nh], force, Y[2 * (nh + na) + nh:]])
+
+    def _new_state_messages(self):
+        js, pc = self.msgs.JointState(), self.msgs.PoseStamped()
+        js.header.frame_id = pc.header.frame_id = self.frame
         js.name = self.names
-        pos, vel, eff = [], [], []
-        for h in self.model.hinges:
-            pos.extend(o.hinge_deflection[h.name].tolist())
-            vel.extend(o.hinge_rate[h.name].tolist())
-            eff.extend(o.hinge_load[h.name].tolist())
-        pos.extend(o.actuator_position.tolist())
-        vel.extend(o.actuator_rate.tolist())
-        eff.extend(o.force.tolist())
-        js.position, js.velocity, js.effort = pos, vel, eff
-        pc = m.PoseStamped()
+        return js, pc
+
+    def state_messages(self, stamp_ns: int):
+        """joint_states (hinge joints, then the actuators) and point_c at ``stamp_ns``."""
+        js, pc = self._reuse or self._new_state_messages()
+        y = self._state_map @ self.sim.z
+        n = len(self.names)
+        time_from_ns(stamp_ns, out=js.header.stamp)
+        js.position = array("d", y[:n].tobytes())
+        js.velocity = array("d", y[n:2 * n].tobytes())
+        js.effort = array("d", y[2 * n:3 * n].tobytes())
         time_from_ns(stamp_ns, out=pc.header.stamp)
-        pc.header.frame_id = self.frame
-        d = o.points[self.point_name]
         rest = self.rest[self.point_name]
-        pc.pose.position.x = float(rest[0] + d[0])
-        pc.pose.position.y = float(rest[1] + d[1])
-        pc.pose.position.z = 0.0
-        pc.pose.orientation.z = float(math.sin(0.5 * d[2]))
-        pc.pose.orientation.w = float(math.cos(0.5 * d[2]))
+        dx, dy, th = y[3 * n:]
+        p, q = pc.pose.position, pc.pose.orientation
+        p.x, p.y, p.z = float(rest[0] + dx), float(rest[1] + dy), 0.0
+        q.z, q.w = math.sin(0.5 * th), math.cos(0.5 * th)
         return js, pc
 
     def markers(self, now_ns: int):

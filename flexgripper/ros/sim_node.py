@@ -49,7 +49,8 @@ class SimNode(Node):
         path = resolve_mechanism(params["mechanism"] or "gripper")
         self.model = load_model(path)
         self.logic = DeviceNode(self.model, params, ros_msgs(), log=self._log,
-                                clock_mode="simulated" if own_clock else "external")
+                                clock_mode="simulated" if own_clock else "external",
+                                reuse_messages=True)
         self.lockstep = self.logic.gate is not None
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
                      for name in _PUBLISHED + (("/clock",) if own_clock else ())}
