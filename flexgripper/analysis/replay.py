@@ -393,6 +393,7 @@ class _Diagnostics:
         self.messages: dict[str, str] = {}
         self.stress_series: list = []           # (t, peak) at the diagnostics rate
         self.controller: dict[str, str] = {}
+        self.step_mode: str | None = None
 
     def add(self, t: float, statuses) -> None:
         self.count += 1
@@ -422,6 +423,9 @@ class _Diagnostics:
                 if math.isfinite(r) and _f(kv.get("steps", "1")) > 0:
                     self.rtf.add(r)          # (a report over no step says nothing)
                 self._counter("overruns", kv.get("overruns"))
+                self._counter("late_commands", kv.get("late_commands"))
+                if "step_mode" in kv:
+                    self.step_mode = kv["step_mode"]
                 mp = _f(kv.get("max_period", "nan"))
                 if math.isfinite(mp):
                     self.max_period = mp if not math.isfinite(self.max_period) else max(
@@ -638,6 +642,8 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
         "real_time_factor_reported": ({"mean": diag.rtf.mean, "min": diag.rtf.lo,
                                        "reports": diag.rtf.n} if diag.rtf.n else None),
         "overruns": diag.counters.get("overruns"),
+        "step_mode": diag.step_mode,
+        "late_commands": diag.counters.get("late_commands"),
         "max_step_period": diag.max_period if math.isfinite(diag.max_period) else None,
         "cpu_per_step": diag.cpu.mean if diag.cpu.n else None,
     }

@@ -178,7 +178,9 @@ def describe(a) -> str:
         lines.append("  real-time factor reported by the device: "
                      + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
                         "report(s)" if rtf else "--")
-                     + f"; overruns {_g(tm['overruns'], fmt='{:.0f}')}")
+                     + f"; overruns {_g(tm['overruns'], fmt='{:.0f}')}"
+                     + (f"; lockstep, late commands {_g(tm['late_commands'], fmt='{:.0f}')}"
+                        if tm.get("step_mode") == "lockstep" else ""))
     if a.identification:
         r = a.identification["result"]
         lines.append(f"\nidentified ({r['order']} poles, frequency hint: "

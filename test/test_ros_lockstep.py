@@ -1,0 +1,313 @@
+"""Lockstep over real ROS 2: exactness against the exported model, stamped and unstamped
+commands, timeouts, and the closed loop equal to the in-process one.
+
+Needs ROS 2 Jazzy (rclpy and the message packages); skipped where rclpy is not installed.
+The launch test also needs the package built with colcon (``ros2 launch`` finds it).
+"""
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip(
+    "rclpy", reason="rclpy (ROS 2 Jazzy) is not installed here; these tests run on a ROS "
+                    "machine (README: 'Testing the ROS nodes')")
+
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from flexgripper import msgs as fmsgs  # noqa: E402
+
+MS = 1_000_000
+DOMAIN = 78
+
+
+@pytest.fixture()
+def ros():
+    """An rclpy context on its own domain, with an executor spinning in a thread."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    executor = MultiThreadedExecutor(context=context)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+    thread.start()
+    yield context, add
+    executor.shutdown()
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def wait_for(predicate, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.002)
+    return predicate()
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class Client:
+    """A plain rclpy client, none of the project's code: one stamped joint_command per
+    point_c sample, with the force sequence it is given; it records what it gets."""
+
+    def __init__(self, context, add, forces, topic="joint_command"):
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import QoSProfile, qos_profile_sensor_data
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        self.node = add(rclpy.create_node("client", namespace="gripper", context=context))
+        self.forces, self.topic, self.samples = list(forces), topic, []
+        self.JointState, self.Float64MultiArray = JointState, Float64MultiArray
+        msg_type = JointState if topic == "joint_command" else Float64MultiArray
+        self.pub = self.node.create_publisher(msg_type, topic, QoSProfile(depth=10))
+        self.node.create_subscription(PoseStamped, "point_c", self.on_sample,
+                                      qos_profile_sensor_data)
+
+    def on_sample(self, msg):
+        self.samples.append((stamp_ns(msg), msg.pose.position.x))
+        k = len(self.samples) - 1
+        if k >= len(self.forces):
+            return
+        if self.topic == "joint_command":
+            cmd = self.JointState()
+            cmd.header.stamp = msg.header.stamp
+            cmd.name = ["piezo"]
+            cmd.effort = [float(self.forces[k])]
+        else:
+            cmd = self.Float64MultiArray()
+            cmd.data = [float(self.forces[k])]
+        self.pub.publish(cmd)
+
+
+def exported_zoh(tmp_path, forces, dt=1e-3):
+    """Point C's x at the samples of an exact ZOH simulation of ``flexgripper export``'s
+    M, B, K (scipy expm of the first-order system), rest position excluded."""
+    import scipy.linalg as sl
+
+    out = tmp_path / "model.npz"
+    subprocess.run([sys.executable, "-m", "flexgripper", "export", "gripper", "-o", str(out)],
+                   check=True, capture_output=True)
+    d = np.load(out)
+    M, K, B, Bu = d["M"], d["K"], d["B"], d["input_matrix"]
+    row = d["output_matrix"][list(d["output_names"]).index("C.x")]
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    Z = np.zeros((2 * n + 1, 2 * n + 1))
+    Z[:n, n:2 * n] = np.eye(n)
+    Z[n:2 * n, :n], Z[n:2 * n, n:2 * n] = -Minv @ K, -Minv @ B
+    Z[n:2 * n, 2 * n] = (Minv @ Bu)[:, 0]
+    E = sl.expm(Z * dt)
+    x, ys = np.zeros(2 * n), [0.0]
+    for f in forces:
+        x = E[:2 * n, :2 * n] @ x + E[:2 * n, 2 * n] * f
+        ys.append(row @ x[:n])
+    return np.array(ys)
+
+
+def sim_process(*params):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
+    args = [sys.executable, "-m", "flexgripper.ros.sim_node", "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def stop(proc):
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=10)[0]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()[0]
+
+
+def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(ros, tmp_path):
+    """``sim_node -p step_mode:=lockstep`` as its own process, and a plain rclpy client
+    answering every sample: the exact ZOH of the exported model, stamps 1 ms apart."""
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    context, add = ros
+    forces = np.random.default_rng(11).uniform(0.0, 0.06, 400)
+    client = Client(context, add, forces)
+    proc = sim_process("step_mode:=lockstep")
+    try:
+        assert wait_for(lambda: len(client.samples) > len(forces), 60.0), \
+            f"{len(client.samples)} samples"
+    finally:
+        log = stop(proc)
+    got = client.samples[:len(forces) + 1]
+    stamps = [s for s, _ in got]
+    assert stamps == [k * MS for k in range(len(got))], log
+    rest = next(o.point for o in load_model(config_path("gripper.yaml")).spec.outputs
+                if o.name == "C")[0]
+    y = np.array([x for _, x in got]) - rest
+    ref = exported_zoh(tmp_path, forces)
+    assert np.max(np.abs(y - ref)) <= 1e-6 * np.max(np.abs(ref)), log
+    assert "lockstep" in log
+
+
+def test_unstamped_commands_answer_and_timeouts_step_with_the_held_force(ros):
+    from flexgripper.ros.sim_node import SimNode
+
+    context, add = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=0.2)]))
+    client = Client(context, add, [0.03] * 20, topic="force_command")
+    assert wait_for(lambda: len(client.samples) >= 21, 20.0)
+    assert sim.logic.gate.late == 0
+    t0 = time.monotonic()
+    assert wait_for(lambda: len(client.samples) >= 26, 10.0)   # now only by timeouts
+    elapsed = time.monotonic() - t0
+    assert 0.7 < elapsed < 3.0, elapsed                          # 5 x 0.2 s
+    assert sim.logic.gate.late >= 5
+    assert sim.logic.sim.command.tolist() == [0.03]
+    stamps = [s for s, _ in client.samples]
+    assert stamps == [k * MS for k in range(len(stamps))]
+
+
+def test_stale_and_malformed_stamped_commands_under_rclpy(ros):
+    from sensor_msgs.msg import JointState
+
+    from flexgripper.ros.sim_node import SimNode
+
+    context, add = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=5.0)]))
+    client = Client(context, add, [0.02] * 3)
+    assert wait_for(lambda: len(client.samples) == 4, 20.0)
+    time.sleep(0.2)
+    assert len(client.samples) == 4                             # waits for the 4th answer
+    bad = JointState()
+    bad.header.stamp.nanosec = 3 * MS
+    bad.name, bad.effort = ["nope"], [0.1]
+    client.pub.publish(bad)
+    assert wait_for(lambda: sim.logic.refused == 1)
+    stale = JointState()
+    stale.name, stale.effort = ["piezo"], [0.01]                  # stamp 0: sample 0
+    client.pub.publish(stale)
+    assert wait_for(lambda: sim.logic.gate.stale == 1)
+    time.sleep(0.1)
+    assert len(client.samples) == 4 and sim.logic.sim.command.tolist() == [0.01]
+
+
+def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
+    """Sim node (lockstep) and controller node (use_sim_time, stamped commands) over rclpy:
+    every sample equals ``flexgripper run``'s in-process loop to round-off, for the same
+    setpoint instants (those at which the controller adopted each setpoint)."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import Float64
+
+    from flexgripper.ros.controller_node import ControllerRosNode
+    from flexgripper.ros.sim_node import SimNode
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    context, add = ros
+    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
+    got = []
+    probe.create_subscription(PoseStamped, "point_c",
+                              lambda m: got.append((stamp_ns(m), m.pose.position.x)),
+                              qos_profile_sensor_data)
+    pub = probe.create_publisher(Float64, "setpoint", 10)
+    ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
+        Parameter("use_sim_time", value=True),
+        Parameter("command_topic", value="joint_command")]))
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep")]))
+    for t, r in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
+        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
+        pub.publish(Float64(data=r))
+    assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
+    n = int(0.16e9 // MS)
+    ros_y = np.array([x for s, x in got[:n + 1]])
+    assert [s for s, _ in got[:n + 1]] == [k * MS for k in range(n + 1)]
+    assert sim.logic.gate.late == 0 and sim.logic.refused == 0
+    adopted = list(ctrl.logic.adopted)[1:]
+    assert [v for _, v in adopted] == [20e-6, 40e-6, 20e-6]
+
+    run = Standalone(params=sim_parameters(), controller=controller_parameters(overrides={
+        "command_topic": "joint_command"}))
+    for stamp, value in adopted:          # between the sample before and the one it answered
+        run.setpoint_at((stamp - MS // 2) * 1e-9, value)
+    log = run.run(0.1605)
+    ref = np.asarray(log.y)[:n + 1] + run.rest[0]
+    assert np.max(np.abs(ros_y - ref)) <= 1e-12 * np.max(np.abs(ref - run.rest[0]))
+    peak = np.max(ros_y - run.rest[0])
+    assert peak <= 40e-6 * 1.02                       # <= 2 % overshoot on the 20 um steps
+
+
+@pytest.mark.skipif(shutil.which("ros2") is None, reason="the ros2 command is not on PATH")
+def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
+    """``ros2 launch flexgripper gripper.launch.py controller:=true`` (lockstep by default),
+    three setpoints, then ``flexgripper analyze`` on the bag: the step targets."""
+    import json
+
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        get_package_share_directory("flexgripper")
+    except Exception:
+        pytest.skip("flexgripper is not installed in the ROS workspace (colcon build)")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN + 1))
+    bag = tmp_path / "bag"
+    launch = subprocess.Popen(["ros2", "launch", "flexgripper", "gripper.launch.py",
+                               "controller:=true", f"bag:={bag}"], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True)
+    try:
+        script = (
+            "import time, rclpy\n"
+            "from geometry_msgs.msg import PoseStamped\n"
+            "from rclpy.qos import qos_profile_sensor_data\n"
+            "from std_msgs.msg import Float64\n"
+            "rclpy.init(); n = rclpy.create_node('steps', namespace='gripper')\n"
+            "last = [0]\n"
+            "n.create_subscription(PoseStamped, 'point_c', lambda m: last.__setitem__(0, "
+            "m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)\n"
+            "pub = n.create_publisher(Float64, 'setpoint', 10)\n"
+            "end = time.monotonic() + 120\n"
+            "for t, r in ((0.01, 2e-5), (0.06, 4e-5), (0.11, 2e-5), (0.2, None)):\n"
+            "    while last[0] < t and time.monotonic() < end:\n"
+            "        rclpy.spin_once(n, timeout_sec=0.01)\n"
+            "    if r is not None: pub.publish(Float64(data=r))\n"
+            "print('sim time', last[0])\n")
+        steps = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                               text=True, timeout=180)
+        assert steps.returncode == 0, steps.stderr
+    finally:
+        os.killpg(launch.pid, signal.SIGINT)
+        try:
+            out = launch.communicate(timeout=20)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(launch.pid, signal.SIGKILL)
+            out = launch.communicate()[0]
+    res = subprocess.run([sys.executable, "-m", "flexgripper", "analyze", str(bag), "--json"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr + out
+    a = json.loads(res.stdout)
+    assert len(a["steps"]) == 3, a["steps"]
+    for s in a["steps"]:
+        assert s["overshoot"] <= 2.0 and s["settling_time"] <= 0.010, s      # [%], [s]
+    assert a["device"]["peak_stress_ratio"] < 1.0
+    assert a["timing"]["gaps"] == 0 and math.isclose(a["timing"]["period_mean"], 1e-3)
+    assert a["timing"]["step_mode"] == "lockstep" and a["timing"]["late_commands"] == 0
