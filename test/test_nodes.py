@@ -150,16 +150,46 @@ def test_simulated_clock_mode_publishes_clock(model):
     assert msgs.to_ns(out["point_c"].header.stamp) == 10_000_000
 
 
-def test_markers(model):
+def test_markers_are_the_drawing_of_the_deformed_mechanism(model):
+    """The CDR bytes of the markers, decoded by rosbags (an independent decoder), hold the
+    outlines ``flexgripper draw`` computes for the same deformation, and the stamp."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from flexgripper.mechanism.draw import deformed_points
+
     node, _ = device(model)
     node.on_timer(0)
-    (_, arr), = node.markers(0)
+    node.on_force_command(cmd(0.1), 0)
+    node.on_timer(3_000_000)                      # moving: rigid bodies and bent hinges
+    (topic, data), = node.markers(3_000_000)
+    assert topic == "markers" and isinstance(data, bytes)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    arr = ts.deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
+    assert all(m.header.frame_id == "gripper_base" and m.header.stamp.sec == 0
+               and m.header.stamp.nanosec == 3_000_000 for m in arr.markers)
     kinds = [m.ns for m in arr.markers]
     assert kinds.count("bodies") == len(model.spec.bodies)
-    assert kinds.count("hinges") == len(model.hinges)
-    assert all(m.header.frame_id == "gripper_base" for m in arr.markers)
-    strip = arr.markers[0]
-    assert strip.type == msgs.Marker.LINE_STRIP and len(strip.points) > 3
+    assert kinds.count("hinges") == len(model.hinges) and kinds[-1] == "point_c"
+    scale = node.params["marker_exaggeration"]
+    u = node.sim.state()[:model.ndof]
+    bodies, hinges = deformed_points(model, u, scale, hinge_points=24)
+    for m, ref in zip(arr.markers, list(bodies.values()) + list(hinges.values())):
+        assert m.type == msgs.Marker.LINE_STRIP
+        pts = np.array([(p.x, p.y) for p in m.points])
+        np.testing.assert_allclose(pts, np.vstack([ref, ref[:1]]), rtol=0, atol=1e-15)
+    sph = arr.markers[-1]
+    rest = next(o.point for o in model.spec.outputs if o.name == "C")
+    d = node.sim.outputs().points["C"] * scale
+    assert sph.pose.position.x == pytest.approx(rest[0] + d[0], abs=1e-15)
+    assert msgs.from_cdr(msgs.MarkerArray, data).markers[1].points[2].x == \
+        arr.markers[1].points[2].x
+    moved = np.array([(p.x, p.y) for p in arr.markers[1].points])
+    (_, again), = node.markers(3_000_000)
+    assert again == data                          # the same state: the same bytes
+    node.on_reset()
+    (_, rest_bytes), = node.markers(0)
+    at_rest = ts.deserialize_cdr(rest_bytes, "visualization_msgs/msg/MarkerArray")
+    assert not np.allclose(np.array([(p.x, p.y) for p in at_rest.markers[1].points]), moved)
 
 
 def test_parameters_are_validated():

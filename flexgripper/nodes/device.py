@@ -47,7 +47,7 @@ from ..mechanism.description import AXES
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .lockstep import Gate, Offer
-from .markers import marker_array
+from .markers import MarkerTemplate
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
@@ -120,6 +120,7 @@ class DeviceNode:
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
         self._state_map = self._build_state_map()
+        self._markers = None              # built at the first markers message
         self._reuse = (self._new_state_messages() if reuse_messages else None)
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
@@ -376,12 +377,14 @@ class DeviceNode:
         return js, pc
 
     def markers(self, now_ns: int):
-        """visualization_msgs/MarkerArray: the deformed mechanism, exaggerated."""
+        """visualization_msgs/MarkerArray of the deformed mechanism, exaggerated, as CDR
+        bytes (:class:`~flexgripper.nodes.markers.MarkerTemplate`: built once, updated in
+        place; the transports publish bytes as they are)."""
+        if self._markers is None:
+            self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
         u = self.sim.state()[:self.model.ndof]
-        d = self.sim.outputs().points[self.point_name]
-        return [("markers", marker_array(self.msgs, self.model, u, self.point_name, d,
-                                         self.params["marker_exaggeration"],
-                                         self.stamp_ns(now_ns), self.frame))]
+        return [("markers", self._markers.render(u, self.params["marker_exaggeration"],
+                                                 self.stamp_ns(now_ns)))]
 
     def diagnostics(self, now_ns: int):
         """diagnostic_msgs/DiagnosticArray: stress, actuator, timing."""

@@ -1,39 +1,81 @@
 """visualization_msgs/MarkerArray of the deformed mechanism (the device's ``markers``).
 
-Bodies and hinges as closed line strips, point C as a sphere, displacements exaggerated
-by ``exaggeration``; positions in the mechanism's frame [m]. Built with the message classes
-of the ``msgs`` namespace given (flexgripper.msgs or the rclpy modules).
+Bodies and hinges as closed line strips, point C as a sphere, displacements exaggerated by
+``exaggeration``; positions in the mechanism's frame [m].
+
+:class:`MarkerTemplate` gives the message as CDR bytes: the array is built and encoded
+once, and each update writes the new coordinates and stamps into a copy of those bytes at
+their offsets, with numpy. Written here because building the ~450 Point messages of one
+array costs about 1.5 ms in Python, more than a 1 kHz device has between two samples; an
+update this way costs tens of microseconds, and rclpy publishes the bytes as they are.
 """
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 
-from ..mechanism.draw import deformed_points
+from .. import msgs as _ours
+from ..mechanism.draw import hinge_outline
+from ..mechanism.geometry import rotation
 from ..msgs import time_from_ns
 
-__all__ = ["marker_array"]
+__all__ = ["marker_array", "MarkerTemplate", "marker_geometry"]
 
 _BODY, _GROUND, _HINGE, _POINT = (0.2, 0.45, 0.75), (0.6, 0.6, 0.6), (0.9, 0.4, 0.1), \
     (0.5, 0.1, 0.6)
 
 
-def marker_array(msgs, model, u, point_name: str, point_disp, exaggeration: float,
-                 stamp_ns: int, frame: str):
-    """The MarkerArray for displacements ``u`` (ndof) and point C's ``point_disp``."""
-    bodies, hinges = deformed_points(model, u, exaggeration, hinge_points=24)
+def marker_geometry(model, point_name: str, hinge_points: int = 24):
+    """The linear picture of the mechanism: point i of the array is
+    ``base[i] + d_i + R(theta_i) off[i]`` with (d_x, d_y, theta)_i = ``G[3i:3i+3] @ u``
+    for displacements ``u`` (ndof): bodies move rigidly with their dofs (the exaggerated
+    rotation applied exactly, so the picture stays undistorted), a hinge's outline follows
+    its nodes, interpolated along its axis; the last point is the output point.
+    Returns (base (P, 2), off (P, 2), G (3P, ndof), rings: [(ns, grounded, n_points)])."""
+    base, off, rows, rings = [], [], [], []
     grounded = {b.name: b.grounded for b in model.spec.bodies}
-    items = []
-    for name, pts in bodies.items():
-        items.append(_strip(msgs, stamp_ns, frame, "bodies", len(items), pts,
-                            _GROUND if grounded[name] else _BODY))
-    for pts in hinges.values():
-        items.append(_strip(msgs, stamp_ns, frame, "hinges", len(items), pts, _HINGE))
+    for b in model.spec.bodies:
+        ring = np.vstack([b.outline, b.outline[:1]])
+        base.append(np.repeat(np.asarray(b.centroid, float)[None, :], len(ring), 0))
+        off.append(ring - b.centroid)
+        D = model.body_dofs[b.name]
+        rows.append(np.tile(D, (len(ring), 1)))
+        rings.append(("bodies", grounded[b.name], len(ring)))
+    for h in model.hinges:
+        R = rotation(h.direction)[:2, :2]
+        xb = h.segments.x_bounds
+        pts = hinge_outline(h, hinge_points)
+        pts = np.vstack([pts, pts[:1]])
+        x = ((pts - h.start) @ R.T)[:, 0]
+        W = np.stack([np.interp(x, xb, e) for e in np.eye(len(xb))], axis=1)   # (P, nodes)
+        N = np.stack(h.node_dofs)                                              # (nodes, 3, n)
+        axis_pt = h.start + np.outer(x, h.direction)
+        base.append(axis_pt)
+        off.append(pts - axis_pt)
+        rows.append(np.einsum("pk,kan->pan", W, N).reshape(-1, N.shape[2]))
+        rings.append(("hinges", False, len(pts)))
     rest = next(o.point for o in model.spec.outputs if o.name == point_name)
+    base.append(np.asarray(rest[:2], float)[None, :])
+    off.append(np.zeros((1, 2)))
+    P = np.zeros((3, model.ndof))
+    P[:2] = model.outputs[point_name][:2]
+    rows.append(P)
+    return np.vstack(base), np.vstack(off), np.vstack(rows), rings
+
+
+def marker_array(msgs, rings, points, stamp_ns: int, frame: str):
+    """The MarkerArray: ``points`` (P, 2) laid out as ``rings`` (see marker_geometry),
+    the last one the output point's sphere."""
+    items, start = [], 0
+    for ns, grounded, n in rings:
+        rgb = _HINGE if ns == "hinges" else (_GROUND if grounded else _BODY)
+        items.append(_strip(msgs, stamp_ns, frame, ns, len(items), points[start:start + n],
+                            rgb))
+        start += n
     sph = _marker(msgs, stamp_ns, frame, "point_c", 0, msgs.Marker.SPHERE, _POINT)
-    d = np.asarray(point_disp) * exaggeration
-    sph.pose.position.x = float(rest[0] + d[0])
-    sph.pose.position.y = float(rest[1] + d[1])
+    sph.pose.position.x, sph.pose.position.y = float(points[-1, 0]), float(points[-1, 1])
     sph.scale.x = sph.scale.y = sph.scale.z = 0.15e-3
     items.append(sph)
     arr = msgs.MarkerArray()
@@ -55,9 +97,63 @@ def _strip(msgs, stamp_ns, frame, ns, ident, pts, rgb):
     mk = _marker(msgs, stamp_ns, frame, ns, ident, msgs.Marker.LINE_STRIP, rgb)
     mk.scale.x = 0.02e-3                     # line width [m]
     points = []
-    for x, y in np.vstack([pts, pts[:1]]):
+    for x, y in pts:
         p = msgs.Point()
         p.x, p.y = float(x), float(y)
         points.append(p)
     mk.points = points
     return mk
+
+
+_SEC0, _NSEC0, _COORD0 = 0x7F3A5C00, 999_990_000, 1.0e10
+
+
+def _offsets(data: bytes, patterns) -> np.ndarray:
+    out = []
+    for pat in patterns:
+        at = data.find(pat)
+        if at < 0 or data.find(pat, at + 1) >= 0:
+            raise AssertionError("marker template: a placeholder is not unique in the CDR")
+        out.append(at)
+    return np.asarray(out)
+
+
+class MarkerTemplate:
+    """The device's MarkerArray as CDR bytes, updated in place (see the module docstring)."""
+
+    def __init__(self, model, point_name: str, frame: str, hinge_points: int = 24):
+        self.base, self.off, self.G, rings = marker_geometry(model, point_name, hinge_points)
+        P = len(self.base)
+        n_markers = len(rings) + 1
+        # placeholders: unique values whose bytes are found once in the encoding
+        coords = _COORD0 + np.arange(2 * P, dtype=float).reshape(P, 2)
+        arr = marker_array(_ours, rings, coords, 0, frame)
+        for j, mk in enumerate(arr.markers):
+            mk.header.stamp.sec, mk.header.stamp.nanosec = _SEC0 + j, _NSEC0 + j
+        data = _ours.to_cdr(arr)
+        if data[:2] != b"\x00\x01":
+            raise AssertionError("marker template: expected little-endian CDR")
+        self._xy = _offsets(data, [struct.pack("<d", v) for v in coords.ravel()])
+        self._sec = _offsets(data, [struct.pack("<i", _SEC0 + j) for j in range(n_markers)])
+        self._nsec = _offsets(data, [struct.pack("<I", _NSEC0 + j)
+                                     for j in range(n_markers)])
+        self._bytes = np.frombuffer(data, dtype=np.uint8).copy()
+        self._k8 = np.arange(8)
+        self._k4 = np.arange(4)
+
+    def points(self, u, exaggeration: float) -> np.ndarray:
+        """The picture's points (P, 2) [m] for displacements ``u`` (ndof)."""
+        q = (self.G @ u).reshape(-1, 3) * exaggeration
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        ox, oy = self.off[:, 0], self.off[:, 1]
+        return self.base + q[:, :2] + np.stack([c * ox - s * oy, s * ox + c * oy], axis=1)
+
+    def render(self, u, exaggeration: float, stamp_ns: int) -> bytes:
+        """The CDR bytes of the MarkerArray for ``u``, every marker stamped ``stamp_ns``."""
+        buf = self._bytes.copy()
+        xy = np.ascontiguousarray(self.points(u, exaggeration), dtype="<f8").reshape(-1)
+        buf[self._xy[:, None] + self._k8] = xy.view(np.uint8).reshape(-1, 8)
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        buf[self._sec[:, None] + self._k4] = np.frombuffer(struct.pack("<i", sec), np.uint8)
+        buf[self._nsec[:, None] + self._k4] = np.frombuffer(struct.pack("<I", nsec), np.uint8)
+        return buf.tobytes()

@@ -66,7 +66,12 @@ class RecorderNode:
         self.path = self.writer.path
 
     def on_message(self, topic: str, msg, now_ns: int) -> None:
-        if topic in self.topics:
+        """A message object, or its CDR bytes (what a node published as bytes)."""
+        if topic not in self.topics:
+            return
+        if isinstance(msg, (bytes, bytearray)):
+            self.writer.write_cdr(topic, bytes(msg), now_ns, now_ns)
+        else:
             self.writer.write(topic, msg, now_ns, now_ns)
             if topic.endswith("/device_description"):
                 self.writer.update_run_metadata(device_metadata(msg.data))
