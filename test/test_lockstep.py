@@ -262,3 +262,41 @@ def test_a_recording_with_stamped_commands_is_analysed_and_knows_the_device(tmp_
     assert "reduced (modes <= 5000 Hz)" in b.resimulation["engine"]
     assert BagReader(tmp_path / "lockstep").summary().topics[
         "/gripper/device_description"].count == 1
+
+
+def test_stamped_commands_are_placed_by_their_stamps_not_their_arrival(tmp_path):
+    """A recorder that logs every command 1.7 periods late (a slow transport): the
+    stamped commands still re-simulate exactly, because each names its sample; the same
+    forces unstamped, placed by arrival, do not."""
+    from flexgripper.analysis.replay import analyze
+    from flexgripper.recording import BagWriter
+    from flexgripper.standalone import controller_parameters, sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}),
+                     controller=controller_parameters(overrides={"command_topic":
+                                                                 "joint_command"}))
+    seen = []
+    run.bus.listen(lambda topic, msg, now: seen.append((topic, msg, now)))
+    run.setpoint_at(0.005, 20e-6)
+    run.run(0.03)
+    meta = {"mechanism": run.model.spec.source_text,
+            "parameters": '{"full_model": false, "max_frequency": 20000.0}'}
+    late = int(1.7 * MS)
+    for name, stamped in (("stamped", True), ("unstamped", False)):
+        with BagWriter(tmp_path / name, metadata=meta) as bag:
+            bag.add_topic("/gripper/point_c", msgs.PoseStamped, "sensor_data")
+            bag.add_topic("/gripper/joint_command" if stamped else "/gripper/force_command",
+                          msgs.JointState if stamped else msgs.Float64MultiArray)
+            for topic, msg, now in seen:
+                if topic == "/gripper/point_c":
+                    bag.write(topic, msg, now)
+                elif topic == "/gripper/joint_command":
+                    if stamped:
+                        bag.write(topic, msg, now + late)
+                    else:
+                        bag.write("/gripper/force_command",
+                                  msgs.Float64MultiArray(data=list(msg.effort)), now + late)
+    good = analyze(tmp_path / "stamped", resimulate=True).resimulation
+    bad = analyze(tmp_path / "unstamped", resimulate=True).resimulation
+    assert good["max_difference_of_peak"] < 1e-12
+    assert bad["max_difference_of_peak"] > 1e-3

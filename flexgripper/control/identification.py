@@ -361,11 +361,12 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     if isinstance(actuator, bool) or not isinstance(actuator, (int, np.integer)) or actuator < 0:
         raise InputError([f"actuator: must be an index >= 0, got {actuator!r}"])
 
-    tc, fc, bad = [], [], 0
+    tc, fc, sc, bad = [], [], [], 0
     for i, m in enumerate(reader.messages(ft)):
         data = getattr(m.msg, "data", None)
         if data is None:
             data = getattr(m.msg, "effort", None)
+            sc.append(_stamp_ns(m.msg))
         if data is None:
             raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
                               f"(type {m.type})"], where=where)
@@ -380,6 +381,8 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
             continue
         tc.append(m.log_time_ns)
         fc.append(v)
+    if len(sc) > len(tc):          # (stamps of the non-finite commands too: drop them all)
+        sc = []
     tp, yp, ts = [], [], []
     for i, m in enumerate(reader.messages(pt)):
         pose = getattr(m.msg, "pose", None)
@@ -393,11 +396,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
             val = float(getattr(pose.position, axis))
         tp.append(m.log_time_ns)
         yp.append(val)
-        header = getattr(m.msg, "header", None)
-        try:
-            ts.append(int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec))
-        except (AttributeError, TypeError, ValueError):
-            ts.append(0)
+        ts.append(_stamp_ns(m.msg))
     if len(tc) == 0:
         raise InputError([f"{ft}: no (finite) force command in the recording"], where=where)
     if len(tp) < 3:
@@ -424,6 +423,9 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         tp = ts
     oc = np.argsort(tc, kind="stable")
     tc, fc = tc[oc], fc[oc]
+    sc = np.asarray(sc, dtype=np.int64)[oc] if len(sc) == oc.size else None
+    if sc is not None and not (tp is ts and np.mean(np.isin(sc, ts)) > 0.9):
+        sc = None                  # stamps that are not the samples' own: use log times
 
     # the grid: slot of each sample by its interval from the previous one (robust to jitter
     # up to a quarter period), then the line t = t0 + k dt fitted through all of them
@@ -468,6 +470,15 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     if np.isnan(log_k[-1]):                  # after the last sample: one period on
         log_k[-1] = log_k[-2] + float(np.median(np.diff(tl))) if tl.size > 1 else np.inf
     idx = np.searchsorted((tc - tl[0]).astype(float), log_k[1:], side="left") - 1
+    if sc is not None:
+        # stamped commands (joint_command) name the sample they answer: the force held over
+        # slot k is the newest command stamped with sample k's stamp or before
+        stamp_k = np.interp(np.arange(n), k[first], rel[first])
+        so = np.argsort(sc, kind="stable")
+        idx = so[np.clip(np.searchsorted((sc[so] - tp[0]).astype(float), stamp_k,
+                                         side="right") - 1, 0, None)]
+        idx = np.where(sc[so][0] - tp[0] <= stamp_k, idx, -1)
+        clock = "header stamps (point C and the stamped force commands)"
     rest = 0.0 if rest_force is None else float(rest_force)
     u = np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest)
     before = tl < tc[0]
@@ -502,6 +513,15 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     out_name = f"{controlled[0] if controlled else 'C'}.{axis}"
     return ExperimentData((grid - grid[0]) * 1e-9, u, y - origin, dts, rest, act_name, out_name,
                           _AXIS_UNIT[axis], prov)
+
+
+def _stamp_ns(msg) -> int:
+    """A message's header stamp [ns]; 0 without one."""
+    try:
+        st = msg.header.stamp
+        return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+    except (AttributeError, TypeError, ValueError):
+        return 0
 
 
 def _runs(mask: np.ndarray) -> list:
