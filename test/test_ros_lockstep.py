@@ -290,6 +290,9 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
             "    while last[0] < t and time.monotonic() < end:\n"
             "        rclpy.spin_once(n, timeout_sec=0.01)\n"
             "    if r is not None: pub.publish(Float64(data=r))\n"
+            "t_end = time.monotonic() + 1.5\n"        # a diagnostics report after the steps
+            "while time.monotonic() < t_end:\n"
+            "    rclpy.spin_once(n, timeout_sec=0.01)\n"
             "print('sim time', last[0])\n")
         steps = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                                text=True, timeout=180)
@@ -301,13 +304,18 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
         except subprocess.TimeoutExpired:
             os.killpg(launch.pid, signal.SIGKILL)
             out = launch.communicate()[0]
-    res = subprocess.run([sys.executable, "-m", "flexgripper", "analyze", str(bag), "--json"],
-                         capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "flexgripper", "analyze", str(bag), "--json",
+                          "--resimulate"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr + out
     a = json.loads(res.stdout)
     assert len(a["steps"]) == 3, a["steps"]
     for s in a["steps"]:
         assert s["overshoot"] <= 2.0 and s["settling_time"] <= 0.010, s      # [%], [s]
-    assert a["device"]["peak_stress_ratio"] < 1.0
+    assert 0.1 < a["device"]["peak_stress_ratio"] < 1.0 and not a["device"]["yielded"]
     assert a["timing"]["gaps"] == 0 and math.isclose(a["timing"]["period_mean"], 1e-3)
     assert a["timing"]["step_mode"] == "lockstep" and a["timing"]["late_commands"] == 0
+    # the device's own settings from device_description, and its samples are the model's
+    # exact response to the recorded (stamped) commands
+    r = a["resimulation"]
+    assert "the recording's parameters" in r["engine"]
+    assert r["max_difference_of_peak"] < 1e-9, r

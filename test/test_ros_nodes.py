@@ -82,7 +82,8 @@ def test_sim_node_command_in_state_out_reset_and_bad_commands(ros):
     assert wait_for(lambda: len(got["pc"]) > 10)
     js = got["js"][-1]
     model = load_model(config_path("gripper.yaml"))
-    assert list(js.name) == [f"{h.name}_{a}" for h in model.hinges for a in ("x", "y", "theta")]
+    assert list(js.name) == [f"{h.name}_{a}" for h in model.hinges
+                             for a in ("x", "y", "theta")] + ["piezo"]
     assert got["pc"][-1].header.frame_id == "gripper_base"
 
     msg = Float64MultiArray()

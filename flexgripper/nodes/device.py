@@ -23,8 +23,8 @@ Time, by ``step_mode``:
   (see :mod:`flexgripper.nodes.lockstep`); the command acts over [t_k, t_k+1). Under ROS
   the transport calls :meth:`lockstep_poll` after each command and on a wall timer, and the
   device publishes ``/clock``; on the in-process bus (instantaneous delivery) the period
-  timer calls :meth:`on_timer`, which is the same step. Markers and diagnostics then come
-  at their rates in simulated time, from the step itself.
+  timer calls :meth:`on_timer`, which is the same step. Markers and diagnostics come on
+  the transport's timers as in the other modes (stamped with the newest sample).
 
 Each step is exact for whatever interval elapsed (timer jitter costs no accuracy); a tick
 later than 1.5 periods counts as an overrun.
@@ -124,7 +124,6 @@ class DeviceNode:
         self._reuse = (self._new_state_messages() if reuse_messages else None)
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
-        self._due = {"markers": 0, "diagnostics": 0}
 
     # ------------------------------------------------------------------ commands
     def on_force_command(self, msg, now_ns: int | None = None) -> None:
@@ -142,7 +141,7 @@ class DeviceNode:
                 f"actuator(s) ({', '.join(self.model.actuator_names)}); keeping "
                 f"{self.sim.command.tolist()} N"]))
         if self._apply(data) and self.gate is not None:
-            self.gate.offer(None)
+            self._offer(None)
 
     def on_joint_command(self, msg, now_ns: int | None = None) -> None:
         """A sensor_msgs/JointState: ``name`` = actuators, ``effort`` = their forces [N],
@@ -161,7 +160,12 @@ class DeviceNode:
                 f"({self.gate.stamp_ns * 1e-9:.9f} s); a command answers a sample it has "
                 f"seen (header.stamp = that sample's stamp)"]))
         if self._apply(forces) and self.gate is not None:
-            self.gate.offer(stamp)
+            self._offer(stamp)
+
+    def _offer(self, stamp: int | None) -> None:
+        if not self.gate.started:         # the loop starts: time the real-time factor
+            self._window = _Window(self.wall_clock(), self.sim.time)   # from here
+        self.gate.offer(stamp)
 
     def _joint_forces(self, names: list, effort: list):
         """The full force vector a joint_command asks for, or the CommandError saying why not."""
@@ -215,7 +219,6 @@ class DeviceNode:
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
         self._k, self._base_ns = 0, 0
-        self._due = {"markers": 0, "diagnostics": 0}
         if self.gate is not None:
             self.gate.reset()
         return True, f"reset to the undeformed state (was at simulated t = {t:.6f} s)"
@@ -285,14 +288,7 @@ class DeviceNode:
         self._last_tick = wall
         self._step(self.period)
         self._k += 1
-        out = self._sample()
-        t = self.sim_time_ns()
-        for topic, rate in (("markers", self.params["marker_rate"]),
-                            ("diagnostics", self.params["diagnostics_rate"])):
-            if rate > 0 and t >= self._due[topic]:
-                self._due[topic] = t + int(round(1e9 / rate))
-                out += self.markers(t) if topic == "markers" else self.diagnostics(t)
-        return out
+        return self._sample()
 
     def _sample(self, stamp: int | None = None) -> list:
         """joint_states and point_c (and /clock with the device's own clock) at ``stamp``

@@ -124,6 +124,9 @@ def spin(node, cleanup=None) -> int:
         if node.context.ok():
             raise
     finally:
+        # Ctrl-C in a terminal, or a launch shutting down, signals the node more than once:
+        # a second signal must not interrupt the cleanup (a recorder closing its bag)
+        _ignore_signals()
         if cleanup is not None:
             try:
                 cleanup()
@@ -133,6 +136,15 @@ def spin(node, cleanup=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _ignore_signals() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def main_for(node_class, label: str, args=None, cleanup: str | None = None) -> int:

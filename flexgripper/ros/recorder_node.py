@@ -25,6 +25,10 @@ from .common import declare, main_for, qos_for, topic_class
 
 __all__ = ["RecorderRosNode", "main"]
 
+#: messages the recorder's subscriptions queue while it writes a chunk (the publishers' own
+#: depth, 5 for point_c, would lose samples of a 1 kHz device during a chunk's compression)
+RECEIVE_DEPTH = 1000
+
 
 class RecorderRosNode(Node):
     def __init__(self, **kwargs):
@@ -53,8 +57,10 @@ class RecorderRosNode(Node):
                                    compression=params["compression"],
                                    chunk_size=params["chunk_size"])
         for full, key in names:
+            qos = qos_for(key)
+            qos.depth = max(qos.depth, RECEIVE_DEPTH)
             self.create_subscription(topic_class(key), full,
-                                     self._writer(full), qos_for(key), raw=True)
+                                     self._writer(full), qos, raw=True)
         self.get_logger().info(f"recording {', '.join(f for f, _ in names)} to {bag}")
 
     def _writer(self, topic):

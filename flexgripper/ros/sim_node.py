@@ -10,7 +10,8 @@ frame ``gripper_base``) at ``publish_rate``, ``markers`` (visualization_msgs/Mar
 (rosgraph_msgs/Clock); serves ``~/reset`` (std_srvs/Trigger).
 
 In lockstep a sample follows the command that answers the last one at once, from the
-command's callback; a wall-clock timer publishes the first sample and steps on a timeout.
+command's callback; a wall-clock timer publishes the first sample and steps on a timeout;
+markers and diagnostics keep their wall-clock rates (stamped with the newest sample).
 Everything else — the physics, the messages' content, the handling of bad commands — is
 ``flexgripper.nodes.device.DeviceNode``, tested without ROS.
 """
@@ -110,10 +111,11 @@ class SimNode(Node):
             poll = min(0.01, params["lockstep_timeout"] / 4)
             self.timers_ = [self.create_timer(poll, lambda: self._publish(
                 self.logic.lockstep_poll()))]
-            return                         # markers and diagnostics come with the steps
-        speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
-        self.timers_ = [self.create_timer(1.0 / (params["publish_rate"] * speed),
-                                          lambda: self._publish(self.logic.on_timer(self._now())))]
+        else:
+            speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
+            self.timers_ = [self.create_timer(
+                1.0 / (params["publish_rate"] * speed),
+                lambda: self._publish(self.logic.on_timer(self._now())))]
         if params["marker_rate"] > 0:
             self.timers_.append(self.create_timer(
                 1.0 / params["marker_rate"], lambda: self._publish(self.logic.markers(self._now()))))
