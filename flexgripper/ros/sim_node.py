@@ -18,7 +18,9 @@ Everything else — the physics, the messages' content, the handling of bad comm
 
 from __future__ import annotations
 
+import gc
 import sys
+import threading
 
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -30,6 +32,7 @@ from ..nodes.params import SIM_PARAMS
 from ..nodes.topics import NAMESPACE, SIM_NODE
 from ..paths import resolve_mechanism
 from .common import declare, main_for, on_set_guard, qos_for, ros_msgs, topic_class
+from .ticker import Ticker
 
 __all__ = ["SimNode", "main"]
 
@@ -53,17 +56,25 @@ class SimNode(Node):
                                 clock_mode="simulated" if own_clock else "external",
                                 reuse_messages=True)
         self.lockstep = self.logic.gate is not None
+        self._lock = threading.Lock()       # the tick thread and the executor's callbacks
+        self.ticker = None
+        # the tick thread gets the interpreter within 0.2 ms of its deadline, not 5 ms
+        sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
                      for name in _PUBLISHED + (("/clock",) if own_clock else ())}
         for topic, handler in (("force_command", self.logic.on_force_command),
                                ("joint_command", self.logic.on_joint_command)):
             self.create_subscription(topic_class(topic), topic, self._command(handler),
                                      qos_for(topic))
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         self._publish(self.logic.description(str(path)))
         self.timers_ = []
         self._start_timers(params)
         on_set_guard(self, SIM_PARAMS, self._on_params)
+        # everything built so far lives as long as the node: keep it out of the garbage
+        # collector's passes, which otherwise walk it all and stall a tick for milliseconds
+        gc.collect()
+        gc.freeze()
         self.get_logger().info(
             f"{self.model.spec.name} from {path}: {self.model.ndof} dofs, "
             f"{self.logic.engine.size} modes integrated, first mode "
@@ -94,6 +105,12 @@ class SimNode(Node):
         for topic, msg in items:
             self.pubs[topic].publish(msg)
 
+    def _locked(self, fn):
+        def call(*args):
+            with self._lock:
+                return fn(*args)
+        return call
+
     def _command(self, handler):
         if self.lockstep:
             def on_command(msg):
@@ -102,33 +119,53 @@ class SimNode(Node):
         else:
             def on_command(msg):
                 handler(msg, self._now())
-        return on_command
+        return self._locked(on_command)
+
+    def _emit(self, produce):
+        """A callback publishing what ``produce(now)`` returns, under the lock."""
+        return self._locked(lambda: self._publish(produce(self._now())))
 
     def _start_timers(self, params):
         for t in self.timers_:
             self.destroy_timer(t)
+        if self.ticker is not None:
+            self.ticker.stop()
+            self.ticker = None
         if self.lockstep:                  # the first sample, and the timeouts
             poll = min(0.01, params["lockstep_timeout"] / 4)
-            self.timers_ = [self.create_timer(poll, lambda: self._publish(
-                self.logic.lockstep_poll()))]
+            self.timers_ = [self.create_timer(poll, self._emit(
+                lambda now: self.logic.lockstep_poll()))]
         else:
             speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
-            self.timers_ = [self.create_timer(
-                1.0 / (params["publish_rate"] * speed),
-                lambda: self._publish(self.logic.on_timer(self._now())))]
+            self.timers_ = []
+            self.ticker = Ticker(1.0 / (params["publish_rate"] * speed), self._tick,
+                                 self._lock).start()
         if params["marker_rate"] > 0:
-            self.timers_.append(self.create_timer(
-                1.0 / params["marker_rate"], lambda: self._publish(self.logic.markers(self._now()))))
-        self.timers_.append(self.create_timer(
-            1.0 / params["diagnostics_rate"],
-            lambda: self._publish(self.logic.diagnostics(self._now()))))
+            self.timers_.append(self.create_timer(1.0 / params["marker_rate"],
+                                                  self._emit(self.logic.markers)))
+        self.timers_.append(self.create_timer(1.0 / params["diagnostics_rate"],
+                                              self._emit(self.logic.diagnostics)))
+
+    def _tick(self):                       # on the tick thread, under the lock
+        try:
+            self._publish(self.logic.on_timer(self._now()))
+        except Exception:                  # the context went down between check and publish
+            if self.context.ok():
+                raise
+            self.ticker.stop()
 
     def _on_params(self, valid, changed):
-        self.logic.reconfigure(valid)
+        with self._lock:
+            self.logic.reconfigure(valid)
         if {"publish_rate", "marker_rate", "diagnostics_rate", "lockstep_timeout"} & set(changed):
             self._start_timers(valid)
 
-    def _on_reset(self, request, response):
+    def destroy_node(self):
+        if self.ticker is not None:
+            self.ticker.stop()
+        return super().destroy_node()
+
+    def _on_reset(self, request, response):       # (under the lock)
         response.success, response.message = self.logic.on_reset()
         self.get_logger().info(response.message)
         return response
