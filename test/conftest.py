@@ -15,3 +15,43 @@ def _private_fem_cache(tmp_path_factory):
         os.environ.pop("FLEXGRIPPER_CACHE", None)
     else:
         os.environ["FLEXGRIPPER_CACHE"] = old
+
+
+@pytest.fixture()
+def ros(request):
+    """An rclpy context on the test module's ``ROS_DOMAIN`` (77 by default), with a
+    multi-threaded executor spinning in a thread; ``add(node)`` puts a node on it. Only the
+    ROS tests use it, after their importorskip of rclpy."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=getattr(request.module, "ROS_DOMAIN", 77))
+    executor = MultiThreadedExecutor(context=context)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+    thread.start()
+    yield context, add
+    executor.shutdown()
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def wait_for(predicate, timeout=10.0, poll=0.002):
+    """Poll ``predicate`` until it holds or ``timeout`` [s] passes; its last value."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return predicate()

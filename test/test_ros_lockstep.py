@@ -11,7 +11,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -21,43 +20,12 @@ rclpy = pytest.importorskip(
     "rclpy", reason="rclpy (ROS 2 Jazzy) is not installed here; these tests run on a ROS "
                     "machine (README: 'Testing the ROS nodes')")
 
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from flexgripper import msgs as fmsgs  # noqa: E402
+from conftest import wait_for  # noqa: E402
 
 MS = 1_000_000
-DOMAIN = 78
-
-
-@pytest.fixture()
-def ros():
-    """An rclpy context on its own domain, with an executor spinning in a thread."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN)
-    executor = MultiThreadedExecutor(context=context)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-    thread.start()
-    yield context, add
-    executor.shutdown()
-    for n in nodes:
-        n.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def wait_for(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.002)
-    return predicate()
+ROS_DOMAIN = DOMAIN = 78
 
 
 def stamp_ns(msg) -> int:
@@ -158,7 +126,9 @@ def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(r
         log = stop(proc)
     got = client.samples[:len(forces) + 1]
     stamps = [s for s, _ in got]
-    assert stamps == [k * MS for k in range(len(got))], log
+    # (before the first command the device steps at rest on timeouts: the client's first
+    # sample may be a later one if it joined late)
+    assert stamps == [stamps[0] + k * MS for k in range(len(got))], log
     rest = next(o.point for o in load_model(config_path("gripper.yaml")).spec.outputs
                 if o.name == "C")[0]
     y = np.array([x for _, x in got]) - rest
@@ -183,7 +153,7 @@ def test_unstamped_commands_answer_and_timeouts_step_with_the_held_force(ros):
     assert sim.logic.gate.late >= 5
     assert sim.logic.sim.command.tolist() == [0.03]
     stamps = [s for s, _ in client.samples]
-    assert stamps == [k * MS for k in range(len(stamps))]
+    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]
 
 
 def test_stale_and_malformed_stamped_commands_under_rclpy(ros):
@@ -239,9 +209,9 @@ def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
         assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
         pub.publish(Float64(data=r))
     assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
-    n = int(0.16e9 // MS)
-    ros_y = np.array([x for s, x in got[:n + 1]])
-    assert [s for s, _ in got[:n + 1]] == [k * MS for k in range(n + 1)]
+    ros = dict(got)
+    stamps = sorted(s for s in ros if s <= 0.16e9)
+    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]   # none lost
     assert sim.logic.gate.late == 0 and sim.logic.refused == 0
     adopted = list(ctrl.logic.adopted)[1:]
     assert [v for _, v in adopted] == [20e-6, 40e-6, 20e-6]
@@ -251,8 +221,10 @@ def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
     for stamp, value in adopted:          # between the sample before and the one it answered
         run.setpoint_at((stamp - MS // 2) * 1e-9, value)
     log = run.run(0.1605)
-    ref = np.asarray(log.y)[:n + 1] + run.rest[0]
-    assert np.max(np.abs(ros_y - ref)) <= 1e-12 * np.max(np.abs(ref - run.rest[0]))
+    ref = {int(round(t * 1e9)): y + run.rest[0] for t, y in zip(log.t, log.y)}
+    ros_y = np.array([ros[s] for s in stamps])
+    ref_y = np.array([ref[s] for s in stamps])
+    assert np.max(np.abs(ros_y - ref_y)) <= 1e-12 * np.max(np.abs(ref_y - run.rest[0]))
     peak = np.max(ros_y - run.rest[0])
     assert peak <= 40e-6 * 1.02                       # <= 2 % overshoot on the 20 um steps
 

@@ -5,7 +5,6 @@ On a Jazzy machine: ``source /opt/ros/jazzy/setup.bash && python3 -m pytest test
 """
 
 import math
-import threading
 import time
 
 import pytest
@@ -14,41 +13,12 @@ rclpy = pytest.importorskip(
     "rclpy", reason="rclpy (ROS 2 Jazzy) is not installed here; these tests run on a ROS "
                     "machine (README: 'Testing the ROS nodes')")
 
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from flexgripper.mechanism import load_model, static_response  # noqa: E402
 from flexgripper.paths import config_path  # noqa: E402
 
-
-@pytest.fixture()
-def ros():
-    """An rclpy context with an executor spinning in a thread."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=77)
-    executor = MultiThreadedExecutor(context=context)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-    thread.start()
-    yield context, add
-    executor.shutdown()
-    for n in nodes:
-        n.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def wait_for(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
+from conftest import wait_for  # noqa: E402
 
 
 def probe(context, add):

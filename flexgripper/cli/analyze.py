@@ -15,7 +15,8 @@ Analyse a recorded run: an .mcap file or a rosbag2 folder, written by flexgrippe
 recorder node, `flexgripper run`) or by `ros2 bag record -s mcap`. No ROS needed.
 
 It lists the topics (type, count, rate) and, from the topics of the gripper namespace
-(.../point_c, .../force_command, .../setpoint, .../diagnostics), reports for every setpoint
+(.../point_c, .../force_command or the stamped .../joint_command, .../setpoint,
+.../diagnostics), reports for every setpoint
 change the rise time (10-90 %), overshoot, 2 % settling time and steady-state error of
 point C along the controlled axis (displacement from its rest position); over the run the
 tracking error, the control effort, the peak stress ratio, saturations and refused

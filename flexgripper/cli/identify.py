@@ -26,7 +26,9 @@ experiment (another register state and noise draw) and compared with the mechani
 modes and static gain.
 
 From a recording (an .mcap file or a rosbag2 folder, ours or `ros2 bag record -s mcap`'s):
-/gripper/force_command (std_msgs/Float64MultiArray) and /gripper/point_c
+/gripper/force_command (std_msgs/Float64MultiArray; or /gripper/joint_command,
+sensor_msgs/JointState, when the force commands came stamped: each is then placed at the
+sample it answers) and /gripper/point_c
 (geometry_msgs/PoseStamped) are put on a uniform grid (the force held between commands,
 point C sampled; timing jitter up to a quarter period absorbed, gaps left out of the fit)
 and the model is validated on the last --validation fraction of the record. It is compared
@@ -71,7 +73,8 @@ def add_parser(sub) -> None:
                    help="for a recording: the mechanism to compare with")
     p.add_argument("--force-topic", default="/gripper/force_command",
                    help="for a recording (default /gripper/force_command, or the one "
-                        ".../force_command topic in another namespace)")
+                        ".../force_command topic in another namespace; a recording without "
+                        "force_command messages uses .../joint_command)")
     p.add_argument("--point-topic", default="/gripper/point_c",
                    help="for a recording (default /gripper/point_c, likewise)")
     p.add_argument("-o", "--output", metavar="TF.yaml", help="identified model to write")

@@ -46,7 +46,7 @@ from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 from ..msgs import time_from_ns, to_ns
 from . import diag
-from .lockstep import Gate, Offer
+from .lockstep import Gate
 from .markers import MarkerTemplate
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
