@@ -11,6 +11,7 @@
     real_time_factor: 1.0         # simulated s per wall-clock s; != 1 publishes /clock
     step_mode: elapsed            # elapsed: keep to the clock; fixed: one period per tick; lockstep: a period per answered command (the launch file's default)
     lockstep_timeout: 1.0         # lockstep: wall seconds to wait for a command before stepping with the held one [s]
+    realtime_priority: 0          # 1..99: the tick thread SCHED_FIFO (elapsed, fixed; Linux, needs the right)
     max_frequency: 20000.0        # modes above enter through the static correction [Hz]
     full_model: false             # integrate every mode
     frame_id: gripper_base

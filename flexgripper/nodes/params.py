@@ -82,6 +82,10 @@ SIM_PARAMS = (
     Param("lockstep_timeout", 1.0, "lockstep: wall-clock time to wait for the command that "
                                    "answers a sample before stepping with the held command "
                                    "and counting a late command [s]", 1e-4, 3600.0),
+    Param("realtime_priority", 0, "elapsed and fixed modes under ROS: 1..99 runs the tick "
+                                  "thread SCHED_FIFO at this priority (Linux: root, "
+                                  "CAP_SYS_NICE or an rtprio limit); 0: normal scheduling",
+          0, 99, read_only=True),
     Param("max_frequency", 20000.0, "modes up to this frequency are integrated, the others "
                                     "enter through the static correction [Hz]", 1.0, 1e9,
           read_only=True),

@@ -21,6 +21,7 @@ from __future__ import annotations
 import gc
 import sys
 import threading
+import time
 
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -58,6 +59,7 @@ class SimNode(Node):
         self.lockstep = self.logic.gate is not None
         self._lock = threading.Lock()       # the tick thread and the executor's callbacks
         self.ticker = None
+        self._jobs = []
         # the tick thread gets the interpreter within 0.2 ms of its deadline, not 5 ms
         sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
@@ -128,27 +130,36 @@ class SimNode(Node):
     def _start_timers(self, params):
         for t in self.timers_:
             self.destroy_timer(t)
+        self.timers_ = []
         if self.ticker is not None:
             self.ticker.stop()
             self.ticker = None
+        jobs = [(params["marker_rate"], self.logic.markers),
+                (params["diagnostics_rate"], self.logic.diagnostics)]
         if self.lockstep:                  # the first sample, and the timeouts
             poll = min(0.01, params["lockstep_timeout"] / 4)
-            self.timers_ = [self.create_timer(poll, self._emit(
-                lambda now: self.logic.lockstep_poll()))]
-        else:
-            speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
-            self.timers_ = []
-            self.ticker = Ticker(1.0 / (params["publish_rate"] * speed), self._tick,
-                                 self._lock).start()
-        if params["marker_rate"] > 0:
-            self.timers_.append(self.create_timer(1.0 / params["marker_rate"],
-                                                  self._emit(self.logic.markers)))
-        self.timers_.append(self.create_timer(1.0 / params["diagnostics_rate"],
-                                              self._emit(self.logic.diagnostics)))
+            self.timers_.append(self.create_timer(poll, self._emit(
+                lambda now: self.logic.lockstep_poll())))
+            self.timers_ += [self.create_timer(1.0 / rate, self._emit(fn))
+                             for rate, fn in jobs if rate > 0]
+            return
+        # the markers and diagnostics come from the tick thread too: an rclpy timer's wake
+        # holds the interpreter long enough to delay ticks (1.4 % of them by > 0.5 ms)
+        speed = params["real_time_factor"] if params["step_mode"] == "fixed" else 1.0
+        self._jobs = [[time.monotonic(), 1.0 / rate, fn] for rate, fn in jobs if rate > 0]
+        self.ticker = Ticker(1.0 / (params["publish_rate"] * speed), self._tick, self._lock,
+                             priority=params["realtime_priority"], log=self._log).start()
 
     def _tick(self):                       # on the tick thread, under the lock
         try:
-            self._publish(self.logic.on_timer(self._now()))
+            now = self._now()
+            out = self.logic.on_timer(now)
+            mono = time.monotonic()
+            for job in self._jobs:         # [due, period, produce]
+                if mono >= job[0]:
+                    job[0] = max(job[0] + job[1], mono)
+                    out += job[2](now)
+            self._publish(out)
         except Exception:                  # the context went down between check and publish
             if self.context.ok():
                 raise

@@ -12,6 +12,7 @@ services and low-rate timers. Callbacks that touch the same state share ``lock``
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
 import threading
 import time
@@ -31,8 +32,13 @@ def _tight_sleeps() -> None:
 
 
 class Ticker:
-    def __init__(self, period_s: float, callback, lock: threading.Lock, name="tick"):
+    def __init__(self, period_s: float, callback, lock: threading.Lock, name="tick",
+                 priority: int = 0, log=None):
+        """``priority`` 1..99: run the thread SCHED_FIFO at that priority (Linux; needs
+        root, CAP_SYS_NICE or an rtprio limit; refused with a log line otherwise)."""
         self.period = float(period_s)
+        self.priority = int(priority)
+        self.log = log or (lambda level, text: None)
         self.callback = callback
         self.lock = lock
         self._stop = threading.Event()
@@ -49,6 +55,12 @@ class Ticker:
 
     def _run(self) -> None:
         _tight_sleeps()
+        if self.priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            except (OSError, AttributeError) as exc:
+                self.log("warn", f"realtime_priority: {self.priority} refused by the system "
+                                 f"({exc}); the tick runs with normal scheduling")
         period, clock = self.period, time.monotonic
         deadline = clock()
         while not self._stop.is_set():
