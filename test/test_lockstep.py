@@ -300,3 +300,24 @@ def test_stamped_commands_are_placed_by_their_stamps_not_their_arrival(tmp_path)
     bad = analyze(tmp_path / "unstamped", resimulate=True).resimulation
     assert good["max_difference_of_peak"] < 1e-12
     assert bad["max_difference_of_peak"] > 1e-3
+
+
+def test_device_description_round_trips_the_mechanism_and_parameters(model):
+    import yaml
+
+    from flexgripper.nodes.device import _BlockDumper
+    from flexgripper.nodes.recorder import device_metadata
+
+    node, _, _ = lockstep_device(model, lockstep_timeout=0.25)
+    (topic, msg), = node.description("/x/gripper.yaml")
+    assert topic == "device_description"
+    assert msg.data.startswith("mechanism: |")          # readable in ros2 topic echo
+    d = yaml.safe_load(msg.data)
+    assert d["mechanism"] == model.spec.source_text
+    assert d["parameters"]["lockstep_timeout"] == 0.25
+    meta = device_metadata(msg.data)
+    assert meta["mechanism"] == model.spec.source_text and "0.25" in meta["parameters"]
+    for text in ("a\n  trailing  \n", "tab\there\n", "\n\nleading", "plain"):
+        assert yaml.safe_load(yaml.dump({"m": text}, Dumper=_BlockDumper))["m"] == text
+    assert "device_description_error" in device_metadata("- not a mapping")
+    assert "device_description_error" in device_metadata(": : :")

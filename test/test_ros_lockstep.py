@@ -133,7 +133,10 @@ def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(r
                 if o.name == "C")[0]
     y = np.array([x for _, x in got]) - rest
     ref = exported_zoh(tmp_path, forces)
-    assert np.max(np.abs(y - ref)) <= 1e-6 * np.max(np.abs(ref)), log
+    err = np.max(np.abs(y - ref)) / np.max(np.abs(ref))
+    print(f"lockstep sim_node vs exported-model ZOH: {len(got)} samples, max error {err:.2e} "
+          f"of the peak, stamps {stamps[0]}..{stamps[-1]} ns")
+    assert err <= 1e-6, log
     assert "lockstep" in log
 
 

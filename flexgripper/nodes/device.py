@@ -68,6 +68,15 @@ def joint_names(model: Model) -> list[str]:
     return names
 
 
+class _BlockDumper(yaml.SafeDumper):
+    """Multi-line strings (the mechanism file) as YAML literal blocks: readable as they are
+    in ``ros2 topic echo``."""
+
+
+_BlockDumper.add_representer(str, lambda d, v: d.represent_scalar(
+    "tag:yaml.org,2002:str", v, style="|" if "\n" in v else None))
+
+
 @dataclass
 class _Window:
     """Timing statistics since the last diagnostics message."""
@@ -227,10 +236,10 @@ class DeviceNode:
         """``device_description`` (std_msgs/String, latched): the mechanism file and the
         node's parameters as YAML, what a recording needs to re-simulate the device."""
         msg = self.msgs.String()
-        msg.data = yaml.safe_dump({
+        msg.data = yaml.dump({
             "mechanism": self.model.spec.source_text, "mechanism_path": str(mechanism_path),
             "parameters": dict(self.params), "package_version": __version__},
-            sort_keys=False, allow_unicode=True)
+            Dumper=_BlockDumper, sort_keys=False, allow_unicode=True)
         return [("device_description", msg)]
 
     def reconfigure(self, params: dict) -> None:
