@@ -321,3 +321,34 @@ def test_device_description_round_trips_the_mechanism_and_parameters(model):
         assert yaml.safe_load(yaml.dump({"m": text}, Dumper=_BlockDumper))["m"] == text
     assert "device_description_error" in device_metadata("- not a mapping")
     assert "device_description_error" in device_metadata(": : :")
+
+
+def test_setpoints_are_dated_by_when_they_were_published(tmp_path):
+    """A recorder that takes a setpoint from its queue ahead of samples published before it
+    logs it early; the analysis dates it by its publish time, between the two samples
+    published around it, and the step's metrics do not move."""
+    from flexgripper.analysis.replay import analyze
+    from flexgripper.recording import BagWriter
+    from flexgripper.standalone import controller_parameters, sim_parameters
+
+    run = Standalone(params=sim_parameters(), controller=controller_parameters())
+    seen = []
+    run.bus.listen(lambda topic, msg, now: seen.append((topic, msg, now)))
+    run.setpoint_at(0.0105, 20e-6)                     # between samples 10 and 11
+    run.run(0.04)
+    meta = {"mechanism": run.model.spec.source_text}
+    results = {}
+    for name, early in (("in_order", 0), ("logged_early", 8 * MS)):
+        with BagWriter(tmp_path / name, metadata=meta) as bag:
+            bag.add_topic("/gripper/point_c", msgs.PoseStamped, "sensor_data")
+            bag.add_topic("/gripper/setpoint", msgs.Float64)
+            for topic, msg, now in seen:
+                if topic == "/gripper/point_c":
+                    bag.write(topic, msg, now, now)
+                elif topic == "/gripper/setpoint":
+                    bag.write(topic, msg, now - early, now)   # logged 8 samples early
+        results[name] = analyze(tmp_path / name).steps[0]
+    a, b = results["in_order"], results["logged_early"]
+    assert a["time"] == pytest.approx(0.0105, abs=1e-9)
+    assert b["time"] == pytest.approx(a["time"], abs=1e-9)
+    assert b["settling_time"] == pytest.approx(a["settling_time"], abs=1e-9)

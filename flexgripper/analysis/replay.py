@@ -16,8 +16,11 @@ One streaming pass over the recording (one chunk in memory at a time, fixed-size
 - plot series: min/max/mean envelopes of fixed size (:class:`Envelope`).
 
 The clock: point C's header stamp (its sample instant) when the stamps advance with the
-samples, else its log time; a setpoint (a Float64, no header) takes effect at its log time,
-mapped onto point C's clock through the latest point-C sample before it.
+samples, else its log time; a setpoint (a Float64, no header) takes effect at its publish
+time, placed on point C's clock between the point-C samples published just before and
+just after it (the recorder may take messages from its queues out of order, so log times
+can date it several samples early); without publish times, at its log time through the
+latest point-C sample logged before it.
 
 ``identify`` and ``resimulate`` work on point C and the force on a uniform grid
 (:func:`flexgripper.control.identification.load_recording`: 24 bytes per sample, 86 MB for an
@@ -516,7 +519,8 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     pc_n = 0
     first_stamp = first_log = None
     stamp_shift, clock_restarts = 0, 0
-    last_stamp = last_log = None
+    last_stamp = last_log = last_pub = None
+    pending: list = []             # setpoints waiting for the first sample published after
     periods, arrivals = _Stats(), _Stats()
     stamp_gaps = 0
     stamps_ok = True               # header stamps advance with the samples
@@ -535,6 +539,25 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
         if not stamps_ok:
             return (log_ns - first_log) * 1e-9
         return (last_stamp - first_stamp + (log_ns - last_log)) * 1e-9
+
+    def _on_pub_clock(pub_ns: int, next_stamp=None, next_pub=None) -> float:
+        """A publish time on point C's clock, between the point-C samples published just
+        before and just after it (publish times: the publishers' clock, whatever order the
+        recorder received things in; the device's clock may be simulated)."""
+        if last_pub is None or not stamps_ok:
+            return _clock(pub_ns)
+        frac = 0.0
+        if next_pub is not None and next_pub > last_pub:
+            frac = min(1.0, max(0.0, (pub_ns - last_pub) / (next_pub - last_pub)))
+        return (last_stamp - first_stamp + frac * ((next_stamp or last_stamp) - last_stamp)) \
+            * 1e-9
+
+    def _set(t: float, value: float) -> None:
+        nonlocal env_sp
+        steps.change(t, value)
+        env_sp.append((t, value))
+        if len(env_sp) > 20000:
+            env_sp = env_sp[::2]
 
     for m in reader.messages(wanted, fast=FAST_TYPES):
         role = role_of[m.topic]
@@ -571,7 +594,10 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                     if ds > 1.5 * period_guess:
                         stamp_gaps += 1
                 arrivals.add((m.log_time_ns - last_log) * 1e-9)
-            last_stamp, last_log = st, m.log_time_ns
+            while pending and pending[0][0] < m.publish_time_ns:
+                pub, value = pending.pop(0)
+                _set(_on_pub_clock(pub, st, m.publish_time_ns), value)
+            last_stamp, last_log, last_pub = st, m.log_time_ns, m.publish_time_ns
             t = ((st - first_stamp) if stamps_ok else (m.log_time_ns - first_log)) * 1e-9
             v = _axis_value(p, axis)
             if rest is None:
@@ -602,13 +628,16 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
             if not math.isfinite(value):
                 notes.append(f"non-finite setpoint at log time {m.log_time_ns} ns ignored")
                 continue
-            t = _clock(m.log_time_ns)
-            steps.change(t, value)
-            env_sp.append((t, value))
-            if len(env_sp) > 20000:
-                env_sp = env_sp[::2]
+            if m.publish_time_ns and last_pub:
+                # dated by when it was published: a recorder that takes it from its queue
+                # before samples published earlier would otherwise date it too early
+                pending.append((m.publish_time_ns, value))
+            else:
+                _set(_clock(m.log_time_ns), value)
         elif role == "diagnostics":
             diag.add(_clock(m.log_time_ns), _diag_values(msg))
+    for pub, value in pending:
+        _set(_on_pub_clock(pub), value)
     steps.close(None)
     if "point_c" in roles and pc_n == 0:
         notes.append(f"{roles['point_c']} holds no message")
