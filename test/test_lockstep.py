@@ -352,3 +352,36 @@ def test_setpoints_are_dated_by_when_they_were_published(tmp_path):
     assert a["time"] == pytest.approx(0.0105, abs=1e-9)
     assert b["time"] == pytest.approx(a["time"], abs=1e-9)
     assert b["settling_time"] == pytest.approx(a["settling_time"], abs=1e-9)
+
+
+def test_a_bag_without_our_metadata_takes_the_device_from_its_description(tmp_path):
+    """As ``ros2 bag record`` writes it: no flexgripper metadata, but the latched
+    device_description topic; the reader and the re-simulation use the device's own
+    mechanism and engine settings from it."""
+    import json
+
+    from flexgripper.analysis.replay import analyze
+    from flexgripper.recording import BagReader, BagWriter
+    from flexgripper.standalone import sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep",
+                                                      "max_frequency": 3000.0}))
+    seen = []
+    run.bus.listen(lambda topic, msg, now: seen.append((topic, msg, now)))
+    run.sim_node.publish_all(run.device.description("gripper.yaml"))
+    run.command_at(0.002, [0.04])
+    run.run(0.02)
+    with BagWriter(tmp_path / "bag") as bag:          # no run metadata
+        for name, cls, qos in (("point_c", msgs.PoseStamped, "sensor_data"),
+                               ("force_command", msgs.Float64MultiArray, "reliable"),
+                               ("device_description", msgs.String, "latched")):
+            bag.add_topic(f"/gripper/{name}", cls, qos)
+        for topic, msg, now in seen:
+            if topic.rsplit("/", 1)[-1] in ("point_c", "force_command", "device_description"):
+                bag.write(topic, msg, now)
+    meta = BagReader(tmp_path / "bag").run_metadata()
+    assert meta["mechanism"] == run.model.spec.source_text
+    assert json.loads(meta["parameters"])["max_frequency"] == 3000.0
+    a = analyze(tmp_path / "bag", resimulate=True)
+    assert "reduced (modes <= 3000 Hz)" in a.resimulation["engine"]
+    assert a.resimulation["max_difference_of_peak"] < 1e-12

@@ -15,6 +15,7 @@ import time as _time
 from .. import __version__
 from ..msgs import message_class
 from ..recording import BagWriter
+from ..recording.description import device_metadata
 from .topics import topic_qos, topic_type
 
 __all__ = ["RecorderNode", "default_bag_name", "run_metadata", "device_metadata"]
@@ -32,25 +33,6 @@ def run_metadata(mechanism_text: str, parameters: dict, **extra) -> dict:
     out.update({k: v if isinstance(v, str) else json.dumps(v, default=str)
                 for k, v in extra.items()})
     return out
-
-
-def device_metadata(text: str) -> dict:
-    """Run metadata from a ``device_description`` (the sim node's mechanism and parameters,
-    YAML): ``mechanism``, ``parameters`` (JSON), ``mechanism_path``, ``device_version``; a
-    description that does not parse gives ``device_description_error`` instead."""
-    import yaml
-
-    try:
-        d = yaml.safe_load(text)
-        if not (isinstance(d, dict) and isinstance(d.get("mechanism"), str)
-                and isinstance(d.get("parameters"), dict)):
-            raise ValueError("not a mapping with 'mechanism' (text) and 'parameters'")
-    except (yaml.YAMLError, ValueError) as exc:
-        return {"device_description_error": f"device_description not understood: {exc}"}
-    return {"mechanism": d["mechanism"],
-            "parameters": json.dumps(d["parameters"], sort_keys=True, default=str),
-            "mechanism_path": str(d.get("mechanism_path", "")),
-            "device_version": str(d.get("package_version", ""))}
 
 
 class RecorderNode:

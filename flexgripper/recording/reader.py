@@ -388,7 +388,11 @@ class BagReader:
         lasts = [t.last_ns for t in topics.values() if t.last_ns is not None]
         start, end = (min(firsts), max(lasts)) if firsts else (None, None)
         count = sum(t.count for t in topics.values())
-        run = self.run_metadata()
+        run = self._run_record()
+        if not (run and run.get("mechanism")):
+            described = self._described(topics)
+            if described:
+                run = {**(run or {}), **described}
         return BagSummary(
             path=self.path, files=self.files, topics=topics, message_count=count,
             start_ns=start, end_ns=end,
@@ -397,7 +401,29 @@ class BagReader:
             truncated=self.truncated, problem=self.problem, problems=tuple(self.problems))
 
     def run_metadata(self) -> dict[str, str] | None:
-        """The flexgripper run configuration (MCAP Metadata ``flexgripper``), None if absent."""
+        """The flexgripper run configuration (MCAP Metadata ``flexgripper``); in a recording
+        without it (``ros2 bag record``), the device's own description from its latched
+        ``device_description`` topic; None if neither is there."""
+        run = self._run_record()
+        if run is not None and run.get("mechanism"):
+            return run
+        return self.summary().run_metadata
+
+    def _described(self, topics: dict) -> dict | None:
+        """Run metadata from the first message on a ``.../device_description`` topic."""
+        from ..msgs import String, from_cdr
+        from .description import DEVICE_TOPIC, device_metadata
+
+        names = [n for n, t in topics.items() if n.rsplit("/", 1)[-1] == DEVICE_TOPIC
+                 and t.type == "std_msgs/msg/String" and t.count]
+        for m in self.messages(names[:1], decode=False) if names else ():
+            try:
+                return device_metadata(from_cdr(String, bytes(m.msg)).data)
+            except InputError as exc:
+                return {"device_description_error": f"{m.topic}: {exc}"}
+        return None
+
+    def _run_record(self) -> dict[str, str] | None:
         for f in self._files:
             self._load_metadata(f)
             if RUN_METADATA_NAME in f.metadata:
