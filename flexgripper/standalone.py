@@ -9,6 +9,7 @@ interchangeable.
 from __future__ import annotations
 
 import time as _time
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,22 +44,31 @@ def controller_parameters(params_file=None, overrides=None) -> dict:
     return validate(values, CONTROLLER_PARAMS, where=str(path))
 
 
+def _doubles():
+    return field(default_factory=lambda: array("d"))
+
+
 @dataclass
 class RunLog:
-    """What the runner keeps of a run for metrics and plots (the bag has everything)."""
+    """What the runner keeps of a run for metrics and plots (the bag has everything): 8
+    bytes a value (array('d')), so an hour at 1 kHz is tens of MB, not gigabytes."""
 
-    t: list = field(default_factory=list)            # point_c stamps [s]
-    y: list = field(default_factory=list)            # controlled axis displacement [m]
-    cmd_t: list = field(default_factory=list)        # force_command arrival [s]
-    cmd: list = field(default_factory=list)          # force_command data [N]
-    sp_t: list = field(default_factory=list)         # setpoint arrival [s]
-    sp: list = field(default_factory=list)           # setpoint [m] (as published)
-    stress_t: list = field(default_factory=list)
-    stress: list = field(default_factory=list)       # peak stress ratio (diagnostics)
+    t: array = _doubles()            # point_c stamps [s]
+    y: array = _doubles()            # controlled axis displacement [m]
+    cmd_t: array = _doubles()        # force_command arrival [s]
+    cmd: array = _doubles()          # force_command data [N], flat: n_act per command
+    sp_t: array = _doubles()         # setpoint arrival [s]
+    sp: array = _doubles()           # setpoint [m] (as published)
+    stress_t: array = _doubles()
+    stress: array = _doubles()       # peak stress ratio (diagnostics)
     logs: list = field(default_factory=list)         # (time, node, level, text)
 
     def arrays(self):
-        return {k: np.asarray(v) for k, v in self.__dict__.items() if k != "logs"}
+        out = {k: np.frombuffer(v, dtype=float).copy() if len(v) else np.empty(0)
+               for k, v in self.__dict__.items() if k != "logs"}
+        n = len(self.cmd_t)
+        out["cmd"] = out["cmd"].reshape(n, -1) if n else np.empty((0, 1))
+        return out
 
 
 class Standalone:
@@ -145,7 +155,7 @@ class Standalone:
                        2.0 * np.arctan2(msg.pose.orientation.z, msg.pose.orientation.w))
         elif name in ("force_command", "joint_command"):
             L.cmd_t.append(now_ns * 1e-9)
-            L.cmd.append(list(msg.data if name == "force_command" else msg.effort))
+            L.cmd.extend(msg.data if name == "force_command" else msg.effort)
         elif name == "setpoint":
             L.sp_t.append(now_ns * 1e-9)
             L.sp.append(msg.data)

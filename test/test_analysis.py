@@ -388,3 +388,42 @@ def test_fast_decoders_agree_with_the_general_decoder(little_endian):
         FAST_TYPES["std_msgs/msg/Float64"](b"\x00\x01\x00\x00" + b"\x00" * 12)
     with pytest.raises(NotFastCDR):
         FAST_TYPES["geometry_msgs/msg/PoseStamped"](b"\x00\x07\x00\x00" + b"\x00" * 80)
+
+
+def test_between_samples_streams_what_one_batch_gives():
+    """The chunked pass equals one batch of the same commands: the windows' samples, the
+    peak stress, and a picture whose bins bound the motion; its memory does not grow with
+    the run (a chunk at a time)."""
+    from flexgripper.analysis.resim import between_samples, resimulate
+    from flexgripper.dynamics import Engine
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    eng = Engine.build(load_model(config_path("gripper.yaml")))
+    rng = np.random.default_rng(5)
+    cmd_t = np.arange(0.0, 0.2, 1e-3)
+    cmd = rng.uniform(0, 0.05, (cmd_t.size, 1))
+    ref = resimulate(eng, cmd_t, cmd, 0.2, 1e-5)
+    got = between_samples(eng, cmd_t, cmd, 0.2, 1e-5, [(0.01, 0.05), (0.12, 0.2)],
+                          max_window=0.03, bins=500, chunk=1000)
+    for (a, b), (t, y) in zip([(0.01, 0.04), (0.12, 0.15)], got.windows):
+        w = (ref.time >= a) & (ref.time <= b)
+        np.testing.assert_allclose(t, ref.time[w], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y, ref.outputs[0][w], rtol=1e-9, atol=1e-18)
+    assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)
+    pic = got.picture
+    assert pic["t"].size <= 500 + 20
+    assert pic["lo"].min() == pytest.approx(ref.outputs[0].min(), rel=1e-9)
+    assert pic["hi"].max() == pytest.approx(ref.outputs[0].max(), rel=1e-9)
+    assert np.all(pic["lo"] <= pic["mean"]) and np.all(pic["mean"] <= pic["hi"])
+
+    def peak_mb(duration):
+        tracemalloc.start()
+        between_samples(eng, np.arange(0.0, duration, 1e-3),
+                        np.full((int(round(duration / 1e-3)), 1), 0.02), duration, 1e-5,
+                        [(0.0, duration)], max_window=0.01, chunk=1 << 13)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return peak / 1e6
+    short, long = peak_mb(0.5), peak_mb(4.0)
+    assert long < 1.5 * short + 2.0, (short, long)       # 8x the run, not 8x the memory

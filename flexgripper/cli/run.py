@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.metrics import step_metrics
-from ..analysis.resim import resimulate
+from ..analysis.resim import between_samples
 from ..dynamics import Engine
 from ..errors import InputError
 from ..mechanism import unit_gains
@@ -146,9 +146,10 @@ def _closed_loop(args, params, record) -> int:
             s.close()
         runs[label] = s
     report = _closed_loop_report(runs, setpoints, duration, params, cparams)
+    pictures = report.pop("_pictures")
     plot = args.plot or (f"{record}.png" if record else None)
     if plot:
-        _plot_closed_loop(plot, runs, report)
+        _plot_closed_loop(plot, runs, report, pictures)
         report["plot"] = plot
     if args.json:
         print(json.dumps(report, indent=2, default=float))
@@ -157,17 +158,30 @@ def _closed_loop(args, params, record) -> int:
     return 0
 
 
+#: the motion between the samples is re-simulated at this step [s], and kept for at most
+#: this long after each setpoint change [s] (the metrics' window; memory stays bounded)
+FINE_DT, FINE_WINDOW = 1e-5, 10.0
+
+
+def _between(s, setpoints, duration):
+    """One streaming re-simulation of a run's recorded commands (see between_samples)."""
+    a = s.log.arrays()
+    ends = [t for t, _ in setpoints[1:]] + [duration]
+    with Progress("re-simulating between the samples", int(round(duration / FINE_DT))) as bar:
+        return between_samples(Engine.build(s.model, full=True), a["cmd_t"], a["cmd"],
+                               duration, FINE_DT,
+                               [(t, e - 1e-9) for (t, _), e in zip(setpoints, ends)],
+                               max_window=FINE_WINDOW, progress=bar)
+
+
 def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
     out = {"mode": "closed_loop", "duration": duration, "setpoints": setpoints,
            "control_rate": cparams["control_rate"], "publish_rate": params["publish_rate"]}
-    fine_dt = 1e-5
     for label, s in runs.items():
         a = s.log.arrays()
-        model = s.model
         c = s.controller
-        eng = Engine.build(model, full=True)
-        fine = resimulate(eng, a["cmd_t"], a["cmd"], duration, fine_dt)
-        tf_, yf = fine.time, fine.outputs[0]
+        fine = _between(s, setpoints, duration)
+        out.setdefault("_pictures", {})[label] = fine.picture
         steps = []
         prev = cparams["initial_setpoint"]
         for i, (t, v) in enumerate(setpoints):
@@ -176,7 +190,8 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
                 steps.append({"time": t, "from": prev, "to": v, "refused": True})
                 continue
             ms = step_metrics(a["t"], a["y"], t, v, start=prev, end_time=end - 1e-9)
-            mf = step_metrics(tf_, yf, t, v, start=prev, end_time=end - 1e-9)
+            tf_, yf = fine.windows[i]
+            mf = step_metrics(tf_, yf, t, v, start=prev)
             w = (a["cmd_t"] >= t) & (a["cmd_t"] < end)
             steps.append({"time": t, "from": prev, "to": v, "refused": False,
                           "sampled": ms.as_dict(), "continuous": mf.as_dict(),
@@ -194,7 +209,7 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
             "steps": steps,
             "peak_force": float(np.max(a["cmd"])) if a["cmd"].size else math.nan,
             "peak_stress_ratio": float(s.device.sim.peak_stress_ratio),
-            "peak_stress_ratio_continuous": float(fine.stress.max()),
+            "peak_stress_ratio_continuous": fine.peak_stress_ratio,
             "yielded": bool(s.device.sim.yielded),
             "saturation_events": c.saturations,
             "refused_setpoints": c.refused,
@@ -257,7 +272,7 @@ def _print_closed_loop(r) -> None:
         print(f"wrote {r['plot']}")
 
 
-def _plot_closed_loop(path, runs, report) -> None:
+def _plot_closed_loop(path, runs, report, pictures) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -268,12 +283,11 @@ def _plot_closed_loop(path, runs, report) -> None:
     colors = {"designed": "#08519c", "pid": "#cb181d"}
     for label, s in runs.items():
         a = s.log.arrays()
-        eng = Engine.build(s.model, full=True)
-        dur = report["duration"]
-        fine = resimulate(eng, a["cmd_t"], a["cmd"], dur, 1e-5)
+        pic = pictures[label]
         name = "designed" if label == "designed" else "plain PID"
-        axes[0].plot(fine.time * 1e3, fine.outputs[0] * 1e6, color=colors[label], lw=0.6,
-                     alpha=0.5, label=f"{name}: point C (between samples)")
+        axes[0].fill_between(pic["t"] * 1e3, pic["lo"] * 1e6, pic["hi"] * 1e6,
+                             color=colors[label], lw=0.6, alpha=0.5, step="post",
+                             label=f"{name}: point C (between samples)")
         axes[0].plot(a["t"] * 1e3, a["y"] * 1e6, ".", color=colors[label], ms=2.5,
                      label=f"{name}: point_c as published")
         axes[1].step(a["cmd_t"] * 1e3, a["cmd"][:, 0], where="post", color=colors[label],
