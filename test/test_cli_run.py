@@ -48,6 +48,12 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--open-loop", "--step-time", "5"], "--step-time"),
     (["--open-loop", "--duration", "-1"], "duration"),
     (["--open-loop", "--mechanism", "none.yaml"], "none.yaml: no such file"),
+    (["--rate", "0"], "--rate: must be a rate in [10, 20000] Hz, got 0"),
+    (["--rate", "nan"], "--rate: must be a rate"),
+    (["--open-loop", "--force-step", "nan"], "--force-step: forces must be finite"),
+    (["--plot", "/tmp"], "--plot /tmp: name a .png file"),
+    (["--plot", "/no/such/folder/x.png"], "the folder /no/such/folder does not exist"),
+    (["--duration", "inf"], "--duration: must be a finite time > 0"),
 ])
 def test_bad_run_arguments(capsys, argv, expected):
     code, _, err = run(capsys, "run", *argv)

@@ -100,7 +100,31 @@ def _parse_setpoints(items):
     return out
 
 
+def _check_numbers(args) -> None:
+    """The options' numbers and the plot's path, before any work starts."""
+    from ..nodes.params import CONTROLLER_PARAMS
+
+    problems = []
+    lo, hi = next((p.low, p.high) for p in CONTROLLER_PARAMS if p.name == "control_rate")
+    if args.rate is not None and not (math.isfinite(args.rate) and lo <= args.rate <= hi):
+        problems.append(f"--rate: must be a rate in [{lo:g}, {hi:g}] Hz, got {args.rate:g}")
+    if args.force_step is not None and not all(math.isfinite(f) for f in args.force_step):
+        problems.append(f"--force-step: forces must be finite [N], got "
+                        f"{' '.join(f'{f:g}' for f in args.force_step)}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        problems.append(f"--duration: must be a finite time > 0 [s], got {args.duration:g}")
+    if args.plot is not None:
+        plot = Path(args.plot)
+        if plot.suffix.lower() != ".png":
+            problems.append(f"--plot {args.plot}: name a .png file (e.g. runs/step.png)")
+        elif not plot.parent.is_dir():
+            problems.append(f"--plot {args.plot}: the folder {plot.parent} does not exist")
+    if problems:
+        raise InputError(problems)
+
+
 def run(args) -> int:
+    _check_numbers(args)
     if args.no_record:
         record = None
     elif args.record:
@@ -109,7 +133,7 @@ def run(args) -> int:
         from ..nodes.recorder import default_bag_name
         record = None if args.open_loop else f"runs/{default_bag_name()}"
     check_record(record, args.overwrite)
-    overrides = {"publish_rate": args.rate} if args.rate else {}
+    overrides = {"publish_rate": args.rate} if args.rate is not None else {}
     params = sim_parameters(args.params, overrides)
     if args.open_loop:
         return _open_loop(args, params, record)
@@ -118,7 +142,7 @@ def run(args) -> int:
 
 # ------------------------------------------------------------------ closed loop
 def _closed_loop(args, params, record) -> int:
-    cov = {"control_rate": args.rate} if args.rate else {}
+    cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
     cparams = controller_parameters(args.controller_params, cov)
