@@ -363,26 +363,27 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
 
     tc, fc, sc, bad = [], [], [], 0
     for i, m in enumerate(reader.messages(ft)):
-        data = getattr(m.msg, "data", None)
-        if data is None:
+        data, col = getattr(m.msg, "data", None), actuator
+        if data is None:           # a JointState: the actuator's effort, found by its name
             data = getattr(m.msg, "effort", None)
-            sc.append(_stamp_ns(m.msg))
+            names = list(getattr(m.msg, "name", ()))
+            col = names.index(act_name) if act_name in names else actuator
         if data is None:
             raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
                               f"(type {m.type})"], where=where)
         vals = list(data)
-        if len(vals) <= actuator:
+        if len(vals) <= col:
             raise InputError([f"{ft}: message {i} (log time {m.log_time_ns} ns) has "
                               f"{len(vals)} value(s); actuator {actuator} needs "
                               f"{actuator + 1}"], where=where)
-        v = float(vals[actuator])
+        v = float(vals[col])
         if not math.isfinite(v):
             bad += 1               # the device refuses it and keeps the last command
             continue
         tc.append(m.log_time_ns)
         fc.append(v)
-    if len(sc) > len(tc):          # (stamps of the non-finite commands too: drop them all)
-        sc = []
+        if hasattr(m.msg, "effort"):
+            sc.append(_stamp_ns(m.msg))
     tp, yp, ts = [], [], []
     for i, m in enumerate(reader.messages(pt)):
         pose = getattr(m.msg, "pose", None)
