@@ -41,21 +41,16 @@ import numpy as np
 
 from ..errors import InputError
 from ..mechanism.description import AXES
+from ..nodes.topics import TOPICS
 from .fastcdr import FAST_TYPES, Pose
 from .metrics import step_metrics
 
 __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_model",
            "recorded_engine"]
 
-#: role -> the ROS type our nodes publish it with
-ROLES = {
-    "point_c": "geometry_msgs/msg/PoseStamped",
-    "force_command": "std_msgs/msg/Float64MultiArray",
-    "joint_command": "sensor_msgs/msg/JointState",    # stamped force commands
-    "setpoint": "std_msgs/msg/Float64",
-    "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "joint_states": "sensor_msgs/msg/JointState",
-}
+#: role -> the ROS type our nodes publish it with (joint_command: stamped force commands)
+ROLES = {name: TOPICS[name][0] for name in ("point_c", "force_command", "joint_command",
+                                            "setpoint", "diagnostics", "joint_states")}
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -477,8 +472,6 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
         raise InputError([f"holds none of flexgripper's topics (.../point_c "
                           f"{ROLES['point_c']}, .../force_command {ROLES['force_command']}); "
                           f"its topics: {have}"], where=where)
-    from ..nodes.topics import TOPICS
-
     ours = {n.rsplit("/", 1)[-1] for n in TOPICS}
     other = [t for t in summary.topics if t not in roles.values()]
     unknown = [t for t in other if t.rsplit("/", 1)[-1] not in ours]
