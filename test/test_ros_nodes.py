@@ -156,3 +156,12 @@ def test_controller_node_positions_point_c_and_refuses_impossible_setpoints(ros)
     pub.publish(far)
     assert wait_for(lambda: ctrl.logic.refused == 1)
     assert ctrl.logic.setpoint == 20e-6
+    # run-time changes take effect: a lower yield fraction refuses a setpoint it allowed,
+    # and the diagnostics timer follows its new rate
+    assert ctrl.set_parameters([Parameter("yield_fraction", value=0.1)])[0].successful
+    again = Float64()
+    again.data = 30e-6                     # 0.043 N: allowed at 0.8 of yield, not at 0.1
+    pub.publish(again)
+    assert wait_for(lambda: ctrl.logic.refused == 2)
+    assert ctrl.set_parameters([Parameter("diagnostics_rate", value=5.0)])[0].successful
+    assert ctrl.diag_timer.timer_period_ns == 200_000_000

@@ -50,9 +50,8 @@ class ControllerRosNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         if params["trigger"] == "timer":
             self.create_timer(1.0 / params["control_rate"], self._tick)
-        self.create_timer(1.0 / params["diagnostics_rate"], self._diag)
-        on_set_guard(self, CONTROLLER_PARAMS,
-                     lambda valid, changed: self.logic.params.update(valid))
+        self.diag_timer = self.create_timer(1.0 / params["diagnostics_rate"], self._diag)
+        on_set_guard(self, CONTROLLER_PARAMS, self._on_params)
         rep = self.logic.design.report
         self.get_logger().info(
             f"{self.logic.design.kind} controller at {params['control_rate']:g} Hz from "
@@ -60,6 +59,14 @@ class ControllerRosNode(Node):
             f"{rep['phase_margin_deg']:.1f} deg, bandwidth "
             f"{rep['closed_loop_bandwidth_hz']:.1f} Hz, predicted settling "
             f"{rep['predicted_settling_time'] * 1e3:.1f} ms")
+
+    def _on_params(self, valid, changed):
+        """Run-time changes: the law reads its parameters when it uses them; the
+        diagnostics timer is rebuilt at its new rate."""
+        self.logic.params.update(valid)
+        if "diagnostics_rate" in changed:
+            self.destroy_timer(self.diag_timer)
+            self.diag_timer = self.create_timer(1.0 / valid["diagnostics_rate"], self._diag)
 
     def _log(self, level, text):
         getattr(self.get_logger(), "warning" if level == "warn" else level)(text)
