@@ -210,7 +210,7 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
         prev = cparams["initial_setpoint"]
         for i, (t, v) in enumerate(setpoints):
             end = setpoints[i + 1][0] if i + 1 < len(setpoints) else duration
-            if not (c.f_allowed[0] <= c.static_force(v) <= c.f_allowed[1]):
+            if c.refusal(float(v)) is not None:
                 steps.append({"time": t, "from": prev, "to": v, "refused": True})
                 continue
             ms = step_metrics(a["t"], a["y"], t, v, start=prev, end_time=end - 1e-9)

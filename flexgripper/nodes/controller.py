@@ -82,26 +82,31 @@ class ControllerNode:
         """Force that holds the setpoint r [m] at rest (model's static gain) [N]."""
         return r / self.design.K_dc
 
-    def on_setpoint(self, msg) -> bool:
-        r = msg.data
+    def refusal(self, r) -> str | None:
+        """Why the setpoint r [m] would be refused, or None if it is allowed: not a finite
+        displacement, or a static force outside the actuator's limits or above
+        ``yield_fraction`` of the yield force."""
         if not (isinstance(r, float) and math.isfinite(r)):
-            self.refused += 1
-            self.log("warn", f"setpoint refused: {r!r} is not a finite displacement [m]; "
-                             f"keeping {self.setpoint:.6g} m")
-            return False
+            return f"{r!r} is not a finite displacement [m]"
         f = self.static_force(r)
         lo, hi = self.f_allowed
-        if not lo <= f <= hi:
+        if lo <= f <= hi:
+            return None
+        act_lo, act_hi = self.model.force_limits[self.actuator]
+        bound = hi if f > hi else lo
+        why = (f"the actuator's {'maximum' if f > hi else 'minimum'} force"
+               if bound in (act_lo, act_hi) else
+               f"{self.params['yield_fraction']:g} of the yield force "
+               f"({self.f_yield:.4g} N, first at hinge {self.yield_hinge})")
+        return (f"{r:.6g} m needs {f:.4g} N at rest, beyond {why}: allowed "
+                f"[{lo:.4g}, {hi:.4g}] N")
+
+    def on_setpoint(self, msg) -> bool:
+        r = msg.data
+        why = self.refusal(r)
+        if why is not None:
             self.refused += 1
-            act_lo, act_hi = self.model.force_limits[self.actuator]
-            bound = hi if f > hi else lo
-            why = (f"the actuator's {'maximum' if f > hi else 'minimum'} force"
-                   if bound in (act_lo, act_hi) else
-                   f"{self.params['yield_fraction']:g} of the yield force "
-                   f"({self.f_yield:.4g} N, first at hinge {self.yield_hinge})")
-            self.log("warn", f"setpoint refused: {r:.6g} m needs {f:.4g} N at rest, beyond "
-                             f"{why}: allowed [{lo:.4g}, {hi:.4g}] N; keeping "
-                             f"{self.setpoint:.6g} m")
+            self.log("warn", f"setpoint refused: {why}; keeping {self.setpoint:.6g} m")
             return False
         self.setpoint = r
         self._pending = True
