@@ -24,6 +24,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from conftest import wait_for  # noqa: E402
 
+from flexgripper import msgs as fmsgs  # noqa: E402
+
 MS = 1_000_000
 ROS_DOMAIN = DOMAIN = 78
 
@@ -91,6 +93,27 @@ def exported_zoh(tmp_path, forces, dt=1e-3):
     return np.array(ys)
 
 
+def bus_lockstep_samples(forces):
+    """The sim node's logic in lockstep on the in-process bus, answered by a client that
+    sends force k stamped with sample k: [(stamp, x)] of samples 0..N."""
+    from flexgripper.standalone import Standalone, sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}))
+    client = run.bus.node("client", "gripper")
+    got = []
+
+    def answer(msg):
+        got.append((fmsgs.to_ns(msg.header.stamp), msg.pose.position.x))
+        k = len(got) - 1
+        if k < len(forces):
+            cmd = fmsgs.JointState(name=["piezo"], effort=[float(forces[k])])
+            cmd.header.stamp = msg.header.stamp
+            client.publish("joint_command", cmd)
+    client.subscribe("point_c", answer)
+    run.run((len(forces) + 0.5) * 1e-3)
+    return got[:len(forces) + 1]
+
+
 def sim_process(*params):
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
     args = [sys.executable, "-m", "flexgripper.ros.sim_node", "--ros-args"]
@@ -138,6 +161,9 @@ def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(r
           f"of the peak, stamps {stamps[0]}..{stamps[-1]} ns")
     assert err <= 1e-6, log
     assert "lockstep" in log
+    # the same client on the in-process bus: the same samples
+    bus = bus_lockstep_samples(forces)
+    assert [x for _, x in got] == pytest.approx([x for _, x in bus], rel=0, abs=1e-18)
 
 
 def test_unstamped_commands_answer_and_timeouts_step_with_the_held_force(ros):
