@@ -427,3 +427,23 @@ def test_between_samples_streams_what_one_batch_gives():
         return peak / 1e6
     short, long = peak_mb(0.5), peak_mb(4.0)
     assert long < 1.5 * short + 2.0, (short, long)       # 8x the run, not 8x the memory
+
+
+def test_interval_quantiles_in_constant_memory():
+    """The streaming quantiles of the sample intervals against numpy's on the same values:
+    within a bin (1.2 %), and exact for a clock's exact period."""
+    from flexgripper.analysis.replay import _Quantiles
+
+    rng = np.random.default_rng(2)
+    x = np.concatenate([1e-3 + 20e-6 * rng.standard_normal(20000),
+                        rng.uniform(1.5e-3, 40e-3, 150)])
+    q = _Quantiles()
+    for v in x:
+        q.add(float(v))
+    for p in (0.01, 0.5, 0.99, 0.999):
+        assert q.quantile(p) == pytest.approx(np.quantile(x, p), rel=0.012)
+    exact = _Quantiles()
+    for _ in range(100):
+        exact.add(1e-3)
+    assert exact.quantile(0.5) == 1e-3 and exact.quantile(0.999) == 1e-3
+    assert _Quantiles().quantile(0.5) is None

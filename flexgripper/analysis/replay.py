@@ -110,6 +110,38 @@ class Envelope:
                 "max": self._hi[:n].copy(), "mean": self._sum[:n] / self._n[:n]}
 
 
+class _Quantiles:
+    """Quantiles of positive values (sample intervals [s]) from a fixed histogram: 200 bins
+    per decade from 1e-7 to 1e3 (1.2 % wide, the value placed in its bin by rank), in
+    constant memory. The RMS of intervals is ruled by rare stalls; these say what a
+    typical one is."""
+
+    PER_DECADE, LO, DECADES = 200, -7, 10
+
+    def __init__(self):
+        size = self.PER_DECADE * self.DECADES + 2
+        self.counts = np.zeros(size, dtype=np.int64)
+        self.lo, self.hi = np.full(size, np.inf), np.full(size, -np.inf)
+
+    def add(self, x: float) -> None:
+        if x > 0:
+            k = int(math.floor((math.log10(x) - self.LO) * self.PER_DECADE)) + 1
+            k = min(max(k, 0), self.counts.size - 1)
+            self.counts[k] += 1
+            self.lo[k], self.hi[k] = min(self.lo[k], x), max(self.hi[k], x)
+
+    def quantile(self, q: float) -> float | None:
+        """The q-quantile; exact when its bin holds one value (a clock's exact period)."""
+        n = int(self.counts.sum())
+        if n == 0:
+            return None
+        cum = np.cumsum(self.counts)
+        k = int(np.searchsorted(cum, q * n, side="left"))
+        before = cum[k] - self.counts[k]
+        frac = (q * n - before) / self.counts[k]
+        return float(self.lo[k] + min(max(frac, 0.0), 1.0) * (self.hi[k] - self.lo[k]))
+
+
 class _Stats:
     """Running count, mean, RMS, peak |x| (Welford for the variance)."""
 
@@ -514,7 +546,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     stamp_shift, clock_restarts = 0, 0
     last_stamp = last_log = last_pub = None
     pending: list = []             # setpoints waiting for the first sample published after
-    periods, arrivals = _Stats(), _Stats()
+    periods, arrivals, quantiles = _Stats(), _Stats(), _Quantiles()
     stamp_gaps = 0
     stamps_ok = True               # header stamps advance with the samples
     interval_list: list = []       # the first intervals, to learn the period
@@ -582,8 +614,10 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                         period_guess = float(np.median(interval_list))
                         for d in interval_list:
                             periods.add(d)
+                            quantiles.add(d)
                 else:
                     periods.add(ds)
+                    quantiles.add(ds)
                     if ds > 1.5 * period_guess:
                         stamp_gaps += 1
                 arrivals.add((m.log_time_ns - last_log) * 1e-9)
@@ -641,6 +675,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     if periods.n == 0 and interval_list:
         for d in interval_list:
             periods.add(d)
+            quantiles.add(d)
     if clock_restarts:
         notes.append(f"the device's clock went back {clock_restarts} time(s) (a ~/reset in "
                      "simulated time, or a restart); the samples are kept in order on one "
@@ -656,6 +691,8 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
         "period_jitter_std": periods.std if periods.n > 1 else None,
         "period_min": periods.lo if periods.n else None,
         "period_max": periods.hi if periods.n else None,
+        "period_quantiles": {f"p{q * 100:g}": quantiles.quantile(q)
+                             for q in (0.01, 0.5, 0.99, 0.999)} if periods.n else None,
         "gaps": stamp_gaps,
         "arrival_jitter_std": arrivals.std if arrivals.n > 1 else None,
         "arrival_max": arrivals.hi if arrivals.n else None,

@@ -176,6 +176,10 @@ def describe(a) -> str:
                      f"[{_g(tm['period_min'], 1e3)}, {_g(tm['period_max'], 1e3)}] ms, "
                      f"{tm['gaps']} gap(s); arrival jitter {_g(tm['arrival_jitter_std'], 1e6)} "
                      "us RMS")
+        qs = tm.get("period_quantiles")
+        if qs:
+            lines.append("  sample intervals: " + ", ".join(
+                f"{k} {_g(v, 1e3)} ms" for k, v in qs.items()) + " (within 1 %)")
         lines.append("  real-time factor reported by the device: "
                      + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
                         "report(s)" if rtf else "--")
