@@ -2,7 +2,8 @@
 
 QoS, and why:
 
-- ``force_command``, ``joint_command``, ``setpoint``: reliable, keep last 10 — commands must not be dropped
+- ``force_command``, ``joint_command``, ``setpoint``: reliable, keep last 10 — commands
+  must not be dropped
   (ros2_control's forward-command controllers subscribe reliably too);
 - ``joint_states``: reliable, keep last 10 — the ROS convention (joint_state_broadcaster),
   so that robot_state_publisher and ros2_control's topic-based interfaces connect;

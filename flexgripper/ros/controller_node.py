@@ -5,8 +5,9 @@ its controlled axis [m]) and ``point_c`` (geometry_msgs/PoseStamped); publishes
 ``force_command`` (std_msgs/Float64MultiArray [N]) or, with ``command_topic``
 joint_command, ``joint_command`` (sensor_msgs/JointState, stamped with the sample it
 answers) in reply to each point-C sample (or at ``control_rate``: parameter ``trigger``)
-and its state in ``diagnostics``. The design and the control law are ``flexgripper.nodes.controller``
-(tested without ROS); this module only declares the parameters and wires the topics.
+and its state in ``diagnostics``. The design and the control law are
+``flexgripper.nodes.controller`` (tested without ROS); this module only declares the
+parameters and wires the topics.
 """
 
 from __future__ import annotations
