@@ -3,8 +3,8 @@
 QoS, and why:
 
 - ``force_command``, ``joint_command``, ``setpoint``: reliable, keep last 10 — commands
-  must not be dropped
-  (ros2_control's forward-command controllers subscribe reliably too);
+  must not be dropped (ros2_control's forward-command controllers subscribe reliably
+  too);
 - ``joint_states``: reliable, keep last 10 — the ROS convention (joint_state_broadcaster),
   so that robot_state_publisher and ros2_control's topic-based interfaces connect;
 - ``point_c``: sensor data (best effort, keep last 5) — the 1 kHz feedback of the
