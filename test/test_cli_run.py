@@ -54,6 +54,8 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--plot", "/tmp"], "--plot /tmp: name a .png file"),
     (["--plot", "/no/such/folder/x.png"], "the folder /no/such/folder does not exist"),
     (["--duration", "inf"], "--duration: must be a finite time > 0"),
+    (["--setpoints", "0.01:0"], "--setpoints[0]: 0 m is the setpoint already in force"),
+    (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
 ])
 def test_bad_run_arguments(capsys, argv, expected):
     code, _, err = run(capsys, "run", *argv)

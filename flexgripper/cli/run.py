@@ -149,6 +149,12 @@ def _closed_loop(args, params, record) -> int:
     if params["publish_rate"] < cparams["control_rate"]:
         params = dict(params, publish_rate=cparams["control_rate"])
     setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
+    prev = cparams["initial_setpoint"]
+    for i, (_, v) in enumerate(setpoints):
+        if v == prev:
+            raise InputError([f"--setpoints[{i}]: {v:g} m is the setpoint already in force "
+                              f"(each entry is a step: give a new value)"])
+        prev = v
     duration = args.duration if args.duration is not None else setpoints[-1][0] + 0.05
     if not (math.isfinite(duration) and duration > setpoints[-1][0]):
         raise InputError([f"--duration: must reach past the last setpoint change "
