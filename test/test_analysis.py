@@ -447,3 +447,39 @@ def test_interval_quantiles_in_constant_memory():
         exact.add(1e-3)
     assert exact.quantile(0.5) == 1e-3 and exact.quantile(0.999) == 1e-3
     assert _Quantiles().quantile(0.5) is None
+
+
+def test_a_corrupt_chunk_is_reported_counted_and_refused_unless_allowed(closed_loop, tmp_path,
+                                                                         capsys):
+    """One flipped byte in a chunk of the closed-loop bag: the analysis names the chunk,
+    counts what each topic lost, and the commands exit 2 unless --allow-damaged."""
+    import shutil
+
+    from mcap.reader import make_reader
+
+    bag, _ = closed_loop
+    damaged = tmp_path / "damaged"
+    shutil.copytree(bag, damaged)
+    mcap = next(damaged.glob("*.mcap"))
+    with open(mcap, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert len(chunks) >= 1
+    data = bytearray(mcap.read_bytes())
+    c = chunks[0]
+    data[c.chunk_start_offset + c.chunk_length // 2] ^= 0xFF
+    mcap.write_bytes(bytes(data))
+
+    clean = analyze(bag)
+    a = analyze(damaged)
+    assert not clean.damaged and clean.lost_messages == {}
+    assert a.damaged and a.lost_messages["/gripper/point_c"] > 0
+    assert any("corrupt" in p for p in a.problems)
+    assert any("/gripper/point_c:" in p and "lost" in p for p in a.problems)
+    assert a.to_dict()["damaged"] is True
+    assert main(["analyze", str(damaged)]) == 2
+    out, err = capsys.readouterr()
+    assert "problem:" in out and "--allow-damaged" in err
+    assert main(["analyze", str(damaged), "--allow-damaged"]) == 0
+    capsys.readouterr()
+    assert main(["identify", str(damaged)]) == 2
+    assert "damaged" in capsys.readouterr().err

@@ -314,13 +314,15 @@ class Analysis:
     notes: list
     identification: dict | None = None
     resimulation: dict | None = None
+    lost_messages: dict = field(default_factory=dict)   # topic -> messages lost to damage
+    damaged: bool = False          # chunks were corrupt: the figures miss what they held
     series: dict = field(default_factory=dict, repr=False)      # for the plots
     extras: dict = field(default_factory=dict, repr=False)      # TF, arrays of resim
 
     def to_dict(self) -> dict:
         keys = ("path", "summary", "topics", "axis", "origin", "steps", "tracking", "effort",
-                "device", "controller", "timing", "truncated", "problems", "notes",
-                "identification", "resimulation")
+                "device", "controller", "timing", "truncated", "damaged", "lost_messages",
+                "problems", "notes", "identification", "resimulation")
         from ..control.identification import plain
 
         return plain({k: getattr(self, k) for k in keys}, finite=True)
@@ -547,6 +549,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     last_stamp = last_log = last_pub = None
     pending: list = []             # setpoints waiting for the first sample published after
     periods, arrivals, quantiles = _Stats(), _Stats(), _Quantiles()
+    read: dict = {}                # messages read per topic, against the index's counts
     stamp_gaps = 0
     stamps_ok = True               # header stamps advance with the samples
     interval_list: list = []       # the first intervals, to learn the period
@@ -586,6 +589,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
 
     for m in reader.messages(wanted, fast=FAST_TYPES):
         role = role_of[m.topic]
+        read[m.topic] = read.get(m.topic, 0) + 1
         msg = m.msg
         log_s = (m.log_time_ns - log0) * 1e-9      # relative: float64 keeps the ns
         end_s = log_s if end_s is None else max(end_s, log_s)
@@ -743,12 +747,18 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                   "saturation_events": diag.counters.get("controller_saturation_events"),
                   "last_report": diag.controller or None}
     topics = {role: name for role, name in roles.items()}
+    lost = {t: summary.topics[t].count - read.get(t, 0) for t in wanted
+            if summary.topics[t].count > read.get(t, 0)}
+    damage = [p for p in reader.problems if p not in summary.problems]
+    damage += [f"{t}: {n} of {summary.topics[t].count} message(s) lost (damaged chunks "
+               f"skipped); the figures leave them out" for t, n in lost.items()]
     result = Analysis(
         path=where, summary=_summary_dict(summary), topics=topics, axis=f"{ctrl_name}.{axis}",
         origin=origin, steps=steps.done, tracking=tracking, effort=effort, device=device,
         controller=controller, timing=timing, truncated=summary.truncated,
-        problems=([summary.problem] if summary.problem else []) + list(summary.problems),
-        notes=notes + [f"model: {model_note}"])
+        problems=([summary.problem] if summary.problem else []) + list(summary.problems)
+        + damage, notes=notes + [f"model: {model_note}"],
+        lost_messages=lost, damaged=bool(damage))
     result.series = {"y": env_y.arrays(), "force": env_f.arrays(),
                      "setpoint": np.array(env_sp).reshape(-1, 2),
                      "stress": np.array(diag.stress_series).reshape(-1, 2),

@@ -68,6 +68,10 @@ def add_parser(sub) -> None:
                    help="settling band, fraction of the step (default 0.02)")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--allow-damaged", action="store_true",
+                   help="accept a recording with corrupt chunks: report what is left and "
+                        "exit 0 (without it the report is printed, then the command exits "
+                        "with status 2 naming the damage)")
     p.set_defaults(run=run)
 
 
@@ -97,10 +101,16 @@ def run(args) -> int:
         out = a.to_dict()
         out["files"] = files
         print(json.dumps(out, indent=2))
-        return 0
-    print(describe(a))
-    for f in files:
-        print(f"wrote {f}")
+    else:
+        print(describe(a))
+        for f in files:
+            print(f"wrote {f}")
+    if a.damaged and not args.allow_damaged:
+        lost = sum(a.lost_messages.values())
+        raise InputError([f"the recording is damaged ({lost} message(s) of the analysed "
+                          f"topics lost in corrupt chunks; see the problems above): the "
+                          f"figures leave them out. Add --allow-damaged to accept that"],
+                         where=args.recording)
     return 0
 
 

@@ -81,6 +81,9 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", metavar="BODE.png",
                    help="Bode plot of the identified model against the model's own response")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--allow-damaged", action="store_true",
+                   help="for a recording with corrupt chunks: identify from what is left "
+                        "(the lost stretches are gaps) instead of refusing")
     p.set_defaults(run=run)
 
 
@@ -159,6 +162,11 @@ def run(args) -> int:
             raise InputError(["--noise: is for simulated experiments; a recording has its own"])
         data = load_recording(args.source, dt=args.dt, force_topic=args.force_topic,
                               point_topic=args.point_topic)
+        damage = data.provenance.get("damage")
+        if damage and not args.allow_damaged:
+            raise InputError([f"the recording is damaged: {'; '.join(damage)}. The "
+                              f"identification would leave those stretches out; add "
+                              f"--allow-damaged to accept that"], where=args.source)
         if args.mechanism:
             model = load_model(resolve_mechanism(args.mechanism))
         else:

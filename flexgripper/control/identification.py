@@ -398,10 +398,18 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         tp.append(m.log_time_ns)
         yp.append(val)
         ts.append(_stamp_ns(m.msg))
+    lost = {t: summary.topics[t].count - n for t, n in ((ft, len(tc) + bad), (pt, len(tp)))
+            if summary.topics[t].count > n}
+    damage = list(reader.problems) + [
+        f"{t}: {n} of {summary.topics[t].count} message(s) lost in corrupt chunks"
+        for t, n in lost.items()]
+    why = f" (the recording is damaged: {'; '.join(damage)})" if damage else ""
     if len(tc) == 0:
-        raise InputError([f"{ft}: no (finite) force command in the recording"], where=where)
+        raise InputError([f"{ft}: no (finite) force command in the recording{why}"],
+                         where=where)
     if len(tp) < 3:
-        raise InputError([f"{pt}: {len(tp)} point-C sample(s); need at least 3"], where=where)
+        raise InputError([f"{pt}: {len(tp)} point-C sample(s); need at least 3{why}"],
+                         where=where)
     tc, fc = np.asarray(tc, dtype=np.int64), np.asarray(fc)
     tp, yp = np.asarray(tp, dtype=np.int64), np.asarray(yp)
     ts = np.asarray(ts, dtype=np.int64)
@@ -505,12 +513,13 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                      "jitter_rms": float(np.sqrt(np.mean(jitter ** 2))) if jitter.size else 0.0,
                      "jitter_max": float(np.abs(jitter).max()) if jitter.size else 0.0,
                      "force_commands": int(tc.size), "origin": origin},
-            "notes": notes}
+            "notes": notes, "damage": damage, "lost_messages": lost}
     if spec is not None:
         prov["mechanism"] = mech_name or "unknown"
         prov["mechanism_sha256"] = _sha256_text(spec.source_text)
     if reader.truncated:
         notes.append(f"recording truncated: {reader.problem}")
+    notes.extend(f"damaged: {d}" for d in damage)
     out_name = f"{controlled[0] if controlled else 'C'}.{axis}"
     return ExperimentData((grid - grid[0]) * 1e-9, u, y - origin, dts, rest, act_name, out_name,
                           _AXIS_UNIT[axis], prov)

@@ -307,7 +307,7 @@ class BagReader:
     @property
     def problems(self) -> list[str]:
         """Other damage found while reading (corrupt chunks skipped, undecodable schemas)."""
-        return [p for f in self._files for p in f.problems]
+        return list(dict.fromkeys(p for f in self._files for p in f.problems))
 
     # ---------------------------------------------------------------------------------------
 
