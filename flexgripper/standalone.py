@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import msgs
+from . import interrupts, msgs
 from .errors import InputError
 from .mechanism import load_model
 from .nodes.bus import Bus
@@ -192,14 +192,16 @@ class Standalone:
             raise InputError([f"duration: must be a finite time > 0 [s], got {duration}"])
         t0 = _time.perf_counter()
         end = int(round(duration * 1e9))
-        chunk = int(1e9 * max(0.01, duration / 100))
+        chunk = int(1e9 * min(max(0.01, duration / 100), 0.25))   # progress, signals
         try:
             now = self.bus.now_ns
-            while now < end:
-                now = min(end, now + chunk)
-                self.bus.run_until(now)
-                if progress is not None:
-                    progress(now * 1e-9, duration)
+            with interrupts.deferred():    # Ctrl-C/SIGTERM stop between stretches
+                while now < end:
+                    now = min(end, now + chunk)
+                    self.bus.run_until(now)
+                    if progress is not None:
+                        progress(now * 1e-9, duration)
+                    interrupts.check()
             # a last report at the end, so that the recording holds the run's final stress,
             # counters and real-time factor however short it was against the 1 Hz rate
             self.sim_node.publish_all(self.device.diagnostics(self.bus.now_ns))

@@ -60,3 +60,32 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
 def test_bad_run_arguments(capsys, argv, expected):
     code, _, err = run(capsys, "run", *argv)
     assert code == 2 and expected in err
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_finishes_the_bag_and_prints_the_report_so_far(tmp_path, sig):
+    """SIGTERM (or Ctrl-C) mid-run: exit 130 without a traceback, the report of what ran,
+    and a complete bag (its summary written) up to the interruption."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from flexgripper.recording import BagReader
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen([sys.executable, "-m", "flexgripper", "run", "--duration", "30",
+                             "--setpoints", "0.01:2e-5", "--no-pid", "--record", str(bag)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (bag / "metadata.yaml").exists():
+        time.sleep(0.05)
+    time.sleep(1.5)                                   # into the run
+    proc.send_signal(getattr(signal, sig))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted at simulated t" in err
+    assert "0.0 ->  20.0" in out                      # the step that ran is reported
+    reader = BagReader(bag)
+    summary = reader.summary()
+    assert not reader.truncated and summary.topics["/gripper/point_c"].count > 100

@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from ..errors import InputError
+from ..interrupts import as_interrupts
 from . import analyze as _analyze
 from . import hinge as _hinge
 from . import identify as _identify
@@ -60,13 +61,13 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.run(args) or 0)
+        with as_interrupts():
+            return int(args.run(args) or 0)
     except InputError as exc:
         print(f"flexgripper {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"flexgripper {args.command}: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:
         return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -162,6 +163,7 @@ def _closed_loop(args, params, record) -> int:
     runs = {}
     designs = [("designed", cparams)] + ([] if args.no_pid else [("pid", dict(cparams,
                                                                              design="pid"))])
+    interrupted = None
     for label, cp in designs:
         s = Standalone(args.mechanism, params, record=record if label == "designed" else None,
                        overwrite=args.overwrite, controller=cp,
@@ -172,20 +174,34 @@ def _closed_loop(args, params, record) -> int:
         try:
             with Progress(f"simulating ({label})", duration) as bar:
                 s.run(duration, progress=bar)
+        except KeyboardInterrupt:          # Ctrl-C or SIGTERM: keep what ran, report it
+            interrupted, cut = s.bus.now_ns * 1e-9, label
         finally:
-            s.close()
+            s.close()                      # the bag is finished either way
+        if interrupted is not None:
+            if label == "designed":
+                runs[label] = s
+            break
         runs[label] = s
+    if interrupted is not None:
+        duration = interrupted if cut == "designed" else duration
+        setpoints = [(t, v) for t, v in setpoints if t < duration - 0.002]
     report = _closed_loop_report(runs, setpoints, duration, params, cparams)
     pictures = report.pop("_pictures")
     plot = args.plot or (f"{record}.png" if record else None)
-    if plot:
+    if plot and setpoints:
         _plot_closed_loop(plot, runs, report, pictures)
         report["plot"] = plot
+    if interrupted is not None:
+        report["interrupted_at"] = interrupted
+        print(f"flexgripper run: interrupted at simulated t = {interrupted:.4g} s; the report "
+              f"covers what ran" + (f", the bag {record} is complete up to there"
+                                    if record else ""), file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=2, default=float))
-        return 0
-    _print_closed_loop(report)
-    return 0
+    else:
+        _print_closed_loop(report)
+    return 130 if interrupted is not None else 0
 
 
 #: the motion between the samples is re-simulated at this step [s], and kept for at most
@@ -368,6 +384,11 @@ def _open_loop(args, params, record) -> int:
     try:
         with Progress("simulating", duration) as bar:
             log = s.run(duration, progress=bar)
+    except KeyboardInterrupt:              # Ctrl-C or SIGTERM: the bag is finished below
+        print(f"flexgripper run: interrupted at simulated t = {s.bus.now_ns * 1e-9:.4g} s"
+              + (f"; the bag {record} is complete up to there" if record else ""),
+              file=sys.stderr)
+        return 130
     finally:
         s.close()
     a = log.arrays()
