@@ -569,3 +569,20 @@ def test_writer_refuses_bad_input(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputError, match="file: exists and is not a folder"):
         BagWriter(tmp_path / "file")
+
+
+def test_one_writer_per_bag_folder(tmp_path):
+    """A second writer of the same folder is refused while the first writes, even with
+    overwrite (which would delete the first one's bag); afterwards the folder is free."""
+    from flexgripper.recording import BagWriter
+
+    first = BagWriter(tmp_path / "bag")
+    first.add_topic("/gripper/setpoint", m.Float64)
+    first.write("/gripper/setpoint", m.Float64(data=1.0), 10)
+    with pytest.raises(InputError, match=r"a writer \(pid \d+\) is already writing"):
+        BagWriter(tmp_path / "bag", overwrite=True)
+    first.close()
+    assert BagReader(tmp_path / "bag").summary().message_count == 1
+    assert not (tmp_path / ".bag.lock").exists()
+    second = BagWriter(tmp_path / "bag", overwrite=True)
+    second.close()

@@ -242,6 +242,40 @@ def _prepare_folder(bag_dir: Path, overwrite: bool) -> None:
     bag_dir.mkdir(parents=True, exist_ok=True)
 
 
+def _lock_folder(bag_dir: Path):
+    """Hold an exclusive lock (flock, released by the system if the process dies) on
+    ``.NAME.lock`` beside the bag folder: one writer per bag. Returns (fd, path), or None
+    where flock does not exist."""
+    try:
+        import fcntl
+    except ImportError:                   # not POSIX: no lock
+        return None
+    lock = bag_dir.parent / f".{bag_dir.name}.lock"
+    bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise InputError(f"a writer (pid {holder}) is already writing a bag into this folder "
+                         f"(lock {lock}); choose another folder or let it finish",
+                         where=str(bag_dir)) from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    return fd, lock
+
+
+def _unlock_folder(held) -> None:
+    if held is not None:
+        fd, lock = held
+        try:
+            lock.unlink()
+        except OSError:
+            pass
+        os.close(fd)
+
+
 class BagWriter:
     """Records messages to a rosbag2 bag folder (MCAP storage), crash-tolerant.
 
@@ -278,7 +312,12 @@ class BagWriter:
         problems.raise_if_any()
 
         self.path = Path(bag_dir)
-        _prepare_folder(self.path, overwrite)
+        self._lock = _lock_folder(self.path)
+        try:
+            _prepare_folder(self.path, overwrite)
+        except BaseException:
+            _unlock_folder(self._lock)
+            raise
         self.file_name = f"{self.path.resolve().name}_0.mcap"
         self.mcap_path = self.path / self.file_name
         self._topics: dict[str, tuple[type, list[dict], int]] = {}   # name -> cls, qos, ch
@@ -389,7 +428,11 @@ class BagWriter:
             self._file.close()
         self._committed = dict(self._counts)
         self._committed_times = (self._start_ns, self._end_ns)
-        self._write_metadata_yaml()
+        try:
+            self._write_metadata_yaml()
+        finally:
+            _unlock_folder(self._lock)
+            self._lock = None
 
     @property
     def message_count(self) -> int:
