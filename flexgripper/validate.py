@@ -11,7 +11,14 @@ from pathlib import Path
 
 from .errors import InputError, Problems
 
-__all__ = ["number", "read_yaml"]
+__all__ = ["number", "read_yaml", "MAX_YAML_BYTES", "MAX_SEGMENTS"]
+
+#: largest mechanism or parameter file read [bytes]: ours are a few kB; a larger one is a
+#: mistake (a bag, a mesh) that the YAML parser would chew on for minutes
+MAX_YAML_BYTES = 1 << 20
+#: most segments per hinge (paper eq. 3): the dynamics converge by 4-8; each segment adds 3
+#: dofs to a dense eigen-decomposition
+MAX_SEGMENTS = 200
 
 
 def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool = False,
@@ -48,11 +55,22 @@ def read_yaml(path):
 
     where = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        size = Path(path).stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise InputError([f"is {size / 1e6:.1f} MB; a mechanism or parameter file is a "
+                              f"few kB (at most {MAX_YAML_BYTES >> 20} MB is read): is this "
+                              f"the right file?"], where=where)
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise InputError([f"cannot read the file: {exc.strerror or exc}"], where=where) from None
     try:
-        data = yaml.safe_load(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError([f"is not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}): "
+                          f"save it as UTF-8"], where=where) from None
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)   # libyaml when there
+    try:
+        data = yaml.load(text, Loader=loader)  # noqa: S506 -- a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -65,3 +65,23 @@ def test_draw_and_export(tmp_path, capsys):
 def test_bad_input(capsys, argv, expected):
     code, out, err = run(capsys, *argv)
     assert code == 2 and expected in err
+
+
+def test_files_whose_cost_would_explode_are_refused_up_front(tmp_path, capsys):
+    """Not UTF-8, far too large, or far too many segments: one message naming the file and
+    the field, before any work."""
+    from flexgripper.validate import MAX_SEGMENTS, MAX_YAML_BYTES
+
+    latin = tmp_path / "latin1.yaml"
+    latin.write_bytes("name: gr\xe9ifer\n".encode("latin-1"))
+    big = tmp_path / "big.yaml"
+    big.write_text("# padding\n" * (MAX_YAML_BYTES // 10 + 1))
+    text = config_path("gripper.yaml").read_text()
+    seg = tmp_path / "seg.yaml"
+    seg.write_text(text.replace("\nsegments: 4", "\nsegments: 100000"))
+    assert "\nsegments: 100000" in seg.read_text()
+    for path, expected in ((latin, "is not UTF-8 text (byte 8 is 0xe9)"),
+                           (big, "a mechanism or parameter file is a few kB"),
+                           (seg, f"segments: must be a whole number from 1 to {MAX_SEGMENTS}")):
+        code, _, err = run(capsys, "static", str(path))
+        assert code == 2 and str(path) in err and expected in err, err

@@ -54,6 +54,7 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--plot", "/tmp"], "--plot /tmp: name a .png file"),
     (["--plot", "/no/such/folder/x.png"], "the folder /no/such/folder does not exist"),
     (["--duration", "inf"], "--duration: must be a finite time > 0"),
+    (["--duration", "1e6"], "--duration: 1e+06 s at 1000 Hz is 1e+09 samples; at most"),
     (["--setpoints", "0.01:0"], "--setpoints[0]: 0 m is the setpoint already in force"),
     (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
 ])

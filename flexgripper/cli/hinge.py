@@ -13,6 +13,7 @@ from ..hinge import METHODS, PROFILE_PARAMETERS, hinge_model, make_profile
 from ..hinge.compare import ENTRIES, entry_errors, table1
 from ..materials import MATERIALS, material
 from ..progress import Progress
+from ..validate import MAX_SEGMENTS
 
 HELP = "compliance of one flexure hinge (paper eq. 2), its load range and segments"
 
@@ -171,8 +172,9 @@ def _segments_summary(seg) -> list:
 def run(args) -> int:
     prof = profile_from_args(args)
     mat = material_from_args(args)
-    if args.segments < 0:
-        raise InputError([f"--segments: must be >= 0, got {args.segments}"])
+    if not 0 <= args.segments <= MAX_SEGMENTS:
+        raise InputError([f"--segments: must be from 0 to {MAX_SEGMENTS} (the dynamics "
+                          f"converge by 4-8), got {args.segments}"])
     with Progress("FEM reference", 1) as bar:
         h = hinge_model(prof, args.width, mat, args.method, args.plane,
                         progress=bar if args.method == "fem" else None)

@@ -36,6 +36,8 @@ same run with a plain PID tuned on the same transfer function (--no-pid to skip 
 """
 
 DEFAULT_SETPOINTS = ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6))
+#: most device samples one run simulates (duration x rate): 4 h at 1 kHz
+MAX_SAMPLES = 1.44e7
 
 
 def add_parser(sub) -> None:
@@ -114,6 +116,12 @@ def _check_numbers(args) -> None:
                         f"{' '.join(f'{f:g}' for f in args.force_step)}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         problems.append(f"--duration: must be a finite time > 0 [s], got {args.duration:g}")
+    elif args.duration is not None and args.duration * (args.rate or 1000.0) > MAX_SAMPLES:
+        problems.append(f"--duration: {args.duration:g} s at {args.rate or 1000.0:g} Hz is "
+                        f"{args.duration * (args.rate or 1000.0):.3g} samples; at most "
+                        f"{MAX_SAMPLES:.3g} ({MAX_SAMPLES / 3.6e6:g} h at 1 kHz): the run "
+                        f"keeps 32 bytes a sample for its report. Split the experiment, or "
+                        f"run the ROS nodes, which keep nothing")
     if args.plot is not None:
         plot = Path(args.plot)
         if plot.suffix.lower() != ".png":

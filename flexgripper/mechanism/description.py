@@ -51,7 +51,7 @@ from ..errors import InputError, Problems
 from ..hinge.model import METHODS
 from ..hinge.profiles import PROFILE_PARAMETERS, Profile, make_profile
 from ..materials import Material, material as make_material
-from ..validate import number, read_yaml
+from ..validate import MAX_SEGMENTS, number, read_yaml
 from .geometry import distance_to_polygon, polygon_properties
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
@@ -313,8 +313,9 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
                 p.add(f"{path}.bodies", f"joins {pair[0]!r} to itself")
                 pair = None
         seg = h.get("segments", default_segments)
-        if isinstance(seg, bool) or not isinstance(seg, int) or seg < 1:
-            p.add(f"{path}.segments", f"must be a whole number >= 1, got {seg!r}")
+        if isinstance(seg, bool) or not isinstance(seg, int) or not 1 <= seg <= MAX_SEGMENTS:
+            p.add(f"{path}.segments", f"must be a whole number from 1 to {MAX_SEGMENTS}, got "
+                                      f"{seg!r}")
             seg = None
         if any(v is None for v in (name, profile, position, direction, pair, seg)):
             continue
@@ -456,8 +457,10 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     if mass_model not in ("consistent", "lumped"):
         p.add("mass_model", f"must be consistent or lumped, got {mass_model!r}")
     segments = data.get("segments", 4)
-    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
-        p.add("segments", f"must be a whole number >= 1, got {segments!r}")
+    if isinstance(segments, bool) or not isinstance(segments, int) or not (
+            1 <= segments <= MAX_SEGMENTS):
+        p.add("segments", f"must be a whole number from 1 to {MAX_SEGMENTS} (the dynamics "
+                          f"converge by 4-8), got {segments!r}")
         segments = 4
     bodies = _bodies(p, _list(p, data, "bodies"), mat.density if mat else None, width)
     by_name = {b.name: b for b in bodies}
