@@ -63,6 +63,10 @@ def test_fem_method_shows_convergence(capsys):
      "unknown name 'cheese'"),
     (["hinge", "tabulated"], "--table"),
     (["hinge", "tabulated", "--table", "/nonexistent.csv"], "/nonexistent.csv"),
+    (["hinge", "leaf", "--length", "1e-3", "--thickness", "1e-8"],
+     "times longer than thick) needs 2.13e+06 elements"),
+    (["hinge", "right_circular", "--radius", "5e-4", "--thickness", "5e-5", "--segments",
+      "100000000"], "--segments: must be from 0 to 200"),
 ])
 def test_bad_input_is_named(capsys, argv, expected):
     code, out, err = run(capsys, *argv)

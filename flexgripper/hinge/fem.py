@@ -50,6 +50,9 @@ FAST_MESH = dict(layers=8, aspect=6.0, curvature=1.0, grading=1.0)
 #: The reference refinement sequence: these layers (each halves every element size) on
 #: this mesh.
 REFERENCE_LAYERS = (3, 6, 12, 24)
+#: most P2 triangles one hinge FEM meshes (about 2 GB and a minute of solving): enough for
+#: a hinge 500 times longer than thick at the finest reference mesh
+MAX_FEM_ELEMENTS = 250_000
 REFERENCE_MESH = dict(aspect=3.0, curvature=2.0, grading=1.0)
 _VERSION = "fem-6"
 #: Reference coordinates of the six P2 nodes in scikit-fem's order (vertices, then edges
@@ -160,6 +163,16 @@ def hinge_mesh(profile: Profile, layers: int = 6, aspect: float = 2.0, curvature
 
     l = profile.length
     xn = _x_nodes(profile, layers, aspect, curvature) / l
+    elements = 2 * (xn.size - 1) * layers
+    if elements > MAX_FEM_ELEMENTS:
+        from ..errors import InputError
+
+        raise InputError([f"hinge FEM: this profile (length {l:.4g} m, thinnest "
+                          f"{profile.min_thickness:.4g} m: {l / profile.min_thickness:.3g} "
+                          f"times longer than thick) needs {elements:.3g} elements at "
+                          f"{layers} layers; at most {MAX_FEM_ELEMENTS:.3g} are meshed. A "
+                          f"hinge this slender is a beam: method 'integrated' (or "
+                          f"'closed_form') is exact in that limit"])
     en = _eta_nodes(layers, grading)
     nx, ne = xn.size, en.size
     X, E = np.meshgrid(xn, en, indexing="ij")
