@@ -15,6 +15,10 @@ from .errors import InputError
 __all__ = ["Material", "MATERIALS", "material", "effective_modulus"]
 
 
+_UNITS = {"youngs_modulus": "Pa", "density": "kg/m^3", "yield_strength": "Pa",
+           "poisson_ratio": "-"}
+
+
 @dataclass(frozen=True)
 class Material:
     """Isotropic linear-elastic material.
@@ -30,9 +34,11 @@ class Material:
 
     def __post_init__(self):
         problems = []
-        for field, low, high in (("youngs_modulus", 0.0, math.inf),
-                                 ("density", 0.0, math.inf),
-                                 ("yield_strength", 0.0, math.inf),
+        # ranges of real solids in SI (aerogels to osmium, elastomers to diamond): a value
+        # outside is a unit slip (MPa for Pa, g/cm^3 for kg/m^3) that would give inf/nan
+        for field, low, high in (("youngs_modulus", 1e3, 1e13),
+                                 ("density", 1.0, 1e5),
+                                 ("yield_strength", 1e3, 1e11),
                                  ("poisson_ratio", -1.0, 0.5)):
             value = getattr(self, field)
             try:
@@ -43,7 +49,8 @@ class Material:
             if not math.isfinite(value):
                 problems.append(f"{field}: must be finite, got {value!r}")
             elif not low < value < high:
-                problems.append(f"{field}: must be in ({low:g}, {high:g}), got {value!r}")
+                problems.append(f"{field}: must be in ({low:g}, {high:g}) "
+                                f"[{_UNITS[field]}], got {value:g}")
             else:
                 object.__setattr__(self, field, value)
         if problems:

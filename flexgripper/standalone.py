@@ -129,7 +129,16 @@ class Standalone:
         from .nodes.controller import ControllerNode
 
         if plant is None:
-            plant = load_identified(params["tf_file"] or config_path("identified_tf.yaml")).tf
+            tf_path = params["tf_file"] or config_path("identified_tf.yaml")
+            ident = load_identified(tf_path)
+            of = (ident.provenance or {}).get("mechanism")
+            if of and of != self.model.spec.name:     # a robustness experiment, or a slip
+                self._log(CONTROLLER_NODE, "warn",
+                          f"the transfer function {tf_path} was identified on {of!r}, not "
+                          f"on {self.model.spec.name!r}: the controller is designed for "
+                          f"{of!r} (identify this mechanism, flexgripper identify MECH -o "
+                          f"TF.yaml, and pass --tf TF.yaml for its own design)")
+            plant = ident.tf
         self.controller = ControllerNode(self.model, plant, params, msgs,
                                          log=lambda lvl, txt: self._log(CONTROLLER_NODE, lvl,
                                                                         txt))

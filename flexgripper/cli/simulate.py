@@ -83,9 +83,9 @@ def run(args) -> int:
     ix = eng._out["index"]
     name, axis = model.spec.controlled_output
     C = out[ix[("pos", name)]]
-    static = eng.static_outputs(f)
-    Cs = static[ix[("pos", name)]]
     applied = forces[0]
+    static = eng.static_outputs(applied)       # what the saturated force holds it at
+    Cs = static[ix[("pos", name)]]
     print(f"{model.spec.name}: {eng.size} of {model.ndof} modes integrated "
           f"({'full' if eng.size == model.ndof else 'static correction for the rest'}), "
           f"{time.size - 1} steps of {args.dt:g} s")

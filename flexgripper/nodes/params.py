@@ -168,7 +168,7 @@ def load_param_file(path, node_name: str) -> dict:
     data, _ = read_yaml(path)
     if not isinstance(data, dict):
         raise InputError(["must map node names to {ros__parameters: ...}"], where=path)
-    out = {}
+    out, found = {}, False
     for key in ("/**", f"/**/{node_name}", node_name, f"/{node_name}",
                 f"/gripper/{node_name}"):
         block = data.get(key)
@@ -177,4 +177,10 @@ def load_param_file(path, node_name: str) -> dict:
         if not isinstance(block, dict) or not isinstance(block.get("ros__parameters"), dict):
             raise InputError([f"{key}: must hold a mapping 'ros__parameters'"], where=path)
         out.update(block["ros__parameters"])
+        found = True
+    if not found and data:
+        keys = ", ".join(map(str, list(data)[:6]))
+        raise InputError([f"holds no parameters for node {node_name} (expected "
+                          f"'/**/{node_name}: {{ros__parameters: ...}}'); its keys are "
+                          f"{keys}: is it the right file (a mechanism file?)"], where=path)
     return out
