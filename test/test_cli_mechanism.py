@@ -85,3 +85,17 @@ def test_files_whose_cost_would_explode_are_refused_up_front(tmp_path, capsys):
                            (seg, f"segments: must be a whole number from 1 to {MAX_SEGMENTS}")):
         code, _, err = run(capsys, "static", str(path))
         assert code == 2 and str(path) in err and expected in err, err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["draw", "gripper", "-o", "{tmp}"], "is a folder; name a file (.png)"),
+    (["draw", "gripper", "-o", "{tmp}/no/such/x.png"], "no/such does not exist"),
+    (["export", "gripper", "-o", "{tmp}/model.txt"], "name a .npz file"),
+    (["simulate", "gripper", "--force-step", "0.05", "--plot", "{tmp}/x.jpg"],
+     "name a .png file"),
+    (["simulate", "gripper", "--force-step", "0.05", "-o", "{tmp}/x.png"], "name a .csv file"),
+    (["identify", "gripper", "-o", "{tmp}/no/tf.yaml"], "does not exist"),
+])
+def test_output_paths_are_checked_before_any_work(tmp_path, capsys, argv, expected):
+    code, out, err = run(capsys, *[a.format(tmp=tmp_path) for a in argv])
+    assert code == 2 and expected in err and out == "", err

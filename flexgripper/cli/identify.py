@@ -11,7 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+
 from ..errors import InputError
+from .paths import output_file
 
 DESCRIPTION = """\
 Identify the transfer function from actuator force [N] to point C's displacement along the
@@ -155,6 +157,8 @@ def run(args) -> int:
     if args.seed < 0:
         raise InputError([f"--seed: must be >= 0, got {args.seed}"])
     _hints(args, None, 1.0)                    # refuse a bad --frequency-hint before any work
+    output_file("-o", args.output, (".yaml", ".yml"))
+    output_file("--plot", args.plot, (".png",))
     model = None
     messages = []
     if _is_recording(args.source):

@@ -8,10 +8,12 @@ import math
 
 import numpy as np
 
+
 from ..errors import InputError
 from ..mechanism import load_model, modal_table, static_response, unit_gains, yield_forces
 from ..paths import resolve_mechanism
 from ..progress import Progress
+from .paths import output_file
 
 MECH_HELP = ("mechanism YAML file (see config/gripper.yaml); 'gripper' and 'fourbar' name "
              "the installed examples")
@@ -163,6 +165,7 @@ def run_modes(args) -> int:
 
 
 def run_draw(args) -> int:
+    output_file("-o", args.output, (".png",))
     model = _model(args)
     u = None
     scale = 1.0
@@ -187,6 +190,7 @@ def run_draw(args) -> int:
 
 
 def run_export(args) -> int:
+    output_file("-o", args.output, (".npz",))
     model = _model(args)
     out_names, out_rows = [], []
     for k, v in model.outputs.items():

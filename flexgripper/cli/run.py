@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+
 from ..analysis.metrics import step_metrics
 from ..analysis.resim import between_samples
 from ..dynamics import Engine
@@ -17,6 +18,7 @@ from ..errors import InputError
 from ..mechanism import unit_gains
 from ..progress import Progress
 from ..standalone import Standalone, controller_parameters, sim_parameters
+from .paths import output_file
 
 DESCRIPTION = """\
 Runs the simulated gripper on an in-process bus in simulated time — the same node logic,
@@ -122,14 +124,9 @@ def _check_numbers(args) -> None:
                         f"{MAX_SAMPLES:.3g} ({MAX_SAMPLES / 3.6e6:g} h at 1 kHz): the run "
                         f"keeps 32 bytes a sample for its report. Split the experiment, or "
                         f"run the ROS nodes, which keep nothing")
-    if args.plot is not None:
-        plot = Path(args.plot)
-        if plot.suffix.lower() != ".png":
-            problems.append(f"--plot {args.plot}: name a .png file (e.g. runs/step.png)")
-        elif not plot.parent.is_dir():
-            problems.append(f"--plot {args.plot}: the folder {plot.parent} does not exist")
     if problems:
         raise InputError(problems)
+    output_file("--plot", args.plot, (".png",))
 
 
 def run(args) -> int:

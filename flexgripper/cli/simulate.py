@@ -7,11 +7,13 @@ import math
 
 import numpy as np
 
+
 from ..dynamics import Engine
 from ..errors import InputError
 from ..mechanism import load_model
 from ..paths import resolve_mechanism
 from ..progress import Progress
+from .paths import output_file
 
 DESCRIPTION = """\
 Step response of the simulated device: the actuator force steps to --force-step at t = 0 and
@@ -72,6 +74,8 @@ def simulate_step(model, force, duration, dt, full=False, modes=None, progress=N
 
 
 def run(args) -> int:
+    output_file("-o", args.output, (".csv",))
+    output_file("--plot", args.plot, (".png",))
     model = load_model(resolve_mechanism(args.mechanism))
     f = np.asarray(args.force_step, dtype=float)
     if f.size != len(model.actuator_names):

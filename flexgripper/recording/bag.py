@@ -230,12 +230,12 @@ def _prepare_folder(bag_dir: Path, overwrite: bool) -> None:
         entries = sorted(bag_dir.iterdir())
         if entries and not overwrite:
             raise InputError("folder exists and is not empty (a bag is already there?); "
-                             "choose a new path or pass overwrite=True", where=str(bag_dir))
+                             "choose a new folder or overwrite it (--overwrite)", where=str(bag_dir))
         ours = [e for e in entries if e.is_file() and (
             e.name in ("metadata.yaml", ".metadata.yaml.tmp") or e.suffix == ".mcap")]
         others = [e.name for e in entries if e not in ours]
         if others:
-            raise InputError("overwrite=True replaces a bag, but this folder also holds "
+            raise InputError("overwriting replaces a bag, but this folder also holds "
                              f"{', '.join(others[:5])}; not deleting them", where=str(bag_dir))
         for e in ours:
             e.unlink()
