@@ -11,7 +11,11 @@ from pathlib import Path
 
 from .errors import InputError, Problems
 
-__all__ = ["number", "read_yaml", "MAX_YAML_BYTES", "MAX_SEGMENTS"]
+__all__ = ["number", "read_yaml", "length", "MAX_YAML_BYTES", "MAX_SEGMENTS", "LENGTH_RANGE"]
+
+#: dimensions of a flexure mechanism [m]: 1 nm (thin films, asymptotic checks) to 1 m. A value
+#: outside is a unit slip: the geometry would overflow or need arrays of billions of points
+LENGTH_RANGE = (1e-9, 1.0)
 
 #: largest mechanism or parameter file read [bytes]: ours are a few kB; a larger one is a
 #: mistake (a bag, a mesh) that the YAML parser would chew on for minutes
@@ -44,6 +48,17 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
         return None
     if nonneg and v < 0:
         p.add(path, f"must be >= 0, got {v:g}")
+        return None
+    return v
+
+
+def length(p: Problems, path: str, value, required: bool = True):
+    """``value`` as a length within :data:`LENGTH_RANGE` [m], or None with the problem."""
+    v = number(p, path, value, positive=True, required=required)
+    lo, hi = LENGTH_RANGE
+    if v is not None and not lo <= v <= hi:
+        p.add(path, f"must be a length from {lo:g} to {hi:g} m, got {v:g} (SI units: "
+                    f"0.5 mm is 5e-4)")
         return None
     return v
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError, Problems
 from ..materials import Material, effective_modulus
+from ..validate import LENGTH_RANGE
 from . import beam, fem
 from .profiles import Profile
 
@@ -204,8 +205,9 @@ def _check_common(width, plane, method) -> float:
         w = math.nan
         p.add("width", f"must be a number, got {width!r}")
     else:
-        if not math.isfinite(w) or w <= 0:
-            p.add("width", f"must be a finite number > 0 [m], got {width!r}")
+        lo, hi = LENGTH_RANGE
+        if not (math.isfinite(w) and lo <= w <= hi):
+            p.add("width", f"must be a length from {lo:g} to {hi:g} m, got {width!r}")
     if plane not in ("stress", "strain"):
         p.add("plane", f"must be 'stress' or 'strain', got {plane!r}")
     if method not in METHODS:

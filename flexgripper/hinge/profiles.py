@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, Problems
-from ..validate import number
+from ..validate import length, number
 
 __all__ = ["Profile", "right_circular", "corner_filleted", "elliptical", "parabolic", "leaf",
            "tabulated", "from_function", "make_profile", "PROFILE_TYPES", "PROFILE_PARAMETERS"]
@@ -69,7 +69,8 @@ class Profile:
 
 
 def _check(problems: Problems, name: str, value, positive: bool = True) -> float:
-    v = number(problems, name, value, positive=positive)
+    v = (length(problems, name, value) if positive else
+         number(problems, name, value, positive=False))
     return math.nan if v is None else v
 
 

@@ -277,6 +277,12 @@ class _File:
         self.problems: list[str] = []
 
 
+#: parsers of the records that stand outside chunks
+_READERS = {Opcode.MESSAGE: Message.read, Opcode.SCHEMA: lambda s, n: Schema.read(s),
+            Opcode.CHANNEL: lambda s, n: Channel.read(s),
+            Opcode.METADATA: lambda s, n: Metadata.read(s)}
+
+
 class BagReader:
     """Reads a bag folder or an MCAP file, streaming; see the module docstring.
 
@@ -533,19 +539,23 @@ class BagReader:
                             f.schemas[rec.id] = rec
                         elif isinstance(rec, Channel):
                             f.channels[rec.id] = rec
-                elif opcode == Opcode.MESSAGE:
-                    rec = Message.read(stream, length)
-                    if keep(rec):
-                        yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
-                elif opcode == Opcode.SCHEMA:
-                    rec = Schema.read(stream)
-                    f.schemas[rec.id] = rec
-                elif opcode == Opcode.CHANNEL:
-                    rec = Channel.read(stream)
-                    f.channels[rec.id] = rec
-                elif opcode == Opcode.METADATA:
-                    rec = Metadata.read(stream)
-                    f.metadata[rec.name] = rec.metadata
+                elif opcode in _READERS:
+                    try:            # (a record outside chunks has no CRC: parse with care)
+                        rec = _READERS[opcode](stream, length)
+                    except Exception as exc:  # noqa: BLE001 -- damage, named below
+                        f.problems.append(f"{f.path.name}: record at byte {pos} is corrupt "
+                                          f"({type(exc).__name__}); skipped")
+                        pos = end
+                        continue
+                    if opcode == Opcode.MESSAGE:
+                        if keep(rec):
+                            yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
+                    elif opcode == Opcode.SCHEMA:
+                        f.schemas[rec.id] = rec
+                    elif opcode == Opcode.CHANNEL:
+                        f.channels[rec.id] = rec
+                    else:
+                        f.metadata[rec.name] = rec.metadata
                 else:   # DATA_END or FOOTER: the data section is over
                     f.metadata_known = True
                     if not f.complete:

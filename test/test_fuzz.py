@@ -1,0 +1,178 @@
+"""Fuzz tests (Hypothesis): hostile input gets a clear refusal or a right answer, never a
+traceback, a hang, nan/inf with success, or a silent loss.
+
+- mechanism documents mutated from the shipped ones;
+- random numbers on the command line;
+- random byte damage to a recording.
+
+The profile ``ci`` (default) keeps the suite's time small; ``HYPOTHESIS_PROFILE=long``
+runs many more cases by hand.
+"""
+
+import copy
+import math
+import os
+
+import numpy as np
+import pytest
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from flexgripper.cli import main  # noqa: E402
+from flexgripper.errors import InputError  # noqa: E402
+from flexgripper.mechanism import parse_mechanism  # noqa: E402
+from flexgripper.mechanism.assembly import assemble  # noqa: E402
+from flexgripper.paths import config_path  # noqa: E402
+
+settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                 HealthCheck.too_slow])
+settings.register_profile("long", max_examples=1000, deadline=None,
+                          suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                 HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+# values a hand-edited file might hold where a number, a name or a list belongs
+WILD = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**9, 10**9),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -1.0, 1e-300, 1e300, 5e-4, 1e-9, 1e9]),
+    st.text(max_size=8), st.lists(st.floats(-1e-2, 1e-2), max_size=4),
+    st.dictionaries(st.text(max_size=4), st.integers(), max_size=2))
+
+
+def _paths(doc, prefix=()):
+    """Every (path) to a value inside the document."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield prefix + (k,)
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield prefix + (i,)
+            yield from _paths(v, prefix + (i,))
+
+
+def _base(name):
+    import yaml
+
+    text = config_path(name).read_text(encoding="utf-8")
+    doc = yaml.safe_load(text)
+    doc["hinge_method"] = "closed_form"      # fast to assemble (the FEM is tested elsewhere)
+    return doc, sorted(_paths(doc), key=str)
+
+
+BASES = {name: _base(name) for name in ("gripper.yaml", "fourbar.yaml")}
+
+
+@given(name=st.sampled_from(sorted(BASES)), picks=st.lists(
+    st.tuples(st.integers(0, 10**6), WILD, st.booleans()), min_size=1, max_size=3))
+def test_mutated_mechanisms_are_refused_clearly_or_assemble_to_finite_models(name, picks):
+    doc, paths = BASES[name]
+    doc = copy.deepcopy(doc)
+    for index, value, delete in picks:
+        path = paths[index % len(paths)]
+        try:
+            parent = doc
+            for key in path[:-1]:
+                parent = parent[key]
+            if delete and isinstance(parent, dict):
+                parent.pop(path[-1], None)
+            else:
+                parent[path[-1]] = value
+        except (KeyError, IndexError, TypeError):
+            continue                         # an earlier mutation removed the way there
+    try:
+        model = assemble(parse_mechanism(doc, "", name))
+    except InputError as exc:
+        assert str(exc).strip()              # a message, naming what is wrong
+        return
+    assert np.all(np.isfinite(model.frequencies)) and np.all(model.frequencies > 0)
+    assert np.all(np.isfinite(model.K)) and np.all(np.isfinite(model.M))
+
+
+def _main(argv) -> int:
+    """The command's exit status (argparse's own refusals included)."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code)
+
+
+NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([0.0, -1e-4, 1e-12, 5e-4, 5e-5, 1e6, 1e-300]))
+
+
+@given(radius=NUMBER, thickness=NUMBER, width=NUMBER)
+def test_hinge_numbers_exit_0_or_2_with_finite_figures(radius, thickness, width, capsys):
+    code = _main(["hinge", "right_circular", f"--radius={radius!r}",
+                  f"--thickness={thickness!r}", f"--width={width!r}", "--method",
+                  "closed_form", "--json"])
+    out, err = capsys.readouterr()
+    assert code in (0, 2), err
+    if code == 0:
+        import json
+
+        c = np.array(json.loads(out)["compliance"], dtype=float)
+        assert np.all(np.isfinite(c)) and np.all(np.diag(c) > 0)
+    else:
+        assert "error:" in err and "Traceback" not in err
+
+
+@given(duration=st.one_of(st.floats(-1.0, 0.02), st.sampled_from([math.nan, math.inf,
+                                                                   1e30, 0.0])),
+       force=NUMBER, step=st.one_of(st.floats(-0.01, 0.03), st.just(math.nan)))
+def test_run_numbers_exit_0_or_2(duration, force, step, capsys):
+    code = _main(["run", "--open-loop", "--no-record", f"--duration={duration!r}",
+                  f"--force-step={force!r}", f"--step-time={step!r}", "--json"])
+    out, err = capsys.readouterr()
+    assert code in (0, 2), err
+    if code == 0:
+        import json
+
+        rep = json.loads(out)
+        assert math.isfinite(rep["peak_stress_ratio"]) and math.isfinite(
+            rep["static_target"])
+    else:
+        assert "error:" in err
+
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory):
+    from flexgripper.standalone import Standalone
+
+    bag = tmp_path_factory.mktemp("fuzzbag") / "bag"
+    s = Standalone(record=bag)
+    s.command_at(0.002, [0.03])
+    s.run(0.6)
+    s.close()
+    return next(bag.glob("*.mcap"))       # (a path: a failing case prints it, not its bytes)
+
+
+@given(flips=st.lists(st.tuples(st.floats(0.0, 1.0, exclude_max=True),
+                                st.integers(1, 255)), min_size=1, max_size=4),
+       cut=st.one_of(st.none(), st.floats(0.0, 1.0)))
+def test_damaged_recordings_are_never_analysed_silently(small_bag, tmp_path_factory, flips,
+                                                        cut):
+    """Random bytes flipped (and perhaps the file cut): the analysis either refuses with a
+    message or reports the damage whenever it read fewer samples than were recorded."""
+    from flexgripper.analysis.replay import analyze
+
+    blob = bytearray(small_bag.read_bytes())
+    for where, mask in flips:
+        blob[int(where * len(blob))] ^= mask
+    if cut is not None:
+        blob = blob[:max(1, int(cut * len(blob)))]
+    path = tmp_path_factory.mktemp("damaged") / "run.mcap"
+    path.write_bytes(bytes(blob))
+    try:
+        a = analyze(path)
+    except InputError as exc:
+        assert str(exc).strip()
+        return
+    recorded = 601                                    # point_c samples of the intact run
+    read = a.timing["point_c_samples"]
+    if read < recorded:
+        assert a.damaged or a.truncated or a.problems, (read, a.problems)
