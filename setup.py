@@ -35,7 +35,7 @@ setup(
         "matplotlib>=3.6",
         "scikit-fem>=10",
     ],
-    extras_require={"test": ["pytest>=7", "rosbags>=0.9"]},
+    extras_require={"test": ["pytest>=7", "rosbags>=0.9", "hypothesis>=6.80"]},
     tests_require=["pytest"],
     zip_safe=False,
     entry_points={
