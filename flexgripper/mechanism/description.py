@@ -203,8 +203,9 @@ def _material(p: Problems, value) -> Material | None:
         if isinstance(value, dict):
             v = dict(value)
             name = v.pop("name", "custom")
-            unknown = set(v) - {"youngs_modulus", "poisson_ratio", "density", "yield_strength"}
-            for k in sorted(unknown):
+            props = {"youngs_modulus", "poisson_ratio", "density", "yield_strength"}
+            unknown = {k for k in v if not (isinstance(k, str) and k in props)}
+            for k in sorted(map(str, unknown)):
                 p.add(f"material.{k}", "is not a material property")
             return make_material(name, **{k: v[k] for k in v if k not in unknown})
         p.add("material", f"must be a name or a mapping, got {value!r}")
@@ -221,7 +222,8 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
         if not isinstance(b, dict):
             p.add(path, "must be a mapping")
             continue
-        for k in sorted(set(b) - {"name", "grounded", "outline", "mass", "centroid", "inertia"}):
+        for k in sorted(set(map(str, b)) - {"name", "grounded", "outline", "mass", "centroid",
+                                            "inertia"}):
             p.add(f"{path}.{k}", "is not a body field")
         name = _name(p, f"{path}.name", b.get("name"), seen)
         grounded = b.get("grounded", False)
@@ -267,7 +269,8 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
             continue
         name = _name(p, f"{path}.name", h.get("name"), seen)
         kind = h.get("type")
-        if kind not in PROFILE_PARAMETERS and kind != "tabulated":
+        if not isinstance(kind, str) or (kind not in PROFILE_PARAMETERS
+                                         and kind != "tabulated"):
             p.add(f"{path}.type", f"must be one of {', '.join(PROFILE_PARAMETERS)}, tabulated; "
                                   f"got {kind!r}")
             continue
@@ -341,18 +344,18 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
             continue
         name = _name(p, f"{path}.name", a.get("name"), seen)
         body = a.get("body")
-        if body not in bodies:
+        if not (isinstance(body, str) and body in bodies):
             p.add(f"{path}.body", f"no body named {body!r}")
             body = None
         point = _vec(p, f"{path}.point", a.get("point"))
         if any(v is None for v in (name, body, point)):
             continue
         if kind == "outputs":
-            for k in sorted(set(a) - {"name", "body", "point"}):
+            for k in sorted(set(map(str, a)) - {"name", "body", "point"}):
                 p.add(f"{path}.{k}", "is not an output field")
             out.append(OutputSpec(name, body, point))
             continue
-        for k in sorted(set(a) - {"name", "body", "point", "direction", "force_limits",
+        for k in sorted(set(map(str, a)) - {"name", "body", "point", "direction", "force_limits",
                                   "reaction_body"}):
             p.add(f"{path}.{k}", "is not an actuator field")
         direction = _vec(p, f"{path}.direction", a.get("direction"), unit=True)
@@ -367,7 +370,7 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
                 p.add(f"{path}.force_limits", f"min must be below max, got {lim!r}")
                 fmin = None
         reaction = a.get("reaction_body")
-        if reaction is not None and reaction not in bodies:
+        if reaction is not None and not (isinstance(reaction, str) and reaction in bodies):
             p.add(f"{path}.reaction_body", f"no body named {reaction!r}")
             reaction = None
         if bodies[body].grounded:
@@ -390,7 +393,7 @@ def _damping(p: Problems, d) -> DampingSpec | None:
     vals = [_num(p, f"damping.ratios[{i}]", r, nonneg=True) for i, r in enumerate(rs)]
     if any(v is None for v in vals):
         return None
-    for k in sorted(set(d) - {"model", "ratios", "frequencies", "modes"}):
+    for k in sorted(set(map(str, d)) - {"model", "ratios", "frequencies", "modes"}):
         p.add(f"damping.{k}", "is not a damping field")
     if model == "modal":
         return DampingSpec("modal", tuple(vals))
@@ -442,7 +445,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     if not isinstance(data, dict):
         p.add("", f"must be a mapping of fields at the top level, got {type(data).__name__}")
         p.raise_if_any()
-    for k in sorted(set(data) - _TOP_KEYS):
+    for k in sorted(set(map(str, data)) - _TOP_KEYS):
         p.add(k, f"is not a mechanism field (fields: {', '.join(sorted(_TOP_KEYS))})")
     name = data.get("name", Path(source_path).stem if source_path else "mechanism")
     mat = _material(p, data.get("material"))
@@ -451,7 +454,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     if plane not in ("stress", "strain"):
         p.add("plane", f"must be stress or strain, got {plane!r}")
     method = data.get("hinge_method", "default")
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         p.add("hinge_method", f"must be one of {', '.join(METHODS)}, got {method!r}")
     mass_model = data.get("mass_model", "consistent")
     if mass_model not in ("consistent", "lumped"):
@@ -484,10 +487,10 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
         p.add("controlled_output", "must be {name: OUTPUT, axis: x|y|theta}")
     else:
         given = {o.get("name") for o in _list(Problems(), data, "outputs", False)
-                 if isinstance(o, dict)}
-        if ctrl.get("name") not in given:
+                 if isinstance(o, dict) and isinstance(o.get("name"), str)}
+        if not (isinstance(ctrl.get("name"), str) and ctrl.get("name") in given):
             p.add("controlled_output.name", f"no output named {ctrl.get('name')!r}")
-        elif ctrl.get("axis", "x") not in AXES:
+        elif not (isinstance(ctrl.get("axis", "x"), str) and ctrl.get("axis", "x") in AXES):
             p.add("controlled_output.axis", f"must be x, y or theta, got {ctrl.get('axis')!r}")
         else:
             controlled = (ctrl["name"], AXES.index(ctrl.get("axis", "x")))
