@@ -64,7 +64,9 @@ class RunLog:
     logs: list = field(default_factory=list)         # (time, node, level, text)
 
     def arrays(self):
-        out = {k: np.frombuffer(v, dtype=float).copy() if len(v) else np.empty(0)
+        """numpy views of the log, no copy (drop them before running further: an array
+        that lends its buffer cannot grow)."""
+        out = {k: np.frombuffer(v, dtype=float) if len(v) else np.empty(0)
                for k, v in self.__dict__.items() if k != "logs"}
         n = len(self.cmd_t)
         out["cmd"] = out["cmd"].reshape(n, -1) if n else np.empty((0, 1))

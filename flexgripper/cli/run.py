@@ -214,9 +214,8 @@ def _closed_loop(args, params, record) -> int:
 FINE_DT, FINE_WINDOW = 1e-5, 10.0
 
 
-def _between(s, setpoints, duration):
+def _between(s, a, setpoints, duration):
     """One streaming re-simulation of a run's recorded commands (see between_samples)."""
-    a = s.log.arrays()
     ends = [t for t, _ in setpoints[1:]] + [duration]
     with Progress("re-simulating between the samples", int(round(duration / FINE_DT))) as bar:
         return between_samples(Engine.build(s.model, full=True), a["cmd_t"], a["cmd"],
@@ -231,7 +230,7 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
     for label, s in runs.items():
         a = s.log.arrays()
         c = s.controller
-        fine = _between(s, setpoints, duration)
+        fine = _between(s, a, setpoints, duration)
         out.setdefault("_pictures", {})[label] = fine.picture
         steps = []
         prev = cparams["initial_setpoint"]
