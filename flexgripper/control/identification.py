@@ -1159,6 +1159,10 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
         if yv_.size > 1 and np.std(yv_) < 0.05 * scale:
             notes.append("the held-out end of the record hardly moves (a settled step?): "
                          "its NRMSE says little; validate on a second experiment")
+    if v_fit is not None and math.isfinite(v_fit) and v_fit < 50.0:
+        notes.append(f"WARNING: the model predicts the validation data poorly (NRMSE "
+                     f"{v_fit:.4g} %; 100 % is exact, 0 % no better than its mean): do not "
+                     f"design from it without a better experiment")
     for i in range(len(mp)):
         for j in range(i + 1, len(mp)):
             (w1, z1, *_), (w2, z2, *_) = mp[i], mp[j]
