@@ -43,6 +43,10 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+#: most memory the step response's outputs may take [bytes] (it is written as one CSV)
+MAX_OUTPUT_BYTES = 512 << 20
+
+
 def simulate_step(model, force, duration, dt, full=False, modes=None, progress=None):
     """(Trajectory with every output row, engine) of a force step held for ``duration``."""
     if not (math.isfinite(duration) and duration > 0):
@@ -52,9 +56,14 @@ def simulate_step(model, force, duration, dt, full=False, modes=None, progress=N
     steps = int(round(duration / dt))
     if steps < 1:
         raise InputError([f"--dt: {dt} s is longer than --duration {duration} s"])
-    if steps > 50_000_000:
-        raise InputError([f"--dt: {steps} steps is too many; use a larger --dt"])
     eng = Engine.build(model, modes=modes, full=full)
+    rows = eng.output_matrix.shape[0]
+    most = int(MAX_OUTPUT_BYTES // (8 * (rows + 2)))
+    if steps > most:
+        raise InputError([f"--duration / --dt: {steps:.3g} steps would keep "
+                          f"{steps * 8 * (rows + 2) / 1e9:.3g} GB of outputs ({rows} rows); "
+                          f"at most {most:.3g} steps ({MAX_OUTPUT_BYTES >> 20} MB): use a "
+                          f"larger --dt or a shorter --duration"])
     sim = eng.new()
     f = np.asarray(force, dtype=float)
     chunk = 100_000
