@@ -78,6 +78,10 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="plot of the run (default: BAG_DIR.png beside the bag)")
     p.add_argument("--json", action="store_true", help="the report as one JSON object")
+    p.add_argument("--max-samples", type=float, default=MAX_SAMPLES, metavar="N",
+                   help=f"refuse runs of more device samples (duration x rate; default "
+                        f"{MAX_SAMPLES:.3g}, 4 h at 1 kHz: the report keeps 32 bytes a "
+                        f"sample)")
     p.set_defaults(run=run)
 
 
@@ -118,12 +122,14 @@ def _check_numbers(args) -> None:
                         f"{' '.join(f'{f:g}' for f in args.force_step)}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         problems.append(f"--duration: must be a finite time > 0 [s], got {args.duration:g}")
-    elif args.duration is not None and args.duration * (args.rate or 1000.0) > MAX_SAMPLES:
+    elif args.duration is not None and args.duration * (args.rate or 1000.0) > \
+            args.max_samples:
         problems.append(f"--duration: {args.duration:g} s at {args.rate or 1000.0:g} Hz is "
                         f"{args.duration * (args.rate or 1000.0):.3g} samples; at most "
-                        f"{MAX_SAMPLES:.3g} ({MAX_SAMPLES / 3.6e6:g} h at 1 kHz): the run "
-                        f"keeps 32 bytes a sample for its report. Split the experiment, or "
-                        f"run the ROS nodes, which keep nothing")
+                        f"--max-samples {args.max_samples:.3g} ({args.max_samples / 3.6e6:g} h "
+                        f"at 1 kHz): the run keeps 32 bytes a sample for its report. Raise "
+                        f"--max-samples if the memory is there, split the experiment, or run "
+                        f"the ROS nodes, which keep nothing")
     if problems:
         raise InputError(problems)
     output_file("--plot", args.plot, (".png",))

@@ -40,6 +40,9 @@ def add_parser(sub) -> None:
     g.add_argument("--modes", type=int, help="integrate the first N modes")
     p.add_argument("-o", "--output", metavar="TRAJ.csv", help="trajectory to write")
     p.add_argument("--plot", metavar="FILE.png", help="plot of the step response")
+    p.add_argument("--max-memory", type=float, default=MAX_OUTPUT_BYTES / 2**20, metavar="MB",
+                   help=f"refuse responses whose outputs need more memory (default "
+                        f"{MAX_OUTPUT_BYTES >> 20} MB)")
     p.set_defaults(run=run)
 
 
@@ -47,7 +50,8 @@ def add_parser(sub) -> None:
 MAX_OUTPUT_BYTES = 512 << 20
 
 
-def simulate_step(model, force, duration, dt, full=False, modes=None, progress=None):
+def simulate_step(model, force, duration, dt, full=False, modes=None, progress=None,
+                  max_bytes: float = MAX_OUTPUT_BYTES):
     """(Trajectory with every output row, engine) of a force step held for ``duration``."""
     if not (math.isfinite(duration) and duration > 0):
         raise InputError([f"--duration: must be a finite time > 0 [s], got {duration}"])
@@ -58,12 +62,13 @@ def simulate_step(model, force, duration, dt, full=False, modes=None, progress=N
         raise InputError([f"--dt: {dt} s is longer than --duration {duration} s"])
     eng = Engine.build(model, modes=modes, full=full)
     rows = eng.output_matrix.shape[0]
-    most = int(MAX_OUTPUT_BYTES // (8 * (rows + 2)))
+    most = int(max_bytes // (8 * (rows + 2)))
     if steps > most:
         raise InputError([f"--duration / --dt: {steps:.3g} steps would keep "
                           f"{steps * 8 * (rows + 2) / 1e9:.3g} GB of outputs ({rows} rows); "
-                          f"at most {most:.3g} steps ({MAX_OUTPUT_BYTES >> 20} MB): use a "
-                          f"larger --dt or a shorter --duration"])
+                          f"at most {most:.3g} steps (--max-memory {max_bytes / 2**20:g} MB): "
+                          f"use a larger --dt, a shorter --duration or a larger "
+                          f"--max-memory"])
     sim = eng.new()
     f = np.asarray(force, dtype=float)
     chunk = 100_000
@@ -92,7 +97,8 @@ def run(args) -> int:
                           f"actuator(s), got {f.size} value(s)"])
     with Progress("simulating", 1) as bar:
         time, forces, out, stress, eng, sim = simulate_step(
-            model, f, args.duration, args.dt, args.full, args.modes, progress=bar)
+            model, f, args.duration, args.dt, args.full, args.modes, progress=bar,
+            max_bytes=args.max_memory * 2**20)
     ix = eng._out["index"]
     name, axis = model.spec.controlled_output
     C = out[ix[("pos", name)]]

@@ -164,15 +164,16 @@ def hinge_mesh(profile: Profile, layers: int = 6, aspect: float = 2.0, curvature
     l = profile.length
     xn = _x_nodes(profile, layers, aspect, curvature) / l
     elements = 2 * (xn.size - 1) * layers
-    if elements > MAX_FEM_ELEMENTS:
+    most = int(float(os.environ.get("FLEXGRIPPER_MAX_FEM_ELEMENTS", MAX_FEM_ELEMENTS)))
+    if elements > most:
         from ..errors import InputError
 
         raise InputError([f"hinge FEM: this profile (length {l:.4g} m, thinnest "
                           f"{profile.min_thickness:.4g} m: {l / profile.min_thickness:.3g} "
                           f"times longer than thick) needs {elements:.3g} elements at "
-                          f"{layers} layers; at most {MAX_FEM_ELEMENTS:.3g} are meshed. A "
-                          f"hinge this slender is a beam: method 'integrated' (or "
-                          f"'closed_form') is exact in that limit"])
+                          f"{layers} layers; at most {most:.3g} are meshed "
+                          f"(FLEXGRIPPER_MAX_FEM_ELEMENTS). A hinge this slender is a beam: "
+                          f"method 'integrated' (or 'closed_form') is exact in that limit"])
     en = _eta_nodes(layers, grading)
     nx, ne = xn.size, en.size
     X, E = np.meshgrid(xn, en, indexing="ij")
