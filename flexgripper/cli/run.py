@@ -197,6 +197,10 @@ def _closed_loop(args, params, record) -> int:
     if interrupted is not None:
         duration = interrupted if cut == "designed" else duration
         setpoints = [(t, v) for t, v in setpoints if t < duration - 0.002]
+        if duration < 0.002:               # nothing to report yet
+            print(f"flexgripper run: interrupted at simulated t = {interrupted:.4g} s, "
+                  f"before anything to report", file=sys.stderr)
+            return 130
     report = _closed_loop_report(runs, setpoints, duration, params, cparams)
     pictures = report.pop("_pictures")
     plot = args.plot or (f"{record}.png" if record else None)
