@@ -165,8 +165,10 @@ class Standalone:
             L.y.append((p.x, p.y)[self.axis] - self.rest[self.axis] if self.axis < 2 else
                        2.0 * np.arctan2(msg.pose.orientation.z, msg.pose.orientation.w))
         elif name in ("force_command", "joint_command"):
-            L.cmd_t.append(now_ns * 1e-9)
-            L.cmd.extend(msg.data if name == "force_command" else msg.effort)
+            vals = msg.data if name == "force_command" else msg.effort
+            if len(vals) == len(self.model.actuator_names):   # (the device refuses others)
+                L.cmd_t.append(now_ns * 1e-9)
+                L.cmd.extend(vals)
         elif name == "setpoint":
             L.sp_t.append(now_ns * 1e-9)
             L.sp.append(msg.data)
