@@ -249,14 +249,17 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
             if c.refusal(float(v)) is not None:
                 steps.append({"time": t, "from": prev, "to": v, "refused": True})
                 continue
-            ms = step_metrics(a["t"], a["y"], t, v, start=prev, end_time=end - 1e-9)
+            stop = min(end, t + FINE_WINDOW)           # the window, as between samples
+            i0, i1 = np.searchsorted(a["t"], [t, stop])
+            ms = step_metrics(a["t"][i0:i1], a["y"][i0:i1], t, v, start=prev,
+                              end_time=stop - 1e-9)
             tf_, yf = fine.windows[i]
             mf = step_metrics(tf_, yf, t, v, start=prev)
-            w = (a["cmd_t"] >= t) & (a["cmd_t"] < end)
+            j0, j1 = np.searchsorted(a["cmd_t"], [t, end])
             steps.append({"time": t, "from": prev, "to": v, "refused": False,
                           "sampled": ms.as_dict(), "continuous": mf.as_dict(),
-                          "peak_force": float(np.max(a["cmd"][w, c.actuator])) if w.any()
-                          else math.nan})
+                          "peak_force": float(np.max(a["cmd"][j0:j1, c.actuator]))
+                          if j1 > j0 else math.nan})
             prev = v
         rep = c.design.report
         out[label] = {
