@@ -432,7 +432,7 @@ def test_between_samples_streams_what_one_batch_gives():
 def test_interval_quantiles_in_constant_memory():
     """The streaming quantiles of the sample intervals against numpy's on the same values:
     within a bin (1.2 %), and exact for a clock's exact period."""
-    from flexgripper.analysis.replay import _Quantiles
+    from flexgripper.analysis.accumulators import Quantiles as _Quantiles
 
     rng = np.random.default_rng(2)
     x = np.concatenate([1e-3 + 20e-6 * rng.standard_normal(20000),

@@ -1,0 +1,146 @@
+"""Streaming accumulators of the replay analysis: each takes one value at a time in
+constant memory (fixed-size picture, running statistics, quantiles from a histogram, the
+force held between commands)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["Envelope", "Quantiles", "Stats", "Held"]
+
+
+class Envelope:
+    """A fixed-size picture of a long signal: bins of consecutive samples with their first
+    time, min, max and mean. Up to ``capacity`` bins; when full, neighbours are merged and
+    each bin covers twice as many samples, so the memory is fixed and the picture uniform.
+    Written here because plotting libraries decimate only data already in memory."""
+
+    def __init__(self, capacity: int = 4096):
+        self.capacity = int(capacity)
+        self.width = 1                     # samples per bin
+        self._t = np.empty(capacity)
+        self._lo = np.empty(capacity)
+        self._hi = np.empty(capacity)
+        self._sum = np.empty(capacity)
+        self._n = np.zeros(capacity, dtype=np.int64)
+        self.bins = 0
+        self.count = 0
+
+    def add(self, t: float, y: float) -> None:
+        self.count += 1
+        b = self.bins - 1
+        if b >= 0 and self._n[b] < self.width:
+            if y < self._lo[b]:
+                self._lo[b] = y
+            if y > self._hi[b]:
+                self._hi[b] = y
+            self._sum[b] += y
+            self._n[b] += 1
+            return
+        if self.bins == self.capacity:
+            self._merge()
+        b = self.bins
+        self._t[b], self._lo[b], self._hi[b], self._sum[b], self._n[b] = t, y, y, y, 1
+        self.bins += 1
+
+    def _merge(self) -> None:
+        h = self.bins // 2
+        sl = slice(0, 2 * h)
+        self._t[:h] = self._t[sl][0::2]
+        self._lo[:h] = np.minimum(self._lo[sl][0::2], self._lo[sl][1::2])
+        self._hi[:h] = np.maximum(self._hi[sl][0::2], self._hi[sl][1::2])
+        self._sum[:h] = self._sum[sl][0::2] + self._sum[sl][1::2]
+        self._n[:h] = self._n[sl][0::2] + self._n[sl][1::2]
+        if self.bins % 2:                  # an odd last bin stays on its own
+            for a in (self._t, self._lo, self._hi, self._sum, self._n):
+                a[h] = a[self.bins - 1]
+            h += 1
+        self.bins = h
+        self.width *= 2
+
+    def arrays(self) -> dict:
+        n = self.bins
+        return {"t": self._t[:n].copy(), "min": self._lo[:n].copy(),
+                "max": self._hi[:n].copy(), "mean": self._sum[:n] / self._n[:n]}
+
+
+class Quantiles:
+    """Quantiles of positive values (sample intervals [s]) from a fixed histogram: 200 bins
+    per decade from 1e-7 to 1e3 (1.2 % wide, the value placed in its bin by rank), in
+    constant memory. The RMS of intervals is ruled by rare stalls; these say what a
+    typical one is."""
+
+    PER_DECADE, LO, DECADES = 200, -7, 10
+
+    def __init__(self):
+        size = self.PER_DECADE * self.DECADES + 2
+        self.counts = np.zeros(size, dtype=np.int64)
+        self.lo, self.hi = np.full(size, np.inf), np.full(size, -np.inf)
+
+    def add(self, x: float) -> None:
+        if x > 0:
+            k = int(math.floor((math.log10(x) - self.LO) * self.PER_DECADE)) + 1
+            k = min(max(k, 0), self.counts.size - 1)
+            self.counts[k] += 1
+            self.lo[k], self.hi[k] = min(self.lo[k], x), max(self.hi[k], x)
+
+    def quantile(self, q: float) -> float | None:
+        """The q-quantile; exact when its bin holds one value (a clock's exact period)."""
+        n = int(self.counts.sum())
+        if n == 0:
+            return None
+        cum = np.cumsum(self.counts)
+        k = int(np.searchsorted(cum, q * n, side="left"))
+        before = cum[k] - self.counts[k]
+        frac = (q * n - before) / self.counts[k]
+        return float(self.lo[k] + min(max(frac, 0.0), 1.0) * (self.hi[k] - self.lo[k]))
+
+
+class Stats:
+    """Running count, mean, RMS, peak |x| (Welford for the variance)."""
+
+    __slots__ = ("n", "mean", "m2", "sq", "peak", "lo", "hi")
+
+    def __init__(self):
+        self.n, self.mean, self.m2, self.sq = 0, 0.0, 0.0, 0.0
+        self.peak, self.lo, self.hi = 0.0, math.inf, -math.inf
+
+    def add(self, x: float) -> None:
+        self.n += 1
+        d = x - self.mean
+        self.mean += d / self.n
+        self.m2 += d * (x - self.mean)
+        self.sq += x * x
+        ax = abs(x)
+        if ax > self.peak:
+            self.peak = ax
+        if x < self.lo:
+            self.lo = x
+        if x > self.hi:
+            self.hi = x
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self.m2 / (self.n - 1)) if self.n > 1 else math.nan
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self.sq / self.n) if self.n else math.nan
+
+
+class Held:
+    """One actuator's commands: their statistics, and the force held from one to the next."""
+
+    __slots__ = ("stats", "variation", "sq_time", "last")
+
+    def __init__(self):
+        self.stats, self.variation, self.sq_time, self.last = Stats(), 0.0, 0.0, None
+
+    def add(self, x: float, since_last: float) -> None:
+        self.stats.add(x)
+        if self.last is not None:
+            self.variation += abs(x - self.last)
+            self.sq_time += self.last * self.last * since_last
+        self.last = x
