@@ -527,9 +527,10 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
 
 def _stamp_ns(msg) -> int:
     """A message's header stamp [ns]; 0 without one."""
+    from ..msgs import to_ns
+
     try:
-        st = msg.header.stamp
-        return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+        return to_ns(msg.header.stamp)
     except (AttributeError, TypeError, ValueError):
         return 0
 

@@ -29,7 +29,7 @@ from collections import deque
 from ..control.controller import design_controller, design_pid
 from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
-from ..msgs import time_from_ns
+from ..msgs import time_from_ns, to_ns
 from . import diag
 
 __all__ = ["ControllerNode"]
@@ -115,8 +115,7 @@ class ControllerNode:
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
         p = msg.pose.position
-        st = msg.header.stamp
-        self.sample_ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
+        self.sample_ns = to_ns(msg.header.stamp)
         if self.axis < 2:
             self.y = (p.x, p.y)[self.axis] - self.rest[self.axis]
         else:
