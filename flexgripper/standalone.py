@@ -8,6 +8,8 @@ interchangeable.
 
 from __future__ import annotations
 
+import bisect
+import math
 import time as _time
 from array import array
 from dataclasses import dataclass, field
@@ -50,9 +52,16 @@ def _doubles():
 
 @dataclass
 class RunLog:
-    """What the runner keeps of a run for metrics and plots (the bag has everything): 8
-    bytes a value (array('d')), so an hour at 1 kHz is tens of MB, not gigabytes."""
+    """What the runner keeps of a run for metrics and plots (the bag has everything).
 
+    ``keep``: windows (start, end) [s] whose samples and commands are kept (None: all);
+    8 bytes a value (array('d')). Whatever the windows, fixed-size pictures of the whole
+    run (``y_picture``, ``force_picture``: min/max/mean bins) and each segment's peak force
+    (``segments``: times [s] that split the run) are kept, so memory does not grow with a
+    long run's length."""
+
+    keep: list | None = None
+    segments: list = field(default_factory=list)
     t: array = _doubles()            # point_c stamps [s]
     y: array = _doubles()            # controlled axis displacement [m]
     cmd_t: array = _doubles()        # force_command arrival [s]
@@ -63,11 +72,40 @@ class RunLog:
     stress: array = _doubles()       # peak stress ratio (diagnostics)
     logs: list = field(default_factory=list)         # (time, node, level, text)
 
+    def __post_init__(self):
+        from .analysis.accumulators import Envelope
+
+        self.y_picture, self.force_picture = Envelope(), Envelope()
+        self.segment_peak: list = [None] * len(self.segments)     # per actuator [N]
+        self.peak_force = None
+
+    def kept(self, t: float) -> bool:
+        return self.keep is None or any(a <= t <= b for a, b in self.keep)
+
+    def sample(self, t: float, y: float) -> None:
+        self.y_picture.add(t, y)
+        if self.kept(t):
+            self.t.append(t)
+            self.y.append(y)
+
+    def command(self, t: float, values) -> None:
+        self.force_picture.add(t, values[0])
+        i = bisect.bisect_right(self.segments, t) - 1
+        for k in ((i,) if i >= 0 else ()):
+            old = self.segment_peak[k]
+            self.segment_peak[k] = list(values) if old is None else list(map(max, old,
+                                                                             values))
+        self.peak_force = list(values) if self.peak_force is None else \
+            list(map(max, self.peak_force, values))
+        if self.kept(t):
+            self.cmd_t.append(t)
+            self.cmd.extend(values)
+
     def arrays(self):
-        """numpy views of the log, no copy (drop them before running further: an array
-        that lends its buffer cannot grow)."""
+        """numpy views of the kept log, no copy (drop them before running further: an
+        array that lends its buffer cannot grow)."""
         out = {k: np.frombuffer(v, dtype=float) if len(v) else np.empty(0)
-               for k, v in self.__dict__.items() if k != "logs"}
+               for k, v in self.__dict__.items() if isinstance(v, array)}
         n = len(self.cmd_t)
         out["cmd"] = out["cmd"].reshape(n, -1) if n else np.empty((0, 1))
         return out
@@ -78,15 +116,17 @@ class Standalone:
 
     def __init__(self, mechanism=None, params: dict | None = None, record=None,
                  overwrite=False, extra_metadata: dict | None = None,
-                 controller: dict | None = None, plant=None):
+                 controller: dict | None = None, plant=None, log: RunLog | None = None):
         """``controller``: controller node parameters (closed loop); ``plant``: its
-        transfer function (default: loaded from the parameters' tf_file)."""
+        transfer function (default: loaded from the parameters' tf_file); ``log``: what
+        to keep of the run (default: everything)."""
         self.params = params if params is not None else sim_parameters()
         self.mechanism_path = resolve_mechanism(mechanism or self.params["mechanism"] or
                                                 "gripper")
         self.model = load_model(self.mechanism_path)
         self.bus = Bus()
-        self.log = RunLog()
+        self.log = RunLog() if log is None else log
+        self.command_listeners = []        # f(time [s], forces): every command applied
         self.device = DeviceNode(self.model, self.params, msgs,
                                  log=lambda lvl, txt: self._log(SIM_NODE, lvl, txt),
                                  clock_mode="external")
@@ -161,14 +201,16 @@ class Standalone:
         L = self.log
         if name == "point_c":
             p = msg.pose.position
-            L.t.append(msgs.to_ns(msg.header.stamp) * 1e-9)
-            L.y.append((p.x, p.y)[self.axis] - self.rest[self.axis] if self.axis < 2 else
-                       2.0 * np.arctan2(msg.pose.orientation.z, msg.pose.orientation.w))
+            L.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
+                     (p.x, p.y)[self.axis] - self.rest[self.axis] if self.axis < 2 else
+                     2.0 * math.atan2(msg.pose.orientation.z, msg.pose.orientation.w))
         elif name in ("force_command", "joint_command"):
             vals = msg.data if name == "force_command" else msg.effort
-            if len(vals) == len(self.model.actuator_names):   # (the device refuses others)
-                L.cmd_t.append(now_ns * 1e-9)
-                L.cmd.extend(vals)
+            if len(vals) == len(self.model.actuator_names) and \
+                    all(map(math.isfinite, vals)):             # (the device refuses others)
+                L.command(now_ns * 1e-9, vals)
+                for f in self.command_listeners:
+                    f(now_ns * 1e-9, vals)
         elif name == "setpoint":
             L.sp_t.append(now_ns * 1e-9)
             L.sp.append(msg.data)

@@ -407,7 +407,7 @@ def test_between_samples_streams_what_one_batch_gives():
     got = between_samples(eng, cmd_t, cmd, 0.2, 1e-5, [(0.01, 0.05), (0.12, 0.2)],
                           max_window=0.03, bins=500, chunk=1000)
     for (a, b), (t, y) in zip([(0.01, 0.04), (0.12, 0.15)], got.windows):
-        w = (ref.time >= a) & (ref.time <= b)
+        w = (ref.time >= a - 1e-12) & (ref.time <= b + 1e-12)
         np.testing.assert_allclose(t, ref.time[w], rtol=0, atol=1e-12)
         np.testing.assert_allclose(y, ref.outputs[0][w], rtol=1e-9, atol=1e-18)
     assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)
@@ -421,11 +421,11 @@ def test_between_samples_streams_what_one_batch_gives():
         tracemalloc.start()
         between_samples(eng, np.arange(0.0, duration, 1e-3),
                         np.full((int(round(duration / 1e-3)), 1), 0.02), duration, 1e-5,
-                        [(0.0, duration)], max_window=0.01, chunk=1 << 13)
+                        [(0.0, duration)], max_window=0.01, chunk=1 << 10)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         return peak / 1e6
-    short, long = peak_mb(0.5), peak_mb(4.0)
+    short, long = peak_mb(2.0), peak_mb(16.0)
     assert long < 1.5 * short + 2.0, (short, long)       # 8x the run, not 8x the memory
 
 
@@ -483,3 +483,51 @@ def test_a_corrupt_chunk_is_reported_counted_and_refused_unless_allowed(closed_l
     capsys.readouterr()
     assert main(["identify", str(damaged)]) == 2
     assert "damaged" in capsys.readouterr().err
+
+
+def test_a_windowed_run_log_keeps_what_the_metrics_need_and_pictures_the_rest():
+    """A run that keeps only its step windows, with the motion between the samples
+    re-simulated while it goes, against the same run keeping everything and re-simulated
+    afterwards: the windows' samples, each segment's peak force, pictures that bound
+    every sample, and the same between-samples result."""
+    from flexgripper.analysis.resim import BetweenSamples, between_samples
+    from flexgripper.dynamics import Engine
+    from flexgripper.standalone import RunLog
+
+    windows = [(0.01, 0.03), (0.05, 0.07), (0.09, 0.11)]
+
+    def one(log):
+        s = Standalone(controller=controller_parameters(), log=log)
+        for t, v in SETPOINTS:
+            s.setpoint_at(t, v)
+        live = BetweenSamples(Engine.build(s.model), END, windows, 1e-5, bins=300)
+        s.command_listeners.append(live.add)
+        s.run(END)
+        return s, live.finish()
+
+    full, _ = one(None)
+    part, live = one(RunLog(keep=windows, segments=[t for t, _ in SETPOINTS]))
+    a, b = full.log.arrays(), part.log.arrays()
+    inside = np.zeros(a["t"].size, dtype=bool)
+    for lo, hi in windows:
+        inside |= (a["t"] >= lo) & (a["t"] <= hi)
+    np.testing.assert_array_equal(b["t"], a["t"][inside])
+    np.testing.assert_array_equal(b["y"], a["y"][inside])
+    assert b["t"].size < 0.7 * a["t"].size
+    ends = [t for t, _ in SETPOINTS[1:]] + [END + 1]
+    for (t, _), e, peak in zip(SETPOINTS, ends, part.log.segment_peak):
+        w = (a["cmd_t"] >= t) & (a["cmd_t"] < e)
+        assert peak == list(a["cmd"][w].max(axis=0))
+    assert part.log.peak_force == list(a["cmd"].max(axis=0))
+    for env, (t, y) in ((part.log.y_picture, (a["t"], a["y"])),
+                        (part.log.force_picture, (a["cmd_t"], a["cmd"][:, 0]))):
+        p = env.arrays()
+        assert p["min"].min() == y.min() and p["max"].max() == y.max()
+        i = np.searchsorted(p["t"], t, side="right") - 1      # each sample's bin
+        assert np.all(p["min"][i] <= y) and np.all(y <= p["max"][i])
+    after = between_samples(Engine.build(full.model), a["cmd_t"], a["cmd"], END, 1e-5,
+                            windows, bins=300)
+    assert live.peak_stress_ratio == after.peak_stress_ratio > 0
+    for (t1, y1), (t2, y2) in zip(live.windows, after.windows):
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(y1, y2)

@@ -226,3 +226,43 @@ def test_peak_stress_between_samples_is_seen(model, full):
     for dt in np.random.default_rng(1).uniform(0.9e-3, 1.1e-3, 30):
         jit.step(float(dt))
     assert jit.peak_stress_ratio == pytest.approx(fine.peak_stress_ratio, rel=0.02)
+
+
+@pytest.mark.parametrize("full", [False, True])
+def test_stress_bound_holds_at_every_later_instant(model, full):
+    """Engine.stress_bound bounds the stress after a state for as long as its force is
+    held: random states against the stress sampled densely over many periods; the bound
+    is attained by the static state (no motion, nothing to bound)."""
+    eng = Engine.build(model, full=full)
+    rng = np.random.default_rng(3)
+    m, S = eng.size, eng._out["stress_all"]
+    f0 = 2 * np.pi * model.frequencies[0]
+    for _ in range(20):
+        sim = eng.new()
+        sim.run(rng.uniform(-0.1, 0.1, (rng.integers(1, 30), 1)), 1e-4)   # some state
+        sim.set_force(rng.uniform(-0.1, 0.1, 1))
+        z0 = sim.z.copy()
+        bound = eng.stress_bound(z0[:, None])[0]
+        tr = sim.run(np.full((4000, 1), sim.command), 2 * np.pi / f0 / 200)
+        assert tr.stress.max() <= bound * (1 + 1e-12)
+    rest = eng.new()
+    rest.set_force([0.05])
+    rest.z[:m] = (eng.modal_input @ rest.command) / eng.omega ** 2
+    assert eng.stress_bound(rest.z[:, None])[0] == pytest.approx(
+        np.abs(S @ rest.z).max(), rel=1e-12)
+
+
+def test_peak_only_and_envelope_equal_the_fine_grid(model):
+    """One 1 ms step with 100 instants checked inside equals 100 steps of 10 us: the peak
+    stress (peak_only skips only steps whose bound cannot reach it) and the controlled
+    output's extremes (envelope)."""
+    eng = Engine.build(model, full=True)
+    rng = np.random.default_rng(4)
+    F = np.repeat(rng.uniform(-0.05, 0.1, (40, 1)), 25, axis=0)        # 1 s, held 25 ms
+    ref = eng.new().run(np.repeat(F, 100, axis=0), 1e-5)
+    for peak_only in (False, True):
+        tr = eng.new().run(F, 1e-3, envelope=True, instants=100, peak_only=peak_only)
+        assert tr.stress.max() == pytest.approx(ref.stress.max(), rel=1e-9)
+        y = ref.outputs[0][1:].reshape(-1, 100)
+        np.testing.assert_allclose(tr.low, y.min(axis=1), rtol=1e-9, atol=1e-18)
+        np.testing.assert_allclose(tr.high, y.max(axis=1), rtol=1e-9, atol=1e-18)

@@ -8,6 +8,8 @@ device should have done (``flexgripper analyze --resimulate``).
 
 from __future__ import annotations
 
+import math
+import time as _time
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +17,7 @@ import numpy as np
 from ..dynamics import Engine
 from ..errors import InputError
 
-__all__ = ["resimulate", "between_samples", "Between"]
+__all__ = ["resimulate", "between_samples", "BetweenSamples", "Between"]
 
 
 def resimulate(engine: Engine, cmd_t, cmd, duration: float, dt: float,
@@ -47,63 +49,197 @@ def resimulate(engine: Engine, cmd_t, cmd, duration: float, dt: float,
 
 @dataclass
 class Between:
-    """What :func:`between_samples` gives: per window its fine samples (t, y), the peak
+    """What :class:`BetweenSamples` gives: per window its fine samples (t, y), the peak
     stress ratio over the whole run (the instants inside each step included), and a
-    min/max/mean picture of y with at most ``bins`` bins, for plots."""
+    min/max/mean picture of y in at most ``bins`` bins of equal time, for plots."""
 
     windows: list            # [(t (n,), y (n,))] per window
     peak_stress_ratio: float
     picture: dict            # {"t", "lo", "hi", "mean"} arrays
 
 
-def between_samples(engine: Engine, cmd_t, cmd, duration: float, dt: float, windows,
-                    max_window: float = 10.0, bins: int = 4000,
-                    chunk: int = 1 << 15, progress=None) -> Between:
-    """The motion between the published samples, in one streaming pass: the commands held
-    from their arrival times, fed to the engine every ``dt`` over ``duration``, in chunks
-    of ``chunk`` steps (a 1 h run at 10 us is 3.6e8 steps: nothing of that size is ever
-    held). Kept: the samples of each window ``(start, end)`` [s], at most ``max_window``
-    seconds of it; the peak stress; a fixed-size picture. ``progress(done, total)``."""
-    ct = np.asarray(cmd_t, dtype=float)
-    cv = np.asarray(cmd, dtype=float).reshape(ct.size, -1)
-    steps = int(round(duration / dt))
-    if steps < 1:
-        raise InputError([f"duration: {duration} s is shorter than dt = {dt} s"])
-    na = engine.modal_input.shape[1]
-    width = max(1, -(-steps // bins))                 # samples per picture bin
-    chunk = max(width, chunk // width * width)
-    sim = engine.new()
-    wins = [(float(a), float(min(b, a + max_window))) for a, b in windows]
-    kept = [([], []) for _ in wins]
-    pic = {k: [] for k in ("t", "lo", "hi", "mean")}
-    peak = 0.0
-    for k0 in range(0, steps, chunk):
-        n = min(chunk, steps - k0)
-        starts = dt * (k0 + np.arange(n))
-        idx = np.searchsorted(ct, starts + 1e-12 * dt, side="right") - 1
-        F = np.zeros((n, na))
-        F[idx >= 0] = cv[idx[idx >= 0]]
-        tr = sim.run(F, dt)
-        t, y = dt * (k0 + np.arange(n + 1)), tr.outputs[0]
-        t, y, stress = (t, y, tr.stress) if k0 == 0 else (t[1:], y[1:], tr.stress[1:])
-        peak = max(peak, float(stress.max()))
-        for (a, b), (kt, ky) in zip(wins, kept):
-            w = (t >= a) & (t <= b)
+class BetweenSamples:
+    """The motion between the published samples, streamed: commands go in as they arrive
+    (``add``), and memory stays fixed however long the run.
+
+    The force is held from each command's arrival to the next (as the device holds it).
+    Inside the ``windows`` (start, end) [s], at most ``max_window`` seconds each, the
+    engine steps every ``fine_dt`` and the samples are kept; elsewhere one exact step spans
+    each command interval, with the controlled output's extremes and the stress checked at
+    instants ``fine_dt`` apart inside it (the stress only where its bound could pass the
+    peak: :meth:`Engine.stress_bound`). The peak stress and the picture are therefore those
+    of a ``fine_dt`` grid over the whole run, at a hundredth of its cost at 1 kHz.
+    """
+
+    def __init__(self, engine: Engine, duration: float, windows, fine_dt: float = 1e-5,
+                 max_window: float = 10.0, bins: int = 4000, chunk: int = 4096):
+        if not (math.isfinite(duration) and duration > 0):
+            raise InputError([f"duration: must be a finite time > 0 [s], got {duration}"])
+        if not (math.isfinite(fine_dt) and 0 < fine_dt <= duration):
+            raise InputError([f"fine_dt: must be in (0, duration] [s], got {fine_dt}"])
+        self.engine, self.duration, self.fine_dt = engine, float(duration), float(fine_dt)
+        self._end_ns = _ns(duration)
+        self.windows = [(float(a), float(min(b, a + max_window))) for a, b in windows]
+        self._kept = [([], []) for _ in self.windows]
+        self._sim = engine.new()
+        self._na = engine.modal_input.shape[1]
+        self._t_ns, self._f = 0, np.zeros(self._na)      # held from _t_ns
+        self._queue_t, self._queue_f = [], []
+        self.chunk = int(chunk)
+        self._bins = _TimeBins(self.duration, bins)
+        self.wall_time = 0.0
+        self._sample(np.zeros(1), np.zeros(1))            # the rest state at t = 0
+
+    @property
+    def done(self) -> float:
+        """Simulated time re-simulated so far [s]."""
+        return self._t_ns * 1e-9
+
+    def add(self, t: float, force) -> None:
+        """A command that arrived at t [s]; one that the device refuses (NaN/inf, a wrong
+        number of values) or that arrives after the end is ignored, as the device ignores
+        it."""
+        f = np.asarray(force, dtype=float).reshape(-1)
+        k = _ns(t)
+        if f.size != self._na or not np.all(np.isfinite(f)) or k >= self._end_ns:
+            return
+        k = max(k, self._queue_t[-1] if self._queue_t else self._t_ns)   # never back
+        self._queue_t.append(k)
+        self._queue_f.append(f)
+        if len(self._queue_t) >= self.chunk:
+            self._advance(final=False)
+
+    def finish(self, end: float | None = None) -> Between:
+        """Re-simulate the rest of the run (to ``end`` [s] if it was cut short); the
+        result."""
+        if end is not None:
+            self._end_ns = max(self._t_ns, min(self._end_ns, _ns(end)))
+        self._advance(final=True)
+        windows = [(np.concatenate(kt) if kt else np.empty(0),
+                    np.concatenate(ky) if ky else np.empty(0)) for kt, ky in self._kept]
+        return Between(windows, float(self._sim.peak_stress_ratio), self._bins.picture())
+
+    # -- the work ---------------------------------------------------------------------
+    def _advance(self, final: bool) -> None:
+        """The queued command intervals, up to the last command (or the end, ``final``)."""
+        t0 = _time.perf_counter()
+        edges = [self._t_ns] + self._queue_t + ([self._end_ns] if final else [])
+        forces = [self._f] + self._queue_f
+        self._queue_t, self._queue_f = [], []
+        edges = np.asarray(edges, dtype=np.int64)
+        F = np.asarray(forces[:edges.size - 1]).reshape(-1, self._na)
+        keep = np.diff(edges) > 0                          # a later command at one instant wins
+        starts, stops, F = edges[:-1][keep], edges[1:][keep], F[keep]
+        if not final:
+            self._f = forces[-1]
+        for a, b, fine in _runs(starts, stops, self._fine_mask(starts, stops)):
+            (self._fine if fine else self._coarse)(starts[a:b], stops[a:b], F[a:b])
+        self._t_ns = int(edges[-1])
+        self.wall_time += _time.perf_counter() - t0
+
+    def _fine_mask(self, starts, stops) -> np.ndarray:
+        fine = np.zeros(starts.size, dtype=bool)
+        for a, b in self.windows:
+            fine |= (stops > _ns(a)) & (starts <= _ns(b))
+        return fine
+
+    def _coarse(self, starts, stops, F) -> None:
+        """One exact step per interval; runs of equal length go in one batch."""
+        lengths = stops - starts
+        for a, b, _ in _runs(starts, stops, lengths):
+            dt = int(lengths[a]) * 1e-9
+            n = max(1, int(math.ceil(dt / self.fine_dt - 1e-9)))
+            tr = self._sim.run(F[a:b], dt, envelope=True, instants=n, peak_only=True)
+            t, y = stops[a:b] * 1e-9, tr.outputs[0, 1:]
+            self._bins.add(t, tr.low, tr.high, y)
+            self._keep(t, y)                  # a window may start at its end
+
+    def _fine(self, starts, stops, F) -> None:
+        """Steps of fine_dt (or a little shorter, to fit) from the first start to the last
+        stop, the force of the interval each step starts in; in pieces of bounded size."""
+        t0, t1 = int(starts[0]), int(stops[-1])
+        n = max(1, int(math.ceil((t1 - t0) * 1e-9 / self.fine_dt - 1e-9)))
+        dt = (t1 - t0) * 1e-9 / n
+        piece = 1 << 13
+        for k0 in range(0, n, piece):
+            k = np.arange(k0, min(n, k0 + piece))
+            at = t0 + np.rint(k * dt * 1e9).astype(np.int64)
+            idx = np.searchsorted(starts, at, side="right") - 1
+            tr = self._sim.run(F[idx], dt)
+            t = (t0 + np.rint((k + 1) * dt * 1e9)) * 1e-9
+            self._sample(t, tr.outputs[0, 1:])
+
+    def _sample(self, t, y) -> None:
+        self._bins.add(t, y, y, y)
+        self._keep(t, y)
+
+    def _keep(self, t, y) -> None:
+        for (a, b), (kt, ky) in zip(self.windows, self._kept):
+            w = (t >= a - 1e-12) & (t <= b + 1e-12)
             if w.any():
                 kt.append(t[w])
                 ky.append(y[w])
-        _picture(pic, t, y, width)
-        if progress is not None:
-            progress(k0 + n, steps)
-    windows_out = [(np.concatenate(kt) if kt else np.empty(0),
-                    np.concatenate(ky) if ky else np.empty(0)) for kt, ky in kept]
-    return Between(windows_out, peak, {k: np.concatenate(v) for k, v in pic.items()})
 
 
-def _picture(pic: dict, t, y, width: int) -> None:
-    """Append bins of ``width`` consecutive samples (the last one may be shorter)."""
-    edges = np.arange(0, t.size, width)
-    pic["t"].append(t[edges])
-    pic["lo"].append(np.minimum.reduceat(y, edges))
-    pic["hi"].append(np.maximum.reduceat(y, edges))
-    pic["mean"].append(np.add.reduceat(y, edges) / np.diff(np.r_[edges, t.size]))
+def between_samples(engine: Engine, cmd_t, cmd, duration: float, dt: float, windows,
+                    max_window: float = 10.0, bins: int = 4000, chunk: int = 4096,
+                    progress=None) -> Between:
+    """:class:`BetweenSamples` over commands already recorded (arrival times cmd_t [s],
+    forces cmd (n, nact) [N]). ``progress(done, total)`` in simulated seconds."""
+    ct = np.asarray(cmd_t, dtype=float)
+    cv = np.asarray(cmd, dtype=float).reshape(ct.size, -1)
+    if ct.size and np.any(np.diff(ct) < 0):
+        raise InputError(["commands: arrival times must not go back"])
+    acc = BetweenSamples(engine, duration, windows, dt, max_window, bins, chunk)
+    for t, f in zip(ct, cv):
+        acc.add(t, f)
+        if progress is not None and not len(acc._queue_t):
+            progress(acc.done, duration)
+    out = acc.finish()
+    if progress is not None:
+        progress(duration, duration)
+    return out
+
+
+def _ns(t: float) -> int:
+    return int(round(float(t) * 1e9))
+
+
+def _runs(starts, stops, key):
+    """(first, past-last, value) of the stretches of equal ``key``."""
+    key = np.asarray(key)
+    if not key.size:
+        return []
+    cut = np.flatnonzero(key[1:] != key[:-1]) + 1
+    first = np.r_[0, cut]
+    last = np.r_[cut, key.size]
+    return [(int(a), int(b), key[a]) for a, b in zip(first, last)]
+
+
+class _TimeBins:
+    """min/max/mean of a signal in ``bins`` equal bins of time over [0, duration], filled
+    in time order: the picture of a run of any length in fixed memory."""
+
+    def __init__(self, duration: float, bins: int):
+        self.width = duration / bins
+        self.bins = bins
+        self.lo = np.full(bins, np.inf)
+        self.hi = np.full(bins, -np.inf)
+        self.sum = np.zeros(bins)
+        self.n = np.zeros(bins, dtype=np.int64)
+
+    def add(self, t, lo, hi, y) -> None:
+        if not np.size(t):
+            return
+        i = np.minimum((np.asarray(t) / self.width).astype(np.int64), self.bins - 1)
+        first = np.r_[0, np.flatnonzero(np.diff(i)) + 1]
+        b = i[first]
+        self.lo[b] = np.minimum(self.lo[b], np.minimum.reduceat(lo, first))
+        self.hi[b] = np.maximum(self.hi[b], np.maximum.reduceat(hi, first))
+        self.sum[b] += np.add.reduceat(y, first)
+        self.n[b] += np.diff(np.r_[first, i.size])
+
+    def picture(self) -> dict:
+        ok = self.n > 0
+        return {"t": np.flatnonzero(ok) * self.width, "lo": self.lo[ok], "hi": self.hi[ok],
+                "mean": self.sum[ok] / self.n[ok]}

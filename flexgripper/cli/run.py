@@ -12,12 +12,12 @@ import numpy as np
 
 
 from ..analysis.metrics import step_metrics
-from ..analysis.resim import between_samples
+from ..analysis.resim import BetweenSamples
 from ..dynamics import Engine
 from ..errors import InputError
 from ..mechanism import unit_gains
 from ..progress import Progress
-from ..standalone import Standalone, controller_parameters, sim_parameters
+from ..standalone import RunLog, Standalone, controller_parameters, sim_parameters
 from .paths import output_file
 
 DESCRIPTION = """\
@@ -38,7 +38,8 @@ same run with a plain PID tuned on the same transfer function (--no-pid to skip 
 """
 
 DEFAULT_SETPOINTS = ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6))
-#: most device samples one run simulates (duration x rate): 4 h at 1 kHz
+#: most device samples one run simulates (duration x rate): 4 h at 1 kHz, a bag of about
+#: 1.3 GB (90 kB per simulated second) and an hour or more of wall time
 MAX_SAMPLES = 1.44e7
 
 
@@ -80,8 +81,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="the report as one JSON object")
     p.add_argument("--max-samples", type=float, default=MAX_SAMPLES, metavar="N",
                    help=f"refuse runs of more device samples (duration x rate; default "
-                        f"{MAX_SAMPLES:.3g}, 4 h at 1 kHz: the report keeps 32 bytes a "
-                        f"sample)")
+                        f"{MAX_SAMPLES:.3g}, 4 h at 1 kHz: a bag of about 1.3 GB; the "
+                        f"run's memory does not grow with its length)")
     p.set_defaults(run=run)
 
 
@@ -127,9 +128,8 @@ def _check_numbers(args) -> None:
         problems.append(f"--duration: {args.duration:g} s at {args.rate or 1000.0:g} Hz is "
                         f"{args.duration * (args.rate or 1000.0):.3g} samples; at most "
                         f"--max-samples {args.max_samples:.3g} ({args.max_samples / 3.6e6:g} h "
-                        f"at 1 kHz): the run keeps 32 bytes a sample for its report. Raise "
-                        f"--max-samples if the memory is there, split the experiment, or run "
-                        f"the ROS nodes, which keep nothing")
+                        f"at 1 kHz, a bag of about 1.3 GB). Raise --max-samples if the disk "
+                        f"and the time are there, or split the experiment")
     if problems:
         raise InputError(problems)
     output_file("--plot", args.plot, (".png",))
@@ -171,17 +171,20 @@ def _closed_loop(args, params, record) -> int:
     if not (math.isfinite(duration) and duration > setpoints[-1][0]):
         raise InputError([f"--duration: must reach past the last setpoint change "
                           f"({setpoints[-1][0]:g} s), got {duration}"])
-    runs = {}
+    runs, fines = {}, {}
     designs = [("designed", cparams)] + ([] if args.no_pid else [("pid", dict(cparams,
                                                                              design="pid"))])
+    windows = _windows(setpoints, duration)
     interrupted = None
     for label, cp in designs:
         s = Standalone(args.mechanism, params, record=record if label == "designed" else None,
                        overwrite=args.overwrite, controller=cp,
                        extra_metadata={"experiment": {"kind": "closed_loop_setpoints",
-                                                      "setpoints": setpoints}})
+                                                      "setpoints": setpoints}},
+                       log=RunLog(keep=windows, segments=[t for t, _ in setpoints]))
         for t, v in setpoints:
             s.setpoint_at(t, v)
+        between = _between(s, windows, duration)
         try:
             with Progress(f"simulating ({label})", duration) as bar:
                 s.run(duration, progress=bar)
@@ -189,11 +192,13 @@ def _closed_loop(args, params, record) -> int:
             interrupted, cut = s.bus.now_ns * 1e-9, label
         finally:
             s.close()                      # the bag is finished either way
-        if interrupted is not None:
-            if label == "designed":
-                runs[label] = s
+        if interrupted is not None and label != "designed":
             break
+        s.wall_time -= between.wall_time   # the pipeline's speed, not the analysis'
+        fines[label] = between.finish(end=interrupted)
         runs[label] = s
+        if interrupted is not None:
+            break
     if interrupted is not None:
         duration = interrupted if cut == "designed" else duration
         setpoints = [(t, v) for t, v in setpoints if t < duration - 0.002]
@@ -201,11 +206,10 @@ def _closed_loop(args, params, record) -> int:
             print(f"flexgripper run: interrupted at simulated t = {interrupted:.4g} s, "
                   f"before anything to report", file=sys.stderr)
             return 130
-    report = _closed_loop_report(runs, setpoints, duration, params, cparams)
-    pictures = report.pop("_pictures")
+    report = _closed_loop_report(runs, fines, setpoints, duration, params, cparams)
     plot = args.plot or (f"{record}.png" if record else None)
     if plot and setpoints:
-        _plot_closed_loop(plot, runs, report, pictures)
+        _plot_closed_loop(plot, runs, report, {k: f.picture for k, f in fines.items()})
         report["plot"] = plot
     if interrupted is not None:
         report["interrupted_at"] = interrupted
@@ -224,42 +228,44 @@ def _closed_loop(args, params, record) -> int:
 FINE_DT, FINE_WINDOW = 1e-5, 10.0
 
 
-def _between(s, a, setpoints, duration):
-    """One streaming re-simulation of a run's recorded commands (see between_samples)."""
+def _windows(setpoints, duration):
+    """Per setpoint change, the stretch its metrics are taken over [s]."""
     ends = [t for t, _ in setpoints[1:]] + [duration]
-    with Progress("re-simulating between the samples", int(round(duration / FINE_DT))) as bar:
-        return between_samples(Engine.build(s.model, full=True), a["cmd_t"], a["cmd"],
-                               duration, FINE_DT,
-                               [(t, e - 1e-9) for (t, _), e in zip(setpoints, ends)],
-                               max_window=FINE_WINDOW, progress=bar)
+    return [(t, min(e - 1e-9, t + FINE_WINDOW)) for (t, _), e in zip(setpoints, ends)]
 
 
-def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
+def _between(s, windows, duration) -> BetweenSamples:
+    """The motion between the samples, re-simulated while the run goes, from the commands
+    as the device received them (see BetweenSamples)."""
+    acc = BetweenSamples(Engine.build(s.model, full=True), duration, windows, FINE_DT,
+                         max_window=FINE_WINDOW)
+    s.command_listeners.append(acc.add)
+    return acc
+
+
+def _closed_loop_report(runs, fines, setpoints, duration, params, cparams) -> dict:
     out = {"mode": "closed_loop", "duration": duration, "setpoints": setpoints,
            "control_rate": cparams["control_rate"], "publish_rate": params["publish_rate"]}
     for label, s in runs.items():
         a = s.log.arrays()
         c = s.controller
-        fine = _between(s, a, setpoints, duration)
-        out.setdefault("_pictures", {})[label] = fine.picture
+        fine = fines[label]
         steps = []
         prev = cparams["initial_setpoint"]
         for i, (t, v) in enumerate(setpoints):
-            end = setpoints[i + 1][0] if i + 1 < len(setpoints) else duration
             if c.refusal(float(v)) is not None:
                 steps.append({"time": t, "from": prev, "to": v, "refused": True})
                 continue
-            stop = min(end, t + FINE_WINDOW)           # the window, as between samples
-            i0, i1 = np.searchsorted(a["t"], [t, stop])
+            start, stop = s.log.keep[i]                # the window, as between samples
+            i0, i1 = np.searchsorted(a["t"], [start, stop + 1e-12])
             ms = step_metrics(a["t"][i0:i1], a["y"][i0:i1], t, v, start=prev,
-                              end_time=stop - 1e-9)
+                              end_time=stop)
             tf_, yf = fine.windows[i]
             mf = step_metrics(tf_, yf, t, v, start=prev)
-            j0, j1 = np.searchsorted(a["cmd_t"], [t, end])
+            peak = s.log.segment_peak[i]
             steps.append({"time": t, "from": prev, "to": v, "refused": False,
                           "sampled": ms.as_dict(), "continuous": mf.as_dict(),
-                          "peak_force": float(np.max(a["cmd"][j0:j1, c.actuator]))
-                          if j1 > j0 else math.nan})
+                          "peak_force": peak[c.actuator] if peak else math.nan})
             prev = v
         rep = c.design.report
         out[label] = {
@@ -270,7 +276,7 @@ def _closed_loop_report(runs, setpoints, duration, params, cparams) -> dict:
                            "nominal_spectral_radius", "worst_spectral_radius",
                            "predicted_overshoot_percent", "predicted_settling_time")},
             "steps": steps,
-            "peak_force": float(np.max(a["cmd"])) if a["cmd"].size else math.nan,
+            "peak_force": max(s.log.peak_force) if s.log.peak_force else math.nan,
             "peak_stress_ratio": float(s.device.sim.peak_stress_ratio),
             "peak_stress_ratio_continuous": fine.peak_stress_ratio,
             "yielded": bool(s.device.sim.yielded),
@@ -345,16 +351,15 @@ def _plot_closed_loop(path, runs, report, pictures) -> None:
                              gridspec_kw={"height_ratios": [3, 1.3]})
     colors = {"designed": "#08519c", "pid": "#cb181d"}
     for label, s in runs.items():
-        a = s.log.arrays()
         pic = pictures[label]
         name = "designed" if label == "designed" else "plain PID"
         axes[0].fill_between(pic["t"] * 1e3, pic["lo"] * 1e6, pic["hi"] * 1e6,
                              color=colors[label], lw=0.6, alpha=0.5, step="post",
                              label=f"{name}: point C (between samples)")
-        axes[0].plot(a["t"] * 1e3, a["y"] * 1e6, ".", color=colors[label], ms=2.5,
-                     label=f"{name}: point_c as published")
-        axes[1].step(a["cmd_t"] * 1e3, a["cmd"][:, 0], where="post", color=colors[label],
-                     lw=0.9, label=name)
+        _samples(axes[0], s.log.y_picture, 1e6, ".", color=colors[label], ms=2.5,
+                 label=f"{name}: point_c as published")
+        _samples(axes[1], s.log.force_picture, 1.0, "-", color=colors[label], lw=0.9,
+                 label=name, drawstyle="steps-post")
     sp = np.array(report["setpoints"])
     tt = np.r_[0.0, sp[:, 0], report["duration"]]
     vv = np.r_[0.0, sp[:, 1], sp[-1, 1]]
@@ -379,23 +384,38 @@ def _plot_closed_loop(path, runs, report, pictures) -> None:
     plt.close(fig)
 
 
+def _samples(ax, envelope, scale, style, **kw) -> None:
+    """A signal from its fixed-size picture: the samples themselves while each bin holds
+    one, else the band of each bin's min to max (a long run)."""
+    p = envelope.arrays()
+    if envelope.width == 1:
+        ax.plot(p["t"] * 1e3, p["mean"] * scale, style, **kw)
+        return
+    kw.pop("drawstyle", None)
+    kw.pop("ms", None)
+    ax.fill_between(p["t"] * 1e3, p["min"] * scale, p["max"] * scale, step="post",
+                    alpha=0.6, **kw)
+
+
 # ------------------------------------------------------------------ open loop
 def _open_loop(args, params, record) -> int:
     duration = 0.1 if args.duration is None else args.duration
+    if not (math.isfinite(args.step_time) and 0 <= args.step_time < duration):
+        raise InputError([f"--step-time: must be in [0, duration = {duration:g}) s, got "
+                          f"{args.step_time}"])
+    # the metrics' window: FINE_WINDOW after the step (an open-loop step settles in ms)
+    keep = [(0.0, min(duration, args.step_time + FINE_WINDOW))]
     s = Standalone(args.mechanism, params, record=record, overwrite=args.overwrite,
                    extra_metadata={"experiment": {"kind": "open_loop_step",
                                                   "force": args.force_step,
-                                                  "step_time": args.step_time}})
+                                                  "step_time": args.step_time}},
+                   log=RunLog(keep=keep))
     model = s.model
     f = np.asarray(args.force_step if args.force_step is not None else [0.05], dtype=float)
     if f.size != len(model.actuator_names):
         s.close()
         raise InputError([f"--force-step: the mechanism has {len(model.actuator_names)} "
                           f"actuator(s), got {f.size} value(s)"])
-    if not (math.isfinite(args.step_time) and 0 <= args.step_time < duration):
-        s.close()
-        raise InputError([f"--step-time: must be in [0, duration = {duration:g}) s, got "
-                          f"{args.step_time}"])
     s.command_at(0.0, np.zeros_like(f))
     s.command_at(args.step_time, f)
     try:
@@ -425,7 +445,7 @@ def _open_loop(args, params, record) -> int:
         "logs": [list(x) for x in log.logs],
     }
     if args.plot:
-        _plot_open_loop(args.plot, a, target, args.step_time, model.spec.name, name)
+        _plot_open_loop(args.plot, log, target, args.step_time, model.spec.name, name)
         report["plot"] = args.plot
     if args.json:
         print(json.dumps(report, indent=2))
@@ -455,7 +475,7 @@ def _fmt_s(v):
     return "not within the run" if v is None else f"{v * 1e3:.3f} ms"
 
 
-def _plot_open_loop(path, a, target, step_time, title, name):
+def _plot_open_loop(path, log, target, step_time, title, name):
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -463,16 +483,15 @@ def _plot_open_loop(path, a, target, step_time, title, name):
 
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5),
                                  gridspec_kw={"height_ratios": [3, 1]})
-    a1.plot(a["t"] * 1e3, a["y"] * 1e6, lw=1.0, label=f"point {name} (point_c)")
+    _samples(a1, log.y_picture, 1e6, "-", lw=1.0, label=f"point {name} (point_c)")
     a1.axhline(target * 1e6, color="k", ls="--", lw=0.8, label="static solution")
     a1.set_ylabel(f"{name} displacement [um]")
     a1.legend(loc="lower right", fontsize=8)
     a1.grid(True, lw=0.3)
     a1.set_title(f"{title}: open-loop force step at {step_time * 1e3:g} ms", fontsize=9)
-    if a["cmd_t"].size:
-        tt = np.append(a["cmd_t"], a["t"][-1])
-        ff = np.vstack([a["cmd"], a["cmd"][-1:]])[:, 0]
-        a2.step(tt * 1e3, ff, where="post", color="#cb181d", lw=1.0)
+    _samples(a2, log.force_picture, 1.0, "-", color="#cb181d", lw=1.0,
+             drawstyle="steps-post")
+    a2.set_xlim(a1.get_xlim())
     a2.set_ylabel("force [N]")
     a2.set_xlabel("time [ms]")
     a2.grid(True, lw=0.3)

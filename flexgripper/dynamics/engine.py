@@ -139,6 +139,13 @@ class Engine:
         S = np.vstack([Y[index[("stress", h.name)]] for h in model.hinges])
         S.setflags(write=False)
         self._out["stress_all"] = S
+        # the bound of the stress inside a step (stress_bound): each mode's weight on the
+        # stress rows, and the stress of the static state under a force
+        m2 = 2 * m
+        Sq = S[:, :m]
+        self._out["stress_weight"] = np.abs(Sq).max(axis=0)
+        self._out["stress_static"] = Sq @ (self.modal_input / (self.omega ** 2)[:, None]) + \
+            S[:, m2:]
         ctrl, axis = model.spec.controlled_output
         self._out["controlled"] = index[("pos", ctrl)].start + axis
         self._out["dc"] = np.linalg.solve(model.K, model.input_matrix)
@@ -170,31 +177,67 @@ class Engine:
         fs = float(low.max()) if low.size else float(f.min())
         return int(min(64, max(1, math.ceil(8.0 * dt * fs))))
 
-    def stress_maps(self, dt: float) -> list:
+    def instant_maps(self, dt: float, instants: int | None = None) -> list:
+        """Transitions of the state z = [q; v; f] from the start of a step of dt [s] to its
+        checked instants j dt / n, j = 1..n, n = ``instants`` or ``stress_instants(dt)``
+        (the last one is the end of the step), with the force held."""
+        n = self.stress_instants(dt) if instants is None else int(instants)
+        key = ("instant_maps", dt, n)
+        if key in self._out:
+            return self._out[key]
+        nz = self._out["Y"].shape[1]
+        m2 = 2 * self.kept.size
+        maps = []
+        for j in range(1, n + 1):
+            A, Bd = self.discretize(dt * j / n)
+            T = np.zeros((nz, nz))
+            T[:m2, :m2], T[:m2, m2:] = A, Bd
+            T[m2:, m2:] = np.eye(nz - m2)
+            maps.append(T)
+        self._keep(key, maps)
+        return maps
+
+    def stress_maps(self, dt: float, instants: int | None = None) -> list:
         """Matrices giving the stress rows at the checked instants of a step of dt [s].
 
         A step of the device may be longer than the period of the modes it integrates (1 ms
         against 1.1 ms at 1 kHz), and the stress peaks between samples. The peak is taken
-        over n = ``stress_instants(dt)`` equally spaced instants per step: matrix j (1..n)
-        maps the state z = [q; v; f] at the start of the step to the stress rows at
-        j dt / n; the last one is the end of the step.
+        over n = ``instants`` or ``stress_instants(dt)`` equally spaced instants per step:
+        matrix j (1..n) maps the state z = [q; v; f] at the start of the step to the stress
+        rows at j dt / n; the last one is the end of the step.
         """
-        key = ("stress_maps", dt)
+        n = self.stress_instants(dt) if instants is None else int(instants)
+        key = ("stress_maps", dt, n)
         if key in self._out:
             return self._out[key]
-        n = self.stress_instants(dt)
-        maps = []
         S = self._out["stress_all"]
-        m2 = 2 * self.kept.size
-        for j in range(1, n + 1):
-            A, Bd = self.discretize(dt * j / n)
-            T = np.zeros((S.shape[1], S.shape[1]))
-            T[:m2, :m2], T[:m2, m2:] = A, Bd
-            T[m2:, m2:] = np.eye(S.shape[1] - m2)
-            maps.append(S @ T)
-        if len(self._out) < 64:            # a handful of step lengths are worth keeping
-            self._out[key] = maps
+        maps = [S @ T for T in self.instant_maps(dt, n)]
+        self._keep(key, maps)
         return maps
+
+    def _keep(self, key, value) -> None:
+        if len(self._out) < 64:            # a handful of step lengths are worth keeping
+            self._out[key] = value
+
+    def stress_bound(self, Z: np.ndarray) -> np.ndarray:
+        """An upper bound of the peak stress ratio at any time after each state (columns of
+        Z, states z = [q; v; f]) while its force is held, steps of any length.
+
+        With x = q - q_static, V = v^2 + w^2 x^2 never grows (dV/dt = -4 zeta w v^2), so
+        |x(t)| <= sqrt(x^2 + (v / w)^2) for every mode and every t; the stress is the static
+        state's plus each mode's x times its column of stress rows."""
+        m = self.kept.size
+        q, v, f = Z[:m], Z[m:2 * m], Z[2 * m:]
+        w = self.omega[:, None]
+        x = q - (self.modal_input @ f) / w ** 2
+        r = np.sqrt(x * x + (v / w) ** 2)
+        return np.abs(self._out["stress_static"] @ f).max(axis=0) + \
+            self._out["stress_weight"] @ r
+
+    @property
+    def controlled_row(self) -> np.ndarray:
+        """The row of the output matrix that is the controlled output (point C's axis)."""
+        return self._out["Y"][self._out["controlled"]]
 
     @property
     def output_matrix(self) -> np.ndarray:
@@ -271,6 +314,8 @@ class Trajectory:
     outputs: np.ndarray
     stress: np.ndarray
     saturated: np.ndarray      # (N, nact)
+    low: np.ndarray | None = None    # (N,) with envelope=True: the controlled output's
+    high: np.ndarray | None = None   # min and max over step k's checked instants (its end too)
 
 
 class Simulator:
@@ -392,7 +437,8 @@ class Simulator:
             if progress is not None and n % 1000 == 0:
                 progress(duration - (end - self.time), duration)
 
-    def run(self, forces, dt: float, record: str = "controlled") -> Trajectory:
+    def run(self, forces, dt: float, record: str = "controlled", envelope: bool = False,
+            instants: int | None = None, peak_only: bool = False) -> Trajectory:
         """N steps of dt with the force forces[k] held over step k, in one vectorised pass.
 
         Exactly what N calls of ``set_force``/``step`` give, but each mode's recursion runs
@@ -400,6 +446,12 @@ class Simulator:
         runs (identification experiments, re-simulation of recordings) orders of magnitude
         faster than real time. A non-finite force anywhere refuses the whole batch before
         anything changes. ``record``: "controlled", "all" (every row of the output matrix).
+        ``envelope``: also the controlled output's extremes over the instants the stress is
+        checked at inside each step (the motion between the samples of a long step).
+        ``instants``: check that many instants per step (default ``stress_instants(dt)``).
+        ``peak_only``: only the batch's peak stress must be right; the instants of a step
+        are then evaluated only when :meth:`Engine.stress_bound` says that it could exceed
+        the peak at the samples (``stress[k]`` of the others is the sample's own).
         """
         from scipy.signal import lfilter
 
@@ -443,11 +495,18 @@ class Simulator:
         stress = np.abs(self._S @ Z).max(axis=0)
         Zs = Z[:, :N].copy()                   # the start of each step ...
         Zs[2 * m:] = applied.T                 # ... with the force held over it
-        for M in eng.stress_maps(dt)[:-1]:      # between the samples (see stress_maps)
-            stress[1:] = np.maximum(stress[1:], np.abs(M @ Zs).max(axis=0))
-        Y = eng.output_matrix if record == "all" else \
-            eng.output_matrix[eng._out["controlled"]][None, :]
+        self._stress_inside(stress[1:], Zs, dt, instants, peak_only)
+        Y = eng.output_matrix if record == "all" else eng.controlled_row[None, :]
         out = Y @ Z
+        low = high = None
+        if envelope:
+            c = eng.controlled_row
+            end = c @ Z[:, 1:]                  # each step's end, then its inside
+            low, high = end, end.copy()
+            for T in eng.instant_maps(dt, instants)[:-1]:
+                yj = (c @ T) @ Zs
+                np.minimum(low, yj, out=low)
+                np.maximum(high, yj, out=high)
         # the simulator continues from the last sample, with the last force held
         self.z[:] = Z[:, N]
         if N:
@@ -460,12 +519,30 @@ class Simulator:
             self.peak_stress_ratio = peak
             if peak > 1.0:
                 self.yielded = True
-        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat)
+        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
+
+    def _stress_inside(self, stress, Zs, dt, instants, peak_only) -> None:
+        """Raise each step's stress (in place) to its peak over the instants inside it
+        (see Engine.stress_maps), for every step or, ``peak_only``, for those whose bound
+        passes the peak found so far."""
+        maps = self.engine.stress_maps(dt, instants)[:-1]
+        if not maps or not stress.size:
+            return
+        if peak_only:
+            level = max(self.peak_stress_ratio, float(stress.max()))
+            cols = np.flatnonzero(self.engine.stress_bound(Zs) > level)
+            if not cols.size:
+                return
+            Zs = Zs[:, cols]
+        else:
+            cols = slice(None)
+        for M in maps:
+            stress[cols] = np.maximum(stress[cols], np.abs(M @ Zs).max(axis=0))
 
     # -- output -----------------------------------------------------------------------
     def controlled(self) -> float:
         """The controlled output now (point C along its axis) [m or rad]."""
-        return float(self.engine.output_matrix[self.engine._out["controlled"]] @ self.z)
+        return float(self.engine.controlled_row @ self.z)
 
     def outputs(self) -> Outputs:
         eng = self.engine
