@@ -177,7 +177,7 @@ def test_rosbags_file_with_a_known_answer(tmp_path):
     truth = _rosbags_run(tmp_path / "bag", zeta=0.2, f_n=100.0, dt=1e-4, n=4000,
                          step_at=500, extra_topic=True)
     a = analyze(tmp_path / "bag")
-    assert a.summary["ros_distro"] is None or isinstance(a.summary["ros_distro"], str)
+    assert a.summary["ros_distro"] == "rosbags"      # what its writer put in metadata.yaml
     assert set(a.topics) == {"point_c", "force_command", "setpoint"}
     (row,) = a.steps
     z = truth["zeta"]

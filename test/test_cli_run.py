@@ -91,3 +91,69 @@ def test_a_signal_finishes_the_bag_and_prints_the_report_so_far(tmp_path, sig):
     reader = BagReader(bag)
     summary = reader.summary()
     assert not reader.truncated and summary.topics["/gripper/point_c"].count > 100
+
+
+def test_the_default_closed_loop_run(tmp_path, capsys):
+    """``flexgripper run`` as the README gives it: the designed controller meets its spec on
+    the published samples and between them, beats the plain PID, and the bag, its plot and
+    the report agree with the physics (the force at rest for each setpoint)."""
+    from flexgripper.mechanism import load_model, unit_gains
+    from flexgripper.paths import config_path
+
+    bag, png = tmp_path / "run", tmp_path / "run.png"
+    code, out, _ = run(capsys, "run", "--record", bag, "--plot", png, "--json")
+    assert code == 0
+    r = json.loads(out)
+    model = load_model(config_path("gripper.yaml"))
+    gain = unit_gains(model)["C"][0]                      # m per N at rest, along x
+    d, pid = r["designed"], r["pid"]
+    for s in d["steps"]:
+        assert not s["refused"]
+        m, c = s["sampled"], s["continuous"]
+        assert m["overshoot"] < 2 and m["settling_time"] < 0.01          # the spec
+        assert c["overshoot"] >= m["overshoot"]          # between samples sees more, not less
+        assert c["overshoot"] < 2 and abs(m["steady_state_error"]) < 0.1
+        # to hold the setpoint the actuator pushes at least its static force
+        assert s["peak_force"] >= abs(s["to"]) / gain[0] * (1 - 1e-3)
+    assert d["peak_force"] == max(s["peak_force"] for s in d["steps"])
+    assert 0 < d["peak_stress_ratio_continuous"] < 1 and not d["yielded"]
+    assert max(s["sampled"]["overshoot"] for s in pid["steps"]) > \
+        20 * max(s["sampled"]["overshoot"] for s in d["steps"])
+    assert png.read_bytes()[:4] == b"\x89PNG" and r["plot"] == str(png)
+    s = BagReader(bag).summary()
+    n = s.topics["/gripper/point_c"].count
+    assert n == round(r["duration"] * r["publish_rate"]) + 1
+    assert s.topics["/gripper/force_command"].count == n
+    assert d["messages"]["/gripper/point_c"] == n
+
+
+def test_simulate_a_step_rings_at_the_first_mode_and_settles_on_the_statics(tmp_path,
+                                                                              capsys):
+    """``flexgripper simulate``: a force step on a lightly damped mechanism overshoots by
+    exp(-zeta pi / sqrt(1 - zeta^2)) of the first mode, rings at its damped frequency and
+    settles on the static solution."""
+    import math
+
+    import numpy as np
+
+    from flexgripper.mechanism import load_model, unit_gains
+    from flexgripper.paths import config_path
+
+    csv = tmp_path / "step.csv"
+    code, out, _ = run(capsys, "simulate", "gripper", "--force-step", "0.05", "--duration",
+                       "0.3", "-o", csv)
+    assert code == 0 and "wrote" in out
+    data = np.genfromtxt(csv, delimiter=",", names=True)
+    model = load_model(config_path("gripper.yaml"))
+    static = 0.05 * unit_gains(model)["C"][0][0]
+    t, x = data["time"], data["C_x"]
+    assert t[-1] == pytest.approx(0.3) and np.all(data["force_piezo"] == 0.05)
+    assert x[-1] == pytest.approx(static, rel=1e-4)
+    z, f = model.damping_ratios[0], model.frequencies[0]
+    expected = 100 * math.exp(-z * math.pi / math.sqrt(1 - z * z))
+    assert 100 * (x.max() / static - 1) == pytest.approx(expected, rel=0.02)
+    first = t < 0.05                                      # zero crossings of the ringing
+    e = x[first] - static
+    cross = t[first][1:][np.diff(np.sign(e)) != 0]
+    period = 2 * np.median(np.diff(cross))
+    assert 1 / period == pytest.approx(f * math.sqrt(1 - z * z), rel=0.02)

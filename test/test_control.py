@@ -117,7 +117,12 @@ def test_the_design_beats_a_plain_pid(plant, designs, devices):
     assert ms_pid.overshoot > 20 * max(ms.overshoot, 0.5)
     pid10 = design_pid(plant, 1e-4, 0.0, 0.5)
     ms_pid10, _, _, _ = closed_loop(devices["nominal"], pid10, T=0.1)
-    assert ms_pid10.overshoot > 5.0 or (ms_pid10.settling_time or 1) > 0.02
+    ms10, _, _, _ = closed_loop(devices["nominal"], designs[1e-4], T=0.1)
+    # at 10 kHz the PID settles too, but later and with overshoot (measured: 8.4 %, 24 ms
+    # against 0.00003 %, 7 ms)
+    assert ms_pid10.settling_time is not None and ms10.settling_time is not None
+    assert ms_pid10.overshoot > 5.0 and ms_pid10.overshoot > 20 * max(ms10.overshoot, 0.1)
+    assert ms_pid10.settling_time > 2 * ms10.settling_time
 
 
 def test_anti_windup(plant, designs, devices):
