@@ -116,7 +116,7 @@ def main(argv=None):
     yf = full.new().run(F, 1e-5).outputs[0]
     print(f"\nreduction ({reduced.size} of {full.size} modes): step response over 200 ms, "
           f"largest difference {np.abs(yr - yf).max() / np.abs(yf).max():.2e} of the peak; "
-          f"DC gain equal to {abs(reduced.static_outputs([1.0])[reduced._out['controlled']] / full.static_outputs([1.0])[full._out['controlled']] - 1):.1e}")
+          f"DC gain equal to {abs(reduced.static_outputs([1.0])[reduced.controlled_index] / full.static_outputs([1.0])[full.controlled_index] - 1):.1e}")
     w = 2 * np.pi * np.array([100.0, 900.0, 2e3, 5e3, 10e3, 20e3])
     print("  frequency response |G_reduced / G_full - 1|:", end="")
     for wi in w:

@@ -235,7 +235,7 @@ def test_stress_bound_holds_at_every_later_instant(model, full):
     is attained by the static state (no motion, nothing to bound)."""
     eng = Engine.build(model, full=full)
     rng = np.random.default_rng(3)
-    m, S = eng.size, eng._out["stress_all"]
+    m, S = eng.size, eng.stress_matrix
     f0 = 2 * np.pi * model.frequencies[0]
     for _ in range(20):
         sim = eng.new()

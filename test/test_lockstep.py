@@ -63,7 +63,7 @@ def reference(node, forces):
     """Point C's x at samples 0..N of the exact ZOH batch run (an independent path:
     scipy lfilter per mode, not the per-step transition)."""
     tr = node.engine.new().run(np.asarray(forces)[:, None], node.period, record="all")
-    i = node.engine._out["index"][("pos", "C")].start
+    i = node.engine.output_rows(("pos", "C"))[0]
     rest = node.rest["C"][0]
     return rest + tr.outputs[i]
 

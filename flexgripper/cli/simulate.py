@@ -99,12 +99,12 @@ def run(args) -> int:
         time, forces, out, stress, eng, sim = simulate_step(
             model, f, args.duration, args.dt, args.full, args.modes, progress=bar,
             max_bytes=args.max_memory * 2**20)
-    ix = eng._out["index"]
     name, axis = model.spec.controlled_output
-    C = out[ix[("pos", name)]]
+    rows = eng.output_rows(("pos", name))
+    C = out[rows]
     applied = forces[0]
     static = eng.static_outputs(applied)       # what the saturated force holds it at
-    Cs = static[ix[("pos", name)]]
+    Cs = static[rows]
     print(f"{model.spec.name}: {eng.size} of {model.ndof} modes integrated "
           f"({'full' if eng.size == model.ndof else 'static correction for the rest'}), "
           f"{time.size - 1} steps of {args.dt:g} s")

@@ -235,6 +235,17 @@ class Engine:
             self._out["stress_weight"] @ r
 
     @property
+    def controlled_index(self) -> int:
+        """The controlled output's row in the output matrix (point C's axis)."""
+        return self._out["controlled"]
+
+    @property
+    def stress_matrix(self) -> np.ndarray:
+        """Rows mapping the state z = [q; v; f] to stress ratios (stress / yield) at every
+        hinge's candidate peak points; the peak stress ratio is max |rows @ z|."""
+        return self._out["stress_all"]
+
+    @property
     def controlled_row(self) -> np.ndarray:
         """The row of the output matrix that is the controlled output (point C's axis)."""
         return self._out["Y"][self._out["controlled"]]
