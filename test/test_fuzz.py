@@ -5,8 +5,10 @@ traceback, a hang, nan/inf with success, or a silent loss.
 - random numbers on the command line;
 - random byte damage to a recording.
 
-The profile ``ci`` (default) keeps the suite's time small; ``HYPOTHESIS_PROFILE=long``
-runs many more cases by hand.
+Every case must answer within a minute and allocate at most a bounded peak (no hang, no
+work or memory that explodes with one number or one damaged length field). The profile
+``ci`` (default) keeps the suite's time small; ``HYPOTHESIS_PROFILE=long`` runs many more
+cases by hand.
 """
 
 import copy
@@ -85,12 +87,45 @@ def test_mutated_mechanisms_are_refused_clearly_or_assemble_to_finite_models(nam
         except (KeyError, IndexError, TypeError):
             continue                         # an earlier mutation removed the way there
     try:
-        model = assemble(parse_mechanism(doc, "", name))
+        with _Bounded():
+            model = assemble(parse_mechanism(doc, "", name))
     except InputError as exc:
         assert str(exc).strip()              # a message, naming what is wrong
         return
     assert np.all(np.isfinite(model.frequencies)) and np.all(model.frequencies > 0)
     assert np.all(np.isfinite(model.K)) and np.all(np.isfinite(model.M))
+
+
+class _Bounded:
+    """Fails a case that takes more than ``seconds`` (a hang) or allocates more than
+    ``megabytes`` at its peak (work that explodes with one number, or a length field of a
+    damaged file believed)."""
+
+    def __init__(self, seconds: float = 60.0, megabytes: float = 256.0):
+        self.seconds, self.megabytes = seconds, megabytes
+
+    def __enter__(self):
+        import signal
+        import tracemalloc
+
+        def hang(*_):
+            raise AssertionError(f"no answer within {self.seconds:g} s: a hang")
+        self._old = signal.signal(signal.SIGALRM, hang)
+        signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        tracemalloc.start()
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+        import tracemalloc
+
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, self._old)
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        if exc[0] is None:
+            assert peak < self.megabytes, f"{peak:.0f} MB allocated at the peak"
+        return False
 
 
 def _main(argv) -> int:
@@ -107,9 +142,10 @@ NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 
 @given(radius=NUMBER, thickness=NUMBER, width=NUMBER)
 def test_hinge_numbers_exit_0_or_2_with_finite_figures(radius, thickness, width, capsys):
-    code = _main(["hinge", "right_circular", f"--radius={radius!r}",
-                  f"--thickness={thickness!r}", f"--width={width!r}", "--method",
-                  "closed_form", "--json"])
+    with _Bounded():
+        code = _main(["hinge", "right_circular", f"--radius={radius!r}",
+                      f"--thickness={thickness!r}", f"--width={width!r}", "--method",
+                      "closed_form", "--json"])
     out, err = capsys.readouterr()
     assert code in (0, 2), err
     if code == 0:
@@ -125,8 +161,9 @@ def test_hinge_numbers_exit_0_or_2_with_finite_figures(radius, thickness, width,
                                                                    1e30, 0.0])),
        force=NUMBER, step=st.one_of(st.floats(-0.01, 0.03), st.just(math.nan)))
 def test_run_numbers_exit_0_or_2(duration, force, step, capsys):
-    code = _main(["run", "--open-loop", "--no-record", f"--duration={duration!r}",
-                  f"--force-step={force!r}", f"--step-time={step!r}", "--json"])
+    with _Bounded():
+        code = _main(["run", "--open-loop", "--no-record", f"--duration={duration!r}",
+                      f"--force-step={force!r}", f"--step-time={step!r}", "--json"])
     out, err = capsys.readouterr()
     assert code in (0, 2), err
     if code == 0:
@@ -168,7 +205,8 @@ def test_damaged_recordings_are_never_analysed_silently(small_bag, tmp_path_fact
     path = tmp_path_factory.mktemp("damaged") / "run.mcap"
     path.write_bytes(bytes(blob))
     try:
-        a = analyze(path)
+        with _Bounded(megabytes=64):                  # the intact bag is 0.1 MB
+            a = analyze(path)
     except InputError as exc:
         assert str(exc).strip()
         return
