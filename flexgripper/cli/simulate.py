@@ -126,7 +126,7 @@ def run(args) -> int:
         heads = ["time"] + [f"force_{a}" for a in model.actuator_names] + \
                 [f"{name}_x", f"{name}_y", f"{name}_theta"]
         for h in model.hinges:
-            cols.append(out[ix[("defl", h.name)]][2])
+            cols.append(out[eng.output_rows(("defl", h.name))][2])
             heads.append(f"{h.name}_theta")
         np.savetxt(args.output, np.column_stack(cols), delimiter=",", header=",".join(heads),
                    comments="", fmt="%.10e")
