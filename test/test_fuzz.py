@@ -28,6 +28,9 @@ from flexgripper.mechanism import parse_mechanism  # noqa: E402
 from flexgripper.mechanism.assembly import assemble  # noqa: E402
 from flexgripper.paths import config_path  # noqa: E402
 
+# a numpy overflow on the way to a refusal is a value the checks let through
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                  HealthCheck.too_slow])

@@ -209,6 +209,10 @@ BAD = [
     (lambda d: d["actuators"][0].update(force_limits=[1, 0]), "force_limits: min must be below"),
     (lambda d: d["hinges"][0].update(type="hyperbolic"), "hinges[0].type"),
     (lambda d: d["hinges"][3].update(radius=0.6e-3), "hinges[3].radius"),
+    # millimetres where metres belong, or a coordinate whose products overflow
+    (lambda d: d["bodies"][1].update(outline=[[0, 0], [25, 0], [25, 5]]),
+     "bodies[1].outline: coordinates must lie within 1 m of the origin (SI: metres), got 25"),
+    (lambda d: d["outputs"][0].update(point=[1e300, 0.0]), "outputs[0].point: coordinates"),
 ]
 
 

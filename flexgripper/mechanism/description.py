@@ -51,7 +51,7 @@ from ..errors import InputError, Problems
 from ..hinge.model import METHODS
 from ..hinge.profiles import PROFILE_PARAMETERS, Profile, make_profile
 from ..materials import Material, material as make_material
-from ..validate import MAX_SEGMENTS, number, read_yaml
+from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .geometry import distance_to_polygon, polygon_properties
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
@@ -165,7 +165,21 @@ def _vec(p: Problems, path: str, value, unit=False):
             p.add(path, "must not be the zero vector")
             return None
         v = v / n
+    elif not _within_reach(p, path, v):
+        return None
     return v
+
+
+def _within_reach(p: Problems, path: str, points) -> bool:
+    """Coordinates [m] of a flexure mechanism lie within LENGTH_RANGE's 1 m of the origin
+    (beyond it a slip of units, and the geometry's products overflow)."""
+    reach = LENGTH_RANGE[1]
+    far = float(np.abs(points).max())
+    if far > reach:
+        p.add(path, f"coordinates must lie within {reach:g} m of the origin (SI: metres), "
+                    f"got {far:g}")
+        return False
+    return True
 
 
 def _name(p: Problems, path: str, value, seen: set) -> str | None:
@@ -241,6 +255,8 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
                 outline = None
             elif not np.all(np.isfinite(outline)):
                 p.add(f"{path}.outline", "must be finite")
+                outline = None
+            elif not _within_reach(p, f"{path}.outline", outline):
                 outline = None
         area, centroid, J = (0.0, np.zeros(2), 0.0)
         if outline is not None:
