@@ -167,7 +167,7 @@ class Standalone:
         self.wall_time = 0.0
 
     def _add_controller(self, params: dict, plant) -> None:
-        from .control.identification import load_identified
+        from .control.identified import load_identified
         from .nodes.controller import ControllerNode
 
         if plant is None:

@@ -91,7 +91,7 @@ def find_topics(summary, namespace: str | None = None) -> tuple[dict, list]:
 
 def recorded_model(meta: dict | None, where: str = "recording"):
     """(Model or None, note): the mechanism stored in a recording's run metadata."""
-    from ..control.identification import recorded_spec
+    from ..control.recorded import recorded_spec
     from ..mechanism import assemble
 
     spec, note = recorded_spec(meta, where)
@@ -189,7 +189,7 @@ class Analysis:
         keys = ("path", "summary", "topics", "axis", "origin", "steps", "tracking", "effort",
                 "device", "controller", "timing", "truncated", "damaged", "lost_messages",
                 "problems", "notes", "identification", "resimulation")
-        from ..control.identification import plain
+        from ..control.identified import plain
 
         return plain({k: getattr(self, k) for k in keys}, finite=True)
 
@@ -650,9 +650,10 @@ def _summary_dict(s) -> dict:
 
 
 def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim) -> None:
-    from ..control.identification import (compare_with_model, frequency_hints,
-                                          load_recording, nrmse)
-    from ..control.identification import identify as identify_tf
+    from ..control.compare import compare_with_model
+    from ..control.era import frequency_hints, nrmse
+    from ..control.era import identify as identify_tf
+    from ..control.recorded import load_recording
 
     topics = result.topics
     if "point_c" not in topics or "force_command" not in topics:

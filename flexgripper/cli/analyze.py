@@ -86,7 +86,7 @@ def run(args) -> int:
         raise InputError([f"--step-window: must be a time > 0 [s], got {args.step_window}"])
     if not 0 < args.band < 1:
         raise InputError([f"--band: must be a fraction in (0, 1), got {args.band}"])
-    from ..control.identification import frequency_hints
+    from ..control.era import frequency_hints
 
     frequency_hints(args.frequency_hint, None, 1.0, option="--frequency-hint")  # early refusal
     if args.plot and Path(args.plot).exists() and not Path(args.plot).is_dir():

@@ -95,7 +95,7 @@ def _is_recording(source: str) -> bool:
 
 
 def _hints(args, model, dt):
-    from ..control.identification import frequency_hints
+    from ..control.era import frequency_hints
 
     return frequency_hints(args.frequency_hint, model, dt, option="--frequency-hint")
 
@@ -142,8 +142,11 @@ def _describe_experiment(data) -> str:
 
 
 def run(args) -> int:
-    from ..control.identification import (compare_with_model, identify, load_recording,
-                                           run_experiment, save_identified)
+    from ..control.compare import compare_with_model
+    from ..control.era import identify
+    from ..control.experiments import run_experiment
+    from ..control.identified import save_identified
+    from ..control.recorded import load_recording
     from ..dynamics import Engine
     from ..mechanism import load_model
     from ..paths import resolve_mechanism
@@ -255,7 +258,7 @@ def plot_bode(path, result, model=None, actuator: int = 0) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from ..control.identification import model_frequency_response
+    from ..control.compare import model_frequency_response
 
     fpoles = [p.frequency for p in result.poles if p.frequency > 0]
     nyq = result.nyquist
