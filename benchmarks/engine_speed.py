@@ -59,6 +59,44 @@ def batch(engine, dt, steps, repeat):
     return median_time(lambda: engine.new().run(F, dt), repeat) / steps
 
 
+def closed_loop_step(engine, repeat, dt=1e-3, steps=20000):
+    """What the device does every period in closed loop: a new force, then one step; the
+    scalar path (small models) against the matrix path it replaces, in the same run."""
+    from flexgripper.dynamics import simulator as engine_module
+
+    forces = np.random.default_rng(0).uniform(0.0, 0.05, steps).tolist()
+
+    def cost(scalar_modes):
+        saved = engine_module.SCALAR_MODES
+        engine_module.SCALAR_MODES = scalar_modes
+        try:
+            sim = engine.new()
+            sim.set_force([0.05])
+            sim.step(dt)
+            sim.step(dt)                           # the transition cached
+        finally:
+            engine_module.SCALAR_MODES = saved
+
+        def held():
+            for _ in range(steps):
+                sim.step(dt)
+
+        def changing():
+            for f in forces:
+                sim.set_force(np.array([f]) if scalar_modes == 0 else [f])
+                sim.step(dt)
+        return (median_time(held, repeat) / steps, median_time(changing, repeat) / steps,
+                sim.peak_stress_ratio)
+
+    (h0, c0, p0), (h1, c1, p1) = cost(0), cost(engine_module.SCALAR_MODES)
+    print(f"\nreduced, dt {dt:g} s, one call per step (what the node does):")
+    print(f"  step, force held:           {1e6 * h1:6.2f} us (matrix path {1e6 * h0:6.2f} us, "
+          f"{h0 / h1:4.1f} x)")
+    print(f"  set_force + step, new force: {1e6 * c1:6.2f} us (matrix path {1e6 * c0:6.2f} us, "
+          f"{c0 / c1:4.1f} x)")
+    print(f"  peak stress ratio over the same forces: {p1:.15g} vs {p0:.15g}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -78,6 +116,8 @@ def main(argv=None):
             for api, fn, n in (("step", per_step, 20000), ("batch", batch, 200000)):
                 c = fn(eng, dt, n, args.repeat)
                 print(f"{name:8s} {dt:7.0e} {api:>6s} {1e6 * c:9.3f} {1 / c:11.3e} {dt / c:12.1f}")
+
+    closed_loop_step(reduced, args.repeat)
 
     # what a user would otherwise write
     from scipy.integrate import solve_ivp

@@ -266,3 +266,48 @@ def test_peak_only_and_envelope_equal_the_fine_grid(model):
         y = ref.outputs[0][1:].reshape(-1, 100)
         np.testing.assert_allclose(tr.low, y.min(axis=1), rtol=1e-9, atol=1e-18)
         np.testing.assert_allclose(tr.high, y.max(axis=1), rtol=1e-9, atol=1e-18)
+
+
+def _two_actuators():
+    d = yaml.safe_load(config_path("gripper.yaml").read_text())
+    d["actuators"].append({"name": "side", "body": "lever_r", "point": [0.075e-3, 9.71e-3],
+                           "direction": [1, 0], "reaction_body": "base",
+                           "force_limits": [-0.05, 0.05]})
+    return assemble(parse_mechanism(d))
+
+
+@pytest.mark.parametrize("which", ["gripper", "two actuators"])
+def test_scalar_step_is_the_matrix_step(model, which):
+    """The small model's step in Python floats (the bound deciding when the instants are
+    evaluated) against the matrix step it replaces, under forces that change every step
+    and saturate: the same states to round-off and the same peak stress, bit for bit."""
+    from flexgripper.dynamics import simulator as engine_module
+
+    mdl = model if which == "gripper" else _two_actuators()
+    eng = Engine.build(mdl)
+    na = len(mdl.actuator_names)
+    rng = np.random.default_rng(7)
+    F = rng.uniform(-0.1, 0.6, (3000, na))
+    F[1000:1500] = F[1000]                                   # held: the bound skips
+    sims = {}
+    for scalar in (True, False):
+        saved = engine_module.SCALAR_MODES
+        engine_module.SCALAR_MODES = 8 if scalar else 0
+        try:
+            s = eng.new()
+            s.step(1e-3)
+            s.step(1e-3)
+        finally:
+            engine_module.SCALAR_MODES = saved
+        assert (s._scalar is not None) == scalar
+        Z = []
+        for f in F:
+            s.set_force(list(f))
+            s.step(1e-3)
+            Z.append(s.z.copy())
+        sims[scalar] = (np.array(Z), s)
+    (Za, a), (Zb, b) = sims[True], sims[False]
+    np.testing.assert_allclose(Za, Zb, rtol=0, atol=1e-12 * np.abs(Zb).max())
+    assert a.peak_stress_ratio == b.peak_stress_ratio and a.yielded == b.yielded
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+    np.testing.assert_array_equal(a.command, b.command)

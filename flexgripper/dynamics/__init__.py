@@ -7,7 +7,9 @@
 >>> sim.set_force([0.05]); sim.advance(0.02, 1e-5); sim.outputs().points["C"]
 """
 
-from .engine import CommandError, CommandStatus, Engine, Outputs, Simulator
+from .engine import Engine
+from .simulator import CommandError, CommandStatus, Outputs, Simulator, Trajectory
 from .zoh import oscillator_zoh
 
-__all__ = ["CommandError", "CommandStatus", "Engine", "Outputs", "Simulator", "oscillator_zoh"]
+__all__ = ["CommandError", "CommandStatus", "Engine", "Outputs", "Simulator", "Trajectory",
+           "oscillator_zoh"]

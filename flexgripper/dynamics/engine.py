@@ -11,14 +11,16 @@ Structure used (SPEC section 2, Dynamics):
   quasi-statically through the residual flexibility R = K^-1 B_u - sum_kept phi phi^T B_u /
   w^2, so that u = Phi_k q + R f and the steady state (DC gain) of every output stays exact.
 
-:class:`Engine` is immutable and shared (MuJoCo's model); :class:`Simulator` is the mutable
-state (MuJoCo's data): many simulators of one engine cost a few arrays each.
+:class:`Engine` is immutable and shared (MuJoCo's model); its :class:`~.simulator.Simulator`
+is the mutable state (MuJoCo's data, in :mod:`.simulator`): many simulators of one engine
+cost a few arrays each.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,11 +28,10 @@ from ..errors import InputError
 from ..mechanism.assembly import Model
 from .zoh import oscillator_zoh
 
-__all__ = ["Engine", "Simulator", "Outputs", "CommandStatus", "CommandError", "Trajectory"]
+if TYPE_CHECKING:
+    from .simulator import Simulator
 
-
-class CommandError(InputError):
-    """A force command that was refused (the previous command stays in force)."""
+__all__ = ["Engine", "STRESS_MODES_UP_TO"]
 
 
 def _support_points(S: np.ndarray) -> np.ndarray:
@@ -272,306 +273,11 @@ class Engine:
         return self.output_matrix @ np.concatenate([q, np.zeros(m), f])
 
     def new(self) -> "Simulator":
+        """A simulator of this engine at rest (see :mod:`.simulator`)."""
+        from .simulator import Simulator
+
         return Simulator(self)
-
-
-@dataclass
-class CommandStatus:
-    requested: np.ndarray
-    applied: np.ndarray
-    saturated: np.ndarray            # per actuator
-
-
-@dataclass(frozen=True)
-class Outputs:
-    """What the device reports at one instant (SI; displacements from the rest pose)."""
-
-    time: float
-    force: np.ndarray
-    points: dict                     # name -> (ux, uy, theta)
-    velocities: dict                 # name -> (vx, vy, omega)
-    hinge_deflection: dict           # name -> (ux, uy, theta), hinge frame
-    hinge_rate: dict
-    hinge_load: dict                 # name -> (Fx, Fy, Mz), hinge frame
-    stress_ratio: dict               # name -> peak stress / yield strength
-    saturated: np.ndarray
-    yielded: bool                    # a hinge is (or was, since the last reset) past yield
-    actuator_position: np.ndarray    # per actuator: its point's displacement along its
-    actuator_rate: np.ndarray        # direction [m], and its rate [m/s]
-
-    @property
-    def max_stress_ratio(self) -> float:
-        return max(self.stress_ratio.values()) if self.stress_ratio else 0.0
 
 
 #: modes up to this frequency [Hz] are resolved when the stress is checked inside a step
 STRESS_MODES_UP_TO = 20e3
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """A batch of steps: samples at t_0 .. t_N (N steps of dt) [SI].
-
-    Sample k >= 1 is the end of step k-1 seen with the force held over that step; sample 0
-    is the state before the batch. force (N, nact): the force applied over each step (after
-    saturation); stress[k] (k >= 1) is the peak over step k-1, instants inside it included;
-    outputs
-    (k, N+1): rows of the engine's output matrix (all, or the controlled output only);
-    stress (N+1,): the peak stress ratio over all hinges at each sample.
-    """
-
-    time: np.ndarray
-    force: np.ndarray
-    outputs: np.ndarray
-    stress: np.ndarray
-    saturated: np.ndarray      # (N, nact)
-    low: np.ndarray | None = None    # (N,) with envelope=True: the controlled output's
-    high: np.ndarray | None = None   # min and max over step k's checked instants (its end too)
-
-
-class Simulator:
-    """Mutable state of one simulated device: reset, set the force, advance, read outputs."""
-
-    __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
-                 "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
-                 "_last_dt")
-
-    def __init__(self, engine: Engine):
-        self.engine = engine
-        self._m = engine.kept.size
-        self._m2 = 2 * self._m
-        self._limits = engine.model.force_limits
-        self._S = engine._out["stress_all"]
-        self._dt = None
-        self._last_dt = None
-        self.reset()
-
-    def reset(self) -> None:
-        """Back to the undeformed state at rest, time 0, no force."""
-        na = self.engine.modal_input.shape[1]
-        self.z = np.zeros(2 * self._m + na)
-        self.time = 0.0
-        self.command = np.zeros(na)
-        self.saturated = np.zeros(na, dtype=bool)
-        self.refused = 0
-        self.peak_stress_ratio = 0.0
-        self.yielded = False
-
-    # -- input ------------------------------------------------------------------------
-    def set_force(self, force) -> CommandStatus:
-        """Hold ``force`` [N] (one per actuator) from now on.
-
-        NaN/inf or a wrong number of values raises :class:`CommandError` and keeps the last
-        valid command; values beyond the actuator's limits are saturated and reported.
-        """
-        names = self.engine.model.actuator_names
-        try:
-            f = np.asarray(force, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            self.refused += 1
-            raise CommandError([f"force: not numbers: {force!r}"]) from None
-        if f.size != len(names):
-            self.refused += 1
-            raise CommandError([f"force: need {len(names)} value(s) ({', '.join(names)}), got "
-                                f"{f.size}; keeping {self.command.tolist()} N"])
-        if not np.all(np.isfinite(f)):
-            self.refused += 1
-            raise CommandError([f"force: must be finite, got {f.tolist()}; keeping "
-                                f"{self.command.tolist()} N"])
-        applied = np.clip(f, self._limits[:, 0], self._limits[:, 1])
-        self.saturated = applied != f
-        self.command = applied
-        self.z[2 * self._m:] = applied
-        return CommandStatus(f, applied.copy(), self.saturated.copy())
-
-    # -- time -------------------------------------------------------------------------
-    def step(self, dt: float) -> None:
-        """Advance by dt [s] with the force held (exact for any dt).
-
-        The peak stress ratio is checked at the end of the step and, when the step is long
-        against the fastest integrated mode, at instants inside it. A step length seen twice
-        in a row gets its transition and its intra-step stress maps cached (one product
-        each per step); a new length — a jittering real-time timer — is stepped mode by
-        mode from the closed-form 2 x 2 transitions, exact too, and costs the same for a
-        microsecond as for an hour.
-        """
-        if dt == self._dt:
-            z = self.z
-            # the stress at every checked instant of the step, its end included, from the
-            # state at its start: one product, then the state update: another
-            peak = float(np.abs(self._Ssub @ z).max())
-            z[:self._m2] = self._Ad @ z
-        elif dt == self._last_dt:
-            A, Bd = self.engine.discretize(dt)
-            self._Ad = np.hstack([A, Bd])      # [q; v] <- [A | Bd] [q; v; f]: one product
-            self._Ssub = np.vstack(self.engine.stress_maps(dt))
-            self._dt = dt
-            self.step(dt)
-            return
-        else:
-            if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
-                raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
-            self._last_dt = dt
-            peak = self._step_new_length(dt)
-        self.time += dt
-        if peak > self.peak_stress_ratio:
-            self.peak_stress_ratio = peak
-            if peak > 1.0:
-                self.yielded = True
-
-    def _step_new_length(self, dt: float) -> float:
-        """One exact step of a length not seen just before, mode by mode, with no matrix
-        built: each kept mode's 2 x 2 transition is evaluated at ``n`` instants of the step
-        (n as for the stress maps), the last of which is the end of the step; returns the
-        peak stress ratio over those instants."""
-        eng, m, z = self.engine, self._m, self.z
-        n = eng.stress_instants(dt)
-        E, G = oscillator_zoh(eng.omega, eng.zeta, dt * np.arange(1, n + 1) / n)
-        q, v, f = z[:m], z[m:self._m2], z[self._m2:]
-        u = eng.modal_input @ f
-        Z = np.empty((n, z.size))
-        Z[:, :m] = E[0, 0] * q + E[0, 1] * v + G[0] * u
-        Z[:, m:self._m2] = E[1, 0] * q + E[1, 1] * v + G[1] * u
-        Z[:, self._m2:] = f
-        z[:self._m2] = Z[-1, :self._m2]
-        return float(np.abs(self._S @ Z.T).max())
-
-    def advance(self, duration: float, dt: float, progress=None) -> None:
-        """Advance by ``duration`` in steps of ``dt`` (the last step shortened to fit)."""
-        if not (math.isfinite(duration) and duration >= 0):
-            raise InputError([f"duration: must be a finite time >= 0 [s], got {duration!r}"])
-        end = self.time + duration
-        n = 0
-        while end - self.time > 1e-12 * max(1.0, end):
-            self.step(min(dt, end - self.time))
-            n += 1
-            if progress is not None and n % 1000 == 0:
-                progress(duration - (end - self.time), duration)
-
-    def run(self, forces, dt: float, record: str = "controlled", envelope: bool = False,
-            instants: int | None = None, peak_only: bool = False) -> Trajectory:
-        """N steps of dt with the force forces[k] held over step k, in one vectorised pass.
-
-        Exactly what N calls of ``set_force``/``step`` give, but each mode's recursion runs
-        as a second-order IIR filter in C (scipy.signal.lfilter), which makes long offline
-        runs (identification experiments, re-simulation of recordings) orders of magnitude
-        faster than real time. A non-finite force anywhere refuses the whole batch before
-        anything changes. ``record``: "controlled", "all" (every row of the output matrix).
-        ``envelope``: also the controlled output's extremes over the instants the stress is
-        checked at inside each step (the motion between the samples of a long step).
-        ``instants``: check that many instants per step (default ``stress_instants(dt)``).
-        ``peak_only``: only the batch's peak stress must be right; the instants of a step
-        are then evaluated only when :meth:`Engine.stress_bound` says that it could exceed
-        the peak at the samples (``stress[k]`` of the others is the sample's own).
-        """
-        from scipy.signal import lfilter
-
-        eng = self.engine
-        na = self.command.size
-        try:
-            F = np.asarray(forces, dtype=float).reshape(-1, na)
-        except (TypeError, ValueError):
-            raise CommandError([f"forces: need an array of N x {na} forces [N]"]) from None
-        if not np.all(np.isfinite(F)):
-            k = int(np.argmax(~np.all(np.isfinite(F), axis=1)))
-            raise CommandError([f"forces[{k}]: must be finite, got {F[k].tolist()}; nothing "
-                                f"was simulated"])
-        if record not in ("controlled", "all"):
-            raise InputError([f"record: must be 'controlled' or 'all', got {record!r}"])
-        if not (math.isfinite(dt) and dt > 0):
-            raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
-        applied = np.clip(F, self._limits[:, 0], self._limits[:, 1])
-        sat = applied != F
-        N, m = applied.shape[0], self._m
-        E, G = oscillator_zoh(eng.omega, eng.zeta, dt)
-        u = applied @ eng.modal_input.T                       # (N, m) modal forces
-        u = np.vstack([u, np.zeros((1, m))])
-        impulse = np.zeros(N + 1)
-        impulse[0] = 1.0
-        Z = np.empty((2 * m + na, N + 1))
-        q0, v0 = self.z[:m].copy(), self.z[m:2 * m].copy()
-        for i in range(m):
-            e00, e01, e10, e11 = E[0, 0, i], E[0, 1, i], E[1, 0, i], E[1, 1, i]
-            g0, g1 = G[0, i], G[1, i]
-            a = [1.0, -(e00 + e11), e00 * e11 - e01 * e10]
-            # forced response from rest, and free response from the current state
-            Z[i] = (lfilter([0.0, g0, e01 * g1 - e11 * g0], a, u[:, i])
-                    + lfilter([q0[i], e01 * v0[i] - e11 * q0[i]], a, impulse))
-            Z[m + i] = (lfilter([0.0, g1, e10 * g0 - e00 * g1], a, u[:, i])
-                        + lfilter([v0[i], e10 * q0[i] - e00 * v0[i]], a, impulse))
-        # sample k >= 1 is the end of step k-1, with the force that was held over it (what
-        # step() leaves behind); sample 0 is the state before the batch
-        Z[2 * m:, 0] = self.command
-        Z[2 * m:, 1:] = applied.T
-        stress = np.abs(self._S @ Z).max(axis=0)
-        Zs = Z[:, :N].copy()                   # the start of each step ...
-        Zs[2 * m:] = applied.T                 # ... with the force held over it
-        self._stress_inside(stress[1:], Zs, dt, instants, peak_only)
-        Y = eng.output_matrix if record == "all" else eng.controlled_row[None, :]
-        out = Y @ Z
-        low = high = None
-        if envelope:
-            c = eng.controlled_row
-            end = c @ Z[:, 1:]                  # each step's end, then its inside
-            low, high = end, end.copy()
-            for T in eng.instant_maps(dt, instants)[:-1]:
-                yj = (c @ T) @ Zs
-                np.minimum(low, yj, out=low)
-                np.maximum(high, yj, out=high)
-        # the simulator continues from the last sample, with the last force held
-        self.z[:] = Z[:, N]
-        if N:
-            self.command = applied[-1].copy()
-            self.saturated = sat[-1].copy()
-        t0 = self.time
-        self.time = t0 + N * dt
-        peak = float(stress.max())
-        if peak > self.peak_stress_ratio:
-            self.peak_stress_ratio = peak
-            if peak > 1.0:
-                self.yielded = True
-        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
-
-    def _stress_inside(self, stress, Zs, dt, instants, peak_only) -> None:
-        """Raise each step's stress (in place) to its peak over the instants inside it
-        (see Engine.stress_maps), for every step or, ``peak_only``, for those whose bound
-        passes the peak found so far."""
-        maps = self.engine.stress_maps(dt, instants)[:-1]
-        if not maps or not stress.size:
-            return
-        if peak_only:
-            level = max(self.peak_stress_ratio, float(stress.max()))
-            cols = np.flatnonzero(self.engine.stress_bound(Zs) > level)
-            if not cols.size:
-                return
-            Zs = Zs[:, cols]
-        else:
-            cols = slice(None)
-        for M in maps:
-            stress[cols] = np.maximum(stress[cols], np.abs(M @ Zs).max(axis=0))
-
-    # -- output -----------------------------------------------------------------------
-    def controlled(self) -> float:
-        """The controlled output now (point C along its axis) [m or rad]."""
-        return float(self.engine.controlled_row @ self.z)
-
-    def outputs(self) -> Outputs:
-        eng = self.engine
-        y = eng.output_matrix @ self.z
-        ix = eng._out["index"]
-        model = eng.model
-        pts = {n: y[ix[("pos", n)]] for n in model.outputs}
-        vel = {n: y[ix[("vel", n)]] for n in model.outputs}
-        defl = {h.name: y[ix[("defl", h.name)]] for h in model.hinges}
-        rate = {h.name: y[ix[("rate", h.name)]] for h in model.hinges}
-        load = {h.name: y[ix[("load", h.name)]] for h in model.hinges}
-        stress = {h.name: float(np.abs(y[ix[("stress", h.name)]]).max()) for h in model.hinges}
-        return Outputs(self.time, self.command.copy(), pts, vel, defl, rate, load, stress,
-                       self.saturated.copy(), self.yielded, y[ix[("actuator", "pos")]],
-                       y[ix[("actuator", "vel")]])
-
-    def state(self) -> np.ndarray:
-        """Physical displacements and velocities u, u' (ndof each) from the modal state."""
-        eng = self.engine
-        q, v, f = self.z[:self._m], self.z[self._m:2 * self._m], self.z[2 * self._m:]
-        return np.concatenate([eng.Phi @ q + eng.residual @ f, eng.Phi @ v])

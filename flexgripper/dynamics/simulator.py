@@ -1,0 +1,410 @@
+"""The mutable state of one simulated device (MuJoCo's data to the :class:`~.engine.Engine`'s
+model): set the force, step or run, read the outputs [SI].
+
+Stepping is exact for any step length (zero-order hold, :mod:`.zoh`); the peak stress ratio
+is checked at the instants inside each step (:meth:`Engine.stress_maps`), and a small model
+steps in Python floats with the instants evaluated only where the stress bound
+(:meth:`Engine.stress_bound`) could pass the peak so far.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InputError
+from .zoh import oscillator_zoh
+
+if TYPE_CHECKING:
+    from .engine import Engine
+
+__all__ = ["Simulator", "Outputs", "CommandStatus", "CommandError", "Trajectory",
+           "SCALAR_MODES"]
+
+
+class CommandError(InputError):
+    """A force command that was refused (the previous command stays in force)."""
+
+
+@dataclass
+class CommandStatus:
+    requested: np.ndarray
+    applied: np.ndarray
+    saturated: np.ndarray            # per actuator
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the device reports at one instant (SI; displacements from the rest pose)."""
+
+    time: float
+    force: np.ndarray
+    points: dict                     # name -> (ux, uy, theta)
+    velocities: dict                 # name -> (vx, vy, omega)
+    hinge_deflection: dict           # name -> (ux, uy, theta), hinge frame
+    hinge_rate: dict
+    hinge_load: dict                 # name -> (Fx, Fy, Mz), hinge frame
+    stress_ratio: dict               # name -> peak stress / yield strength
+    saturated: np.ndarray
+    yielded: bool                    # a hinge is (or was, since the last reset) past yield
+    actuator_position: np.ndarray    # per actuator: its point's displacement along its
+    actuator_rate: np.ndarray        # direction [m], and its rate [m/s]
+
+    @property
+    def max_stress_ratio(self) -> float:
+        return max(self.stress_ratio.values()) if self.stress_ratio else 0.0
+
+
+#: models of up to this many integrated modes step in Python floats (Simulator.step)
+SCALAR_MODES = 8
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A batch of steps: samples at t_0 .. t_N (N steps of dt) [SI].
+
+    Sample k >= 1 is the end of step k-1 seen with the force held over that step; sample 0
+    is the state before the batch. force (N, nact): the force applied over each step (after
+    saturation); stress[k] (k >= 1) is the peak over step k-1, instants inside it included;
+    outputs
+    (k, N+1): rows of the engine's output matrix (all, or the controlled output only);
+    stress (N+1,): the peak stress ratio over all hinges at each sample.
+    """
+
+    time: np.ndarray
+    force: np.ndarray
+    outputs: np.ndarray
+    stress: np.ndarray
+    saturated: np.ndarray      # (N, nact)
+    low: np.ndarray | None = None    # (N,) with envelope=True: the controlled output's
+    high: np.ndarray | None = None   # min and max over step k's checked instants (its end too)
+
+
+class Simulator:
+    """Mutable state of one simulated device: reset, set the force, advance, read outputs."""
+
+    __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
+                 "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
+                 "_last_dt", "_scalar", "_held")
+
+    def __init__(self, engine: Engine):
+        self.engine = engine
+        self._m = engine.kept.size
+        self._m2 = 2 * self._m
+        self._limits = engine.model.force_limits
+        self._S = engine._out["stress_all"]
+        self._dt = None
+        self._last_dt = None
+        self._scalar = self._held = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the undeformed state at rest, time 0, no force."""
+        na = self.engine.modal_input.shape[1]
+        self.z = np.zeros(2 * self._m + na)
+        self.time = 0.0
+        self.command = np.zeros(na)
+        self.saturated = np.zeros(na, dtype=bool)
+        self.refused = 0
+        self.peak_stress_ratio = 0.0
+        self.yielded = False
+
+    # -- input ------------------------------------------------------------------------
+    def set_force(self, force) -> CommandStatus:
+        """Hold ``force`` [N] (one per actuator) from now on.
+
+        NaN/inf or a wrong number of values raises :class:`CommandError` and keeps the last
+        valid command; values beyond the actuator's limits are saturated and reported.
+        """
+        if type(force) in (list, tuple, array.array):   # the nodes' path, no array work
+            status = self._set_listed(force)
+            if status is not None:
+                return status
+        names = self.engine.model.actuator_names
+        try:
+            f = np.asarray(force, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            self.refused += 1
+            raise CommandError([f"force: not numbers: {force!r}"]) from None
+        if f.size != len(names):
+            self.refused += 1
+            raise CommandError([f"force: need {len(names)} value(s) ({', '.join(names)}), got "
+                                f"{f.size}; keeping {self.command.tolist()} N"])
+        if not np.all(np.isfinite(f)):
+            self.refused += 1
+            raise CommandError([f"force: must be finite, got {f.tolist()}; keeping "
+                                f"{self.command.tolist()} N"])
+        applied = np.clip(f, self._limits[:, 0], self._limits[:, 1])
+        self.saturated = applied != f
+        self.command = applied
+        self.z[2 * self._m:] = applied
+        return CommandStatus(f, applied.copy(), self.saturated.copy())
+
+    def _set_listed(self, force) -> CommandStatus | None:
+        """set_force of a list of finite numbers of the right length; None for anything
+        else (the general path then refuses it with its message)."""
+        if len(force) != self.command.size:
+            return None
+        try:
+            f = [float(x) for x in force]
+        except (TypeError, ValueError):
+            return None
+        if not all(map(math.isfinite, f)):
+            return None
+        applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limits.tolist())]
+        self.saturated = np.array([a != x for a, x in zip(applied, f)])
+        self.command = np.array(applied)
+        self.z[self._m2:] = applied
+        return CommandStatus(np.array(f), self.command.copy(), self.saturated.copy())
+
+    # -- time -------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        """Advance by dt [s] with the force held (exact for any dt).
+
+        The peak stress ratio is checked at the end of the step and, when the step is long
+        against the fastest integrated mode, at instants inside it. A step length seen twice
+        in a row gets its transition and its intra-step stress maps cached (one product
+        each per step); a new length — a jittering real-time timer — is stepped mode by
+        mode from the closed-form 2 x 2 transitions, exact too, and costs the same for a
+        microsecond as for an hour.
+        """
+        if dt == self._dt:
+            if self._scalar is not None:
+                peak = self._step_scalar()
+            else:
+                z = self.z
+                # the stress at every checked instant of the step, its end included, from
+                # the state at its start: one product, then the state update: another
+                peak = float(np.abs(self._Ssub @ z).max())
+                z[:self._m2] = self._Ad @ z
+        elif dt == self._last_dt:
+            A, Bd = self.engine.discretize(dt)
+            self._Ad = np.hstack([A, Bd])      # [q; v] <- [A | Bd] [q; v; f]: one product
+            self._Ssub = np.vstack(self.engine.stress_maps(dt))
+            self._dt = dt
+            if self._m <= SCALAR_MODES:
+                E, G = oscillator_zoh(self.engine.omega, self.engine.zeta, dt)
+                self._scalar = [tuple(float(x) for x in (E[0, 0, i], E[0, 1, i], E[1, 0, i],
+                                                          E[1, 1, i], G[0, i], G[1, i]))
+                                for i in range(self._m)]
+                self._held = None
+            self.step(dt)
+            return
+        else:
+            if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
+                raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
+            self._last_dt = dt
+            peak = self._step_new_length(dt)
+        self.time += dt
+        if peak > self.peak_stress_ratio:
+            self.peak_stress_ratio = peak
+            if peak > 1.0:
+                self.yielded = True
+
+    def _step_scalar(self) -> float:
+        """The cached step of a small model in Python floats (numpy's per-call overhead is
+        larger than the work): each mode's 2 x 2 transition, and the stress at the checked
+        instants only when :meth:`Engine.stress_bound` says that they could pass the peak so
+        far, so the peak is the one the instants give."""
+        z, m = self.z, self._m
+        zl = z.tolist()
+        held = self._held
+        if held is None or held[0] != zl[self._m2:]:
+            held = self._held = self._held_force(zl[self._m2:])
+        _, u, qs, winv, weight, bound = held
+        new = zl[:self._m2]
+        for i, (e00, e01, e10, e11, g0, g1) in enumerate(self._scalar):
+            q, v = zl[i], zl[m + i]
+            x, y = q - qs[i], v * winv[i]
+            bound += weight[i] * math.sqrt(x * x + y * y)
+            new[i] = e00 * q + e01 * v + g0 * u[i]
+            new[m + i] = e10 * q + e11 * v + g1 * u[i]
+        peak = float(np.abs(self._Ssub @ z).max()) if bound > self.peak_stress_ratio else 0.0
+        z[:self._m2] = new
+        return peak
+
+    def _held_force(self, f: list) -> tuple:
+        """What the scalar step needs of a held force: modal forces, static modal state,
+        1 / w, the modes' stress weights and the static state's peak stress (for one
+        actuator |f| times the largest static stress per newton: no array work)."""
+        eng = self.engine
+        bm, w2, winv, weight, per_newton = self._scalar_model()
+        if len(f) == 1:
+            u = [b[0] * f[0] for b in bm]
+            static = abs(f[0]) * per_newton
+        else:
+            fa = np.asarray(f)
+            u = (eng.modal_input @ fa).tolist()
+            static = float(np.abs(eng._out["stress_static"] @ fa).max())
+        return f, u, [a / b for a, b in zip(u, w2)], winv, weight, static
+
+    def _scalar_model(self) -> tuple:
+        eng = self.engine
+        key = "scalar_model"
+        if key not in eng._out:
+            S = eng._out["stress_static"]
+            eng._out[key] = (eng.modal_input.tolist(), (eng.omega ** 2).tolist(),
+                             (1.0 / eng.omega).tolist(), eng._out["stress_weight"].tolist(),
+                             float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else None)
+        return eng._out[key]
+
+    def _step_new_length(self, dt: float) -> float:
+        """One exact step of a length not seen just before, mode by mode, with no matrix
+        built: each kept mode's 2 x 2 transition is evaluated at ``n`` instants of the step
+        (n as for the stress maps), the last of which is the end of the step; returns the
+        peak stress ratio over those instants."""
+        eng, m, z = self.engine, self._m, self.z
+        n = eng.stress_instants(dt)
+        E, G = oscillator_zoh(eng.omega, eng.zeta, dt * np.arange(1, n + 1) / n)
+        q, v, f = z[:m], z[m:self._m2], z[self._m2:]
+        u = eng.modal_input @ f
+        Z = np.empty((n, z.size))
+        Z[:, :m] = E[0, 0] * q + E[0, 1] * v + G[0] * u
+        Z[:, m:self._m2] = E[1, 0] * q + E[1, 1] * v + G[1] * u
+        Z[:, self._m2:] = f
+        z[:self._m2] = Z[-1, :self._m2]
+        return float(np.abs(self._S @ Z.T).max())
+
+    def advance(self, duration: float, dt: float, progress=None) -> None:
+        """Advance by ``duration`` in steps of ``dt`` (the last step shortened to fit)."""
+        if not (math.isfinite(duration) and duration >= 0):
+            raise InputError([f"duration: must be a finite time >= 0 [s], got {duration!r}"])
+        end = self.time + duration
+        n = 0
+        while end - self.time > 1e-12 * max(1.0, end):
+            self.step(min(dt, end - self.time))
+            n += 1
+            if progress is not None and n % 1000 == 0:
+                progress(duration - (end - self.time), duration)
+
+    def run(self, forces, dt: float, record: str = "controlled", envelope: bool = False,
+            instants: int | None = None, peak_only: bool = False) -> Trajectory:
+        """N steps of dt with the force forces[k] held over step k, in one vectorised pass.
+
+        Exactly what N calls of ``set_force``/``step`` give, but each mode's recursion runs
+        as a second-order IIR filter in C (scipy.signal.lfilter), which makes long offline
+        runs (identification experiments, re-simulation of recordings) orders of magnitude
+        faster than real time. A non-finite force anywhere refuses the whole batch before
+        anything changes. ``record``: "controlled", "all" (every row of the output matrix).
+        ``envelope``: also the controlled output's extremes over the instants the stress is
+        checked at inside each step (the motion between the samples of a long step).
+        ``instants``: check that many instants per step (default ``stress_instants(dt)``).
+        ``peak_only``: only the batch's peak stress must be right; the instants of a step
+        are then evaluated only when :meth:`Engine.stress_bound` says that it could exceed
+        the peak at the samples (``stress[k]`` of the others is the sample's own).
+        """
+        from scipy.signal import lfilter
+
+        eng = self.engine
+        na = self.command.size
+        try:
+            F = np.asarray(forces, dtype=float).reshape(-1, na)
+        except (TypeError, ValueError):
+            raise CommandError([f"forces: need an array of N x {na} forces [N]"]) from None
+        if not np.all(np.isfinite(F)):
+            k = int(np.argmax(~np.all(np.isfinite(F), axis=1)))
+            raise CommandError([f"forces[{k}]: must be finite, got {F[k].tolist()}; nothing "
+                                f"was simulated"])
+        if record not in ("controlled", "all"):
+            raise InputError([f"record: must be 'controlled' or 'all', got {record!r}"])
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
+        applied = np.clip(F, self._limits[:, 0], self._limits[:, 1])
+        sat = applied != F
+        N, m = applied.shape[0], self._m
+        E, G = oscillator_zoh(eng.omega, eng.zeta, dt)
+        u = applied @ eng.modal_input.T                       # (N, m) modal forces
+        u = np.vstack([u, np.zeros((1, m))])
+        impulse = np.zeros(N + 1)
+        impulse[0] = 1.0
+        Z = np.empty((2 * m + na, N + 1))
+        q0, v0 = self.z[:m].copy(), self.z[m:2 * m].copy()
+        for i in range(m):
+            e00, e01, e10, e11 = E[0, 0, i], E[0, 1, i], E[1, 0, i], E[1, 1, i]
+            g0, g1 = G[0, i], G[1, i]
+            a = [1.0, -(e00 + e11), e00 * e11 - e01 * e10]
+            # forced response from rest, and free response from the current state
+            Z[i] = (lfilter([0.0, g0, e01 * g1 - e11 * g0], a, u[:, i])
+                    + lfilter([q0[i], e01 * v0[i] - e11 * q0[i]], a, impulse))
+            Z[m + i] = (lfilter([0.0, g1, e10 * g0 - e00 * g1], a, u[:, i])
+                        + lfilter([v0[i], e10 * q0[i] - e00 * v0[i]], a, impulse))
+        # sample k >= 1 is the end of step k-1, with the force that was held over it (what
+        # step() leaves behind); sample 0 is the state before the batch
+        Z[2 * m:, 0] = self.command
+        Z[2 * m:, 1:] = applied.T
+        stress = np.abs(self._S @ Z).max(axis=0)
+        Zs = Z[:, :N].copy()                   # the start of each step ...
+        Zs[2 * m:] = applied.T                 # ... with the force held over it
+        self._stress_inside(stress[1:], Zs, dt, instants, peak_only)
+        Y = eng.output_matrix if record == "all" else eng.controlled_row[None, :]
+        out = Y @ Z
+        low = high = None
+        if envelope:
+            c = eng.controlled_row
+            end = c @ Z[:, 1:]                  # each step's end, then its inside
+            low, high = end, end.copy()
+            for T in eng.instant_maps(dt, instants)[:-1]:
+                yj = (c @ T) @ Zs
+                np.minimum(low, yj, out=low)
+                np.maximum(high, yj, out=high)
+        # the simulator continues from the last sample, with the last force held
+        self.z[:] = Z[:, N]
+        if N:
+            self.command = applied[-1].copy()
+            self.saturated = sat[-1].copy()
+        t0 = self.time
+        self.time = t0 + N * dt
+        peak = float(stress.max())
+        if peak > self.peak_stress_ratio:
+            self.peak_stress_ratio = peak
+            if peak > 1.0:
+                self.yielded = True
+        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
+
+    def _stress_inside(self, stress, Zs, dt, instants, peak_only) -> None:
+        """Raise each step's stress (in place) to its peak over the instants inside it
+        (see Engine.stress_maps), for every step or, ``peak_only``, for those whose bound
+        passes the peak found so far."""
+        maps = self.engine.stress_maps(dt, instants)[:-1]
+        if not maps or not stress.size:
+            return
+        if peak_only:
+            level = max(self.peak_stress_ratio, float(stress.max()))
+            cols = np.flatnonzero(self.engine.stress_bound(Zs) > level)
+            if not cols.size:
+                return
+            Zs = Zs[:, cols]
+        else:
+            cols = slice(None)
+        for M in maps:
+            stress[cols] = np.maximum(stress[cols], np.abs(M @ Zs).max(axis=0))
+
+    # -- output -----------------------------------------------------------------------
+    def controlled(self) -> float:
+        """The controlled output now (point C along its axis) [m or rad]."""
+        return float(self.engine.controlled_row @ self.z)
+
+    def outputs(self) -> Outputs:
+        eng = self.engine
+        y = eng.output_matrix @ self.z
+        ix = eng._out["index"]
+        model = eng.model
+        pts = {n: y[ix[("pos", n)]] for n in model.outputs}
+        vel = {n: y[ix[("vel", n)]] for n in model.outputs}
+        defl = {h.name: y[ix[("defl", h.name)]] for h in model.hinges}
+        rate = {h.name: y[ix[("rate", h.name)]] for h in model.hinges}
+        load = {h.name: y[ix[("load", h.name)]] for h in model.hinges}
+        stress = {h.name: float(np.abs(y[ix[("stress", h.name)]]).max()) for h in model.hinges}
+        return Outputs(self.time, self.command.copy(), pts, vel, defl, rate, load, stress,
+                       self.saturated.copy(), self.yielded, y[ix[("actuator", "pos")]],
+                       y[ix[("actuator", "vel")]])
+
+    def state(self) -> np.ndarray:
+        """Physical displacements and velocities u, u' (ndof each) from the modal state."""
+        eng = self.engine
+        q, v, f = self.z[:self._m], self.z[self._m:2 * self._m], self.z[2 * self._m:]
+        return np.concatenate([eng.Phi @ q + eng.residual @ f, eng.Phi @ v])
