@@ -81,20 +81,14 @@ def _basis(pairs, reals, u, dt, feedthrough) -> np.ndarray:
     w s/(...) per pair, a/(s+a) per real pole, and u delayed one sample (feedthrough)."""
     from scipy.signal import lfilter
 
-    from ..dynamics.zoh import oscillator_zoh
+    from ..dynamics.zoh import zoh_states
 
     cols = []
     if pairs:
         w = np.array([p[0] for p in pairs])
-        z = np.array([p[1] for p in pairs])
-        E, G = oscillator_zoh(w, z, dt)
+        Q, V = zoh_states(w, np.array([p[1] for p in pairs]), dt, u)
         for i in range(w.size):
-            e00, e01, e10, e11 = E[0, 0, i], E[0, 1, i], E[1, 0, i], E[1, 1, i]
-            g0, g1 = G[0, i], G[1, i]
-            a = [1.0, -(e00 + e11), e00 * e11 - e01 * e10]
-            q = lfilter([0.0, g0, e01 * g1 - e11 * g0], a, u)
-            v = lfilter([0.0, g1, e10 * g0 - e00 * g1], a, u)
-            cols += [w[i] * w[i] * q, w[i] * v]
+            cols += [w[i] * w[i] * Q[i], w[i] * V[i]]
     for a in reals:
         al = math.exp(-a * dt)
         cols.append(lfilter([0.0, 1.0 - al], [1.0, -al], u))

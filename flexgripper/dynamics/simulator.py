@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from .zoh import oscillator_zoh
+from .zoh import oscillator_zoh, zoh_states
 
 if TYPE_CHECKING:
     from .engine import Engine
@@ -297,8 +297,6 @@ class Simulator:
         are then evaluated only when :meth:`Engine.stress_bound` says that it could exceed
         the peak at the samples (``stress[k]`` of the others is the sample's own).
         """
-        from scipy.signal import lfilter
-
         eng = self.engine
         na = self.command.size
         try:
@@ -316,22 +314,11 @@ class Simulator:
         applied = np.clip(F, self._limits[:, 0], self._limits[:, 1])
         sat = applied != F
         N, m = applied.shape[0], self._m
-        E, G = oscillator_zoh(eng.omega, eng.zeta, dt)
         u = applied @ eng.modal_input.T                       # (N, m) modal forces
         u = np.vstack([u, np.zeros((1, m))])
-        impulse = np.zeros(N + 1)
-        impulse[0] = 1.0
         Z = np.empty((2 * m + na, N + 1))
-        q0, v0 = self.z[:m].copy(), self.z[m:2 * m].copy()
-        for i in range(m):
-            e00, e01, e10, e11 = E[0, 0, i], E[0, 1, i], E[1, 0, i], E[1, 1, i]
-            g0, g1 = G[0, i], G[1, i]
-            a = [1.0, -(e00 + e11), e00 * e11 - e01 * e10]
-            # forced response from rest, and free response from the current state
-            Z[i] = (lfilter([0.0, g0, e01 * g1 - e11 * g0], a, u[:, i])
-                    + lfilter([q0[i], e01 * v0[i] - e11 * q0[i]], a, impulse))
-            Z[m + i] = (lfilter([0.0, g1, e10 * g0 - e00 * g1], a, u[:, i])
-                        + lfilter([v0[i], e10 * q0[i] - e00 * v0[i]], a, impulse))
+        Z[:m], Z[m:2 * m] = zoh_states(eng.omega, eng.zeta, dt, u, self.z[:m].copy(),
+                                       self.z[m:2 * m].copy())
         # sample k >= 1 is the end of step k-1, with the force that was held over it (what
         # step() leaves behind); sample 0 is the state before the batch
         Z[2 * m:, 0] = self.command

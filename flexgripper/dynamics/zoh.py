@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["oscillator_zoh"]
+__all__ = ["oscillator_zoh", "zoh_states"]
 
 
 def oscillator_zoh(omega, zeta, h):
@@ -58,3 +58,33 @@ def oscillator_zoh(omega, zeta, h):
     G[0] = (-2.0 * z / w) * E[0, 1] - (E[1, 1] - 1.0) / (w * w)
     G[1] = E[0, 1]
     return E, G
+
+
+def zoh_states(omega, zeta, dt: float, u, q0=None, v0=None):
+    """(q, v), each (m, n): the states of m oscillators q'' + 2 zeta w q' + w^2 q = u(t) at
+    t_k = k dt, before u[k] acts, with u[k] held over step k (exact zero-order hold); from
+    rest, or from (q0, v0) at t_0. ``u``: (n, m), a force per oscillator, or (n,), one for
+    all. The recursion of each oscillator runs as a second-order IIR filter in C
+    (scipy.signal.lfilter): what the batch simulator and the identification's regressors
+    both use."""
+    from scipy.signal import lfilter
+
+    E, G = oscillator_zoh(omega, zeta, dt)
+    u = np.asarray(u, dtype=float)
+    m, n = np.size(omega), u.shape[0]
+    Q, V = np.empty((m, n)), np.empty((m, n))
+    impulse = None
+    if q0 is not None:
+        impulse = np.zeros(n)
+        impulse[0] = 1.0
+    for i in range(m):
+        e00, e01, e10, e11 = E[0, 0, i], E[0, 1, i], E[1, 0, i], E[1, 1, i]
+        g0, g1 = G[0, i], G[1, i]
+        a = [1.0, -(e00 + e11), e00 * e11 - e01 * e10]
+        ui = u if u.ndim == 1 else u[:, i]
+        Q[i] = lfilter([0.0, g0, e01 * g1 - e11 * g0], a, ui)
+        V[i] = lfilter([0.0, g1, e10 * g0 - e00 * g1], a, ui)
+        if impulse is not None:        # the free response from the initial state
+            Q[i] += lfilter([q0[i], e01 * v0[i] - e11 * q0[i]], a, impulse)
+            V[i] += lfilter([v0[i], e10 * q0[i] - e00 * v0[i]], a, impulse)
+    return Q, V
