@@ -7,11 +7,13 @@ pass over a file reports everything that is wrong with it.
 from __future__ import annotations
 
 import math
+import numbers
 from pathlib import Path
 
 from .errors import InputError, Problems
 
-__all__ = ["number", "read_yaml", "length", "MAX_YAML_BYTES", "MAX_SEGMENTS", "LENGTH_RANGE"]
+__all__ = ["number", "read_yaml", "length", "is_time_step", "time_step", "MAX_YAML_BYTES",
+           "MAX_SEGMENTS", "LENGTH_RANGE"]
 
 #: dimensions of a flexure mechanism [m]: 1 nm (thin films, asymptotic checks) to 1 m. A value
 #: outside is a unit slip: the geometry would overflow or need arrays of billions of points
@@ -50,6 +52,20 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
         p.add(path, f"must be >= 0, got {v:g}")
         return None
     return v
+
+
+def is_time_step(value) -> bool:
+    """A real number (not a bool, a string or an array), finite and > 0."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0)
+
+
+def time_step(value, name: str = "dt", what: str = "time step") -> float:
+    """``value`` as a time step [s], or InputError naming ``name`` (the option, field or
+    argument the user gave)."""
+    if not is_time_step(value):
+        raise InputError([f"{name}: must be a finite {what} > 0 [s], got {value!r}"])
+    return float(value)
 
 
 def length(p: Problems, path: str, value, required: bool = True):

@@ -13,6 +13,7 @@ import numpy as np
 
 
 from ..errors import InputError
+from ..validate import time_step
 from .paths import output_file
 
 DESCRIPTION = """\
@@ -155,8 +156,8 @@ def run(args) -> int:
         raise InputError([f"--order: must be from 2 to 8, got {args.order}"])
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise InputError([f"--noise: must be a standard deviation >= 0 [m], got {args.noise}"])
-    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
-        raise InputError([f"--dt: must be a sampling period > 0 [s], got {args.dt}"])
+    if args.dt is not None:
+        time_step(args.dt, "--dt", "sampling period")
     if args.seed < 0:
         raise InputError([f"--seed: must be >= 0, got {args.seed}"])
     _hints(args, None, 1.0)                    # refuse a bad --frequency-hint before any work

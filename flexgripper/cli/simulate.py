@@ -14,6 +14,7 @@ from ..mechanism import load_model
 from ..paths import resolve_mechanism
 from ..progress import Progress
 from .paths import output_file
+from ..validate import time_step
 
 DESCRIPTION = """\
 Step response of the simulated device: the actuator force steps to --force-step at t = 0 and
@@ -55,8 +56,7 @@ def simulate_step(model, force, duration, dt, full=False, modes=None, progress=N
     """(Trajectory with every output row, engine) of a force step held for ``duration``."""
     if not (math.isfinite(duration) and duration > 0):
         raise InputError([f"--duration: must be a finite time > 0 [s], got {duration}"])
-    if not (math.isfinite(dt) and dt > 0):
-        raise InputError([f"--dt: must be a finite time step > 0 [s], got {dt}"])
+    time_step(dt, "--dt")
     steps = int(round(duration / dt))
     if steps < 1:
         raise InputError([f"--dt: {dt} s is longer than --duration {duration} s"])

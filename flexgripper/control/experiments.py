@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InputError, Problems
 from ..mechanism.description import AXES
+from ..validate import is_time_step
 
 __all__ = ["ExperimentData", "run_experiment"]
 
@@ -59,8 +60,7 @@ class ExperimentData:
         t, u, y = (np.array(v, dtype=float).reshape(-1) for v in (self.t, self.u, self.y))
         if not (t.size == u.size == y.size):
             p.add("", f"t, u and y must have the same length, got {t.size}, {u.size}, {y.size}")
-        if not (isinstance(self.dt, (int, float, np.floating)) and math.isfinite(self.dt)
-                and self.dt > 0):
+        if not is_time_step(self.dt):
             p.add("dt", f"must be a finite sampling period > 0 [s], got {self.dt!r}")
         if not np.all(np.isfinite(u)):
             p.add("u", f"must be finite (sample {int(np.argmax(~np.isfinite(u)))} is not)")
@@ -135,7 +135,7 @@ def run_experiment(model, kind: str = "prbs", *, dt: float = 1e-4, duration: flo
     p = Problems("experiment")
     if kind not in _KINDS:
         p.add("kind", f"must be one of {', '.join(_KINDS)}, got {kind!r}")
-    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+    if not is_time_step(dt):
         p.add("dt", f"must be a finite sampling period > 0 [s], got {dt!r}")
     nact = len(model.actuator_names)
     if isinstance(actuator, bool) or not isinstance(actuator, (int, np.integer)) or not (

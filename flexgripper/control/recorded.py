@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
+from ..validate import time_step
 from ..mechanism.description import AXES
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
 
@@ -211,8 +212,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         raise InputError([f"{pt}: the samples do not advance in time (median interval 0)"],
                          where=where)
     if dt is not None:
-        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
-            raise InputError([f"dt: must be a finite sampling period > 0 [s], got {dt!r}"])
+        time_step(dt, "dt", "sampling period")
         if float(dt) * 1e9 < 0.9 * med:
             raise InputError([f"dt: {dt:g} s is shorter than point C's sampling period "
                               f"({med * 1e-9:g} s): the grid would repeat samples"])

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from ..validate import time_step
 from ..mechanism.assembly import Model
 from .zoh import oscillator_zoh
 
@@ -147,6 +148,8 @@ class Engine:
         self._out["stress_weight"] = np.abs(Sq).max(axis=0)
         self._out["stress_static"] = Sq @ (self.modal_input / (self.omega ** 2)[:, None]) + \
             S[:, m2:]
+        for key in ("stress_weight", "stress_static"):
+            self._out[key].setflags(write=False)
         ctrl, axis = model.spec.controlled_output
         self._out["controlled"] = index[("pos", ctrl)].start + axis
         self._out["dc"] = np.linalg.solve(model.K, model.input_matrix)
@@ -155,8 +158,7 @@ class Engine:
     def discretize(self, dt: float):
         """(A (2m, 2m), Bd (2m, nact)) of the exact ZOH step of length dt [s]:
         [q; v](t + dt) = A [q; v](t) + Bd f."""
-        if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
-            raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
+        time_step(dt)
         E, G = oscillator_zoh(self.omega, self.zeta, dt)
         m = self.kept.size
         A = np.zeros((2 * m, 2 * m))
@@ -232,8 +234,7 @@ class Engine:
         w = self.omega[:, None]
         x = q - (self.modal_input @ f) / w ** 2
         r = np.sqrt(x * x + (v / w) ** 2)
-        return np.abs(self._out["stress_static"] @ f).max(axis=0) + \
-            self._out["stress_weight"] @ r
+        return np.abs(self.stress_static @ f).max(axis=0) + self.stress_weight @ r
 
     @property
     def controlled_index(self) -> int:
@@ -245,6 +246,23 @@ class Engine:
         """Rows mapping the state z = [q; v; f] to stress ratios (stress / yield) at every
         hinge's candidate peak points; the peak stress ratio is max |rows @ z|."""
         return self._out["stress_all"]
+
+    @property
+    def stress_weight(self) -> np.ndarray:
+        """(m,): each integrated mode's largest stress ratio per unit modal amplitude."""
+        return self._out["stress_weight"]
+
+    @property
+    def stress_static(self) -> np.ndarray:
+        """(rows, nact): the stress ratios of the static state under 1 N per actuator."""
+        return self._out["stress_static"]
+
+    @property
+    def output_index(self):
+        """Read-only: output key -> slice of the output matrix's rows (see output_rows)."""
+        from types import MappingProxyType
+
+        return MappingProxyType(self._out["index"])
 
     @property
     def controlled_row(self) -> np.ndarray:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from ..validate import time_step
 from .zoh import oscillator_zoh, zoh_states
 
 if TYPE_CHECKING:
@@ -89,17 +90,17 @@ class Simulator:
 
     __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
                  "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
-                 "_last_dt", "_scalar", "_held")
+                 "_last_dt", "_scalar", "_held", "_scalar_model")
 
     def __init__(self, engine: Engine):
         self.engine = engine
         self._m = engine.kept.size
         self._m2 = 2 * self._m
         self._limits = engine.model.force_limits
-        self._S = engine._out["stress_all"]
+        self._S = engine.stress_matrix
         self._dt = None
         self._last_dt = None
-        self._scalar = self._held = None
+        self._scalar = self._held = self._scalar_model = None
         self.reset()
 
     def reset(self) -> None:
@@ -192,14 +193,22 @@ class Simulator:
                                                           E[1, 1, i], G[0, i], G[1, i]))
                                 for i in range(self._m)]
                 self._held = None
+                S = self.engine.stress_static
+                self._scalar_model = (self.engine.modal_input.tolist(),
+                                      (self.engine.omega ** 2).tolist(),
+                                      (1.0 / self.engine.omega).tolist(),
+                                      self.engine.stress_weight.tolist(),
+                                      float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else 0.0)
             self.step(dt)
             return
         else:
-            if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
-                raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
+            time_step(dt)
             self._last_dt = dt
             peak = self._step_new_length(dt)
         self.time += dt
+        self._note_peak(peak)
+
+    def _note_peak(self, peak: float) -> None:
         if peak > self.peak_stress_ratio:
             self.peak_stress_ratio = peak
             if peak > 1.0:
@@ -232,25 +241,15 @@ class Simulator:
         1 / w, the modes' stress weights and the static state's peak stress (for one
         actuator |f| times the largest static stress per newton: no array work)."""
         eng = self.engine
-        bm, w2, winv, weight, per_newton = self._scalar_model()
+        bm, w2, winv, weight, per_newton = self._scalar_model
         if len(f) == 1:
             u = [b[0] * f[0] for b in bm]
             static = abs(f[0]) * per_newton
         else:
             fa = np.asarray(f)
             u = (eng.modal_input @ fa).tolist()
-            static = float(np.abs(eng._out["stress_static"] @ fa).max())
+            static = float(np.abs(eng.stress_static @ fa).max())
         return f, u, [a / b for a, b in zip(u, w2)], winv, weight, static
-
-    def _scalar_model(self) -> tuple:
-        eng = self.engine
-        key = "scalar_model"
-        if key not in eng._out:
-            S = eng._out["stress_static"]
-            eng._out[key] = (eng.modal_input.tolist(), (eng.omega ** 2).tolist(),
-                             (1.0 / eng.omega).tolist(), eng._out["stress_weight"].tolist(),
-                             float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else None)
-        return eng._out[key]
 
     def _step_new_length(self, dt: float) -> float:
         """One exact step of a length not seen just before, mode by mode, with no matrix
@@ -309,8 +308,7 @@ class Simulator:
                                 f"was simulated"])
         if record not in ("controlled", "all"):
             raise InputError([f"record: must be 'controlled' or 'all', got {record!r}"])
-        if not (math.isfinite(dt) and dt > 0):
-            raise InputError([f"dt: must be a finite time step > 0 [s], got {dt!r}"])
+        time_step(dt)
         applied = np.clip(F, self._limits[:, 0], self._limits[:, 1])
         sat = applied != F
         N, m = applied.shape[0], self._m
@@ -345,11 +343,7 @@ class Simulator:
             self.saturated = sat[-1].copy()
         t0 = self.time
         self.time = t0 + N * dt
-        peak = float(stress.max())
-        if peak > self.peak_stress_ratio:
-            self.peak_stress_ratio = peak
-            if peak > 1.0:
-                self.yielded = True
+        self._note_peak(float(stress.max()))
         return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
 
     def _stress_inside(self, stress, Zs, dt, instants, peak_only) -> None:
@@ -378,7 +372,7 @@ class Simulator:
     def outputs(self) -> Outputs:
         eng = self.engine
         y = eng.output_matrix @ self.z
-        ix = eng._out["index"]
+        ix = eng.output_index
         model = eng.model
         pts = {n: y[ix[("pos", n)]] for n in model.outputs}
         vel = {n: y[ix[("vel", n)]] for n in model.outputs}
