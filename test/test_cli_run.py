@@ -157,3 +157,26 @@ def test_simulate_a_step_rings_at_the_first_mode_and_settles_on_the_statics(tmp_
     cross = t[first][1:][np.diff(np.sign(e)) != 0]
     period = 2 * np.median(np.diff(cross))
     assert 1 / period == pytest.approx(f * math.sqrt(1 - z * z), rel=0.02)
+
+
+def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):
+    """A run much longer than its setpoint changes: the plot zooms on the steps (from the
+    samples kept in their windows) and adds the whole run below (its pictures), and the
+    step metrics are those of the same step in a short run."""
+    import struct
+
+    png = tmp_path / "long.png"
+    argv = ["run", "--setpoints", "0.01:2e-5", "--no-pid", "--no-record", "--json"]
+    code, out, _ = run(capsys, *argv, "--duration", "0.6", "--plot", png)
+    assert code == 0
+    long = json.loads(out)["designed"]["steps"][0]
+    code, out, _ = run(capsys, *argv, "--duration", "0.06")
+    short = json.loads(out)["designed"]["steps"][0]
+    for k in ("rise_time", "overshoot", "settling_time"):
+        assert long["sampled"][k] == pytest.approx(short["sampled"][k], rel=1e-9, abs=1e-15)
+        assert long["continuous"][k] == pytest.approx(short["continuous"][k], rel=1e-9,
+                                                      abs=1e-15)
+    head = png.read_bytes()[:24]
+    assert head[:4] == b"\x89PNG"
+    width, height = struct.unpack(">II", head[16:24])
+    assert height > 1.0 * width                         # three panels (two: 840 x 1120)
