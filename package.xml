@@ -32,10 +32,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python-control-pip</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- scikit-fem has no rosdep key: pip install scikit-fem (see README) -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>launch_testing</test_depend>
   <test_depend>launch_testing_ros</test_depend>

@@ -30,12 +30,13 @@ setup(
         "scipy>=1.11",
         "control>=0.10",
         "mcap>=1.6",
-        "mcap-ros2-support>=0.6,<0.7",   # uses its _dynamic serialiser (see recording/bag.py)
+        "mcap-ros2-support>=0.6,<0.7",   # its decoder reads layouts of other programs
+        "rosbags>=0.10",                 # the Jazzy typestore: message CDR (flexgripper.msgs)
         "PyYAML>=6.0",
         "matplotlib>=3.6",
         "scikit-fem>=10",
     ],
-    extras_require={"test": ["pytest>=7", "rosbags>=0.9", "hypothesis>=6.80"]},
+    extras_require={"test": ["pytest>=7", "hypothesis>=6.80"]},
     tests_require=["pytest"],
     zip_safe=False,
     entry_points={

@@ -19,7 +19,7 @@ Each class carries:
   top-level text, then for each dependency not yet written, in sorted order and depth first,
   a line of 80 ``=``, a line ``MSG: pkg/Type`` and that type's text).
 
-Module functions: :func:`to_cdr` / :func:`from_cdr` (CDR via mcap-ros2-support),
+Module functions: :func:`to_cdr` / :func:`from_cdr` (CDR via the rosbags Jazzy typestore),
 :func:`to_dict` / :func:`from_dict` (JSON-compatible plain values), :func:`time_from_ns` /
 :func:`duration_from_ns` / :func:`to_ns` (builtin_interfaces time), :func:`type_hash`
 (REP-2011 RIHS01, what rosbag2 Jazzy records as ``type_description_hash``),
@@ -715,42 +715,90 @@ def from_dict(cls_or_type, data) -> Any:
 
 
 # --------------------------------------------------------------------------------------------
-# CDR (the encoding rosbag2 records), through mcap-ros2-support's dynamic (de)serialisers
+# CDR (the encoding rosbag2 records), through the rosbags Jazzy typestore's serialisers. Its
+# generated code reads the fields by name, so our messages pass as they are; only the fields
+# it reads differently are given to it converted: numeric sequences as numpy views of their
+# array.array (no copy), ``byte`` as an int.
 
-_ENCODERS: dict[type, Any] = {}
-_DECODERS: dict[type, Any] = {}
-
-
-def _encoder(cls):
-    if cls not in _ENCODERS:
-        # mcap-ros2-support's public Writer encodes only while writing a file with channels it
-        # registers itself (no channel metadata), so we use its encoder factory directly.
-        from mcap_ros2._dynamic import serialize_dynamic
-        _ENCODERS[cls] = serialize_dynamic(cls.ROS_TYPE, cls.FULL_TEXT)[cls.ROS_TYPE]
-    return _ENCODERS[cls]
+_TYPESTORE = None
+_PLANS: dict[type, Any] = {}
 
 
-def _decoder(cls):
-    if cls not in _DECODERS:
-        from mcap.records import Schema
-        from mcap_ros2.decoder import DecoderFactory
-        schema = Schema(id=1, name=cls.ROS_TYPE, encoding="ros2msg",
-                        data=cls.FULL_TEXT.encode())
-        _DECODERS[cls] = DecoderFactory().decoder_for("cdr", schema)
-    return _DECODERS[cls]
+def _typestore():
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def _plan(cls):
+    """(field, kind, detail) of the fields the library reads differently, or None."""
+    if cls in _PLANS:
+        return _PLANS[cls]
+    import numpy as np
+
+    steps = []
+    for f in cls._FIELDS:
+        if f.prim is None:
+            sub = _REGISTRY[f.base]
+            if _plan(sub) is not None:
+                steps.append((f.name, "messages" if f.seq else "message", sub))
+        elif f.base == "byte":
+            steps.append((f.name, "bytes" if f.seq else "byte", None))
+        elif f.seq and f.prim.typecode:
+            steps.append((f.name, "numbers", np.dtype(f.prim.typecode)))
+        elif f.seq and f.base == "bool":
+            steps.append((f.name, "bools", None))
+    _PLANS[cls] = tuple(steps) or None
+    return _PLANS[cls]
+
+
+def _library_form(msg, cls):
+    """The message as the library's serialiser reads it (itself when nothing differs)."""
+    plan = _plan(cls)
+    if plan is None:
+        return msg
+    import numpy as np
+    from types import SimpleNamespace
+
+    out = SimpleNamespace(**{f.name: getattr(msg, f.name) for f in cls._FIELDS})
+    for name, kind, detail in plan:
+        v = getattr(msg, name)
+        if kind == "message":
+            v = _library_form(v, detail)
+        elif kind == "messages":
+            v = [_library_form(x, detail) for x in v]
+        elif kind == "byte":
+            v = v[0]
+        elif kind == "bytes":
+            v = np.array([x[0] for x in v], dtype=np.uint8)
+        elif kind == "numbers":
+            v = np.frombuffer(v, dtype=detail) if isinstance(v, array.array) else \
+                np.asarray(v, dtype=detail)
+        else:
+            v = np.asarray(v, dtype=bool)
+        setattr(out, name, v)
+    return out
 
 
 def to_cdr(msg) -> bytes:
     """The message serialised as ROS 2 CDR (little endian, with the 4-byte header)."""
     cls = _class_of(msg)
+    for f in cls._FIELDS:                   # lists can change in place: check them again
+        if f.seq:
+            v = getattr(msg, f.name)
+            if isinstance(v, list):
+                _checked(cls.ROS_TYPE, f, v)
     try:
-        return _encoder(cls)(to_dict(msg))
+        return bytes(_typestore().serialize_cdr(_library_form(msg, cls), cls.ROS_TYPE))
     except Exception as exc:    # struct.error, ValueError...: a value changed in place
         raise InputError(f"cannot be CDR-encoded: {exc}", where=cls.ROS_TYPE) from None
 
 
 def from_decoded(cls, obj):
-    """Our message from an object with the same fields (mcap-ros2-support's decoded form).
+    """Our message from an object with the same fields (a decoder's form: numpy arrays or
+    lists for sequences, ints for ``byte``).
 
     Trusted input (a decoder's output for the same layout): values are converted to what
     rclpy stores, without re-checking them.
@@ -762,18 +810,32 @@ def from_decoded(cls, obj):
             sub = _REGISTRY[f.base]
             v = [from_decoded(sub, x) for x in v] if f.seq else from_decoded(sub, v)
         elif f.base == "byte":
-            v = [bytes([x]) for x in v] if f.seq else bytes([v])
+            v = [bytes([int(x)]) for x in v] if f.seq else bytes([int(v)])
         elif f.seq:
-            v = array.array(f.prim.typecode, v) if f.prim.typecode else list(v)
+            v = _as_stored(f.prim, v)
+        elif f.prim.py is not str:
+            v = f.prim.py(v)                   # numpy scalars as the Python type rclpy keeps
         object.__setattr__(msg, f.name, v)
     return msg
+
+
+def _as_stored(prim: _Prim, v):
+    if not prim.typecode:
+        return [prim.py(x) for x in v]
+    out = array.array(prim.typecode)
+    if hasattr(v, "tobytes") and getattr(v, "dtype", None) is not None and \
+            v.dtype.itemsize == out.itemsize and v.dtype.kind in "fiu":
+        out.frombytes(v.astype(v.dtype.newbyteorder("=")).tobytes())
+    else:
+        out.extend(v)
+    return out
 
 
 def from_cdr(cls_or_type, data: bytes):
     """A message of ``cls_or_type`` decoded from ROS 2 CDR bytes."""
     cls = message_class(cls_or_type) if isinstance(cls_or_type, str) else _class_of(cls_or_type)
     try:
-        return from_decoded(cls, _decoder(cls)(bytes(data)))
+        return from_decoded(cls, _typestore().deserialize_cdr(bytes(data), cls.ROS_TYPE))
     except InputError:
         raise
     except Exception as exc:
