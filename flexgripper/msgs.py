@@ -137,8 +137,13 @@ class _Message:
     FULL_TEXT = ""
     _FIELDS: tuple[_Field, ...] = ()
     _BY_NAME: dict[str, _Field] = {}
+    _PLAIN: dict[str, type] = {}
 
     def __setattr__(self, name, value):
+        # a float into a float64 field, a str into a string field: nothing to check
+        if self._PLAIN.get(name) is type(value):
+            object.__setattr__(self, name, value)
+            return
         spec = self._BY_NAME.get(name)
         if spec is None:
             raise AttributeError(f"{self.ROS_TYPE} has no field {name!r} "
@@ -229,6 +234,8 @@ def _message(ros_type: str, definition: str):
         cls.DEFINITION = definition
         cls._FIELDS = specs
         cls._BY_NAME = {s.name: s for s in specs}
+        cls._PLAIN = {s.name: {"float64": float, "string": str}[s.base] for s in specs
+                      if not s.seq and s.base in ("float64", "string")}
         _REGISTRY[f"{package}/{name}"] = cls
         return cls
     return wrap

@@ -165,7 +165,7 @@ class BetweenSamples:
             k = np.arange(k0, min(n, k0 + piece))
             at = t0 + np.rint(k * dt * 1e9).astype(np.int64)
             idx = np.searchsorted(starts, at, side="right") - 1
-            tr = self._sim.run(F[idx], dt)
+            tr = self._sim.run(F[idx], dt, peak_only=True)
             t = (t0 + np.rint((k + 1) * dt * 1e9)) * 1e-9
             self._sample(t, tr.outputs[0, 1:])
 

@@ -241,18 +241,15 @@ class ControlLaw:
     def step(self, r: float, y: float) -> float:
         """Force command [N] for setpoint r [m] and measurement y [m] at this sample."""
         d = self.d
-        self.r_hist = np.roll(self.r_hist, 1)
-        self.r_hist[0] = r
+        _push(self.r_hist, r)
         ff = float(d.ff @ self.r_hist[:d.ff.size])
         self.y_ref = float(d.ref @ self.r_hist[:d.ref.size])
         e = self.y_ref - y
-        self.e_hist = np.roll(self.e_hist, 1)
-        self.e_hist[0] = e
+        _push(self.e_hist, e)
         v = float(self.r_num @ self.e_hist)
         if self.v_hist.size:
             v -= float(self.r_den[1:] @ self.v_hist)
-            self.v_hist = np.roll(self.v_hist, 1)
-            self.v_hist[0] = v
+            _push(self.v_hist, v)
         w = self.w + v
         u = ff + w
         self.saturated = False
@@ -269,6 +266,13 @@ class ControlLaw:
         self.w = w
         self.u = u
         return u
+
+
+def _push(history: np.ndarray, value: float) -> None:
+    """Newest first: shift the history by one in place (numpy copies overlapping slices
+    safely) and put ``value`` in front."""
+    history[1:] = history[:-1]
+    history[0] = value
 
 
 def _check(plant, Ts, u_min, u_max, settling_time):

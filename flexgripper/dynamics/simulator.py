@@ -321,7 +321,7 @@ class Simulator:
         # step() leaves behind); sample 0 is the state before the batch
         Z[2 * m:, 0] = self.command
         Z[2 * m:, 1:] = applied.T
-        stress = np.abs(self._S @ Z).max(axis=0)
+        stress = self._stress_at_samples(Z, peak_only)
         Zs = Z[:, :N].copy()                   # the start of each step ...
         Zs[2 * m:] = applied.T                 # ... with the force held over it
         self._stress_inside(stress[1:], Zs, dt, instants, peak_only)
@@ -345,6 +345,20 @@ class Simulator:
         self.time = t0 + N * dt
         self._note_peak(float(stress.max()))
         return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
+
+    def _stress_at_samples(self, Z, peak_only: bool) -> np.ndarray:
+        """The peak stress ratio at each sample (columns of Z); ``peak_only``: exact where
+        the bound (Engine.stress_bound) passes the peak found on every 64th sample and
+        before, the bound's static part elsewhere (below that peak either way)."""
+        if not peak_only:
+            return np.abs(self._S @ Z).max(axis=0)
+        bound = self.engine.stress_bound(Z)
+        level = max(self.peak_stress_ratio, float(np.abs(self._S @ Z[:, ::64]).max()))
+        cols = np.flatnonzero(bound > level)
+        stress = np.minimum(bound, level)
+        if cols.size:
+            stress[cols] = np.abs(self._S @ Z[:, cols]).max(axis=0)
+        return stress
 
     def _stress_inside(self, stress, Zs, dt, instants, peak_only) -> None:
         """Raise each step's stress (in place) to its peak over the instants inside it
