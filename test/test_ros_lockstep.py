@@ -287,9 +287,17 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
             "m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)\n"
             "pub = n.create_publisher(Float64, 'setpoint', 10)\n"
             "end = time.monotonic() + 120\n"
-            "for t, r in ((0.01, 2e-5), (0.06, 4e-5), (0.11, 2e-5), (0.2, None)):\n"
+            # the controller and the recorder must have discovered the publisher, or the
+            # first setpoints are lost (volatile QoS) before anyone listens
+            "while pub.get_subscription_count() < 2 and time.monotonic() < end:\n"
+            "    rclpy.spin_once(n, timeout_sec=0.01)\n"
+            # each step 50 ms of simulated time after the one before (a loaded machine may
+            # see point_c late: the schedule follows what it saw, not a fixed table)
+            "t = 0.01\n"
+            "for r in (2e-5, 4e-5, 2e-5, None):\n"
             "    while last[0] < t and time.monotonic() < end:\n"
             "        rclpy.spin_once(n, timeout_sec=0.01)\n"
+            "    t = last[0] + 0.05\n"
             "    if r is not None: pub.publish(Float64(data=r))\n"
             "t_end = time.monotonic() + 1.5\n"        # a diagnostics report after the steps
             "while time.monotonic() < t_end:\n"
@@ -326,6 +334,7 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
         moved = next(t for (t, f), (_, g) in zip(cmds[1:], cmds)
                      if t > t_step and abs(f - g) > 1e-7)
         lag = moved - t_step
+        assert s["settling_time"] is not None, (s, lag, a["timing"], a["notes"])
         assert 0 <= lag < 0.02 and s["settling_time"] - lag <= 0.010 + 1e-9, (s, lag)
     assert 0.1 < a["device"]["peak_stress_ratio"] < 1.0 and not a["device"]["yielded"]
     assert a["timing"]["gaps"] == 0 and math.isclose(a["timing"]["period_mean"], 1e-3)
