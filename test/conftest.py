@@ -40,6 +40,7 @@ def ros(request):
     thread.start()
     yield context, add
     executor.shutdown()
+    thread.join(timeout=10)           # the spin loop is out before its nodes go
     for n in nodes:
         n.destroy_node()
     rclpy.try_shutdown(context=context)
