@@ -22,6 +22,7 @@ from .errors import InputError
 from .mechanism import load_model
 from .nodes.bus import Bus
 from .nodes.device import DeviceNode
+from .nodes.pose import ControlledAxis
 from .nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, load_param_file, validate
 from .nodes.recorder import RecorderNode, run_metadata
 from .nodes.topics import CONTROLLER_NODE, NAMESPACE, SIM_NODE, TOPICS
@@ -162,8 +163,7 @@ class Standalone:
             self.bus.listen(self.recorder.on_message)
         self.bus.listen(self._collect)
         node.publish_all(self.device.description(str(self.mechanism_path)))
-        ctrl, self.axis = self.model.spec.controlled_output
-        self.rest = next(o.point for o in self.model.spec.outputs if o.name == ctrl)
+        self.controlled = ControlledAxis.of(self.model.spec)
         self.wall_time = 0.0
 
     def _add_controller(self, params: dict, plant) -> None:
@@ -200,10 +200,8 @@ class Standalone:
         name = topic.rsplit("/", 1)[-1]
         L = self.log
         if name == "point_c":
-            p = msg.pose.position
             L.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
-                     (p.x, p.y)[self.axis] - self.rest[self.axis] if self.axis < 2 else
-                     2.0 * math.atan2(msg.pose.orientation.z, msg.pose.orientation.w))
+                     self.controlled.displacement(msg.pose))
         elif name in ("force_command", "joint_command"):
             vals = msg.data if name == "force_command" else msg.effort
             if len(vals) == len(self.model.actuator_names) and \

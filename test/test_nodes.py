@@ -301,3 +301,28 @@ def test_fixed_steps_make_an_exact_sampled_loop_whatever_the_timer_does(model):
         late.on_force_command(f, wall + int(0.3e6))
         exact.on_force_command(f, k * 1_000_000)
     assert late.sim.time == pytest.approx(exact.sim.time, abs=1e-12)
+
+
+def test_point_c_pose_reads_back_the_controlled_axis():
+    """The one reading of point_c: the device's pose of a displacement (dx, dy, theta) from
+    rest gives each axis back, theta through the quaternion, for every mechanism axis."""
+    import math
+
+    from flexgripper import msgs
+    from flexgripper.mechanism import load_model
+    from flexgripper.nodes.pose import ControlledAxis, pose_axis, rest_point
+    from flexgripper.paths import config_path
+
+    spec = load_model(config_path("gripper.yaml")).spec
+    rest = rest_point(spec, "C")
+    m = msgs.PoseStamped()
+    dx, dy, th = 3e-6, -2e-6, 0.3
+    m.pose.position.x, m.pose.position.y = rest[0] + dx, rest[1] + dy
+    m.pose.orientation.z, m.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+    for axis, d in enumerate((dx, dy, th)):
+        c = ControlledAxis("C", axis, 0.0 if axis == 2 else float(rest[axis]))
+        assert c.displacement(m.pose) == pytest.approx(d, rel=1e-9, abs=1e-18)
+    assert ControlledAxis.of(spec).displacement(m.pose) == pytest.approx(dx, rel=1e-9)
+    assert pose_axis(m.pose, 2) == pytest.approx(th, rel=1e-12)
+    with pytest.raises(KeyError, match="no output point 'Z'"):
+        rest_point(spec, "Z")

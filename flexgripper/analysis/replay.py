@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mechanism.description import AXES
+from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Held, Quantiles, Stats
 from .fastcdr import FAST_TYPES, Pose
@@ -132,9 +133,7 @@ def _controlled(model) -> tuple[str, str]:
 
 
 def _axis_value(p: Pose, axis: str) -> float:
-    if axis == "theta":
-        return 2.0 * math.atan2(p.qz, p.qw)
-    return p.x if axis == "x" else p.y
+    return axis_value(p.x, p.y, p.qz, p.qw, AXES.index(axis))
 
 
 def _pose(msg) -> Pose:
@@ -386,11 +385,9 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     else:
         model, model_note = recorded_model(meta, where)
     ctrl_name, axis = _controlled(model)
-    ai = AXES.index(axis)
     rest = None
     if model is not None:
-        point = next(o.point for o in model.spec.outputs if o.name == ctrl_name)
-        rest = 0.0 if axis == "theta" else float(point[ai])
+        rest = ControlledAxis.of(model.spec).rest
         origin = {"source": f"rest position of {ctrl_name} in the model", "value": rest}
     else:
         origin = {"source": "the first point-C sample (the device assumed at rest)",

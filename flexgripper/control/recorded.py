@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..validate import time_step
 from ..mechanism.description import AXES
+from ..nodes.pose import pose_axis
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
 
 __all__ = ["load_recording", "recorded_spec"]
@@ -157,11 +158,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         if pose is None:
             raise InputError([f"{pt}: message {i} is not a PoseStamped (type {m.type})"],
                              where=where)
-        if axis == "theta":
-            q = pose.orientation
-            val = 2.0 * math.atan2(float(q.z), float(q.w))
-        else:
-            val = float(getattr(pose.position, axis))
+        val = pose_axis(pose, AXES.index(axis))
         tp.append(m.log_time_ns)
         yp.append(val)
         ts.append(_stamp_ns(m.msg))

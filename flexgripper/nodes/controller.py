@@ -31,6 +31,7 @@ from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
+from .pose import ControlledAxis
 
 __all__ = ["ControllerNode"]
 
@@ -56,8 +57,7 @@ class ControllerNode:
         (f_yield, hinge), = yield_forces(model)[actuator:actuator + 1]
         self.f_yield, self.yield_hinge = f_yield, hinge
         self.u_limits = (u_min, u_max)
-        name, self.axis = model.spec.controlled_output
-        self.rest = next(o.point for o in model.spec.outputs if o.name == name)
+        self.controlled = ControlledAxis.of(model.spec)
         self.setpoint = float(params["initial_setpoint"])
         # (stamp of the first sample answered with it [ns], setpoint), the newest 1000
         self.adopted = deque(maxlen=1000)
@@ -114,13 +114,8 @@ class ControllerNode:
 
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
-        p = msg.pose.position
         self.sample_ns = to_ns(msg.header.stamp)
-        if self.axis < 2:
-            self.y = (p.x, p.y)[self.axis] - self.rest[self.axis]
-        else:
-            q = msg.pose.orientation
-            self.y = 2.0 * math.atan2(q.z, q.w)
+        self.y = self.controlled.displacement(msg.pose)
         if self.params["trigger"] == "point_c":
             return self.on_timer(now_ns)
         return []

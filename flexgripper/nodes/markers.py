@@ -20,6 +20,7 @@ from .. import msgs as _ours
 from ..mechanism.draw import hinge_outline
 from ..mechanism.geometry import rotation
 from ..msgs import time_from_ns
+from .pose import rest_point
 
 __all__ = ["marker_array", "MarkerTemplate", "marker_geometry"]
 
@@ -56,7 +57,7 @@ def marker_geometry(model, point_name: str, hinge_points: int = 24):
         off.append(pts - axis_pt)
         rows.append(np.einsum("pk,kan->pan", W, N).reshape(-1, N.shape[2]))
         rings.append(("hinges", False, len(pts)))
-    rest = next(o.point for o in model.spec.outputs if o.name == point_name)
+    rest = rest_point(model.spec, point_name)
     base.append(np.asarray(rest[:2], float)[None, :])
     off.append(np.zeros((1, 2)))
     P = np.zeros((3, model.ndof))
