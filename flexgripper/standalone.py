@@ -22,6 +22,7 @@ from .errors import InputError
 from .mechanism import load_model
 from .nodes.bus import Bus
 from .nodes.device import DeviceNode
+from .nodes import diag
 from .nodes.pose import ControlledAxis
 from .nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, load_param_file, validate
 from .nodes.recorder import RecorderNode, run_metadata
@@ -213,12 +214,10 @@ class Standalone:
             L.sp_t.append(now_ns * 1e-9)
             L.sp.append(msg.data)
         elif name == "diagnostics":
-            for st in msg.status:
-                if st.name.endswith(": stress"):
-                    for kv in st.values:
-                        if kv.key == "peak_since_reset":
-                            L.stress_t.append(now_ns * 1e-9)
-                            L.stress.append(float(kv.value))
+            for st, values, _ in diag.read(msg):
+                if diag.part(st) == diag.STRESS and diag.PEAK_SINCE_RESET in values:
+                    L.stress_t.append(now_ns * 1e-9)
+                    L.stress.append(diag.number(values, diag.PEAK_SINCE_RESET))
 
     # -- inputs ---------------------------------------------------------------------
     def command_at(self, time_s: float, forces) -> None:

@@ -326,3 +326,23 @@ def test_point_c_pose_reads_back_the_controlled_axis():
     assert pose_axis(m.pose, 2) == pytest.approx(th, rel=1e-12)
     with pytest.raises(KeyError, match="no output point 'Z'"):
         rest_point(spec, "Z")
+
+
+def test_diagnostics_read_back_exactly():
+    """The device's diagnostics, written and read through nodes/diag: every number reads
+    back to the float the device holds (its peak stress, its simulated time), counters as
+    whole numbers, and the parts found by name."""
+    from flexgripper.nodes import diag
+
+    s = Standalone()
+    s.command_at(0.001, [0.037])
+    s.run(0.02)
+    (_, msg), = s.device.diagnostics(s.bus.now_ns)
+    parts = {diag.part(name): (kv, level) for name, kv, level in diag.read(msg)}
+    assert set(parts) == {diag.STRESS, diag.ACTUATOR, diag.TIMING}
+    stress, timing = parts[diag.STRESS][0], parts[diag.TIMING][0]
+    assert diag.number(stress, diag.PEAK_SINCE_RESET) == s.device.sim.peak_stress_ratio > 0
+    assert diag.number(timing, diag.SIMULATED_TIME) == s.device.sim.time
+    assert stress[diag.YIELDED] == "false" and timing[diag.OVERRUNS] == "0"
+    assert s.log.stress[-1] == s.device.sim.peak_stress_ratio       # the runner's reading
+    assert math.isnan(diag.number(stress, "no such key"))

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mechanism.description import AXES
+from ..nodes import diag as _diag
 from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Held, Quantiles, Stats
@@ -260,15 +261,6 @@ class _Steps:
         self.done.append(row)
 
 
-def _diag_values(msg) -> list[tuple[str, dict[str, str]]]:
-    out = []
-    for st in getattr(msg, "status", ()):
-        out.append((str(st.name), {str(kv.key): str(kv.value) for kv in st.values},
-                    int(st.level) if not isinstance(st.level, (bytes, bytearray))
-                    else int(st.level[0])))
-    return out
-
-
 def _f(s: str) -> float:
     try:
         return float(s)
@@ -296,44 +288,52 @@ class _Diagnostics:
         self.count += 1
         for name, kv, level in statuses:
             self.levels[name] = max(level, self.levels.get(name, 0))
-            if name.endswith(": stress"):
-                peak_now = -math.inf
-                for k, v in kv.items():
-                    if k.endswith("_stress_ratio"):
-                        h = k[:-len("_stress_ratio")]
-                        x = _f(v)
-                        if math.isfinite(x):
-                            self.hinge_peak[h] = max(self.hinge_peak.get(h, 0.0), x)
-                            peak_now = max(peak_now, x)
-                p = _f(kv.get("peak_since_reset", "nan"))
-                if math.isfinite(p):
-                    self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
-                                             else max(self.peak_since_reset, p))
-                self.yielded |= kv.get("yielded") == "true"
-                if math.isfinite(peak_now):
-                    self.stress_series.append((t, peak_now))
-            elif name.endswith(": actuator"):
-                for key in ("refused_commands", "saturation_events"):
+            kind = _diag.part(name)
+            if kind == _diag.STRESS:
+                self._stress(t, kv)
+            elif kind == _diag.ACTUATOR:
+                for key in (_diag.REFUSED_COMMANDS, _diag.SATURATION_EVENTS):
                     self._counter(f"device_{key}", kv.get(key))
-            elif name.endswith(": timing"):
-                r = _f(kv.get("real_time_factor", "nan"))
-                if math.isfinite(r) and _f(kv.get("steps", "1")) > 0:
-                    self.rtf.add(r)          # (a report over no step says nothing)
-                self._counter("overruns", kv.get("overruns"))
-                self._counter("late_commands", kv.get("late_commands"))
-                if "step_mode" in kv:
-                    self.step_mode = kv["step_mode"]
-                mp = _f(kv.get("max_period", "nan"))
-                if math.isfinite(mp):
-                    self.max_period = mp if not math.isfinite(self.max_period) else max(
-                        self.max_period, mp)
-                c = _f(kv.get("cpu_per_step", "nan"))
-                if math.isfinite(c):
-                    self.cpu.add(c)
-            elif name.endswith(": loop"):
+            elif kind == _diag.TIMING:
+                self._timing(kv)
+            elif kind == _diag.LOOP:
                 self.controller = dict(kv)
-                for key in ("refused_setpoints", "saturation_events"):
+                for key in (_diag.REFUSED_SETPOINTS, _diag.SATURATION_EVENTS):
                     self._counter(f"controller_{key}", kv.get(key))
+
+    def _stress(self, t: float, kv: dict) -> None:
+        peak_now = -math.inf
+        for k, v in kv.items():
+            if k.endswith(_diag.STRESS_RATIO):
+                h = k[:-len(_diag.STRESS_RATIO)]
+                x = _f(v)
+                if math.isfinite(x):
+                    self.hinge_peak[h] = max(self.hinge_peak.get(h, 0.0), x)
+                    peak_now = max(peak_now, x)
+        p = _diag.number(kv, _diag.PEAK_SINCE_RESET)
+        if math.isfinite(p):
+            self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
+                                     else max(self.peak_since_reset, p))
+        self.yielded |= kv.get(_diag.YIELDED) == _diag.flag(True)
+        if math.isfinite(peak_now):
+            self.stress_series.append((t, peak_now))
+
+    def _timing(self, kv: dict) -> None:
+        r = _diag.number(kv, _diag.REAL_TIME_FACTOR)
+        steps = _diag.number(kv, _diag.STEPS)
+        if math.isfinite(r) and not steps <= 0:
+            self.rtf.add(r)          # (a report over no step says nothing)
+        self._counter(_diag.OVERRUNS, kv.get(_diag.OVERRUNS))
+        self._counter(_diag.LATE_COMMANDS, kv.get(_diag.LATE_COMMANDS))
+        if _diag.STEP_MODE in kv:
+            self.step_mode = kv[_diag.STEP_MODE]
+        mp = _diag.number(kv, _diag.MAX_PERIOD)
+        if math.isfinite(mp):
+            self.max_period = mp if not math.isfinite(self.max_period) else max(
+                self.max_period, mp)
+        c = _diag.number(kv, _diag.CPU_PER_STEP)
+        if math.isfinite(c):
+            self.cpu.add(c)
 
     def _counter(self, key: str, value) -> None:
         x = _f(value) if value is not None else math.nan
@@ -529,7 +529,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
             else:
                 _set(_clock(m.log_time_ns), value)
         elif role == "diagnostics":
-            diag.add(_clock(m.log_time_ns), _diag_values(msg))
+            diag.add(_clock(m.log_time_ns), _diag.read(msg))
     for pub, value in pending:
         _set(_on_pub_clock(pub), value)
     steps.close(None)

@@ -32,6 +32,7 @@ from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .pose import ControlledAxis
+from .topics import CONTROLLER_NODE
 
 __all__ = ["ControllerNode"]
 
@@ -168,9 +169,9 @@ class ControllerNode:
         values = [("setpoint", self.setpoint), ("reference", self.law.y_ref),
                   ("measurement", self.y if self.y is not None else math.nan),
                   ("error", err), ("command", self.last_u),
-                  ("saturated", "true" if self.law.saturated else "false"),
-                  ("saturation_events", float(self.saturations)),
-                  ("refused_setpoints", float(self.refused)),
+                  ("saturated", diag.flag(self.law.saturated)),
+                  (diag.SATURATION_EVENTS, float(self.saturations)),
+                  (diag.REFUSED_SETPOINTS, float(self.refused)),
                   ("control_rate", self.params["control_rate"]),
                   ("trigger", self.params["trigger"]),
                   ("design", self.design.kind),
@@ -178,6 +179,6 @@ class ControllerNode:
                   ("phase_margin_deg", rep.get("phase_margin_deg", math.nan)),
                   ("closed_loop_bandwidth_hz", rep.get("closed_loop_bandwidth_hz", math.nan)),
                   ("worst_spectral_radius", rep.get("worst_spectral_radius", math.nan))]
-        st = diag.status(m, "gripper_controller: loop", level, message,
+        st = diag.status(m, f"{CONTROLLER_NODE}: {diag.LOOP}", level, message,
                          f"flexgripper/{self.model.spec.name}", values)
         return [("diagnostics", diag.array(m, now_ns, [st]))]

@@ -48,6 +48,7 @@ from ..msgs import time_from_ns, to_ns
 from . import diag
 from .lockstep import Gate
 from .markers import MarkerTemplate
+from .topics import SIM_NODE
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
@@ -415,31 +416,32 @@ class DeviceNode:
             lvl, msg = S.WARN, f"stress at {peak:.3f} of yield"
         else:
             lvl, msg = S.OK, f"stress at {peak:.3f} of yield"
-        stress = status("gripper_sim: stress", lvl, msg,
-                        [(f"{h}_stress_ratio", r) for h, r in o.stress_ratio.items()]
-                        + [("peak_since_reset", self.sim.peak_stress_ratio),
-                           ("yielded", "true" if self.sim.yielded else "false")])
+        stress = status(f"{SIM_NODE}: {diag.STRESS}", lvl, msg,
+                        [(h + diag.STRESS_RATIO, r) for h, r in o.stress_ratio.items()]
+                        + [(diag.PEAK_SINCE_RESET, self.sim.peak_stress_ratio),
+                           (diag.YIELDED, diag.flag(self.sim.yielded))])
         sat = bool(o.saturated.any())
-        act = status("gripper_sim: actuator", S.WARN if sat or self._bad_burst else S.OK,
+        act = status(f"{SIM_NODE}: {diag.ACTUATOR}", S.WARN if sat or self._bad_burst else S.OK,
                      "saturated at the force limits" if sat else
                      ("refusing malformed commands" if self._bad_burst else "ok"),
                      [(f"{a}_force", float(f)) for a, f in zip(self.model.actuator_names,
                                                                o.force)]
-                     + [(f"{a}_saturated", "true" if s else "false")
+                     + [(f"{a}_saturated", diag.flag(s))
                         for a, s in zip(self.model.actuator_names, o.saturated)]
-                     + [("refused_commands", float(self.refused)),
-                        ("saturation_events", float(self.saturation_events))])
-        timing = status("gripper_sim: timing", S.WARN if self.overruns or self._late() else
-                        S.OK, self._timing_message(rtf),
-                        [("real_time_factor", rtf), ("overruns", float(self.overruns)),
-                         ("step_mode", self.params["step_mode"]),
-                         ("late_commands", float(self._late())),
-                         ("stale_commands", float(self.gate.stale if self.gate else 0)),
-                         ("steps", float(w.steps)),
-                         ("mean_period", w.dt_sum / w.steps if w.steps else math.nan),
-                         ("max_period", w.dt_max),
-                         ("cpu_per_step", w.cpu / w.steps if w.steps else math.nan),
-                         ("simulated_time", self.sim.time)])
+                     + [(diag.REFUSED_COMMANDS, float(self.refused)),
+                        (diag.SATURATION_EVENTS, float(self.saturation_events))])
+        timing = status(f"{SIM_NODE}: {diag.TIMING}",
+                        S.WARN if self.overruns or self._late() else S.OK,
+                        self._timing_message(rtf),
+                        [(diag.REAL_TIME_FACTOR, rtf), (diag.OVERRUNS, float(self.overruns)),
+                         (diag.STEP_MODE, self.params["step_mode"]),
+                         (diag.LATE_COMMANDS, float(self._late())),
+                         (diag.STALE_COMMANDS, float(self.gate.stale if self.gate else 0)),
+                         (diag.STEPS, float(w.steps)),
+                         (diag.MEAN_PERIOD, w.dt_sum / w.steps if w.steps else math.nan),
+                         (diag.MAX_PERIOD, w.dt_max),
+                         (diag.CPU_PER_STEP, w.cpu / w.steps if w.steps else math.nan),
+                         (diag.SIMULATED_TIME, self.sim.time)])
         self._window = _Window(wall, self.sim.time)
         return [("diagnostics", diag.array(m, stamp, [stress, act, timing]))]
 

@@ -1,20 +1,55 @@
-"""diagnostic_msgs in the shape every node of ours publishes them."""
+"""diagnostic_msgs in the shape every node of ours publishes them, and read back.
+
+One vocabulary for the writers (the device and the controller) and the readers (the
+runner's log, the replay analysis): each status is named ``"<node>: <part>"``, its values
+are key/string pairs; numbers are written as the shortest text that reads back to the
+same float (Python's repr; whole numbers as integers: counters), flags as
+``true``/``false``.
+"""
 
 from __future__ import annotations
 
+import math
+
 from ..msgs import time_from_ns
 
-__all__ = ["status", "array"]
+__all__ = ["status", "array", "read", "part", "number", "flag",
+           "STRESS", "ACTUATOR", "TIMING", "LOOP", "STRESS_RATIO", "PEAK_SINCE_RESET",
+           "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
+           "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
+           "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS"]
+
+# the parts of a status name "<node>: <part>"
+STRESS, ACTUATOR, TIMING, LOOP = "stress", "actuator", "timing", "loop"
+# keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>_force"/"_saturated"
+STRESS_RATIO = "_stress_ratio"
+PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
+REFUSED_COMMANDS, SATURATION_EVENTS = "refused_commands", "saturation_events"
+REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mode"
+LATE_COMMANDS, STALE_COMMANDS, STEPS = "late_commands", "stale_commands", "steps"
+MEAN_PERIOD, MAX_PERIOD, CPU_PER_STEP = "mean_period", "max_period", "cpu_per_step"
+SIMULATED_TIME, REFUSED_SETPOINTS = "simulated_time", "refused_setpoints"
+
+
+def flag(value: bool) -> str:
+    return "true" if value else "false"
+
+
+def _text(value) -> str:
+    if isinstance(value, str):
+        return value
+    f = float(value)
+    return str(int(f)) if f.is_integer() and abs(f) < 2 ** 53 else repr(f)
 
 
 def status(msgs, name: str, level, message: str, hardware_id: str, values) -> object:
-    """A DiagnosticStatus; ``values`` are (key, str | number) pairs, numbers as %.6g."""
+    """A DiagnosticStatus; ``values`` are (key, str | number) pairs."""
     st = msgs.DiagnosticStatus()
     st.level, st.name, st.message, st.hardware_id = level, name, message, hardware_id
     kvs = []
     for k, v in values:
         kv = msgs.KeyValue()
-        kv.key, kv.value = k, v if isinstance(v, str) else f"{v:.6g}"
+        kv.key, kv.value = k, _text(v)
         kvs.append(kv)
     st.values = kvs
     return st
@@ -25,3 +60,27 @@ def array(msgs, stamp_ns: int, statuses) -> object:
     time_from_ns(stamp_ns, out=arr.header.stamp)
     arr.status = list(statuses)
     return arr
+
+
+def part(name: str) -> str:
+    """``stress`` of ``gripper_sim: stress`` (any node's name before the colon)."""
+    return name.rpartition(": ")[2]
+
+
+def read(msg) -> list[tuple[str, dict[str, str], int]]:
+    """(name, {key: value}, level) of each status of a DiagnosticArray (ours, rclpy's or a
+    decoder's: a level as bytes or as an int)."""
+    out = []
+    for st in getattr(msg, "status", ()):
+        level = st.level
+        out.append((str(st.name), {str(kv.key): str(kv.value) for kv in st.values},
+                    int(level[0]) if isinstance(level, (bytes, bytearray)) else int(level)))
+    return out
+
+
+def number(values: dict, key: str) -> float:
+    """The number under ``key``, NaN if it is missing or not a number."""
+    try:
+        return float(values[key])
+    except (KeyError, TypeError, ValueError):
+        return math.nan
