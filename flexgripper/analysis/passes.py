@@ -1,0 +1,384 @@
+"""The accumulators of the replay analysis' one pass over a recording: each takes its
+messages with ``add()`` (or the point-C clock's ``stamp``/``advance``) and gives its part of
+the report; memory is fixed whatever the recording's length (bounded step windows,
+fixed-size envelopes and histograms)."""
+
+from __future__ import annotations
+
+import math
+from array import array
+
+import numpy as np
+
+from ..nodes import diag
+from .accumulators import Envelope, Held, Quantiles, Stats
+from .metrics import step_metrics
+
+__all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
+
+
+class Steps:
+    """Setpoint changes and the point-C samples of the current step (bounded)."""
+
+    def __init__(self, window: float, band: float):
+        self.window, self.band = window, band
+        self.done: list = []
+        self.current = None        # dict(time, from, to, t=[], y=[])
+        self.setpoint = None       # value in force
+        self.ignored = 0           # repeats of the same value
+        self.initial = 0.0         # the controller's setpoint before the first message
+
+    def change(self, t: float, value: float) -> None:
+        if self.setpoint is not None and value == self.setpoint:
+            self.ignored += 1
+            return
+        carry_t, carry_y = [], []        # samples at or after the change belong to it
+        c = self.current
+        while c is not None and c["t"] and c["t"][-1] >= t:
+            carry_t.insert(0, c["t"].pop())
+            carry_y.insert(0, c["y"].pop())
+        self.close(t)
+        start = self.setpoint if self.setpoint is not None else self.initial
+        self.current = {"time": t, "from": start, "to": value, "t": array("d", carry_t),
+                        "y": array("d", carry_y), "cut": False}
+        self.setpoint = value
+
+    def sample(self, t: float, y: float) -> None:
+        c = self.current
+        if c is None:
+            return
+        if t - c["time"] <= self.window:
+            c["t"].append(t)
+            c["y"].append(y)
+        else:
+            c["cut"] = True
+
+    def close(self, t_next: float | None) -> None:
+        c, self.current = self.current, None
+        if c is None:
+            return
+        row = {"time": c["time"], "from": c["from"], "to": c["to"],
+               "window": ((min(t_next, c["time"] + self.window) if t_next is not None
+                           else (c["t"][-1] if c["t"] else c["time"])) - c["time"]),
+               "samples": len(c["t"])}
+        t, y = np.asarray(c["t"]), np.asarray(c["y"])
+        if c["from"] == c["to"]:
+            row["note"] = "no change"
+        elif t.size < 3:
+            row["note"] = "fewer than 3 point-C samples after the change"
+        else:
+            m = step_metrics(t, y, c["time"], c["to"], start=c["from"], band=self.band)
+            row.update({"rise_time": m.rise_time, "overshoot": m.overshoot,
+                        "settling_time": m.settling_time,
+                        "steady_state_error": m.steady_state_error,
+                        "steady_state_error_abs": m.steady_state_error_abs,
+                        "peak": m.peak, "final": m.final})
+            moved = (m.final - c["from"]) / (c["to"] - c["from"])
+            if moved < 0.1:
+                row["note"] = ("point C did not follow (refused by the controller, or no "
+                               "controller running?)")
+            elif c["cut"] and m.settling_time is None:
+                row["note"] = f"not settled within the {self.window:g} s step window"
+        self.done.append(row)
+
+
+def _f(s: str) -> float:
+    try:
+        return float(s)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+class Diagnostics:
+    def __init__(self):
+        self.count = 0
+        self.hinge_peak: dict[str, float] = {}
+        self.peak_since_reset = math.nan
+        self.yielded = False
+        self.counters: dict[str, float] = {}
+        self.rtf = Stats()
+        self.max_period = math.nan
+        self.cpu = Stats()
+        self.levels: dict[str, int] = {}
+        self.messages: dict[str, str] = {}
+        self.stress_series: list = []           # (t, peak) at the diagnostics rate
+        self.controller: dict[str, str] = {}
+        self.step_mode: str | None = None
+
+    def add(self, t: float, statuses) -> None:
+        self.count += 1
+        for name, kv, level in statuses:
+            self.levels[name] = max(level, self.levels.get(name, 0))
+            kind = diag.part(name)
+            if kind == diag.STRESS:
+                self._stress(t, kv)
+            elif kind == diag.ACTUATOR:
+                for key in (diag.REFUSED_COMMANDS, diag.SATURATION_EVENTS):
+                    self._counter(f"device_{key}", kv.get(key))
+            elif kind == diag.TIMING:
+                self._timing(kv)
+            elif kind == diag.LOOP:
+                self.controller = dict(kv)
+                for key in (diag.REFUSED_SETPOINTS, diag.SATURATION_EVENTS):
+                    self._counter(f"controller_{key}", kv.get(key))
+
+    def _stress(self, t: float, kv: dict) -> None:
+        peak_now = -math.inf
+        for k, v in kv.items():
+            if k.endswith(diag.STRESS_RATIO):
+                h = k[:-len(diag.STRESS_RATIO)]
+                x = _f(v)
+                if math.isfinite(x):
+                    self.hinge_peak[h] = max(self.hinge_peak.get(h, 0.0), x)
+                    peak_now = max(peak_now, x)
+        p = diag.number(kv, diag.PEAK_SINCE_RESET)
+        if math.isfinite(p):
+            self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
+                                     else max(self.peak_since_reset, p))
+        self.yielded |= kv.get(diag.YIELDED) == diag.flag(True)
+        if math.isfinite(peak_now):
+            self.stress_series.append((t, peak_now))
+
+    def _timing(self, kv: dict) -> None:
+        r = diag.number(kv, diag.REAL_TIME_FACTOR)
+        steps = diag.number(kv, diag.STEPS)
+        if math.isfinite(r) and not steps <= 0:
+            self.rtf.add(r)          # (a report over no step says nothing)
+        self._counter(diag.OVERRUNS, kv.get(diag.OVERRUNS))
+        self._counter(diag.LATE_COMMANDS, kv.get(diag.LATE_COMMANDS))
+        if diag.STEP_MODE in kv:
+            self.step_mode = kv[diag.STEP_MODE]
+        mp = diag.number(kv, diag.MAX_PERIOD)
+        if math.isfinite(mp):
+            self.max_period = mp if not math.isfinite(self.max_period) else max(
+                self.max_period, mp)
+        c = diag.number(kv, diag.CPU_PER_STEP)
+        if math.isfinite(c):
+            self.cpu.add(c)
+
+    def _counter(self, key: str, value) -> None:
+        x = _f(value) if value is not None else math.nan
+        if math.isfinite(x):
+            self.counters[key] = max(self.counters.get(key, 0.0), x)
+
+    def device_report(self) -> dict:
+        return {"diagnostics_messages": self.count,
+                "peak_stress_ratio": (self.peak_since_reset
+                                      if math.isfinite(self.peak_since_reset) else
+                                      (max(self.hinge_peak.values()) if self.hinge_peak
+                                       else None)),
+                "hinge_peak_stress_ratio": self.hinge_peak,
+                "yielded": self.yielded,
+                "saturation_events": self.counters.get("device_saturation_events"),
+                "refused_commands": self.counters.get("device_refused_commands"),
+                "worst_level": {k: ("OK", "WARN", "ERROR", "STALE")[min(v, 3)]
+                                for k, v in self.levels.items()}}
+
+    def controller_report(self) -> dict:
+        return {"refused_setpoints": self.counters.get("controller_refused_setpoints"),
+                "saturation_events": self.counters.get("controller_saturation_events"),
+                "last_report": self.controller or None}
+
+    def timing_report(self) -> dict:
+        """What the device itself reports of its timing."""
+        return {
+            "real_time_factor_reported": ({"mean": self.rtf.mean, "min": self.rtf.lo,
+                                           "reports": self.rtf.n} if self.rtf.n else None),
+            "overruns": self.counters.get("overruns"),
+            "step_mode": self.step_mode,
+            "late_commands": self.counters.get("late_commands"),
+            "max_step_period": self.max_period if math.isfinite(self.max_period) else None,
+            "cpu_per_step": self.cpu.mean if self.cpu.n else None,
+        }
+
+
+class PointC:
+    """Point C's samples as the run's clock: header stamps while they advance with the
+    samples (else log times), a clock that went back (a reset in simulated time, a
+    restart) joined on one time line one period on; the sample period, its jitter and
+    gaps; the transport's arrival jitter."""
+
+    def __init__(self, log0: int):
+        self.log0 = log0
+        self.n = 0
+        self.first_stamp = self.first_log = None
+        self.last_stamp = self.last_log = self.last_pub = None
+        self.shift, self.restarts = 0, 0
+        self.stamps_ok = True
+        self.intervals: list = []          # the first intervals, to learn the period
+        self.period = None
+        self.periods, self.arrivals, self.quantiles = Stats(), Stats(), Quantiles()
+        self.gaps = 0
+
+    def clock(self, log_ns: int) -> float:
+        """A log time on point C's clock [s from its first sample], through the latest
+        point-C sample before it."""
+        if self.last_log is None:
+            return (log_ns - self.log0) * 1e-9
+        if not self.stamps_ok:
+            return (log_ns - self.first_log) * 1e-9
+        return (self.last_stamp - self.first_stamp + (log_ns - self.last_log)) * 1e-9
+
+    def on_pub_clock(self, pub_ns: int, next_stamp=None, next_pub=None) -> float:
+        """A publish time on point C's clock, between the point-C samples published just
+        before and just after it (publish times: the publishers' clock, whatever order the
+        recorder received things in; the device's clock may be simulated)."""
+        if self.last_pub is None or not self.stamps_ok:
+            return self.clock(pub_ns)
+        frac = 0.0
+        if next_pub is not None and next_pub > self.last_pub:
+            frac = min(1.0, max(0.0, (pub_ns - self.last_pub) / (next_pub - self.last_pub)))
+        return (self.last_stamp - self.first_stamp
+                + frac * ((next_stamp or self.last_stamp) - self.last_stamp)) * 1e-9
+
+    def stamp(self, stamp_ns: int, log_ns: int) -> int:
+        """A new sample's stamp on the time line [ns]; its interval counted."""
+        self.n += 1
+        st = stamp_ns + self.shift
+        if self.first_log is None:
+            self.first_log, self.first_stamp = log_ns, st
+        if self.last_stamp is None:
+            return st
+        ds = (st - self.last_stamp) * 1e-9
+        if ds <= 0 and -ds > max(0.1, 10 * (self.period or 0.0)):
+            self.restarts += 1             # continue one period after the last sample
+            step = int((self.period or float(np.median(self.intervals or [1e-3]))) * 1e9)
+            self.shift += self.last_stamp - st + step
+            st, ds = self.last_stamp + step, step * 1e-9
+        if ds <= 0:
+            self.stamps_ok = False
+        self._interval(ds)
+        self.arrivals.add((log_ns - self.last_log) * 1e-9)
+        return st
+
+    def _interval(self, ds: float) -> None:
+        if self.period is None:
+            self.intervals.append(ds)
+            if len(self.intervals) >= 20:
+                self.period = float(np.median(self.intervals))
+                for d in self.intervals:
+                    self.periods.add(d)
+                    self.quantiles.add(d)
+            return
+        self.periods.add(ds)
+        self.quantiles.add(ds)
+        if ds > 1.5 * self.period:
+            self.gaps += 1
+
+    def advance(self, st: int, log_ns: int, pub_ns: int) -> float:
+        """The sample becomes the latest; its time [s from the first sample]."""
+        self.last_stamp, self.last_log, self.last_pub = st, log_ns, pub_ns
+        return ((st - self.first_stamp) if self.stamps_ok else (log_ns - self.first_log)) \
+            * 1e-9
+
+    def report(self) -> dict:
+        if self.periods.n == 0 and self.intervals:
+            for d in self.intervals:
+                self.periods.add(d)
+                self.quantiles.add(d)
+        p, n = self.periods, self.n
+        span_stamp = ((self.last_stamp - self.first_stamp) * 1e-9 if n > 1 and self.stamps_ok
+                      else None)
+        span_log = (self.last_log - self.first_log) * 1e-9 if n > 1 else None
+        return {
+            "time_origin": ("the first point-C sample (stamp "
+                            f"{self.first_stamp} ns, log time {self.first_log} ns)" if n
+                            else None),
+            "point_c_samples": n,
+            "clock_restarts": self.restarts,
+            "sample_clock": ("header stamps" if self.stamps_ok else
+                             "log times (stamps do not advance)"),
+            "period_nominal": (float(np.median(self.intervals[:20])) if self.intervals
+                               else None),
+            "period_mean": p.mean if p.n else None,
+            "period_jitter_std": p.std if p.n > 1 else None,
+            "period_min": p.lo if p.n else None,
+            "period_max": p.hi if p.n else None,
+            "period_quantiles": {f"p{q * 100:g}": self.quantiles.quantile(q)
+                                 for q in (0.01, 0.5, 0.99, 0.999)} if p.n else None,
+            "gaps": self.gaps,
+            "arrival_jitter_std": self.arrivals.std if self.arrivals.n > 1 else None,
+            "arrival_max": self.arrivals.hi if self.arrivals.n else None,
+            "stamp_span_over_log_span": (span_stamp / span_log if span_stamp and span_log
+                                         else None),
+        }
+
+
+class Setpoints:
+    """Setpoint changes, dated on point C's clock by their publish time (between the
+    samples published just before and after), or by their log time without one."""
+
+    def __init__(self, steps: Steps, clock: PointC):
+        self.steps, self.clock = steps, clock
+        self.pending: list = []            # waiting for the first sample published after
+        self.series: list = []             # (t, value), thinned to at most 20000
+
+    def add(self, log_ns: int, pub_ns: int, value: float) -> None:
+        if pub_ns and self.clock.last_pub:
+            # dated by when it was published: a recorder that takes it from its queue
+            # before samples published earlier would otherwise date it too early
+            self.pending.append((pub_ns, value))
+        else:
+            self._set(self.clock.clock(log_ns), value)
+
+    def before(self, pub_ns: int, stamp: int) -> None:
+        """A point-C sample published at ``pub_ns`` arrives: the setpoints published
+        before it take effect between it and the one before."""
+        while self.pending and self.pending[0][0] < pub_ns:
+            pub, value = self.pending.pop(0)
+            self._set(self.clock.on_pub_clock(pub, stamp, pub_ns), value)
+
+    def close(self) -> None:
+        for pub, value in self.pending:
+            self._set(self.clock.on_pub_clock(pub), value)
+        self.pending = []
+        self.steps.close(None)
+
+    def _set(self, t: float, value: float) -> None:
+        self.steps.change(t, value)
+        self.series.append((t, value))
+        if len(self.series) > 20000:
+            self.series = self.series[::2]
+
+
+class Effort:
+    """The force commands: per actuator RMS over time of the force held between commands,
+    peak, range and total variation; non-finite commands counted, not used."""
+
+    def __init__(self):
+        self.forces: list[Held] = []
+        self.nonfinite = 0
+        self.first = self.last = None      # [s] log times of the first and last command
+        self.envelope = Envelope()
+
+    def add(self, log_s: float, t: float, vals) -> None:
+        if not all(math.isfinite(x) for x in vals):
+            self.nonfinite += 1
+            return
+        while len(self.forces) < len(vals):
+            self.forces.append(Held())
+        since = log_s - self.last if self.last is not None else 0.0
+        for held, x in zip(self.forces, vals):
+            held.add(x, since)
+        if self.first is None:
+            self.first = log_s
+        self.last = log_s
+        if vals:
+            self.envelope.add(t, vals[0])
+
+    def report(self, end_s: float, names: list) -> dict:
+        duration = (end_s - self.first) if self.first is not None else None
+        for held in self.forces:                     # the last command, held to the end
+            if held.last is not None:
+                held.sq_time += held.last * held.last * (end_s - self.last)
+        return {"commands": self.forces[0].stats.n if self.forces else 0,
+                "non_finite_commands": self.nonfinite,
+                "actuators": [{"name": names[i] if i < len(names) else f"actuator_{i}",
+                               "rms": (math.sqrt(h.sq_time / duration) if duration
+                                       else h.stats.rms),
+                               "rms_of_commands": h.stats.rms, "peak": h.stats.peak,
+                               "min": h.stats.lo, "max": h.stats.hi,
+                               "total_variation": h.variation,
+                               "variation_per_second": (h.variation / duration if duration
+                                                        else None)}
+                              for i, h in enumerate(self.forces)]}
