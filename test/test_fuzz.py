@@ -93,7 +93,7 @@ def test_mutated_mechanisms_are_refused_clearly_or_assemble_to_finite_models(nam
         with _Bounded():
             model = assemble(parse_mechanism(doc, "", name))
     except InputError as exc:
-        assert str(exc).strip()              # a message, naming what is wrong
+        _plain_words(str(exc))               # a message, naming what is wrong
         return
     assert np.all(np.isfinite(model.frequencies)) and np.all(model.frequencies > 0)
     assert np.all(np.isfinite(model.K)) and np.all(np.isfinite(model.M))
@@ -131,6 +131,14 @@ class _Bounded:
         return False
 
 
+def _plain_words(text: str) -> None:
+    """A message for people: not empty, and no Python or numpy internals in it."""
+    assert text.strip()
+    for internal in ("np.float", "np.int", "array(", "Traceback", "overwrite=True",
+                     "<class ", "object at 0x"):
+        assert internal not in text, text
+
+
 def _main(argv) -> int:
     """The command's exit status (argparse's own refusals included)."""
     try:
@@ -158,6 +166,7 @@ def test_hinge_numbers_exit_0_or_2_with_finite_figures(radius, thickness, width,
         assert np.all(np.isfinite(c)) and np.all(np.diag(c) > 0)
     else:
         assert "error:" in err and "Traceback" not in err
+        _plain_words(err)
 
 
 @given(duration=st.one_of(st.floats(-1.0, 0.02), st.sampled_from([math.nan, math.inf,
@@ -177,6 +186,7 @@ def test_run_numbers_exit_0_or_2(duration, force, step, capsys):
             rep["static_target"])
     else:
         assert "error:" in err
+        _plain_words(err)
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +221,7 @@ def test_damaged_recordings_are_never_analysed_silently(small_bag, tmp_path_fact
         with _Bounded(megabytes=64):                  # the intact bag is 0.1 MB
             a = analyze(path)
     except InputError as exc:
-        assert str(exc).strip()
+        _plain_words(str(exc))
         return
     recorded = 601                                    # point_c samples of the intact run
     read = a.timing["point_c_samples"]

@@ -148,7 +148,11 @@ def test_file_layout_is_rosbag2s(bag):
         assert times == [(t, p) for _, t, p, _ in written]
         records = list(reader.iter_metadata())
     assert [r.name for r in records] == ["flexgripper", "rosbag2", "rosbag2"]
-    assert records[0].metadata == {**RUN, "flexgripper_version": "0.1.0"}
+    import hashlib
+
+    run = {**RUN, "flexgripper_version": "0.1.0"}       # sealed by its own SHA-256
+    seal = hashlib.sha256(json.dumps(run, sort_keys=True).encode()).hexdigest()
+    assert records[0].metadata == {**run, "sha256": seal}
     final = yaml.safe_load(records[2].metadata["serialized_metadata"])
     assert final["version"] == 9 and final["message_count"] == len(written)
     assert yaml.safe_load(records[1].metadata["serialized_metadata"])["message_count"] == 0
@@ -586,3 +590,39 @@ def test_one_writer_per_bag_folder(tmp_path):
     assert not (tmp_path / ".bag.lock").exists()
     second = BagWriter(tmp_path / "bag", overwrite=True)
     second.close()
+
+
+def test_damaged_run_metadata_is_named_and_not_used(tmp_path):
+    """The run metadata stands outside the chunks, where MCAP has no CRC: its own SHA-256
+    finds a flipped byte in the mechanism text (the record is then not used, and the damage
+    named), and a flipped length field costs no more memory than the file."""
+    path = tmp_path / "bag"
+    write_bag(path, n=50)
+    mcap = next(path.glob("*.mcap"))
+    intact = mcap.read_bytes()
+    assert BagReader(path).run_metadata()["mechanism_yaml"] == RUN["mechanism_yaml"]
+    assert "sha256" not in BagReader(path).run_metadata()
+    text = intact.index(b"bodies: [base, jaw]")
+    damaged = bytearray(intact)
+    damaged[text + 9] ^= 0x20                            # 'base' -> 'Base'
+    mcap.write_bytes(bytes(damaged))
+    reader = BagReader(path)
+    summary = reader.summary()
+    assert summary.run_metadata is None and reader.metadata_damaged
+    assert any("run metadata" in p and "damaged" in p for p in reader.problems)
+    assert sum(1 for _ in reader.messages(JS)) == 50     # the messages are intact
+    # the length of the mechanism string, its high byte: 4 GB claimed by a 0.1 MB file
+    length_at = text - 4
+    assert int.from_bytes(intact[length_at:text], "little") == len(RUN["mechanism_yaml"])
+    damaged = bytearray(intact)
+    damaged[length_at + 3] = 0xFF
+    mcap.write_bytes(bytes(damaged))
+    tracemalloc.start()
+    reader = BagReader(path)
+    reader.summary()
+    n = sum(1 for _ in reader.messages(JS))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert n == 50 and peak < 20 * len(intact) + 4e6, peak
+    assert reader.run_metadata() is None
+    assert any("record at byte" in p and "corrupt" in p for p in reader.problems)

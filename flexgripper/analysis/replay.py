@@ -282,7 +282,7 @@ class _Pass:
             truncated=summary.truncated,
             problems=([summary.problem] if summary.problem else []) + list(summary.problems)
             + damage, notes=notes + [f"model: {model_note}"],
-            lost_messages=lost, damaged=bool(damage))
+            lost_messages=lost, damaged=bool(damage) or reader.metadata_damaged)
         result.series = {"y": self.env_y.arrays(), "force": self.effort.envelope.arrays(),
                          "setpoint": np.array(self.setpoints.series).reshape(-1, 2),
                          "stress": np.array(self.diag.stress_series).reshape(-1, 2),

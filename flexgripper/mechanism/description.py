@@ -346,7 +346,7 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
                 p.add(f"{path}.position",
                       f"the hinge's {label} ({end[0]:.6g}, {end[1]:.6g}) m does not touch body "
                       f"{pair[k]!r} (it is {d:.3g} m away; the hinge is {profile.length:.6g} m "
-                      f"long along {tuple(np.round(direction, 6))})")
+                      f"long along ({direction[0]:.6g}, {direction[1]:.6g}))")
         out.append(spec)
     return out
 

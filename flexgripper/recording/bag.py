@@ -42,6 +42,21 @@ __all__ = ["BagWriter", "QOS_PRESETS", "qos_profiles", "RUN_METADATA_NAME",
 METADATA_VERSION = 9             # rosbag2_storage BagMetadata::version in Jazzy
 ROS_DISTRO = "jazzy"             # the message layouts and metadata format we write
 RUN_METADATA_NAME = "flexgripper"
+#: the run metadata's own checksum (MCAP has no CRC on records outside chunks): SHA-256 of
+#: the JSON of every other key, sorted
+RUN_METADATA_CHECKSUM = "sha256"
+
+
+def run_metadata_checksum(run: Mapping[str, str]) -> str:
+    import hashlib
+    import json
+
+    body = {k: v for k, v in run.items() if k != RUN_METADATA_CHECKSUM}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _sealed(run: Mapping[str, str]) -> dict:
+    return {**run, RUN_METADATA_CHECKSUM: run_metadata_checksum(run)}
 ROSBAG2_METADATA_NAME = "rosbag2"
 MAX_TIME_NS = 2**63 - 1          # rosbag2's starting_time before the first message
 
@@ -334,7 +349,7 @@ class BagWriter:
                                 compression=_COMPRESSION[compression])
         self._mcap.start(profile="ros2", library=_library())
         self._run = {**run, "flexgripper_version": run.get("flexgripper_version", __version__)}
-        self._mcap.add_metadata(RUN_METADATA_NAME, self._run)
+        self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
         self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
                                 {"serialized_metadata": dump_yaml(self._metadata(False))})
         self._position = self._file.tell()
@@ -346,7 +361,7 @@ class BagWriter:
         the start): a new ``flexgripper`` Metadata record with every key, which readers take
         over the earlier one."""
         self._run = {**self._run, **_check_strings(values, "metadata")}
-        self._mcap.add_metadata(RUN_METADATA_NAME, self._run)
+        self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
 
 
     def add_topic(self, name: str, msg_class, qos="reliable") -> None:

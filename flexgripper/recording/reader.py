@@ -37,7 +37,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from ..errors import InputError
 from ..msgs import MESSAGE_TYPES, from_decoded
-from .bag import ROSBAG2_METADATA_NAME, RUN_METADATA_NAME
+from .bag import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
+                  run_metadata_checksum)
 
 __all__ = ["BagReader", "BagMessage", "BagSummary", "TopicSummary", "summarize"]
 
@@ -230,6 +231,31 @@ def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
     return files, meta
 
 
+class _Clipped:
+    """A file whose read(n) asks for no more than what is left of it, for the mcap
+    library's readers: a damaged length field would otherwise have them allocate that many
+    bytes first (a buffered read(n) does), gigabytes from one flipped byte."""
+
+    def __init__(self, fh, size: int):
+        self._fh, self._size = fh, size
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(0, self._size - self._fh.tell())
+        return self._fh.read(left if n is None or n < 0 else min(n, left))
+
+    def seek(self, *args) -> int:
+        return self._fh.seek(*args)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def seekable(self) -> bool:
+        return True
+
+    def readable(self) -> bool:
+        return True
+
+
 class _File:
     """One MCAP file: what was checked at open and what a pass through it found."""
 
@@ -254,7 +280,7 @@ class _File:
         if self.complete:
             try:
                 with open(path, "rb") as fh:
-                    self.summary = make_reader(fh).get_summary()
+                    self.summary = make_reader(_Clipped(fh, self.size)).get_summary()
             except Exception:       # a damaged summary: fall back to reading the data
                 self.summary = None
         self.schemas: dict[int, Schema] = {}
@@ -275,12 +301,47 @@ class _File:
                         f"{path.name}: no MCAP footer: the file was cut (writer killed?); "
                         "it is read up to its last complete chunk")
         self.problems: list[str] = []
+        self.metadata_damaged = False   # the run metadata's checksum failed
 
 
 #: parsers of the records that stand outside chunks
 _READERS = {Opcode.MESSAGE: Message.read, Opcode.SCHEMA: lambda s, n: Schema.read(s),
             Opcode.CHANNEL: lambda s, n: Channel.read(s),
-            Opcode.METADATA: lambda s, n: Metadata.read(s)}
+            Opcode.METADATA: lambda s, n: _metadata_record(s.read(n))}
+
+
+def _metadata_record(body: bytes) -> Metadata:
+    """A Metadata record's body, strictly: its name, then a map whose declared byte length
+    its (key, value) strings fill exactly, as does the map the record. Hand-written because
+    the mcap library's parser takes a damaged string length for a long value (and reads
+    the following keys into it)."""
+    b, p = memoryview(body), 0
+
+    def u32() -> int:
+        nonlocal p
+        if p + 4 > len(b):
+            raise ValueError("a length runs past the record")
+        p += 4
+        return int.from_bytes(b[p - 4:p], "little")
+
+    def text(limit: int) -> str:
+        nonlocal p
+        n = u32()
+        if p + n > limit:
+            raise ValueError("a string runs past its map")
+        p += n
+        return str(b[p - n:p], "utf-8")
+
+    name = text(len(b))
+    size = u32()
+    end = p + size
+    if end != len(b):
+        raise ValueError("the map's length does not fill the record")
+    entries = {}
+    while p < end:
+        key = text(end)
+        entries[key] = text(end)
+    return Metadata(name=name, metadata=entries)
 
 
 class BagReader:
@@ -309,6 +370,11 @@ class BagReader:
         """Where and how the recording was cut, when it was."""
         texts = [f.problem for f in self._files if f.problem]
         return "; ".join(texts) if texts else None
+
+    @property
+    def metadata_damaged(self) -> bool:
+        """The run metadata was there but its checksum failed (it is not used)."""
+        return any(f.metadata_damaged for f in self._files)
 
     @property
     def problems(self) -> list[str]:
@@ -430,10 +496,22 @@ class BagReader:
         return None
 
     def _run_record(self) -> dict[str, str] | None:
+        """The run metadata, unless its checksum says it was damaged (then a problem, and
+        None: a damaged mechanism or parameter set would mislead whatever uses it)."""
         for f in self._files:
             self._load_metadata(f)
             if RUN_METADATA_NAME in f.metadata:
-                return dict(f.metadata[RUN_METADATA_NAME])
+                run = dict(f.metadata[RUN_METADATA_NAME])
+                seal = run.pop(RUN_METADATA_CHECKSUM, None)
+                if seal is not None and seal != run_metadata_checksum(run):
+                    problem = (f"{f.path.name}: the run metadata ({RUN_METADATA_NAME!r}: the "
+                               f"mechanism, the parameters) is damaged -- its SHA-256 does "
+                               f"not match; it is not used")
+                    if problem not in f.problems:
+                        f.problems.append(problem)
+                    f.metadata_damaged = True
+                    return None
+                return run
         return None
 
     # ---------------------------------------------------------------------------------------
@@ -605,12 +683,19 @@ class BagReader:
         if f.summary is not None:
             try:
                 with open(f.path, "rb") as fh:
-                    for m in make_reader(fh).iter_metadata():
+                    for ix in f.summary.metadata_indexes:
+                        if not (9 <= ix.length and ix.offset + ix.length <= f.size):
+                            raise ValueError("a metadata index points outside the file")
+                        fh.seek(ix.offset)
+                        opcode, length = struct.unpack("<BQ", fh.read(9))
+                        if opcode != Opcode.METADATA or length != ix.length - 9:
+                            raise ValueError("a metadata index points at another record")
+                        m = _metadata_record(fh.read(length))
                         f.metadata[m.name] = dict(m.metadata)
                 f.metadata_known = True
                 return
-            except Exception:
-                pass
+            except Exception:       # a damaged index or record: the pass below names it
+                f.metadata.clear()
         for _ in self._raw(f, set(), None, None, 0):
             pass
 
