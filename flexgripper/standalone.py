@@ -20,11 +20,11 @@ import numpy as np
 from . import interrupts, msgs
 from .errors import InputError
 from .mechanism import load_model
+from .nodes import diag
 from .nodes.bus import Bus
 from .nodes.device import DeviceNode
-from .nodes import diag
-from .nodes.pose import ControlledAxis
 from .nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, load_param_file, validate
+from .nodes.pose import ControlledAxis
 from .nodes.recorder import RecorderNode, run_metadata
 from .nodes.topics import CONTROLLER_NODE, NAMESPACE, SIM_NODE, TOPICS
 from .paths import config_path, resolve_mechanism
@@ -80,9 +80,19 @@ class RunLog:
         self.y_picture, self.force_picture = Envelope(), Envelope()
         self.segment_peak: list = [None] * len(self.segments)     # per actuator [N]
         self.peak_force = None
+        merged: list = []                  # the windows sorted, overlaps joined
+        for a, b in sorted(self.keep or ()):
+            if merged and a <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        self._starts, self._ends = [a for a, _ in merged], [b for _, b in merged]
 
     def kept(self, t: float) -> bool:
-        return self.keep is None or any(a <= t <= b for a, b in self.keep)
+        if self.keep is None:
+            return True
+        i = bisect.bisect_right(self._starts, t) - 1
+        return i >= 0 and t <= self._ends[i]
 
     def sample(self, t: float, y: float) -> None:
         self.y_picture.add(t, y)
