@@ -171,7 +171,10 @@ class Simulator:
         in a row gets its transition and its intra-step stress maps cached (one product
         each per step); a new length — a jittering real-time timer — is stepped mode by
         mode from the closed-form 2 x 2 transitions, exact too, and costs the same for a
-        microsecond as for an hour.
+        microsecond as for an hour. A model of up to ``SCALAR_MODES`` integrated modes takes
+        the cached step in Python floats and evaluates the instants only where the stress
+        bound could pass the peak so far (:meth:`_step_scalar`): the same peak, a quarter
+        of the cost.
         """
         if dt == self._dt:
             if self._scalar is not None:
