@@ -107,10 +107,12 @@ def run(args) -> int:
             print(f"wrote {f}")
     if a.damaged and not args.allow_damaged:
         lost = sum(a.lost_messages.values())
-        raise InputError([f"the recording is damaged ({lost} message(s) of the analysed "
-                          f"topics lost in corrupt chunks; see the problems above): the "
-                          f"figures leave them out. Add --allow-damaged to accept that"],
-                         where=args.recording)
+        what = (f"{lost} message(s) of the analysed topics lost in corrupt chunks, left out "
+                f"of the figures" if lost else
+                "its run metadata is damaged: the mechanism and parameters stored in it are "
+                "not used")
+        raise InputError([f"the recording is damaged ({what}; see the problems above). Add "
+                          f"--allow-damaged to accept that"], where=args.recording)
     return 0
 
 
