@@ -49,7 +49,7 @@ __all__ = [
     "CompressedImage", "JointState", "UVCoordinate", "MeshFile", "Marker", "MarkerArray",
     "KeyValue", "DiagnosticStatus", "DiagnosticArray", "Clock",
     "MESSAGE_TYPES", "message_class", "to_cdr", "from_cdr", "from_decoded", "to_dict", "from_dict",
-    "time_from_ns", "duration_from_ns", "to_ns", "type_hash",
+    "time_from_ns", "duration_from_ns", "to_ns", "type_hash", "typestore",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -731,7 +731,8 @@ _TYPESTORE = None
 _PLANS: dict[type, Any] = {}
 
 
-def _typestore():
+def typestore():
+    """The rosbags typestore of ROS 2 Jazzy (built once)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         from rosbags.typesys import Stores, get_typestore
@@ -798,7 +799,7 @@ def to_cdr(msg) -> bytes:
             if isinstance(v, list):
                 _checked(cls.ROS_TYPE, f, v)
     try:
-        return bytes(_typestore().serialize_cdr(_library_form(msg, cls), cls.ROS_TYPE))
+        return bytes(typestore().serialize_cdr(_library_form(msg, cls), cls.ROS_TYPE))
     except Exception as exc:    # struct.error, ValueError...: a value changed in place
         raise InputError(f"cannot be CDR-encoded: {exc}", where=cls.ROS_TYPE) from None
 
@@ -842,7 +843,7 @@ def from_cdr(cls_or_type, data: bytes):
     """A message of ``cls_or_type`` decoded from ROS 2 CDR bytes."""
     cls = message_class(cls_or_type) if isinstance(cls_or_type, str) else _class_of(cls_or_type)
     try:
-        return from_decoded(cls, _typestore().deserialize_cdr(bytes(data), cls.ROS_TYPE))
+        return from_decoded(cls, typestore().deserialize_cdr(bytes(data), cls.ROS_TYPE))
     except InputError:
         raise
     except Exception as exc:

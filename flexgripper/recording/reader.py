@@ -30,22 +30,17 @@ import numpy as np
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from ..errors import InputError
-from ..msgs import MESSAGE_TYPES, from_decoded
+from ..msgs import MESSAGE_TYPES, from_decoded, typestore
 from .bag import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
                   run_metadata_checksum)
+from .mcapfile import _READERS, _File, _cut_message, _metadata_record
 
 __all__ = ["BagReader", "BagMessage", "BagSummary", "TopicSummary", "summarize"]
-
-MAGIC = b"\x89MCAP0\r\n"
-_FOOTER = struct.pack("<BQ", Opcode.FOOTER, 20)
-_OPCODE_NAMES = {int(o): o.name.lower() for o in Opcode}
-
 
 class BagMessage(NamedTuple):
     """One recorded message; times in ns since the recording's epoch (usually Unix)."""
@@ -121,69 +116,44 @@ def summarize(path, progress: Callable[[int, int], None] | None = None) -> BagSu
 
 
 # --------------------------------------------------------------------------------------------
-# Field layouts of concatenated ros2msg definitions, to know when a recorded type decodes
-# into one of our classes (a Humble Marker, say, has a different layout than Jazzy's).
-
-_PRIMS = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-          "int32", "uint32", "int64", "uint64", "string", "wstring"}
-_CONSTANT = re.compile(r"^\S+\s+[A-Za-z_][A-Za-z0-9_]*\s*=")
-_TYPE = re.compile(r"^([^\[]+)(\[.*\])?$")
-
-
-def _short(name: str) -> str:
-    parts = name.split("/")
-    return f"{parts[0]}/{parts[-1]}" if len(parts) == 3 else name
-
-
-def layouts(text: str, root: str) -> dict[str, tuple] | None:
-    """``pkg/Type`` -> ((type, name), ...) for every section of a ros2msg definition; None if
-    it is not ros2msg text (e.g. an IDL section)."""
-    out = {}
-    for i, section in enumerate(re.split(r"^={3,}\s*$", text, flags=re.MULTILINE)):
-        lines = [ln.strip() for ln in section.splitlines()]
-        lines = [ln for ln in lines if ln and not ln.startswith("#")]
-        name = _short(root)
-        if i > 0:
-            if not lines or not lines[0].startswith("MSG:"):
-                return None
-            name = _short(lines.pop(0)[4:].strip())
-        package = name.split("/")[0]
-        fields = []
-        for line in lines:
-            if _CONSTANT.match(line):
-                continue
-            words = line.split("#", 1)[0].split()
-            if len(words) < 2:
-                return None
-            match = _TYPE.match(words[0])
-            if match is None:
-                return None
-            base, suffix = match.group(1), match.group(2) or ""
-            if base not in _PRIMS and not base.startswith("string<"):
-                base = _short(base) if "/" in base else f"{package}/{base}"
-            fields.append((base + suffix, words[1]))
-        out[name] = tuple(fields)
-    return out
-
-
-_OUR_LAYOUTS: dict[str, dict] = {}
-
+# Whether a recorded type decodes into one of our classes (a Humble Marker, say, has a
+# different layout than Jazzy's).
 
 def _matches_ours(schema: Schema) -> type | None:
-    """Our class for the schema's type when its recorded layout equals ours, else None."""
+    """Our class for the schema's type when its recorded layout (parsed by rosbags) equals
+    the Jazzy one of our class and of every type it holds, else None."""
     cls = MESSAGE_TYPES.get(schema.name)
     if cls is None or schema.encoding != "ros2msg":
         return None
-    if cls.ROS_TYPE not in _OUR_LAYOUTS:
-        _OUR_LAYOUTS[cls.ROS_TYPE] = layouts(cls.FULL_TEXT, cls.ROS_TYPE)
-    ours = _OUR_LAYOUTS[cls.ROS_TYPE]
+    from rosbags.typesys import get_types_from_msg
+
     try:
-        theirs = layouts(schema.data.decode("utf-8"), schema.name)
-    except (UnicodeDecodeError, AttributeError):
+        theirs = get_types_from_msg(schema.data.decode("utf-8"), schema.name)
+    except Exception:       # noqa: BLE001 -- any text it cannot parse is not our layout
         return None
-    if theirs is None or any(theirs.get(k) != v for k, v in ours.items()):
-        return None
+    ours = typestore().fielddefs
+    todo, seen = [cls.ROS_TYPE], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name not in theirs or list(theirs[name][1]) != list(ours[name][1]):
+            return None
+        todo += [ref for _, desc in ours[name][1] for ref in _referenced(desc)]
     return cls
+
+
+def _referenced(desc) -> list:
+    """The message types a rosbags field description names (nested, in sequences)."""
+    from rosbags.interfaces import Nodetype
+
+    kind, detail = desc
+    if kind == Nodetype.NAME:
+        return [detail]
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return _referenced(detail[0])
+    return []
 
 
 # --------------------------------------------------------------------------------------------
@@ -229,119 +199,6 @@ def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
         raise InputError("holds no .mcap file (not a bag folder, or not MCAP storage)",
                          where=str(path))
     return files, meta
-
-
-class _Clipped:
-    """A file whose read(n) asks for no more than what is left of it, for the mcap
-    library's readers: a damaged length field would otherwise have them allocate that many
-    bytes first (a buffered read(n) does), gigabytes from one flipped byte."""
-
-    def __init__(self, fh, size: int):
-        self._fh, self._size = fh, size
-
-    def read(self, n: int = -1) -> bytes:
-        left = max(0, self._size - self._fh.tell())
-        return self._fh.read(left if n is None or n < 0 else min(n, left))
-
-    def seek(self, *args) -> int:
-        return self._fh.seek(*args)
-
-    def tell(self) -> int:
-        return self._fh.tell()
-
-    def seekable(self) -> bool:
-        return True
-
-    def readable(self) -> bool:
-        return True
-
-
-class _File:
-    """One MCAP file: what was checked at open and what a pass through it found."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.size = path.stat().st_size
-        if self.size == 0:
-            raise InputError("is empty (0 bytes): the recorder wrote nothing", where=str(path))
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-            if len(head) < 8 and MAGIC.startswith(head):
-                raise InputError(f"is cut after {self.size} bytes, inside the MCAP magic",
-                                 where=str(path))
-            if head != MAGIC:
-                raise InputError("is not an MCAP file (it does not start with the MCAP magic)",
-                                 where=str(path))
-            fh.seek(max(self.size - 37, 0))
-            tail = fh.read()
-        self.complete = (self.size >= 8 + 37 and tail[-8:] == MAGIC
-                         and tail[:9] == _FOOTER)
-        self.summary = None
-        if self.complete:
-            try:
-                with open(path, "rb") as fh:
-                    self.summary = make_reader(_Clipped(fh, self.size)).get_summary()
-            except Exception:       # a damaged summary: fall back to reading the data
-                self.summary = None
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
-        self.metadata: dict[str, dict[str, str]] = {}
-        if self.summary is not None:
-            self.schemas.update(self.summary.schemas)
-            self.channels.update(self.summary.channels)
-        self.chunk_channels: dict[int, tuple] = {}
-        if self.summary is not None:
-            for ci in self.summary.chunk_indexes:
-                self.chunk_channels[ci.chunk_start_offset] = (
-                    set(ci.message_index_offsets) if ci.message_index_length else None,
-                    ci.message_start_time, ci.message_end_time)
-        self.metadata_known = False     # all Metadata records of the file seen
-        self.truncated = not self.complete
-        self.problem = (None if self.complete else
-                        f"{path.name}: no MCAP footer: the file was cut (writer killed?); "
-                        "it is read up to its last complete chunk")
-        self.problems: list[str] = []
-        self.metadata_damaged = False   # the run metadata's checksum failed
-
-
-#: parsers of the records that stand outside chunks
-_READERS = {Opcode.MESSAGE: Message.read, Opcode.SCHEMA: lambda s, n: Schema.read(s),
-            Opcode.CHANNEL: lambda s, n: Channel.read(s),
-            Opcode.METADATA: lambda s, n: _metadata_record(s.read(n))}
-
-
-def _metadata_record(body: bytes) -> Metadata:
-    """A Metadata record's body, strictly: its name, then a map whose declared byte length
-    its (key, value) strings fill exactly, as does the map the record. Hand-written because
-    the mcap library's parser takes a damaged string length for a long value (and reads
-    the following keys into it)."""
-    b, p = memoryview(body), 0
-
-    def u32() -> int:
-        nonlocal p
-        if p + 4 > len(b):
-            raise ValueError("a length runs past the record")
-        p += 4
-        return int.from_bytes(b[p - 4:p], "little")
-
-    def text(limit: int) -> str:
-        nonlocal p
-        n = u32()
-        if p + n > limit:
-            raise ValueError("a string runs past its map")
-        p += n
-        return str(b[p - n:p], "utf-8")
-
-    name = text(len(b))
-    size = u32()
-    end = p + size
-    if end != len(b):
-        raise ValueError("the map's length does not fill the record")
-    entries = {}
-    while p < end:
-        key = text(end)
-        entries[key] = text(end)
-    return Metadata(name=name, metadata=entries)
 
 
 class BagReader:
@@ -724,13 +581,3 @@ def _qos(channel: Channel) -> tuple:
     except yaml.YAMLError:
         return ()
     return tuple(value) if isinstance(value, list) else ()
-
-
-def _cut_message(f: _File, pos: int, opcode, length, last_chunk_end) -> str:
-    where = (f"inside a {_OPCODE_NAMES.get(opcode, f'opcode {opcode:#x}')} record that "
-             f"starts at byte {pos} and needs {9 + length} bytes"
-             if opcode is not None else "between two records, without a footer")
-    upto = (f"; messages up to log time {last_chunk_end} ns (the last complete chunk) "
-            "were read" if last_chunk_end is not None else "; it holds no complete chunk")
-    return (f"{f.path.name} is truncated: it ends after {f.size} bytes, {where} "
-            f"(the writer did not finish){upto}")
