@@ -384,6 +384,7 @@ class BagWriter:
         if cls not in self._schemas:
             self._schemas[cls] = self._mcap.register_schema(
                 name=cls.ROS_TYPE, encoding="ros2msg", data=cls.FULL_TEXT.encode())
+            to_cdr(cls())          # the encoder is built now, not inside the first write
         channel = self._mcap.register_channel(
             topic=name, message_encoding="cdr", schema_id=self._schemas[cls],
             metadata={"offered_qos_profiles": dump_yaml(profiles),
