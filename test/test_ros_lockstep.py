@@ -250,11 +250,12 @@ def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
     for stamp, value in adopted:          # between the sample before and the one it answered
         run.setpoint_at((stamp - MS // 2) * 1e-9, value)
     log = run.run(0.1605)
-    ref = {int(round(t * 1e9)): y + run.rest[0] for t, y in zip(log.t, log.y)}
+    ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
     ros_y = np.array([ros[s] for s in stamps])
     ref_y = np.array([ref[s] for s in stamps])
-    assert np.max(np.abs(ros_y - ref_y)) <= 1e-12 * np.max(np.abs(ref_y - run.rest[0]))
-    peak = np.max(ros_y - run.rest[0])
+    rest = run.controlled.rest
+    assert np.max(np.abs(ros_y - ref_y)) <= 1e-12 * np.max(np.abs(ref_y - rest))
+    peak = np.max(ros_y - rest)
     assert peak <= 40e-6 * 1.02                       # <= 2 % overshoot on the 20 um steps
 
 
