@@ -88,6 +88,7 @@ class BetweenSamples:
         self.chunk = int(chunk)
         self._bins = _TimeBins(self.duration, bins)
         self.wall_time = 0.0
+        self._progress = None
         self._sample(np.zeros(1), np.zeros(1))            # the rest state at t = 0
 
     @property
@@ -109,12 +110,14 @@ class BetweenSamples:
         if len(self._queue_t) >= self.chunk:
             self._advance(final=False)
 
-    def finish(self, end: float | None = None) -> Between:
+    def finish(self, end: float | None = None, progress=None) -> Between:
         """Re-simulate the rest of the run (to ``end`` [s] if it was cut short); the
-        result."""
+        result. ``progress(done, total)``: simulated seconds of that rest."""
         if end is not None:
             self._end_ns = max(self._t_ns, min(self._end_ns, _ns(end)))
+        self._progress = progress
         self._advance(final=True)
+        self._progress = None
         windows = [(np.concatenate(kt) if kt else np.empty(0),
                     np.concatenate(ky) if ky else np.empty(0)) for kt, ky in self._kept]
         return Between(windows, float(self._sim.peak_stress_ratio), self._bins.picture())
@@ -168,6 +171,8 @@ class BetweenSamples:
             tr = self._sim.run(F[idx], dt, peak_only=True)
             t = (t0 + np.rint((k + 1) * dt * 1e9)) * 1e-9
             self._sample(t, tr.outputs[0, 1:])
+            if self._progress is not None:
+                self._progress(t[-1] - self._t_ns * 1e-9, (self._end_ns - self._t_ns) * 1e-9)
 
     def _sample(self, t, y) -> None:
         self._bins.add(t, y, y, y)

@@ -196,7 +196,9 @@ def _closed_loop(args, params, record) -> int:
         if interrupted is not None and label != "designed":
             break
         s.wall_time -= between.wall_time   # the pipeline's speed, not the analysis'
-        fines[label] = between.finish(end=interrupted)
+        rest = (interrupted or duration) - between.done
+        with Progress(f"re-simulating between the samples ({label})", rest) as bar:
+            fines[label] = between.finish(end=interrupted, progress=bar)
         runs[label] = s
         if interrupted is not None:
             break
