@@ -58,6 +58,12 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--duration", "1e6"], "--duration: 1e+06 s at 1000 Hz is 1e+09 samples; at most"),
     (["--setpoints", "0.01:0"], "--setpoints[0]: 0 m is the setpoint already in force"),
     (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
+    # where nothing can be written even as root: the probe file says so before the run
+    (["--plot", "/proc/x.png", "--no-record"], "--plot /proc/x.png: cannot write in the "
+                                              "folder /proc"),
+    (["--record", "/proc/bag"], "--record /proc/bag: cannot write in the folder /proc"),
+    (["--record", __file__], "is a file; name a folder"),
+    (["--record", __file__ + "/bag"], "is a file, not a folder"),
 ])
 def test_bad_run_arguments(capsys, argv, expected):
     code, _, err = run(capsys, "run", *argv)

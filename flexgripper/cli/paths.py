@@ -3,12 +3,25 @@ because the folder is missing or the name has no image extension."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["output_file"]
+__all__ = ["output_file", "output_folder", "writable"]
+
+
+def writable(folder: Path) -> str | None:
+    """None if a file can be created in ``folder``, else why not: a probe file, because
+    permissions alone do not tell (root passes every access check, and a read-only or
+    virtual file system refuses only the write)."""
+    import tempfile
+
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".flexgripper-probe-"):
+            pass
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
 
 
 def output_file(option: str, path, suffixes: tuple[str, ...]) -> None:
@@ -24,5 +37,24 @@ def output_file(option: str, path, suffixes: tuple[str, ...]) -> None:
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise InputError([f"{option} {path}: the folder {parent} does not exist"])
-    if not os.access(parent, os.W_OK):
-        raise InputError([f"{option} {path}: the folder {parent} is not writable"])
+    why = writable(parent)
+    if why is not None:
+        raise InputError([f"{option} {path}: cannot write in the folder {parent} ({why})"])
+
+
+def output_folder(option: str, path) -> None:
+    """The folder ``path`` (given with ``option``) is there or can be made (with its
+    parents, as the writers make it), and written."""
+    if path is None:
+        return
+    p = Path(path).absolute()
+    if p.exists() and not p.is_dir():
+        raise InputError([f"{option} {path}: is a file; name a folder"])
+    base = p
+    while not base.exists():                 # the nearest folder that is there
+        base = base.parent
+    if not base.is_dir():
+        raise InputError([f"{option} {path}: {base} is a file, not a folder"])
+    why = writable(base)
+    if why is not None:
+        raise InputError([f"{option} {path}: cannot write in the folder {base} ({why})"])

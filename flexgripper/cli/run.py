@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..mechanism import unit_gains
 from ..progress import Progress
 from ..standalone import RunLog, Standalone, controller_parameters, sim_parameters
-from .paths import output_file
+from .paths import output_file, output_folder
 from .run_plots import plot_closed_loop, plot_open_loop
 
 DESCRIPTION = """\
@@ -88,6 +88,7 @@ def add_parser(sub) -> None:
 
 
 def check_record(path, overwrite: bool) -> None:
+    output_folder("--record", path)
     if path and not overwrite and Path(path).exists() and any(Path(path).iterdir()):
         raise InputError([f"--record {path}: the folder exists and is not empty (a bag is "
                           f"already there?); choose a new folder or add --overwrite"])
