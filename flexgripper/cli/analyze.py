@@ -79,6 +79,7 @@ def run(args) -> int:
     from ..analysis.replay import analyze
     from ..errors import InputError
     from ..progress import Progress
+    from .paths import output_folder
 
     if args.order is None or not 2 <= args.order <= 8:
         raise InputError([f"--order: must be from 2 to 8, got {args.order}"])
@@ -89,8 +90,7 @@ def run(args) -> int:
     from ..control.era import frequency_hints
 
     frequency_hints(args.frequency_hint, None, 1.0, option="--frequency-hint")  # early refusal
-    if args.plot and Path(args.plot).exists() and not Path(args.plot).is_dir():
-        raise InputError([f"--plot {args.plot}: exists and is not a folder"])
+    output_folder("--plot", args.plot)
     with Progress("reading", 1.0) as bar:
         a = analyze(args.recording, identify=args.identify, order=args.order,
                     frequency_hint=args.frequency_hint, resimulate=args.resimulate,
