@@ -16,6 +16,7 @@ from .identified import IdentificationResult, Pole
 
 __all__ = ["model_frequency_response", "ComparisonRow", "Comparison", "compare_with_model"]
 
+
 def model_frequency_response(model, omega, actuator: int = 0) -> np.ndarray:
     """The model's own frequency response from actuator force to the controlled output at
     omega [rad/s] (complex, output unit per N), every mode included:

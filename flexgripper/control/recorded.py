@@ -20,6 +20,7 @@ from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
 
 __all__ = ["load_recording", "recorded_spec"]
 
+
 def _pick_topic(topics: dict, wanted: str, default: str, where: str) -> str:
     """``wanted``; for the default name, also the one topic in another namespace."""
     if wanted in topics:

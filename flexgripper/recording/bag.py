@@ -45,9 +45,12 @@ RUN_METADATA_NAME = "flexgripper"
 #: the run metadata's own checksum (MCAP has no CRC on records outside chunks): SHA-256 of
 #: the JSON of every other key, sorted
 RUN_METADATA_CHECKSUM = "sha256"
+ROSBAG2_METADATA_NAME = "rosbag2"
+MAX_TIME_NS = 2**63 - 1          # rosbag2's starting_time before the first message
 
 
 def run_metadata_checksum(run: Mapping[str, str]) -> str:
+    """The SHA-256 that seals a run metadata record: of the JSON of its other keys."""
     import hashlib
     import json
 
@@ -57,8 +60,7 @@ def run_metadata_checksum(run: Mapping[str, str]) -> str:
 
 def _sealed(run: Mapping[str, str]) -> dict:
     return {**run, RUN_METADATA_CHECKSUM: run_metadata_checksum(run)}
-ROSBAG2_METADATA_NAME = "rosbag2"
-MAX_TIME_NS = 2**63 - 1          # rosbag2's starting_time before the first message
+
 
 # rmw's RMW_DURATION_INFINITE, as the ROS graph reports a publisher's unset durations.
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
@@ -362,7 +364,6 @@ class BagWriter:
         over the earlier one."""
         self._run = {**self._run, **_check_strings(values, "metadata")}
         self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
-
 
     def add_topic(self, name: str, msg_class, qos="reliable") -> None:
         """Declare a topic: fully qualified ``name``, a flexgripper message class (or its

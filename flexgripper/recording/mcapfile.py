@@ -18,7 +18,6 @@ _FOOTER = struct.pack("<BQ", Opcode.FOOTER, 20)
 _OPCODE_NAMES = {int(o): o.name.lower() for o in Opcode}
 
 
-
 class _Clipped:
     """A file whose read(n) asks for no more than what is left of it, for the mcap
     library's readers: a damaged length field would otherwise have them allocate that many

@@ -42,6 +42,7 @@ from .mcapfile import _READERS, _File, _cut_message, _metadata_record
 
 __all__ = ["BagReader", "BagMessage", "BagSummary", "TopicSummary", "summarize"]
 
+
 class BagMessage(NamedTuple):
     """One recorded message; times in ns since the recording's epoch (usually Unix)."""
 
