@@ -30,7 +30,12 @@ def ros(request):
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=getattr(request.module, "ROS_DOMAIN", 77))
     executor = MultiThreadedExecutor(context=context)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    stop = threading.Event()
+
+    def spin():                       # until told: shutting down an executor that spins in
+        while not stop.is_set():      # another thread races with rclpy's own teardown
+            executor.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=spin, daemon=True)
     nodes = []
 
     def add(node):
@@ -39,8 +44,9 @@ def ros(request):
         return node
     thread.start()
     yield context, add
+    stop.set()
+    thread.join(timeout=10)           # the spin loop is out before anything goes
     executor.shutdown()
-    thread.join(timeout=10)           # the spin loop is out before its nodes go
     for n in nodes:
         n.destroy_node()
     rclpy.try_shutdown(context=context)
