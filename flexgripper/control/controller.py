@@ -33,7 +33,9 @@ robustly — the best worst-case spectral radius is the open loop's own — so t
 slow and safe, and the nominal performance comes from the exact feedforward.
 
 python-control does the discretisation (``c2d``), the margins (``stability_margins``) and
-the frequency responses; the design loops are numpy/scipy.
+the frequency responses; the design loops are numpy/scipy. The plants and their
+uncertainty set are in :mod:`.plants`, the designed controller and the law that runs it in
+:mod:`.law`; this module designs.
 """
 
 from __future__ import annotations
@@ -42,237 +44,17 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, Problems
+from .law import ControlLaw, ControllerDesign
+from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, discretize,
+                     scaled_plant)
 
 __all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "design_controller",
            "design_pid", "discretize", "predicted_step", "scaled_plant"]
-
-
-# ----------------------------------------------------------------------------- plants
-def _tf_coeffs(tf):
-    num = np.atleast_1d(np.squeeze(np.asarray(tf.num[0][0], dtype=float)))
-    den = np.atleast_1d(np.squeeze(np.asarray(tf.den[0][0], dtype=float)))
-    return num, den
-
-
-def scaled_plant(tf, freq: float = 1.0, gain: float = 1.0, damping: float = 1.0):
-    """The continuous TF with every pole and zero scaled in frequency by ``freq``, complex
-    ones' damping by ``damping`` (kept below 0.95), and the static gain by ``gain``."""
-    import control
-
-    num, den = _tf_coeffs(tf)
-    k0 = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
-
-    def move(roots):
-        out = []
-        for r in roots:
-            w = abs(r) * freq
-            if abs(r.imag) > 1e-12 * abs(r):
-                z = min(-r.real / abs(r) * damping, 0.95)
-                out.append(complex(-z * w, math.copysign(w * math.sqrt(1 - z * z), r.imag)))
-            else:
-                out.append(r * freq)
-        return np.array(out)
-
-    p = move(np.roots(den))
-    z = move(np.roots(num)) if num.size > 1 else np.array([])
-    d = np.real(np.poly(p))
-    n = np.real(np.poly(z)) if z.size else np.array([1.0])
-    n = n * (k0 * gain) * np.polyval(d, 0.0) / np.polyval(n, 0.0)
-    return control.tf(n, d)
-
-
-def discretize(tf, Ts: float):
-    """(b, a) of the ZOH discretisation, as polynomials in z^-1 with a[0] = 1."""
-    import control
-
-    d = control.c2d(tf, Ts, method="zoh")
-    num, den = _tf_coeffs(d)
-    b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
-    return b, den / den[0]
-
-
-def _zadd(p, q):
-    """Sum of two polynomials in z^-1 (coefficients of 1, z^-1, z^-2, ...)."""
-    n = max(len(p), len(q))
-    return (np.pad(np.asarray(p, float), (0, n - len(p)))
-            + np.pad(np.asarray(q, float), (0, n - len(q))))
-
-
-@dataclass(frozen=True)
-class UncertaintySet:
-    """Plants the feedback must stay stable and damped for.
-
-    Stiffness scaled by ``stiffness_range`` (frequency ~ sqrt, static gain ~ 1/stiffness):
-    the default 0.7 .. 1.35 covers a hinge-thickness tolerance of +-10 % (stiffness about
-    +-25 %, which config/gripper_thin.yaml and gripper_thick.yaml realise) with margin;
-    damping from half to twice the identified ratio.
-    """
-
-    stiffness_range: tuple = (0.7, 1.35)
-    damping_range: tuple = (0.5, 2.0)
-    points: int = 9
-
-    def scales(self):
-        lo, hi = self.stiffness_range
-        out = []
-        for s in np.geomspace(lo, hi, self.points):
-            for d in (self.damping_range[0], 1.0, self.damping_range[1]):
-                out.append((math.sqrt(s), 1.0 / s, d))
-        return out
-
-    def as_dict(self) -> dict:
-        return {"stiffness_range": list(self.stiffness_range),
-                "damping_range": list(self.damping_range), "points": self.points}
-
-
-class _Family:
-    """Closed-loop characteristic polynomials of C(theta) with many plants, vectorised:
-    P = A (1 - z^-1) * (1, d1, d2) + B * (c0..c3) for every plant at once."""
-
-    def __init__(self, plants):
-        L = max(max(len(a) + 3, len(b) + 3) for b, a in plants)
-        self.A = np.zeros((len(plants), L, 3))
-        self.B = np.zeros((len(plants), L, 4))
-        for i, (b, a) in enumerate(plants):
-            ma = _conv_matrix(np.convolve(a, [1.0, -1.0]), 3)
-            mb = _conv_matrix(b, 4)
-            self.A[i, :ma.shape[0]] = ma
-            self.B[i, :mb.shape[0]] = mb
-
-    def radii(self, theta):
-        P = self.A @ np.r_[1.0, theta[4], theta[5]] + self.B @ theta[:4]
-        while P.shape[1] > 2 and np.all(P[:, -1] == 0):
-            P = P[:, :-1]
-        n = P.shape[1] - 1
-        comp = np.zeros((P.shape[0], n, n))
-        comp[:, 0, :] = -P[:, 1:] / P[:, :1]
-        comp[:, np.arange(1, n), np.arange(n - 1)] = 1.0
-        return np.abs(np.linalg.eigvals(comp)).max(axis=1)
-
-
-def _conv_matrix(p, n):
-    """Matrix M with M @ q = p * q (convolution) for q of length n."""
-    M = np.zeros((len(p) + n - 1, n))
-    for j in range(n):
-        M[j:j + len(p), j] = p
-    return M
-
-
-def _zpoly_at(p, z_inv):
-    """Value of a polynomial in z^-1 at the points z^-1 = z_inv."""
-    return np.polyval(np.asarray(p, float)[::-1], z_inv)
-
-
-# ----------------------------------------------------------------------------- design
-@dataclass(frozen=True)
-class ControllerDesign:
-    """A discrete controller for one control period ``Ts`` (immutable, SI units)."""
-
-    Ts: float
-    plant: object                 # identified continuous control.TransferFunction [m/N]
-    K_dc: float                   # its static gain [m/N]
-    ff: np.ndarray                # F_u(z): FIR from the setpoint [m] to force [N]
-    ref: np.ndarray               # F_y(z): FIR from the setpoint to the reference [m]
-    ctrl_num: np.ndarray          # C(z) numerator in z^-1 [N/m]
-    ctrl_den: np.ndarray          # C(z) denominator in z^-1, with the integrator (1 - z^-1)
-    u_min: float
-    u_max: float
-    kind: str = "robust"          # "robust" | "pid"
-    report: dict = field(default_factory=dict)
-
-    @property
-    def feedback_tf(self):
-        """C(z) as a discrete control.TransferFunction (dt = Ts)."""
-        import control
-
-        n, d = self.ctrl_num, self.ctrl_den
-        m = max(n.size, d.size)
-        return control.tf(np.pad(n, (0, m - n.size)), np.pad(d, (0, m - d.size)), self.Ts)
-
-    def new(self) -> "ControlLaw":
-        return ControlLaw(self)
-
-    def to_dict(self) -> dict:
-        return {"kind": self.kind, "control_period": self.Ts, "K_dc": self.K_dc,
-                "ff": self.ff.tolist(), "ref": self.ref.tolist(),
-                "ctrl_num": self.ctrl_num.tolist(), "ctrl_den": self.ctrl_den.tolist(),
-                "u_min": self.u_min, "u_max": self.u_max,
-                "report": json.loads(json.dumps(self.report, default=float))}
-
-
-class ControlLaw:
-    """The controller's state and one step per control period (anti-windup included)."""
-
-    def __init__(self, design: ControllerDesign):
-        self.d = design
-        q, rem = np.polydiv(design.ctrl_den, [1.0, -1.0])
-        if np.abs(rem).max() > 1e-9 * np.abs(design.ctrl_den).max():
-            raise InputError(["controller: C(z) has no integrator (pole at z = 1)"])
-        self.r_den = q / q[0]                      # R(z) = r_num / r_den
-        self.r_num = design.ctrl_num / q[0]
-        self.ff_sum = float(design.ff.sum())       # static force per metre of setpoint
-        self.reset()
-
-    def reset(self) -> None:
-        d = self.d
-        n = max(d.ff.size, d.ref.size)
-        self.r_hist = np.zeros(n)
-        self.e_hist = np.zeros(self.r_num.size)
-        self.v_hist = np.zeros(self.r_den.size - 1)
-        self.w = 0.0                               # integrator output
-        self.saturated = False
-        self.u = 0.0
-        self.y_ref = 0.0
-
-    def hold(self, r: float, u: float) -> None:
-        """Continue from rest at setpoint r with force u (e.g. after a reset or a restart)."""
-        self.r_hist[:] = r
-        self.e_hist[:] = 0.0
-        self.v_hist[:] = 0.0
-        self.w = u - self.ff_sum * r
-        self.u = u
-
-    def step(self, r: float, y: float) -> float:
-        """Force command [N] for setpoint r [m] and measurement y [m] at this sample."""
-        d = self.d
-        _push(self.r_hist, r)
-        ff = float(d.ff @ self.r_hist[:d.ff.size])
-        self.y_ref = float(d.ref @ self.r_hist[:d.ref.size])
-        e = self.y_ref - y
-        _push(self.e_hist, e)
-        v = float(self.r_num @ self.e_hist)
-        if self.v_hist.size:
-            v -= float(self.r_den[1:] @ self.v_hist)
-            _push(self.v_hist, v)
-        w = self.w + v
-        u = ff + w
-        self.saturated = False
-        # conditional integration: while the command is held at a limit the integrator does
-        # not integrate further into it, so it holds what it had and recovery is immediate
-        if u > d.u_max:
-            u, self.saturated = d.u_max, True
-            if v > 0:
-                w = self.w
-        elif u < d.u_min:
-            u, self.saturated = d.u_min, True
-            if v < 0:
-                w = self.w
-        self.w = w
-        self.u = u
-        return u
-
-
-def _push(history: np.ndarray, value: float) -> None:
-    """Newest first: shift the history by one in place (numpy copies overlapping slices
-    safely) and put ``value`` in front."""
-    history[1:] = history[:-1]
-    history[0] = value
 
 
 def _check(plant, Ts, u_min, u_max, settling_time):

@@ -1,0 +1,119 @@
+"""A designed controller and the law that runs it sample by sample: the setpoint shaping
+and feedforward, the feedback filter with integral action, the limits with conditional
+integration (see :mod:`flexgripper.control.controller` for the design)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["ControllerDesign", "ControlLaw"]
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """A discrete controller for one control period ``Ts`` (immutable, SI units)."""
+
+    Ts: float
+    plant: object                 # identified continuous control.TransferFunction [m/N]
+    K_dc: float                   # its static gain [m/N]
+    ff: np.ndarray                # F_u(z): FIR from the setpoint [m] to force [N]
+    ref: np.ndarray               # F_y(z): FIR from the setpoint to the reference [m]
+    ctrl_num: np.ndarray          # C(z) numerator in z^-1 [N/m]
+    ctrl_den: np.ndarray          # C(z) denominator in z^-1, with the integrator (1 - z^-1)
+    u_min: float
+    u_max: float
+    kind: str = "robust"          # "robust" | "pid"
+    report: dict = field(default_factory=dict)
+
+    @property
+    def feedback_tf(self):
+        """C(z) as a discrete control.TransferFunction (dt = Ts)."""
+        import control
+
+        n, d = self.ctrl_num, self.ctrl_den
+        m = max(n.size, d.size)
+        return control.tf(np.pad(n, (0, m - n.size)), np.pad(d, (0, m - d.size)), self.Ts)
+
+    def new(self) -> "ControlLaw":
+        return ControlLaw(self)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "control_period": self.Ts, "K_dc": self.K_dc,
+                "ff": self.ff.tolist(), "ref": self.ref.tolist(),
+                "ctrl_num": self.ctrl_num.tolist(), "ctrl_den": self.ctrl_den.tolist(),
+                "u_min": self.u_min, "u_max": self.u_max,
+                "report": json.loads(json.dumps(self.report, default=float))}
+
+
+class ControlLaw:
+    """The controller's state and one step per control period (anti-windup included)."""
+
+    def __init__(self, design: ControllerDesign):
+        self.d = design
+        q, rem = np.polydiv(design.ctrl_den, [1.0, -1.0])
+        if np.abs(rem).max() > 1e-9 * np.abs(design.ctrl_den).max():
+            raise InputError(["controller: C(z) has no integrator (pole at z = 1)"])
+        self.r_den = q / q[0]                      # R(z) = r_num / r_den
+        self.r_num = design.ctrl_num / q[0]
+        self.ff_sum = float(design.ff.sum())       # static force per metre of setpoint
+        self.reset()
+
+    def reset(self) -> None:
+        d = self.d
+        n = max(d.ff.size, d.ref.size)
+        self.r_hist = np.zeros(n)
+        self.e_hist = np.zeros(self.r_num.size)
+        self.v_hist = np.zeros(self.r_den.size - 1)
+        self.w = 0.0                               # integrator output
+        self.saturated = False
+        self.u = 0.0
+        self.y_ref = 0.0
+
+    def hold(self, r: float, u: float) -> None:
+        """Continue from rest at setpoint r with force u (e.g. after a reset or a restart)."""
+        self.r_hist[:] = r
+        self.e_hist[:] = 0.0
+        self.v_hist[:] = 0.0
+        self.w = u - self.ff_sum * r
+        self.u = u
+
+    def step(self, r: float, y: float) -> float:
+        """Force command [N] for setpoint r [m] and measurement y [m] at this sample."""
+        d = self.d
+        _push(self.r_hist, r)
+        ff = float(d.ff @ self.r_hist[:d.ff.size])
+        self.y_ref = float(d.ref @ self.r_hist[:d.ref.size])
+        e = self.y_ref - y
+        _push(self.e_hist, e)
+        v = float(self.r_num @ self.e_hist)
+        if self.v_hist.size:
+            v -= float(self.r_den[1:] @ self.v_hist)
+            _push(self.v_hist, v)
+        w = self.w + v
+        u = ff + w
+        self.saturated = False
+        # conditional integration: while the command is held at a limit the integrator does
+        # not integrate further into it, so it holds what it had and recovery is immediate
+        if u > d.u_max:
+            u, self.saturated = d.u_max, True
+            if v > 0:
+                w = self.w
+        elif u < d.u_min:
+            u, self.saturated = d.u_min, True
+            if v < 0:
+                w = self.w
+        self.w = w
+        self.u = u
+        return u
+
+
+def _push(history: np.ndarray, value: float) -> None:
+    """Newest first: shift the history by one in place (numpy copies overlapping slices
+    safely) and put ``value`` in front."""
+    history[1:] = history[:-1]
+    history[0] = value
