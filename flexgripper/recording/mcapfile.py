@@ -1,11 +1,14 @@
-"""One MCAP file as the reader sees it: what is checked when it is opened (magic, footer,
+"""The MCAP files of a bag folder, and one MCAP file as the reader sees it: what is checked when it is opened (magic, footer,
 summary), and the strict parsing of the records that stand outside chunks (which carry no
 CRC). Private to :mod:`flexgripper.recording.reader`."""
 
 from __future__ import annotations
 
+import re
 import struct
 from pathlib import Path
+
+import yaml
 
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
@@ -139,3 +142,45 @@ def _cut_message(f: _File, pos: int, opcode, length, last_chunk_end) -> str:
             "were read" if last_chunk_end is not None else "; it holds no complete chunk")
     return (f"{f.path.name} is truncated: it ends after {f.size} bytes, {where} "
             f"(the writer did not finish){upto}")
+
+
+def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
+    """The MCAP files of a bag folder or file, and the folder's metadata.yaml if any."""
+    if not path.exists():
+        raise InputError("does not exist", where=str(path))
+    if path.is_file():
+        return [path], None
+    meta = None
+    meta_path = path / "metadata.yaml"
+    if meta_path.is_file():
+        try:
+            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            meta = doc["rosbag2_bagfile_information"]
+            storage = meta.get("storage_identifier", "")
+            listed = [path / p for p in meta.get("relative_file_paths", [])]
+        except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+            raise InputError(f"is not a rosbag2 metadata file ({exc})",
+                             where=str(meta_path)) from None
+        if storage != "mcap":
+            raise InputError(f"storage_identifier is {storage!r}; only MCAP bags are read "
+                             "(convert with `ros2 bag convert`)", where=str(meta_path))
+        if meta.get("compression_mode"):
+            raise InputError(f"rosbag2 {meta.get('compression_mode')!r}-mode compression "
+                             "is not supported; decompress the bag first",
+                             where=str(meta_path))
+        missing = [p.name for p in listed if not p.is_file()]
+        if missing:
+            verb = "is" if len(missing) == 1 else "are"
+            raise InputError(f"lists {', '.join(missing)}, which {verb} not in the folder",
+                             where=str(meta_path))
+        if listed:
+            return listed, meta
+
+    def index(p: Path):
+        m = re.search(r"_(\d+)$", p.stem)
+        return (int(m.group(1)) if m else -1, p.name)
+    files = sorted(path.glob("*.mcap"), key=index)
+    if not files:
+        raise InputError("holds no .mcap file (not a bag folder, or not MCAP storage)",
+                         where=str(path))
+    return files, meta

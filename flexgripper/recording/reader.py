@@ -19,12 +19,9 @@ fails later in decompression) instead of saying where the data ends.
 from __future__ import annotations
 
 import io
-import re
 import struct
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
@@ -38,77 +35,10 @@ from ..errors import InputError
 from ..msgs import MESSAGE_TYPES, from_decoded, typestore
 from .bag import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
                   run_metadata_checksum)
-from .mcapfile import _READERS, _File, _cut_message, _metadata_record
+from .mcapfile import _READERS, _File, _bag_files, _cut_message, _metadata_record
+from .summary import BagMessage, BagSummary, TopicSummary, _rate
 
 __all__ = ["BagReader", "BagMessage", "BagSummary", "TopicSummary", "summarize"]
-
-
-class BagMessage(NamedTuple):
-    """One recorded message; times in ns since the recording's epoch (usually Unix)."""
-
-    topic: str
-    type: str
-    log_time_ns: int
-    publish_time_ns: int
-    msg: Any
-
-
-@dataclass(frozen=True)
-class TopicSummary:
-    """One topic: ``rate_hz`` is (count - 1) / (last - first), None below two messages."""
-
-    name: str
-    type: str
-    count: int
-    first_ns: int | None
-    last_ns: int | None
-    rate_hz: float | None
-    offered_qos: tuple = ()
-    type_hash: str = ""
-
-
-@dataclass(frozen=True)
-class BagSummary:
-    """What a recording holds; ``duration_s`` spans the first to the last log time [s]."""
-
-    path: Path
-    files: tuple[Path, ...]
-    topics: dict[str, TopicSummary]
-    message_count: int
-    start_ns: int | None
-    end_ns: int | None
-    duration_s: float
-    rate_hz: float | None
-    run_metadata: dict[str, str] | None
-    ros_distro: str | None
-    truncated: bool
-    problem: str | None
-    problems: tuple[str, ...] = field(default=())
-
-    def describe(self) -> str:
-        """A few lines for people, like ``ros2 bag info``."""
-        lines = [f"bag:       {self.path}",
-                 f"files:     {', '.join(p.name for p in self.files)}",
-                 f"messages:  {self.message_count}",
-                 f"duration:  {self.duration_s:.6f} s"]
-        if self.start_ns is not None:
-            lines.append(f"time:      {self.start_ns} .. {self.end_ns} ns")
-        if self.run_metadata is not None:
-            lines.append(f"flexgripper run metadata: {', '.join(sorted(self.run_metadata))}")
-        if self.truncated:
-            lines.append(f"TRUNCATED: {self.problem}")
-        lines.extend(f"problem:   {p}" for p in self.problems)
-        width = max([len(t) for t in self.topics] + [5])
-        for t in self.topics.values():
-            rate = f"{t.rate_hz:10.3f} Hz" if t.rate_hz is not None else " " * 13
-            lines.append(f"  {t.name:<{width}}  {t.count:>9}  {rate}  {t.type}")
-        return "\n".join(lines)
-
-
-def _rate(count: int, first: int | None, last: int | None) -> float | None:
-    if count < 2 or first is None or last is None or last <= first:
-        return None
-    return (count - 1) / ((last - first) * 1e-9)
 
 
 def summarize(path, progress: Callable[[int, int], None] | None = None) -> BagSummary:
@@ -158,48 +88,6 @@ def _referenced(desc) -> list:
 
 
 # --------------------------------------------------------------------------------------------
-
-
-def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
-    """The MCAP files of a bag folder or file, and the folder's metadata.yaml if any."""
-    if not path.exists():
-        raise InputError("does not exist", where=str(path))
-    if path.is_file():
-        return [path], None
-    meta = None
-    meta_path = path / "metadata.yaml"
-    if meta_path.is_file():
-        try:
-            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
-            meta = doc["rosbag2_bagfile_information"]
-            storage = meta.get("storage_identifier", "")
-            listed = [path / p for p in meta.get("relative_file_paths", [])]
-        except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
-            raise InputError(f"is not a rosbag2 metadata file ({exc})",
-                             where=str(meta_path)) from None
-        if storage != "mcap":
-            raise InputError(f"storage_identifier is {storage!r}; only MCAP bags are read "
-                             "(convert with `ros2 bag convert`)", where=str(meta_path))
-        if meta.get("compression_mode"):
-            raise InputError(f"rosbag2 {meta.get('compression_mode')!r}-mode compression "
-                             "is not supported; decompress the bag first",
-                             where=str(meta_path))
-        missing = [p.name for p in listed if not p.is_file()]
-        if missing:
-            verb = "is" if len(missing) == 1 else "are"
-            raise InputError(f"lists {', '.join(missing)}, which {verb} not in the folder",
-                             where=str(meta_path))
-        if listed:
-            return listed, meta
-
-    def index(p: Path):
-        m = re.search(r"_(\d+)$", p.stem)
-        return (int(m.group(1)) if m else -1, p.name)
-    files = sorted(path.glob("*.mcap"), key=index)
-    if not files:
-        raise InputError("holds no .mcap file (not a bag folder, or not MCAP storage)",
-                         where=str(path))
-    return files, meta
 
 
 class BagReader:
