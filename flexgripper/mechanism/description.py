@@ -42,100 +42,23 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, Problems
 from ..hinge.model import METHODS
-from ..hinge.profiles import PROFILE_PARAMETERS, Profile, make_profile
+from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .geometry import distance_to_polygon, polygon_properties
+from .spec import (AXES, ActuatorSpec, BodySpec, DampingSpec, HingeSpec, MechanismSpec,
+                   OutputSpec)
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
-           "MechanismSpec", "load_mechanism", "parse_mechanism"]
+           "MechanismSpec", "AXES", "load_mechanism", "parse_mechanism"]
 
 
-@dataclass(frozen=True)
-class BodySpec:
-    name: str
-    outline: np.ndarray          # (k, 2) [m]
-    grounded: bool
-    mass: float                  # [kg]
-    centroid: np.ndarray         # (2,) [m]
-    inertia: float               # about the centroid [kg m^2]
-
-
-@dataclass(frozen=True)
-class HingeSpec:
-    name: str
-    profile: Profile
-    position: np.ndarray         # centre [m]
-    direction: np.ndarray        # unit vector from bodies[0] to bodies[1]
-    bodies: tuple                # (first, second)
-    segments: int
-
-    @property
-    def start(self) -> np.ndarray:
-        return self.position - 0.5 * self.profile.length * self.direction
-
-    @property
-    def end(self) -> np.ndarray:
-        return self.position + 0.5 * self.profile.length * self.direction
-
-
-@dataclass(frozen=True)
-class ActuatorSpec:
-    name: str
-    body: str
-    point: np.ndarray
-    direction: np.ndarray
-    force_min: float
-    force_max: float
-    reaction_body: str | None = None
-
-
-@dataclass(frozen=True)
-class OutputSpec:
-    name: str
-    body: str
-    point: np.ndarray
-
-
-@dataclass(frozen=True)
-class DampingSpec:
-    model: str                   # "rayleigh" | "modal"
-    ratios: tuple                # rayleigh: (zeta1, zeta2); modal: one per mode (last repeats)
-    frequencies: tuple | None = None   # rayleigh [Hz]
-    modes: tuple | None = None         # rayleigh: 1-based mode numbers
-
-
-@dataclass(frozen=True)
-class MechanismSpec:
-    name: str
-    description: str
-    material: Material
-    plate_thickness: float
-    plane: str
-    hinge_method: str
-    mass_model: str
-    bodies: tuple
-    hinges: tuple
-    actuators: tuple
-    outputs: tuple
-    damping: DampingSpec
-    controlled_output: tuple     # (output name, axis index 0 x | 1 y | 2 theta)
-    source_text: str = ""
-    source_path: str = ""
-
-    def body(self, name: str) -> BodySpec:
-        return next(b for b in self.bodies if b.name == name)
-
-
-#: the planar degrees of freedom of a point, in the order used everywhere
-AXES = ("x", "y", "theta")
 _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hinge_method",
              "segments", "mass_model", "bodies", "hinges", "actuators", "outputs",
              "controlled_output", "damping"}

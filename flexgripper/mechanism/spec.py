@@ -1,0 +1,95 @@
+"""A mechanism as parsed from its file, before assembly: its bodies, hinges, actuators,
+output points and damping (frozen dataclasses, SI units), and the planar axes of a point.
+:mod:`flexgripper.mechanism.description` reads them from YAML and checks them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..hinge.profiles import Profile
+from ..materials import Material
+
+__all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
+           "MechanismSpec", "AXES"]
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    name: str
+    outline: np.ndarray          # (k, 2) [m]
+    grounded: bool
+    mass: float                  # [kg]
+    centroid: np.ndarray         # (2,) [m]
+    inertia: float               # about the centroid [kg m^2]
+
+
+@dataclass(frozen=True)
+class HingeSpec:
+    name: str
+    profile: Profile
+    position: np.ndarray         # centre [m]
+    direction: np.ndarray        # unit vector from bodies[0] to bodies[1]
+    bodies: tuple                # (first, second)
+    segments: int
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.position - 0.5 * self.profile.length * self.direction
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.position + 0.5 * self.profile.length * self.direction
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    name: str
+    body: str
+    point: np.ndarray
+    direction: np.ndarray
+    force_min: float
+    force_max: float
+    reaction_body: str | None = None
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    name: str
+    body: str
+    point: np.ndarray
+
+
+@dataclass(frozen=True)
+class DampingSpec:
+    model: str                   # "rayleigh" | "modal"
+    ratios: tuple                # rayleigh: (zeta1, zeta2); modal: one per mode (last repeats)
+    frequencies: tuple | None = None   # rayleigh [Hz]
+    modes: tuple | None = None         # rayleigh: 1-based mode numbers
+
+
+@dataclass(frozen=True)
+class MechanismSpec:
+    name: str
+    description: str
+    material: Material
+    plate_thickness: float
+    plane: str
+    hinge_method: str
+    mass_model: str
+    bodies: tuple
+    hinges: tuple
+    actuators: tuple
+    outputs: tuple
+    damping: DampingSpec
+    controlled_output: tuple     # (output name, axis index 0 x | 1 y | 2 theta)
+    source_text: str = ""
+    source_path: str = ""
+
+    def body(self, name: str) -> BodySpec:
+        return next(b for b in self.bodies if b.name == name)
+
+
+#: the planar degrees of freedom of a point, in the order used everywhere
+AXES = ("x", "y", "theta")
