@@ -82,13 +82,6 @@ class Steps:
         self.done.append(row)
 
 
-def _f(s: str) -> float:
-    try:
-        return float(s)
-    except (TypeError, ValueError):
-        return math.nan
-
-
 class Diagnostics:
     def __init__(self):
         self.count = 0
@@ -127,7 +120,7 @@ class Diagnostics:
         for k, v in kv.items():
             if k.endswith(diag.STRESS_RATIO):
                 h = k[:-len(diag.STRESS_RATIO)]
-                x = _f(v)
+                x = diag.as_number(v)
                 if math.isfinite(x):
                     self.hinge_peak[h] = max(self.hinge_peak.get(h, 0.0), x)
                     peak_now = max(peak_now, x)
@@ -157,7 +150,7 @@ class Diagnostics:
             self.cpu.add(c)
 
     def _counter(self, key: str, value) -> None:
-        x = _f(value) if value is not None else math.nan
+        x = diag.as_number(value)
         if math.isfinite(x):
             self.counters[key] = max(self.counters.get(key, 0.0), x)
 

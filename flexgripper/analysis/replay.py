@@ -134,8 +134,8 @@ def _controlled(model) -> tuple[str, str]:
     return "C", "x"
 
 
-def _axis_value(p: Pose, axis: str) -> float:
-    return axis_value(p.x, p.y, p.qz, p.qw, AXES.index(axis))
+def _axis_value(p: Pose, axis: int) -> float:
+    return axis_value(p.x, p.y, p.qz, p.qw, axis)
 
 
 def _pose(msg) -> Pose:
@@ -204,7 +204,7 @@ class _Pass:
     def __init__(self, summary, roles, model, rest, origin, notes, window, band):
         self.roles, self.model, self.rest, self.origin, self.notes = (roles, model, rest,
                                                                        origin, notes)
-        self.axis = _controlled(model)[1]
+        self.axis = AXES.index(_controlled(model)[1])      # read off every sample
         self.log0 = summary.start_ns or 0
         self.clock = PointC(self.log0)
         self.steps = Steps(window, band)

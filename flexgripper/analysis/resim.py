@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,9 +101,13 @@ class BetweenSamples:
         """A command that arrived at t [s]; one that the device refuses (NaN/inf, a wrong
         number of values) or that arrives after the end is ignored, as the device ignores
         it."""
-        f = np.asarray(force, dtype=float).reshape(-1)
+        try:
+            f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
+                                    else np.ravel(force))]
+        except (TypeError, ValueError):
+            return
         k = _ns(t)
-        if f.size != self._na or not np.all(np.isfinite(f)) or k >= self._end_ns:
+        if len(f) != self._na or not all(map(math.isfinite, f)) or k >= self._end_ns:
             return
         k = max(k, self._queue_t[-1] if self._queue_t else self._t_ns)   # never back
         self._queue_t.append(k)
@@ -134,7 +139,7 @@ class BetweenSamples:
         keep = np.diff(edges) > 0                          # a later command at one instant wins
         starts, stops, F = edges[:-1][keep], edges[1:][keep], F[keep]
         if not final:
-            self._f = forces[-1]
+            self._f = np.asarray(forces[-1], dtype=float)
         for a, b, fine in _runs(starts, stops, self._fine_mask(starts, stops)):
             (self._fine if fine else self._coarse)(starts[a:b], stops[a:b], F[a:b])
         self._t_ns = int(edges[-1])

@@ -90,13 +90,14 @@ class Simulator:
 
     __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
                  "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
-                 "_last_dt", "_scalar", "_held", "_scalar_model")
+                 "_last_dt", "_scalar", "_held", "_scalar_model", "_limit_pairs")
 
     def __init__(self, engine: Engine):
         self.engine = engine
         self._m = engine.kept.size
         self._m2 = 2 * self._m
         self._limits = engine.model.force_limits
+        self._limit_pairs = [tuple(x) for x in self._limits.tolist()]
         self._S = engine.stress_matrix
         self._dt = None
         self._last_dt = None
@@ -156,7 +157,7 @@ class Simulator:
             return None
         if not all(map(math.isfinite, f)):
             return None
-        applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limits.tolist())]
+        applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
         self.saturated = np.array([a != x for a, x in zip(applied, f)])
         self.command = np.array(applied)
         self.z[self._m2:] = applied

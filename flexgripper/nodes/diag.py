@@ -13,7 +13,7 @@ import math
 
 from ..msgs import time_from_ns
 
-__all__ = ["status", "array", "read", "part", "number", "flag",
+__all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "STRESS", "ACTUATOR", "TIMING", "LOOP", "STRESS_RATIO", "PEAK_SINCE_RESET",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
@@ -78,9 +78,14 @@ def read(msg) -> list[tuple[str, dict[str, str], int]]:
     return out
 
 
+def as_number(text) -> float:
+    """A value's text as a number, NaN if it is none."""
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def number(values: dict, key: str) -> float:
     """The number under ``key``, NaN if it is missing or not a number."""
-    try:
-        return float(values[key])
-    except (KeyError, TypeError, ValueError):
-        return math.nan
+    return as_number(values.get(key))
