@@ -531,3 +531,26 @@ def test_a_windowed_run_log_keeps_what_the_metrics_need_and_pictures_the_rest():
     for (t1, y1), (t2, y2) in zip(live.windows, after.windows):
         np.testing.assert_array_equal(t1, t2)
         np.testing.assert_array_equal(y1, y2)
+
+
+def test_between_samples_irregular_intervals_equal_a_fine_batch():
+    """Commands at irregular instants (a jittered recording, on the 10 us grid so that a
+    10 us batch is exact): short runs of one length go through the uniform grid, long runs
+    through the instant maps, and both give what one 10 us batch gives."""
+    from flexgripper.analysis.resim import between_samples, resimulate
+    from flexgripper.dynamics import Engine
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    eng = Engine.build(load_model(config_path("gripper.yaml")))
+    rng = np.random.default_rng(11)
+    steps = np.r_[rng.choice([90, 100, 110], 60), np.full(60, 100)]   # x 10 us
+    cmd_t = np.r_[0.0, np.cumsum(steps)[:-1]] * 1e-5
+    cmd = rng.uniform(0, 0.05, (cmd_t.size, 1))
+    T = float(np.sum(steps)) * 1e-5
+    ref = resimulate(eng, cmd_t, cmd, T, 1e-5)
+    got = between_samples(eng, cmd_t, cmd, T, 1e-5, [(0.0, T)], max_window=T, chunk=50)
+    t, y = got.windows[0]
+    np.testing.assert_allclose(t, ref.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y, ref.outputs[0], rtol=1e-9, atol=1e-15)
+    assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)

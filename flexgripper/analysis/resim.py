@@ -20,6 +20,8 @@ from ..errors import InputError
 
 __all__ = ["resimulate", "between_samples", "BetweenSamples", "Between"]
 
+_BATCH_MIN = 16     # intervals of one length worth their own instant maps
+
 
 def resimulate(engine: Engine, cmd_t, cmd, duration: float, dt: float,
                record: str = "controlled", t0: float = 0.0):
@@ -153,16 +155,37 @@ class BetweenSamples:
 
     def _coarse(self, starts, stops, F) -> None:
         """One exact step per interval; runs of equal length go in one batch."""
-        lengths = stops - starts
-        for a, b, _ in _runs(starts, stops, lengths):
-            dt = int(lengths[a]) * 1e-9
-            n = max(1, int(math.ceil(dt / self.fine_dt - 1e-9)))
+        for a, b, dt, n in self._equal_lengths(starts, stops):
             tr = self._sim.run(F[a:b], dt, envelope=True, instants=n, peak_only=True)
             t, y = stops[a:b] * 1e-9, tr.outputs[0, 1:]
             self._bins.add(t, tr.low, tr.high, y)
             self._keep(t, y)                  # a window may start at its end
 
     def _fine(self, starts, stops, F) -> None:
+        """Samples fine_dt apart (or a little closer, to fit) inside every interval.
+
+        A run of intervals of one length (the device's period, standalone) is one batch of
+        exact steps with the output at the instants inside each (a matrix product); a short
+        run (a jittered recording) is stepped on a uniform fine grid instead, each step
+        with the force of the interval it starts in, as the maps of every new length would
+        cost more than the steps."""
+        for a, b, dt, n in self._equal_lengths(starts, stops):
+            if b - a < _BATCH_MIN:
+                self._grid(starts[a:b], stops[a:b], F[a:b])
+                continue
+            tr = self._sim.run(F[a:b], dt, envelope=True, instants=n, peak_only=True)
+            t = (starts[a:b, None] + np.rint(np.arange(1, n + 1) * (dt * 1e9 / n))) * 1e-9
+            self._sample(t.ravel(), tr.inside.ravel())
+            self._report(t[-1, -1])
+
+    def _equal_lengths(self, starts, stops):
+        """(first, past-last, dt [s], instants) of the stretches of equal interval length."""
+        lengths = stops - starts
+        for a, b, length in _runs(starts, stops, lengths):
+            dt = int(length) * 1e-9
+            yield a, b, dt, max(1, int(math.ceil(dt / self.fine_dt - 1e-9)))
+
+    def _grid(self, starts, stops, F) -> None:
         """Steps of fine_dt (or a little shorter, to fit) from the first start to the last
         stop, the force of the interval each step starts in; in pieces of bounded size."""
         t0, t1 = int(starts[0]), int(stops[-1])
@@ -176,8 +199,11 @@ class BetweenSamples:
             tr = self._sim.run(F[idx], dt, peak_only=True)
             t = (t0 + np.rint((k + 1) * dt * 1e9)) * 1e-9
             self._sample(t, tr.outputs[0, 1:])
-            if self._progress is not None:
-                self._progress(t[-1] - self._t_ns * 1e-9, (self._end_ns - self._t_ns) * 1e-9)
+            self._report(t[-1])
+
+    def _report(self, t: float) -> None:
+        if self._progress is not None:
+            self._progress(t - self._t_ns * 1e-9, (self._end_ns - self._t_ns) * 1e-9)
 
     def _sample(self, t, y) -> None:
         self._bins.add(t, y, y, y)
@@ -251,5 +277,6 @@ class _TimeBins:
 
     def picture(self) -> dict:
         ok = self.n > 0
-        return {"t": np.flatnonzero(ok) * self.width, "lo": self.lo[ok], "hi": self.hi[ok],
-                "mean": self.sum[ok] / self.n[ok]}
+        lo, hi = self.lo[ok], self.hi[ok]
+        mean = np.clip(self.sum[ok] / self.n[ok], lo, hi)     # a sum's rounding, no more
+        return {"t": np.flatnonzero(ok) * self.width, "lo": lo, "hi": hi, "mean": mean}

@@ -200,6 +200,18 @@ class Engine:
         self._keep(key, maps)
         return maps
 
+    def instant_rows(self, dt: float, instants: int | None = None) -> np.ndarray:
+        """(n, nz): row j maps the state z at the start of a step of dt [s] to the
+        controlled output at its instant (j + 1) dt / n, the force held (see instant_maps)."""
+        n = self.stress_instants(dt) if instants is None else int(instants)
+        key = ("instant_rows", dt, n)
+        if key in self._out:
+            return self._out[key]
+        c = self.controlled_row
+        rows = np.array([c @ T for T in self.instant_maps(dt, n)])
+        self._keep(key, rows)
+        return rows
+
     def stress_maps(self, dt: float, instants: int | None = None) -> list:
         """Matrices giving the stress rows at the checked instants of a step of dt [s].
 

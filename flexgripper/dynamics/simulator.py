@@ -83,6 +83,8 @@ class Trajectory:
     saturated: np.ndarray      # (N, nact)
     low: np.ndarray | None = None    # (N,) with envelope=True: the controlled output's
     high: np.ndarray | None = None   # min and max over step k's checked instants (its end too)
+    inside: np.ndarray | None = None  # (N, n) with envelope=True: the controlled output at
+    #                                   step k's checked instants j dt / n, j = 1..n
 
 
 class Simulator:
@@ -331,15 +333,11 @@ class Simulator:
         self._stress_inside(stress[1:], Zs, dt, instants, peak_only)
         Y = eng.output_matrix if record == "all" else eng.controlled_row[None, :]
         out = Y @ Z
-        low = high = None
+        low = high = inside = None
         if envelope:
-            c = eng.controlled_row
-            end = c @ Z[:, 1:]                  # each step's end, then its inside
-            low, high = end, end.copy()
-            for T in eng.instant_maps(dt, instants)[:-1]:
-                yj = (c @ T) @ Zs
-                np.minimum(low, yj, out=low)
-                np.maximum(high, yj, out=high)
+            inside = (eng.instant_rows(dt, instants) @ Zs).T
+            inside[:, -1] = eng.controlled_row @ Z[:, 1:]    # the end: the sample itself
+            low, high = inside.min(axis=1), inside.max(axis=1)
         # the simulator continues from the last sample, with the last force held
         self.z[:] = Z[:, N]
         if N:
@@ -348,7 +346,8 @@ class Simulator:
         t0 = self.time
         self.time = t0 + N * dt
         self._note_peak(float(stress.max()))
-        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high)
+        return Trajectory(t0 + dt * np.arange(N + 1), applied, out, stress, sat, low, high,
+                          inside)
 
     def _stress_at_samples(self, Z, peak_only: bool) -> np.ndarray:
         """The peak stress ratio at each sample (columns of Z); ``peak_only``: exact where
