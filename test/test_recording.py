@@ -13,6 +13,7 @@ import time
 import tracemalloc
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.data_stream import ReadDataStream
@@ -626,3 +627,124 @@ def test_damaged_run_metadata_is_named_and_not_used(tmp_path):
     assert n == 50 and peak < 20 * len(intact) + 4e6, peak
     assert reader.run_metadata() is None
     assert any("record at byte" in p and "corrupt" in p for p in reader.problems)
+
+
+def test_metadata_text_filled_in_equals_a_fresh_dump():
+    """metadata.yaml is dumped once with its numbers left open and filled in at each chunk:
+    the text must be what dumping the metadata gives, for any counts and times."""
+    from flexgripper.recording.bag import (_MetadataText, _numbers, bag_metadata, dump_yaml,
+                                          qos_profiles)
+
+    topics = [("/gripper/point_c", m.PoseStamped, qos_profiles("sensor_data")),
+              ("/gripper/force_command", m.Float64MultiArray, qos_profiles("reliable"))]
+    text = _MetadataText("b_0.mcap", topics, {"a": "1"})
+    rng = np.random.default_rng(3)
+    for start, end in [(None, None), (0, 0), (5, 2**62), (10**18, 10**18 + 12345)]:
+        counts = {"/gripper/point_c": int(rng.integers(0, 10**9)),
+                  "/gripper/force_command": int(rng.integers(0, 10**9))}
+        want = dump_yaml({"rosbag2_bagfile_information": bag_metadata(
+            "b_0.mcap", topics, counts, start, end, {"a": "1"})}) + "\n"
+        assert text.fill(_numbers(topics, counts, start, end)) == want
+
+
+def _random_messages(rng, n):
+    """Messages of the fixed-shape topics with random values, in one shape per type."""
+    names = [f"h{i}_{a}" for i in range(int(rng.integers(1, 8))) for a in "xy"]
+    out = []
+    for i in range(n):
+        js = m.JointState(name=list(names), position=rng.normal(size=len(names)).tolist(),
+                          velocity=rng.normal(size=len(names)).tolist(),
+                          effort=(rng.normal(size=len(names)) * 1e300).tolist())
+        js.header.frame_id = "gripper_base"
+        m.time_from_ns(int(rng.integers(0, 2**31 * 10**9)), js.header.stamp)
+        pc = m.PoseStamped()
+        pc.header.frame_id = "gripper_base"
+        pc.header.stamp.sec, pc.header.stamp.nanosec = int(rng.integers(0, 2**31)), \
+            int(rng.integers(0, 2**32))
+        pc.pose.position.x, pc.pose.orientation.w = float(rng.normal()), float("nan")
+        fc = m.Float64MultiArray(data=rng.normal(size=2).tolist())
+        fc.layout.data_offset = int(rng.integers(0, 2**32))
+        out += [js, pc, fc, m.Float64(data=float(rng.normal()))]
+    return out
+
+
+def test_layout_encodes_what_the_library_encodes():
+    """A batch laid out from a learnt layout is, message for message, the bytes of the
+    rosbags serialiser; a message of another shape does not fit; a type with a field a
+    layout cannot fill (DiagnosticStatus' byte level) has none."""
+    from flexgripper.recording.layout import Layout
+
+    rng = np.random.default_rng(7)
+    batch = _random_messages(rng, 50)
+    for kind in range(4):
+        msgs_ = batch[kind::4]
+        layout = Layout.learn(msgs_[0])
+        assert layout is not None and all(layout.fits(x) for x in msgs_)
+        rows = layout.encode([layout.values(x) for x in msgs_])
+        for x, row in zip(msgs_, rows):
+            assert row.tobytes() == bytes(JAZZY.serialize_cdr(_library_copy(x),
+                                                              type(x).ROS_TYPE))
+    js = batch[0]
+    other = m.JointState(name=js.name[:-1], position=list(js.position)[:-1])
+    assert not Layout.learn(js).fits(other)
+    renamed = m.PoseStamped()
+    renamed.header.frame_id = "world"
+    assert not Layout.learn(batch[1]).fits(renamed)
+    assert Layout.learn(m.DiagnosticArray(status=[m.DiagnosticStatus()])) is None
+
+
+def _library_copy(msg):
+    """The message as rosbags' own class (an independent path to the bytes)."""
+    return JAZZY.deserialize_cdr(m.to_cdr(msg), type(msg).ROS_TYPE)
+
+
+def test_batched_chunks_read_back_in_order_with_their_indexes(tmp_path):
+    """Fixed-shape messages (kept as values) and others (bytes) interleaved over many
+    chunks: mcap's reader and rosbags give every message back in the order written, with
+    its times and bytes; each message index entry points at its message in the chunk."""
+    from mcap.stream_reader import StreamReader
+    from mcap.records import MessageIndex
+
+    rng = np.random.default_rng(8)
+    batch = _random_messages(rng, 300)
+    topics = {"sensor_msgs/msg/JointState": JS, "std_msgs/msg/Float64MultiArray": FC,
+              "geometry_msgs/msg/PoseStamped": "/gripper/point_c",
+              "std_msgs/msg/Float64": "/gripper/setpoint"}
+    written = []
+    with BagWriter(tmp_path / "b", chunk_size=8192) as bag:
+        for t, topic in topics.items():
+            bag.add_topic(topic, t)
+        bag.add_topic(DG, "diagnostic_msgs/msg/DiagnosticArray")
+        for i, x in enumerate(batch):
+            topic, t = topics[type(x).ROS_TYPE], 1000 * i
+            if i % 37 == 0:
+                x = m.PoseStamped() if i % 2 else m.DiagnosticArray(
+                    status=[m.DiagnosticStatus(name="n" * (i % 5))])
+                topic = "/gripper/point_c" if i % 2 else DG
+            bag.write(topic, x, t, t + 7)
+            written.append((topic, t, t + 7, m.to_cdr(x)))
+    mcap_file = tmp_path / "b" / "b_0.mcap"
+    with open(mcap_file, "rb") as f:
+        got = [(c.topic, g.log_time, g.publish_time, g.data)
+               for _, c, g in make_reader(f).iter_messages(log_time_order=False)]
+    assert got == written
+    with RosbagsReader(tmp_path / "b") as reader:
+        assert [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()] == \
+            [(topic, t, data) for topic, t, _, data in written]
+    chunks, indexed = [], 0
+    with open(mcap_file, "rb") as f:
+        for record in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                body = zstd_decompress(record.data)
+                chunks.append(body)
+            elif isinstance(record, MessageIndex):
+                for log_time, offset in record.records:
+                    msg = Message.read(ReadDataStream(io.BytesIO(chunks[-1][offset + 9:])), 0)
+                    assert (msg.channel_id, msg.log_time) == (record.channel_id, log_time)
+                    indexed += 1
+    assert indexed == len(written) and len(chunks) > 10
+
+
+def zstd_decompress(data: bytes) -> bytes:
+    import zstandard
+    return zstandard.ZstdDecompressor().decompress(data, max_output_size=1 << 26)

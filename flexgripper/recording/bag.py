@@ -26,15 +26,17 @@ from __future__ import annotations
 
 import os
 import operator
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
 import yaml
-from mcap.writer import CompressionType, Writer as McapWriter
 
 from .. import __version__
 from ..errors import InputError, Problems
 from ..msgs import _class_of, message_class, to_cdr, type_hash
+from .layout import Layout
+from .mcapstream import COMPRESSIONS, McapStream
 from .qos import QOS_PRESETS, qos_profiles
 
 __all__ = ["BagWriter", "QOS_PRESETS", "qos_profiles", "RUN_METADATA_NAME",
@@ -63,10 +65,6 @@ def _sealed(run: Mapping[str, str]) -> dict:
     return {**run, RUN_METADATA_CHECKSUM: run_metadata_checksum(run)}
 
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
-
-
 # --------------------------------------------------------------------------------------------
 # YAML in yaml-cpp's block style (what rosbag2 emits): sequences indented under their key,
 # empty strings as "", no value as ~.
@@ -89,6 +87,35 @@ _Dumper.add_representer(type(None),
                         lambda d, _: d.represent_scalar("tag:yaml.org,2002:null", "~"))
 
 
+class _Slot:
+    """A number of metadata.yaml left open in its text (see _MetadataText)."""
+
+    def __init__(self, key: str):
+        self.key = key
+
+
+_Dumper.add_representer(_Slot, lambda d, v: d.represent_scalar("tag:yaml.org,2002:str",
+                                                               f"_slot_{v.key}_"))
+
+
+class _MetadataText:
+    """metadata.yaml with its numbers left open: dumped once per set of topics (YAML costs
+    milliseconds, and the file is rewritten with every chunk), then only filled in."""
+
+    def __init__(self, file_name: str, topics: list, custom_data):
+        keys = ["duration", "start", "total"] + [f"n{i}" for i in range(len(topics))]
+        doc = _metadata_doc(file_name, topics, {k: _Slot(k) for k in keys}, custom_data)
+        pieces = re.split(r"_slot_([a-z0-9]+)_",
+                          dump_yaml({"rosbag2_bagfile_information": doc}) + "\n")
+        self._parts, self._keys = pieces[0::2], pieces[1::2]
+
+    def fill(self, numbers: Mapping) -> str:
+        out = [self._parts[0]]
+        for key, part in zip(self._keys, self._parts[1:]):
+            out += (str(numbers[key]), part)
+        return "".join(out)
+
+
 def dump_yaml(data) -> str:
     """``data`` as block-style YAML without a trailing newline (yaml-cpp's YAML::Dump)."""
     return yaml.dump(data, Dumper=_Dumper, default_flow_style=False, sort_keys=False,
@@ -107,9 +134,22 @@ def bag_metadata(file_name: str, topics: list, counts: Mapping, start_ns: int | 
     ``topics``: (name, class, qos profiles) in creation order; ``counts``: name -> messages.
     With no message, starting_time is int64 max and duration 0, as rosbag2 writes it.
     """
-    total = sum(counts.values())
-    start = MAX_TIME_NS if start_ns is None else start_ns
-    duration = 0 if start_ns is None else end_ns - start_ns
+    return _metadata_doc(file_name, topics, _numbers(topics, counts, start_ns, end_ns),
+                         custom_data)
+
+
+def _numbers(topics: list, counts: Mapping, start_ns, end_ns) -> dict:
+    """The numbers of a bag's metadata: its duration, start, message count, and each
+    topic's (``n0``, ``n1``... in creation order)."""
+    out = {"duration": 0 if start_ns is None else end_ns - start_ns,
+           "start": MAX_TIME_NS if start_ns is None else start_ns,
+           "total": sum(counts.values())}
+    out.update({f"n{i}": counts.get(t[0], 0) for i, t in enumerate(topics)})
+    return out
+
+
+def _metadata_doc(file_name: str, topics: list, num: Mapping, custom_data) -> dict:
+    duration, start, total = num["duration"], num["start"], num["total"]
     return {
         "version": METADATA_VERSION,
         "storage_identifier": "mcap",
@@ -117,8 +157,8 @@ def bag_metadata(file_name: str, topics: list, counts: Mapping, start_ns: int | 
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": total,
         "topics_with_message_count": [
-            {"topic_metadata": _topic_metadata(n, c, q), "message_count": counts.get(n, 0)}
-            for n, c, q in topics],
+            {"topic_metadata": _topic_metadata(n, c, q), "message_count": num[f"n{i}"]}
+            for i, (n, c, q) in enumerate(topics)],
         "compression_format": "",        # rosbag2_compression (file/message): not used;
         "compression_mode": "",          # MCAP chunk compression is internal to the storage
         "relative_file_paths": [file_name],
@@ -243,8 +283,8 @@ class BagWriter:
             self._custom_data = _check_strings(custom_data, "custom_data")
         except InputError as exc:
             problems.extend(exc)
-        if compression not in _COMPRESSION:
-            problems.add("compression", f"must be one of {', '.join(_COMPRESSION)}, "
+        if compression not in COMPRESSIONS:
+            problems.add("compression", f"must be one of {', '.join(COMPRESSIONS)}, "
                                         f"got {compression!r}")
         if not (isinstance(chunk_size, int) and chunk_size >= 1024):
             problems.add("chunk_size", f"must be an integer >= 1024 bytes, got {chunk_size!r}")
@@ -267,17 +307,17 @@ class BagWriter:
         self._end_ns: int | None = None
         self._committed_times: tuple[int | None, int | None] = (None, None)
         self._closed = False
+        self._text, self._text_topics = None, -1       # metadata.yaml, numbers left open
 
         self._file = open(self.mcap_path, "wb")
-        self._mcap = McapWriter(self._file, chunk_size=chunk_size,
-                                compression=_COMPRESSION[compression])
-        self._mcap.start(profile="ros2", library=_library())
+        self._mcap = McapStream(self._file, profile="ros2", library=_library(),
+                                compression=compression, chunk_size=chunk_size)
+        self._layouts: dict[str, Layout | None] = {}      # learnt from a topic's first
         self._run = {**run, "flexgripper_version": run.get("flexgripper_version", __version__)}
         self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
         self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
                                 {"serialized_metadata": dump_yaml(self._metadata(False))})
-        self._position = self._file.tell()
-        self._write_metadata_yaml()
+        self._committed_now()
 
     # ---------------------------------------------------------------------------------------
     def update_run_metadata(self, values: Mapping[str, str]) -> None:
@@ -305,52 +345,69 @@ class BagWriter:
                              where=where) from None
         profiles = qos_profiles(qos, where=f"{where}: qos")
         if cls not in self._schemas:
-            self._schemas[cls] = self._mcap.register_schema(
+            self._schemas[cls] = self._mcap.add_schema(
                 name=cls.ROS_TYPE, encoding="ros2msg", data=cls.FULL_TEXT.encode())
             to_cdr(cls())          # the encoder is built now, not inside the first write
-        channel = self._mcap.register_channel(
+        channel = self._mcap.add_channel(
             topic=name, message_encoding="cdr", schema_id=self._schemas[cls],
             metadata={"offered_qos_profiles": dump_yaml(profiles),
                       "topic_type_hash": type_hash(cls)})
         self._topics[name] = (cls, profiles, channel)
         self._counts[name] = 0
         self._committed[name] = 0
-        self._after_write()
+        self._committed_now()
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None):
         """Record ``msg`` (an instance of the topic's class) on ``topic``, received at
         ``log_time_ns`` [ns] and published at ``publish_time_ns`` [ns] (default: the log
         time). Times are ns since an epoch of the caller's choice (Unix time for wall-clock
-        runs, 0 for simulated time)."""
-        cls = self._topic(topic)[0]
+        runs, 0 for simulated time).
+
+        A topic whose messages keep the shape of its first (the same strings and sequence
+        lengths) is kept as values and encoded a chunk at a time
+        (:mod:`~flexgripper.recording.layout`); any other message is encoded now."""
+        cls, _, channel = self._topic(topic)
         if type(msg) is not cls:
             raise InputError(f"expects {cls.ROS_TYPE}, got {type(msg).__name__}",
                              where=f"topic {topic!r}")
-        self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
+        layout = self._layouts.get(topic, False)
+        if layout is False:
+            layout = self._layouts[topic] = Layout.learn(msg)
+        if layout is None or not layout.fits(msg):
+            self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
+            return
+        log_t, pub_t = self._times(log_time_ns, publish_time_ns)
+        self._note(topic, log_t, self._mcap.add_values(channel, layout, layout.values(msg),
+                                                       log_t, pub_t))
 
     def write_cdr(self, topic: str, data: bytes, log_time_ns: int,
                   publish_time_ns: int | None = None):
         """Record an already CDR-serialised message (e.g. rclpy.serialization output)."""
         _, _, channel = self._topic(topic)
+        log_t, pub_t = self._times(log_time_ns, publish_time_ns)
+        self._note(topic, log_t, self._mcap.add(channel, log_t, pub_t, bytes(data)))
+
+    @staticmethod
+    def _times(log_time_ns, publish_time_ns) -> tuple[int, int]:
         log_t = _time_ns(log_time_ns, "log_time_ns")
-        pub_t = log_t if publish_time_ns is None else _time_ns(publish_time_ns,
-                                                                "publish_time_ns")
-        self._mcap.add_message(channel_id=channel, log_time=log_t, data=bytes(data),
-                               publish_time=pub_t, sequence=0)   # rosbag2 writes sequence 0
+        return log_t, (log_t if publish_time_ns is None else
+                       _time_ns(publish_time_ns, "publish_time_ns"))
+
+    def _note(self, topic: str, log_t: int, chunk_written: bool) -> None:
         self._counts[topic] += 1
-        self._start_ns = log_t if self._start_ns is None else min(self._start_ns, log_t)
-        self._end_ns = log_t if self._end_ns is None else max(self._end_ns, log_t)
-        self._after_write()
+        if self._start_ns is None:
+            self._start_ns = self._end_ns = log_t
+        elif not self._start_ns <= log_t <= self._end_ns:
+            self._start_ns = min(self._start_ns, log_t)
+            self._end_ns = max(self._end_ns, log_t)
+        if chunk_written:
+            self._committed_now()
 
     def flush(self) -> None:
         """End the chunk in progress and put everything on disk (costs compression ratio)."""
         self._check_open()
-        if not hasattr(self._mcap, "flush"):
-            raise InputError("BagWriter.flush() needs an mcap package whose Writer has "
-                             "flush() (mcap >= 1.6 has it); upgrade mcap", where="mcap")
-        self._mcap.flush()
-        self._position = -1
-        self._after_write()
+        self._mcap.end_chunk()
+        self._committed_now()
 
     def close(self) -> None:
         """Write the last chunk, the summary and indexes, and the final metadata.yaml."""
@@ -403,16 +460,13 @@ class BagWriter:
                              f"{', '.join(self._topics) or 'none'})", where=f"topic {topic!r}")
         return self._topics[topic]
 
-    def _after_write(self):
-        # mcap's Writer writes a chunk to the file when it is full: then it is complete on
-        # disk once flushed from Python's buffer, and metadata.yaml can count it.
-        position = self._file.tell()
-        if position != self._position:
-            self._file.flush()
-            self._position = self._file.tell()
-            self._committed = dict(self._counts)
-            self._committed_times = (self._start_ns, self._end_ns)
-            self._write_metadata_yaml()
+    def _committed_now(self) -> None:
+        """Everything written so far is on disk (a chunk was just written, or a record
+        outside the chunks): flush Python's buffer, and metadata.yaml counts it."""
+        self._file.flush()
+        self._committed = dict(self._counts)
+        self._committed_times = (self._start_ns, self._end_ns)
+        self._write_metadata_yaml()
 
     def _metadata(self, committed: bool) -> dict:
         counts = self._committed if committed else self._counts
@@ -421,7 +475,11 @@ class BagWriter:
         return bag_metadata(self.file_name, topics, counts, start, end, self._custom_data)
 
     def _write_metadata_yaml(self):
-        text = dump_yaml({"rosbag2_bagfile_information": self._metadata(True)}) + "\n"
+        topics = [(n, c, q) for n, (c, q, _) in self._topics.items()]
+        if self._text is None or self._text_topics != len(topics):
+            self._text = _MetadataText(self.file_name, topics, self._custom_data)
+            self._text_topics = len(topics)
+        text = self._text.fill(_numbers(topics, self._committed, *self._committed_times))
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file

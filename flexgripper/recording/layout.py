@@ -1,0 +1,180 @@
+"""The CDR layout of a message of fixed shape, learnt from the library's serialiser, to
+encode many at once with numpy.
+
+Why: the rosbags serialiser takes one message at a time (2.5-7 us each in Python), and a
+run at 1 kHz records three a millisecond. The numeric fields of a message whose strings and
+sequence lengths do not change (point_c, joint_states, force_command) sit at fixed byte
+offsets, so a batch is the first message's bytes repeated with those fields filled in.
+
+Nothing here knows CDR: the fields and their types come from the rosbags Jazzy typestore's
+definitions, and each field's bytes are found by serialising the message (with
+:func:`flexgripper.msgs.to_cdr`) with the field all zero bytes and all 0x11 bytes, and
+seeing which bytes change. A layout is used only if it encodes its own prototype to the
+library's exact bytes; ``test_recording`` checks it on random messages too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import msgs
+
+__all__ = ["Layout"]
+
+# numeric .msg types a layout fills: numpy type, and the value whose bytes are all 0x11.
+# 64-bit integers are left to the library (a float64 column would round them).
+_NUMERIC = {
+    "float64": "<f8", "float32": "<f4", "int32": "<i4", "uint32": "<u4",
+    "int16": "<i2", "uint16": "<u2", "int8": "i1", "uint8": "u1", "char": "u1",
+}
+_MARK = {t: np.frombuffer(b"\x11" * np.dtype(d).itemsize, dtype=d)[0].item()
+         for t, d in _NUMERIC.items()}
+_BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4           # rosbags' Nodetype values
+
+
+class _Unsupported(Exception):
+    """The message has a field a layout cannot fill (a 64-bit integer, a bool, bytes)."""
+
+
+class Layout:
+    """Fixed byte offsets of one message shape's numeric fields.
+
+    ``values(msg)``: the numeric fields as a tuple; ``fits(msg)``: whether msg has the
+    prototype's strings and sequence lengths; ``encode(rows)``: CDR bytes of N messages
+    given their values, (N, size) uint8, each row what ``to_cdr`` gives.
+    """
+
+    def __init__(self, proto, leaves, values, shape, blocks):
+        self.prototype = np.frombuffer(msgs.to_cdr(proto), dtype=np.uint8)
+        self.size = self.prototype.size
+        self.leaves = leaves                 # (expression, .msg type) per value
+        self.values, self._shape_of = values, shape
+        self._shape = shape(proto)
+        self._blocks = blocks                # (first value, count, byte offset, dtype)
+
+    @classmethod
+    def learn(cls, msg) -> "Layout | None":
+        """The layout of ``msg``'s shape, or None if a field is not a plain number or the
+        learnt layout does not reproduce the library's bytes."""
+        type_name = type(msg).ROS_TYPE
+        try:
+            leaves, parts, shape_parts = _walk(msgs.typestore().fielddefs, type_name, "m",
+                                               msg)
+        except _Unsupported:
+            return None
+        values = _compile(f"({''.join(p + ', ' for p in parts)})")
+        shape = _compile(f"({''.join(p + ', ' for p in shape_parts)})")
+        proto = msgs.from_dict(type_name, msgs.to_dict(msg))
+        offsets = [_offset(proto, e, t) for e, t in leaves]
+        if any(o is None for o in offsets):
+            return None
+        layout = cls(proto, leaves, values, shape, _blocks(leaves, offsets))
+        if layout.encode([values(proto)]).tobytes() != layout.prototype.tobytes():
+            return None
+        return layout
+
+    def fits(self, msg) -> bool:
+        try:
+            return self._shape_of(msg) == self._shape
+        except IndexError:                  # a sequence of messages shorter than ours
+            return False
+
+    def encode(self, rows) -> np.ndarray:
+        """(N, size) uint8: the CDR bytes of the N messages whose values are ``rows``."""
+        vals = np.array(rows, dtype=np.float64).reshape(len(rows), len(self.leaves))
+        out = np.empty((vals.shape[0], self.size), dtype=np.uint8)
+        out[:] = self.prototype
+        for first, count, offset, dtype in self._blocks:
+            col = vals[:, first:first + count].astype(dtype)
+            out[:, offset:offset + count * dtype.itemsize] = col.view(np.uint8)
+        return out
+
+
+def _walk(defs, type_name: str, expr: str, msg):
+    """(leaves, parts, shape) of ``msg`` (a ``type_name``) reached by ``expr``: each numeric
+    field's expression and type; the expressions that give their values in that order (a
+    numeric sequence unpacked whole); the expressions of its strings and sequence lengths."""
+    leaves, parts, shape = [], [], []
+    for name, (node, desc) in defs[type_name][1]:
+        e, value = f"{expr}.{name}", getattr(msg, name)
+        if node == _BASE:
+            if _leaf(desc[0], e, leaves, shape):
+                parts.append(e)
+        elif node == _NAME:
+            _extend((leaves, parts, shape), _walk(defs, desc, e, value))
+        elif node in (_ARRAY, _SEQUENCE):
+            (inner, idesc), _ = desc
+            shape.append(f"len({e})")
+            if inner == _BASE and idesc[0] in _NUMERIC:
+                parts.append(f"*{e}")
+            elif inner == _BASE and idesc[0] == "string":
+                shape.append(e)                   # the strings, compared as one list
+                continue
+            for i, item in enumerate(value):
+                if inner == _BASE:
+                    _leaf(idesc[0], f"{e}[{i}]", leaves, shape)
+                else:
+                    _extend((leaves, parts, shape), _walk(defs, idesc, f"{e}[{i}]", item))
+        else:
+            raise _Unsupported(name)
+    return leaves, parts, shape
+
+
+def _extend(into, more) -> None:
+    for a, b in zip(into, more):
+        a += b
+
+
+def _leaf(base: str, expr: str, leaves: list, shape: list) -> bool:
+    """Note one field: a number (True) or a string (part of the shape)."""
+    if base == "string":
+        shape.append(expr)
+        return False
+    if base in _NUMERIC:
+        leaves.append((expr, base))
+        return True
+    raise _Unsupported(base)
+
+
+def _compile(body: str):
+    return eval(f"lambda m: {body}", {})       # noqa: S307 -- expressions built above
+
+
+def _offset(proto, expr: str, base: str) -> int | None:
+    """The byte offset of the field ``expr`` in the CDR of ``proto``: where the bytes
+    change between the field all 0x00 and all 0x11 (None if that is not one block)."""
+    setter = _compile_setter(expr)
+    old = eval(expr, {"m": proto})              # noqa: S307
+    zero = 0.0 if _NUMERIC[base][1] == "f" else 0
+    try:
+        setter(proto, zero)
+        a = np.frombuffer(msgs.to_cdr(proto), dtype=np.uint8)
+        setter(proto, _MARK[base])
+        b = np.frombuffer(msgs.to_cdr(proto), dtype=np.uint8)
+    finally:
+        setter(proto, old)
+    size = np.dtype(_NUMERIC[base]).itemsize
+    diff = np.flatnonzero(a != b)
+    if a.size != b.size or diff.size != size or diff[-1] - diff[0] != size - 1:
+        return None
+    return int(diff[0])
+
+
+def _compile_setter(expr: str):
+    namespace: dict = {}
+    exec(f"def set(m, v):\n    {expr} = v\n", namespace)     # noqa: S102 -- built above
+    return namespace["set"]
+
+
+def _blocks(leaves, offsets):
+    """Runs of values of one type at consecutive offsets: one numpy assignment each."""
+    blocks = []
+    for i, ((_, base), off) in enumerate(zip(leaves, offsets)):
+        dtype = np.dtype(_NUMERIC[base])
+        if blocks:
+            first, count, start, dt = blocks[-1]
+            if dt == dtype and start + count * dt.itemsize == off and first + count == i:
+                blocks[-1] = (first, count + 1, start, dt)
+                continue
+        blocks.append((i, 1, off, dtype))
+    return blocks
