@@ -172,9 +172,11 @@ class Standalone:
                                 **extra)
             self.recorder = RecorderNode(record, topics, meta, overwrite=overwrite)
             self.bus.listen(self.recorder.on_message)
+        self.controlled = ControlledAxis.of(self.model.spec)
+        self._n_act = len(self.model.actuator_names)
+        self._take = self._collectors()
         self.bus.listen(self._collect)
         node.publish_all(self.device.description(str(self.mechanism_path)))
-        self.controlled = ControlledAxis.of(self.model.spec)
         self.wall_time = 0.0
 
     def _add_controller(self, params: dict, plant) -> None:
@@ -207,27 +209,39 @@ class Standalone:
     def _log(self, node, level, text):
         self.log.logs.append((self.bus.now_ns * 1e-9, node, level, text))
 
+    def _collectors(self) -> dict:
+        """What the run's log takes from each topic: topic -> f(msg, now_ns)."""
+        name = self.sim_node.resolve
+        return {name("point_c"): self._on_point_c,
+                name("force_command"): lambda m, now: self._on_command(m.data, now),
+                name("joint_command"): lambda m, now: self._on_command(m.effort, now),
+                name("setpoint"): self._on_setpoint, name("diagnostics"): self._on_diagnostics}
+
     def _collect(self, topic, msg, now_ns):
-        name = topic.rsplit("/", 1)[-1]
-        L = self.log
-        if name == "point_c":
-            L.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
-                     self.controlled.displacement(msg.pose))
-        elif name in ("force_command", "joint_command"):
-            vals = msg.data if name == "force_command" else msg.effort
-            if len(vals) == len(self.model.actuator_names) and \
-                    all(map(math.isfinite, vals)):             # (the device refuses others)
-                L.command(now_ns * 1e-9, vals)
-                for f in self.command_listeners:
-                    f(now_ns * 1e-9, vals)
-        elif name == "setpoint":
-            L.sp_t.append(now_ns * 1e-9)
-            L.sp.append(msg.data)
-        elif name == "diagnostics":
-            for st, values, _ in diag.read(msg):
-                if diag.part(st) == diag.STRESS and diag.PEAK_SINCE_RESET in values:
-                    L.stress_t.append(now_ns * 1e-9)
-                    L.stress.append(diag.number(values, diag.PEAK_SINCE_RESET))
+        take = self._take.get(topic)
+        if take is not None:
+            take(msg, now_ns)
+
+    def _on_point_c(self, msg, now_ns) -> None:
+        self.log.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
+                        self.controlled.displacement(msg.pose))
+
+    def _on_command(self, vals, now_ns) -> None:
+        if len(vals) == self._n_act and all(map(math.isfinite, vals)):  # (others: refused)
+            t = now_ns * 1e-9
+            self.log.command(t, vals)
+            for f in self.command_listeners:
+                f(t, vals)
+
+    def _on_setpoint(self, msg, now_ns) -> None:
+        self.log.sp_t.append(now_ns * 1e-9)
+        self.log.sp.append(msg.data)
+
+    def _on_diagnostics(self, msg, now_ns) -> None:
+        for st, values, _ in diag.read(msg):
+            if diag.part(st) == diag.STRESS and diag.PEAK_SINCE_RESET in values:
+                self.log.stress_t.append(now_ns * 1e-9)
+                self.log.stress.append(diag.number(values, diag.PEAK_SINCE_RESET))
 
     # -- inputs ---------------------------------------------------------------------
     def command_at(self, time_s: float, forces) -> None:

@@ -119,9 +119,13 @@ class BusNode:
 
     def __init__(self, bus: Bus, name: str, namespace: str):
         self.bus, self.name, self.namespace = bus, name, namespace
+        self._resolved: dict[str, str] = {}
 
     def resolve(self, name: str) -> str:
-        return resolve(self.namespace, self.name, name)
+        full = self._resolved.get(name)
+        if full is None:
+            full = self._resolved[name] = resolve(self.namespace, self.name, name)
+        return full
 
     def publish(self, topic: str, msg) -> None:
         self.bus.publish(self.resolve(topic), msg)

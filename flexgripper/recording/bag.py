@@ -355,7 +355,7 @@ class BagWriter:
         self._topics[name] = (cls, profiles, channel)
         self._counts[name] = 0
         self._committed[name] = 0
-        self._committed_now()
+        self._file.flush()      # metadata.yaml names the topic with the next chunk or close
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None):
         """Record ``msg`` (an instance of the topic's class) on ``topic``, received at
@@ -389,6 +389,9 @@ class BagWriter:
 
     @staticmethod
     def _times(log_time_ns, publish_time_ns) -> tuple[int, int]:
+        if type(log_time_ns) is int and type(publish_time_ns) is int and \
+                0 <= log_time_ns < 2**63 and 0 <= publish_time_ns < 2**63:
+            return log_time_ns, publish_time_ns            # the usual case, checked at once
         log_t = _time_ns(log_time_ns, "log_time_ns")
         return log_t, (log_t if publish_time_ns is None else
                        _time_ns(publish_time_ns, "publish_time_ns"))
