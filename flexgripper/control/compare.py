@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mechanism.description import AXES
+from .aliasing import alias_frequency, damped_frequency
 from .identified import IdentificationResult, Pole
 
 __all__ = ["model_frequency_response", "ComparisonRow", "Comparison", "compare_with_model"]
@@ -121,17 +122,24 @@ def compare_with_model(result: IdentificationResult, model, *, count: int = 6,
     name, axis = model.spec.controlled_output
     static = float(unit_gains(model)[name][axis, actuator])
     modes = tuple(modal_table(model, count=min(count, model.ndof), actuator=actuator))
-    allm = modal_table(model, count=model.ndof, actuator=actuator)
-    cands = [m for m in allm if abs(m.participation) >= min_share]
-    notes = []
+    cands = [m for m in modal_table(model, count=model.ndof, actuator=actuator)
+             if abs(m.participation) >= min_share]
     out_name = f"{name}.{AXES[axis]}"
-    if result.output.get("name") not in (None, out_name):
-        notes.append(f"the identified output is {result.output.get('name')}, the model's "
-                     f"controlled output is {out_name}")
     nyq = result.nyquist
-    pairs = [(i, p) for i, p in enumerate(result.poles)]
+    match = _match(result.poles, cands)
+    rows = [_row(p, match.get(i), nyq) for i, p in enumerate(result.poles)]
+    notes = (_output_notes(result, out_name) + _unplaced_alias_notes(rows, cands, nyq)
+             + _unseen_mode_notes(rows, cands, nyq))
+    dc = float(result.dc_gain)
+    return Comparison(tuple(rows), dc, static, dc / static - 1.0 if static else math.nan,
+                      modes, nyq, model.spec.name, out_name, tuple(notes))
+
+
+def _match(poles, cands) -> dict:
+    """{index of an identified pair: the model mode matched to it}: nearest frequency ratio
+    first, within a factor 1.5, each mode used once."""
     scored = sorted(((abs(math.log(p.frequency / m.frequency)), i, j)
-                     for i, p in pairs for j, m in enumerate(cands) if p.is_pair),
+                     for i, p in enumerate(poles) for j, m in enumerate(cands) if p.is_pair),
                     key=lambda t: t[0])
     match, used = {}, set()
     for d, i, j in scored:
@@ -139,25 +147,44 @@ def compare_with_model(result: IdentificationResult, model, *, count: int = 6,
             continue
         match[i] = cands[j]
         used.add(j)
-    rows = []
-    for i, p in pairs:
-        m = match.get(i)
-        if m is None:
-            rows.append(ComparisonRow(p, None, None, None, False))
-        else:
-            rows.append(ComparisonRow(p, m, p.frequency / m.frequency - 1.0,
-                                      p.damping_ratio / m.damping_ratio - 1.0
-                                      if m.damping_ratio > 0 else None, m.frequency > nyq))
+    return match
+
+
+def _row(p: Pole, m, nyq: float) -> ComparisonRow:
+    """The row of identified pole p beside model mode m (None: unmatched)."""
+    if m is None:
+        return ComparisonRow(p, None, None, None, False)
+    return ComparisonRow(p, m, p.frequency / m.frequency - 1.0,
+                         p.damping_ratio / m.damping_ratio - 1.0
+                         if m.damping_ratio > 0 else None, m.frequency > nyq)
+
+
+def _output_notes(result: IdentificationResult, out_name: str) -> list:
+    """A note if the identified output is not the model's controlled output."""
+    if result.output.get("name") in (None, out_name):
+        return []
+    return [f"the identified output is {result.output.get('name')}, the model's "
+            f"controlled output is {out_name}"]
+
+
+def _mode_alias(m, fs: float) -> float:
+    """Where the samples (at fs [Hz]) see model mode m ring [Hz]."""
+    return alias_frequency(damped_frequency(m.frequency, m.damping_ratio), fs)
+
+
+def _unplaced_alias_notes(rows, cands, nyq: float) -> list:
+    """For each unmatched identified pair that rings and decays like an unmatched model mode
+    above the Nyquist frequency: that it is that mode's alias (what the data do tell)."""
+    notes = []
     fs = 2 * nyq
-    for r in rows:                      # an unplaced alias: what the data do tell
+    for r in rows:
         if r.mode is not None or not r.identified.is_pair:
             continue
         q = r.identified
         for m in cands:
             if m.frequency <= nyq or any(rr.mode is m for rr in rows):
                 continue
-            fd = m.frequency * math.sqrt(max(1.0 - m.damping_ratio ** 2, 0.0))
-            fa = abs(fd - round(fd / fs) * fs)
+            fa = _mode_alias(m, fs)
             sig_m = m.damping_ratio * 2 * math.pi * m.frequency
             if abs(q.s.imag / (2 * math.pi) - fa) < 0.05 * fs and 0.5 < -q.s.real / sig_m < 2:
                 notes.append(
@@ -168,14 +195,15 @@ def compare_with_model(result: IdentificationResult, model, *, count: int = 6,
                     f"({100 * (-q.s.real / sig_m - 1):+.3f} %); give a frequency hint to "
                     "place it")
                 break
-    for m in cands:
-        if m.frequency > nyq and abs(m.participation) >= 0.01 and all(
-                r.mode is not m for r in rows):
-            fd = m.frequency * math.sqrt(max(1.0 - m.damping_ratio ** 2, 0.0))
-            f_alias = abs(fd - round(fd / fs) * fs)
-            notes.append(f"model mode {m.number} ({m.frequency:.6g} Hz, "
-                         f"{100 * m.participation:.4g} % of the gain) is above the Nyquist "
-                         f"frequency {nyq:g} Hz; sampled, it rings at {f_alias:.6g} Hz")
-    dc = float(result.dc_gain)
-    return Comparison(tuple(rows), dc, static, dc / static - 1.0 if static else math.nan,
-                      modes, nyq, model.spec.name, out_name, tuple(notes))
+    return notes
+
+
+def _unseen_mode_notes(rows, cands, nyq: float) -> list:
+    """The unmatched model modes above the Nyquist frequency that carry >= 1 % of the gain,
+    and where the samples see them ring."""
+    return [f"model mode {m.number} ({m.frequency:.6g} Hz, "
+            f"{100 * m.participation:.4g} % of the gain) is above the Nyquist "
+            f"frequency {nyq:g} Hz; sampled, it rings at {_mode_alias(m, 2 * nyq):.6g} Hz"
+            for m in cands
+            if m.frequency > nyq and abs(m.participation) >= 0.01
+            and all(r.mode is not m for r in rows)]
