@@ -258,6 +258,30 @@ def load_identified(path) -> IdentificationResult:
     if not isinstance(doc, dict):
         p.add("", "must be a mapping of fields (an identified transfer function)")
         p.raise_if_any()
+    inp, out = _check_header(p, doc)
+    num, den, order = _read_polynomials(p, doc)
+    dc = _read_dc_gain(p, doc.get("dc_gain"), num, den)
+    dtv = _number(p, "sampling_period", doc.get("sampling_period"), positive=True)
+    poles = _read_poles(p, doc.get("poles"), den, order)
+    fit, vn, en = _read_fit(p, doc.get("fit"))
+    prov = _read_provenance(p, doc.get("provenance"))
+    method = _read_method(p, doc.get("method"))
+    p.raise_if_any()
+    modal = _modal_from(num, den, poles)
+    if modal is None:
+        raise InputError(["poles: repeated poles cannot be simulated from this file"],
+                         where=where)
+    return IdentificationResult(control.tf(num, den), int(order), float(dc),
+                                tuple(sorted(poles, key=lambda q: (q.frequency,
+                                                                   q.damping_ratio))),
+                                _fit_of(fit, vn, en), method, float(dtv), dict(inp),
+                                dict(out), dict(prov),
+                                tuple(str(n) for n in (doc.get("notes") or [])), None, None,
+                                modal)
+
+
+def _check_header(p: Problems, doc: dict):
+    """(input, output) of the file, with its fields, format, version and units checked."""
     for k in doc:
         if k not in _TOP:
             p.add(str(k), f"is not a field (fields: {', '.join(_TOP)})")
@@ -272,6 +296,12 @@ def load_identified(path) -> IdentificationResult:
     if not isinstance(out, dict) or out.get("unit") not in ("m", "rad"):
         p.add("output.unit", f"must be m or rad, got "
                              f"{out.get('unit') if isinstance(out, dict) else out!r}")
+    return inp, out
+
+
+def _read_polynomials(p: Problems, doc: dict):
+    """(numerator, denominator, order) of the file: a proper transfer function whose
+    denominator's degree is the order (None for what is wrong)."""
     num = _numbers(p, "numerator", doc.get("numerator"))
     den = _numbers(p, "denominator", doc.get("denominator"))
     order = doc.get("order")
@@ -288,7 +318,12 @@ def load_identified(path) -> IdentificationResult:
         p.add("numerator", f"has degree {num.size - 1} > the denominator's {den.size - 1} "
                            "(improper)")
         num = None
-    dc = _number(p, "dc_gain", doc.get("dc_gain"))
+    return num, den, order
+
+
+def _read_dc_gain(p: Problems, value, num, den):
+    """The file's DC gain [output unit per N], checked against numerator/denominator at 0."""
+    dc = _number(p, "dc_gain", value)
     if dc is not None and num is not None and den is not None:
         if den[-1] == 0:
             p.add("denominator", "has a pole at s = 0 (no finite DC gain)")
@@ -296,68 +331,84 @@ def load_identified(path) -> IdentificationResult:
             g = num[-1] / den[-1]
             if abs(g - dc) > 1e-6 * max(abs(g), abs(dc), 1e-300):
                 p.add("dc_gain", f"{dc!r} does not match numerator/denominator at s = 0 ({g!r})")
-    dtv = _number(p, "sampling_period", doc.get("sampling_period"), positive=True)
+    return dc
+
+
+def _read_poles(p: Problems, raw, den, order) -> list:
+    """The file's poles, each consistent in itself and a root of the denominator, as many
+    as the order (pairs count twice)."""
     poles = []
-    raw = doc.get("poles")
-    roots = np.roots(den) if den is not None else None
     if not isinstance(raw, list) or not raw:
         p.add("poles", "must be a non-empty list of {frequency, damping_ratio, real, imag}")
-    else:
-        count = 0
-        for i, item in enumerate(raw):
-            key = f"poles[{i}]"
-            if not isinstance(item, dict):
-                p.add(key, "must be a mapping {frequency, damping_ratio, real, imag}")
-                continue
-            vals = {k: _number(p, f"{key}.{k}", item.get(k))
-                    for k in ("frequency", "damping_ratio", "real", "imag")}
-            if any(v is None for v in vals.values()):
-                continue
-            s = complex(vals["real"], vals["imag"])
-            ref = Pole.of(s)
-            if abs(ref.frequency - vals["frequency"]) > 1e-9 * max(ref.frequency, 1e-300) or \
-                    abs(ref.damping_ratio - vals["damping_ratio"]) > 1e-9:
-                p.add(key, f"frequency {vals['frequency']!r} Hz / damping_ratio "
-                           f"{vals['damping_ratio']!r} do not match s = {s} "
-                           f"({ref.frequency!r} Hz, {ref.damping_ratio!r})")
-            if roots is not None:
-                dist = np.abs(roots - s).min()
-                if dist > 1e-6 * max(abs(s), 1.0):
-                    p.add(key, f"s = {s} is not a root of the denominator (nearest root "
-                               f"{roots[np.argmin(np.abs(roots - s))]})")
-            if vals["imag"] < 0:
-                p.add(f"{key}.imag", "must be >= 0 (a pair is listed by its upper pole)")
-            count += 2 if vals["imag"] > 0 else 1
-            poles.append(Pole.of(s))
-        if order is not None and poles and count != order:
-            p.add("poles", f"list {count} pole(s) (pairs count twice), the order is {order}")
-    fit = doc.get("fit")
-    vn = en = None
+        return poles
+    roots = np.roots(den) if den is not None else None
+    count = 0
+    for i, item in enumerate(raw):
+        s = _read_pole(p, f"poles[{i}]", item, roots)
+        if s is None:
+            continue
+        count += 2 if s.imag > 0 else 1
+        poles.append(Pole.of(s))
+    if order is not None and poles and count != order:
+        p.add("poles", f"list {count} pole(s) (pairs count twice), the order is {order}")
+    return poles
+
+
+def _read_pole(p: Problems, key: str, item, roots) -> complex | None:
+    """s of one listed pole {frequency, damping_ratio, real, imag} (None if a field is not a
+    number), its frequency and damping ratio those of s, s a root (of ``roots``)."""
+    if not isinstance(item, dict):
+        p.add(key, "must be a mapping {frequency, damping_ratio, real, imag}")
+        return None
+    vals = {k: _number(p, f"{key}.{k}", item.get(k))
+            for k in ("frequency", "damping_ratio", "real", "imag")}
+    if any(v is None for v in vals.values()):
+        return None
+    s = complex(vals["real"], vals["imag"])
+    ref = Pole.of(s)
+    if abs(ref.frequency - vals["frequency"]) > 1e-9 * max(ref.frequency, 1e-300) or \
+            abs(ref.damping_ratio - vals["damping_ratio"]) > 1e-9:
+        p.add(key, f"frequency {vals['frequency']!r} Hz / damping_ratio "
+                   f"{vals['damping_ratio']!r} do not match s = {s} "
+                   f"({ref.frequency!r} Hz, {ref.damping_ratio!r})")
+    if roots is not None:
+        dist = np.abs(roots - s).min()
+        if dist > 1e-6 * max(abs(s), 1.0):
+            p.add(key, f"s = {s} is not a root of the denominator (nearest root "
+                       f"{roots[np.argmin(np.abs(roots - s))]})")
+    if vals["imag"] < 0:
+        p.add(f"{key}.imag", "must be >= 0 (a pair is listed by its upper pole)")
+    return s
+
+
+def _read_fit(p: Problems, fit):
+    """(the fit mapping, validation NRMSE, estimation NRMSE) of the file's ``fit``."""
     if not isinstance(fit, dict):
         p.add("fit", "must be a mapping {validation_nrmse_percent, estimation_nrmse_percent, "
                      "validation, ...}")
-        fit = {}
-    else:
-        vn = _number(p, "fit.validation_nrmse_percent", fit.get("validation_nrmse_percent"),
-                     allow_none=True)
-        en = _number(p, "fit.estimation_nrmse_percent", fit.get("estimation_nrmse_percent"))
-    prov = doc.get("provenance")
+        return {}, None, None
+    vn = _number(p, "fit.validation_nrmse_percent", fit.get("validation_nrmse_percent"),
+                 allow_none=True)
+    en = _number(p, "fit.estimation_nrmse_percent", fit.get("estimation_nrmse_percent"))
+    return fit, vn, en
+
+
+def _fit_of(fit: dict, vn, en) -> Fit:
+    """The :class:`Fit` of a checked file's ``fit`` mapping and its NRMSE values."""
+    return Fit(vn, en if en is not None else float("nan"), str(fit.get("validation", "")),
+               int(fit.get("estimation_samples", 0) or 0),
+               int(fit.get("validation_samples", 0) or 0))
+
+
+def _read_provenance(p: Problems, prov):
+    """The file's provenance, checked to be a mapping."""
     if not isinstance(prov, dict):
         p.add("provenance", "must be a mapping (mechanism, experiment, sampling period, date)")
-    method = doc.get("method")
+    return prov
+
+
+def _read_method(p: Problems, method):
+    """The file's method, checked to be a text."""
     if not isinstance(method, str) or not method:
         p.add("method", f"must be a text, got {method!r}")
-    p.raise_if_any()
-    modal = _modal_from(num, den, poles)
-    if modal is None:
-        raise InputError(["poles: repeated poles cannot be simulated from this file"],
-                         where=where)
-    pf = Fit(vn, en if en is not None else float("nan"), str(fit.get("validation", "")),
-             int(fit.get("estimation_samples", 0) or 0),
-             int(fit.get("validation_samples", 0) or 0))
-    return IdentificationResult(control.tf(num, den), int(order), float(dc),
-                                tuple(sorted(poles, key=lambda q: (q.frequency,
-                                                                   q.damping_ratio))),
-                                pf, method, float(dtv), dict(inp), dict(out), dict(prov),
-                                tuple(str(n) for n in (doc.get("notes") or [])), None, None,
-                                modal)
+    return method
