@@ -192,17 +192,41 @@ def safe_levels(model, shape=None, dt: float | None = None, *, fraction: float =
     search scales the amplitude by r / (simulated peak) and checks by simulation; otherwise
     it bisects. Without ``shape`` only 1 and 2 apply (static stress).
     """
-    from ..dynamics import Engine
-    from ..mechanism import yield_forces
+    r, s = _check_levels_request(model, shape, dt, fraction, actuator)
+    fy, lo, hi = _force_window(model, actuator, r)
+    win = _Window.of(lo, hi, s)
+    window = f"force window [{lo:g}, {hi:g}] N (actuator limits, {r:g} x yield force {fy:.4g} N)"
+    if s is None:
+        c = win.offset(win.a_max)
+        ratio = max(abs(c + win.a_max * win.smin), abs(c + win.a_max * win.smax)) / fy
+        return win.levels(win.a_max, float(ratio), fy, window)
+    peak = _peak_of_amplitude(model, engine, win, s, actuator, float(dt))
+    # the substeps see a peak to within 1 - cos(pi / 32) = 0.5 %: aim that much lower
+    target = r * math.cos(math.pi / _PER_PERIOD) * (1.0 - 1e-9)
+    rho = peak(win.a_max)
+    if rho <= target:
+        return win.levels(win.a_max, rho, fy, window)
+    a, rho = _largest_within(peak, win.a_max, target, rho)
+    return win.levels(a, rho, fy, f"peak stress of the simulated response <= {r:g} x yield "
+                                  "strength")
 
-    p = Problems()
-    r = number(p, "fraction", fraction, positive=True)
-    if r is not None and r > 1:
-        p.add("fraction", f"must be <= 1 (a share of the yield), got {fraction!r}")
+
+def check_actuator(p: Problems, model, actuator) -> None:
+    """Check that ``actuator`` indexes one of ``model``'s actuators."""
     nact = len(model.actuator_names)
     if isinstance(actuator, bool) or not isinstance(actuator, (int, np.integer)) or not (
             0 <= actuator < nact):
         p.add("actuator", f"must be an actuator index from 0 to {nact - 1}, got {actuator!r}")
+
+
+def _check_levels_request(model, shape, dt, fraction, actuator):
+    """(the yield fraction r, the unit signal as a flat array or None) of a request to
+    :func:`safe_levels`; every problem with it raised together."""
+    p = Problems()
+    r = number(p, "fraction", fraction, positive=True)
+    if r is not None and r > 1:
+        p.add("fraction", f"must be <= 1 (a share of the yield), got {fraction!r}")
+    check_actuator(p, model, actuator)
     s = None
     if shape is not None:
         s = np.asarray(shape, dtype=float).reshape(-1)
@@ -214,6 +238,14 @@ def safe_levels(model, shape=None, dt: float | None = None, *, fraction: float =
         else:
             number(p, "dt", dt, positive=True)
     p.raise_if_any()
+    return r, s
+
+
+def _force_window(model, actuator: int, r: float):
+    """(static yield force F_y [N], lo, hi): the forces [lo, hi] = [max(fmin, -r F_y),
+    min(fmax, r F_y)] the actuator may apply within r of the yield force."""
+    from ..mechanism import yield_forces
+
     fy = float(yield_forces(model)[actuator][0])
     fmin, fmax = (float(v) for v in model.force_limits[actuator])
     lo, hi = max(fmin, -r * fy), min(fmax, r * fy)
@@ -221,54 +253,79 @@ def safe_levels(model, shape=None, dt: float | None = None, *, fraction: float =
         raise InputError([f"actuator {model.actuator_names[actuator]!r}: its force limits "
                           f"[{fmin:g}, {fmax:g}] N leave no room within {r:g} of the yield "
                           f"force {fy:g} N"])
-    # the offset itself (shape 0) counts as a level of the signal: a step's level before it
-    smin, smax = (min(float(s.min()), 0.0), max(float(s.max()), 0.0)) if s is not None \
-        else (-1.0, 1.0)
-    if smax - smin <= 0:
-        raise InputError(["shape: is zero everywhere; nothing to scale"])
+    return fy, lo, hi
 
-    def offset_for(a):
-        return float(min(max(0.0, lo - a * smin), hi - a * smax))
 
-    a_max = (hi - lo) / (smax - smin)
-    window = f"force window [{lo:g}, {hi:g}] N (actuator limits, {r:g} x yield force {fy:.4g} N)"
-    if s is None:
-        c = offset_for(a_max)
-        ratio = max(abs(c + a_max * smin), abs(c + a_max * smax)) / fy
-        return Levels(c, a_max, (c + a_max * smin, c + a_max * smax), float(ratio), fy,
-                      (lo, hi), window)
+@dataclass(frozen=True)
+class _Window:
+    """The force window [lo, hi] [N] and the range [smin, smax] of the unit signal (0
+    included: the offset alone, a step's level before it, is a level of the signal too)."""
+
+    lo: float
+    hi: float
+    smin: float
+    smax: float
+
+    @classmethod
+    def of(cls, lo: float, hi: float, s) -> "_Window":
+        """The window for unit signal s (None: any shape within [-1, 1])."""
+        smin, smax = (min(float(s.min()), 0.0), max(float(s.max()), 0.0)) if s is not None \
+            else (-1.0, 1.0)
+        if smax - smin <= 0:
+            raise InputError(["shape: is zero everywhere; nothing to scale"])
+        return cls(lo, hi, smin, smax)
+
+    @property
+    def a_max(self) -> float:
+        """The largest amplitude [N] whose signal fits the window."""
+        return (self.hi - self.lo) / (self.smax - self.smin)
+
+    def offset(self, a: float) -> float:
+        """The offset [N] nearest to zero that keeps offset + a * shape inside the window."""
+        return float(min(max(0.0, self.lo - a * self.smin), self.hi - a * self.smax))
+
+    def levels(self, a: float, ratio: float, fy: float, rule: str) -> Levels:
+        """The :class:`Levels` of amplitude a [N] with peak stress ratio ``ratio``."""
+        c = self.offset(a)
+        return Levels(c, a, (c + a * self.smin, c + a * self.smax), ratio, fy,
+                      (self.lo, self.hi), rule)
+
+
+def _peak_of_amplitude(model, engine, win: _Window, s, actuator: int, dt: float):
+    """The function a -> peak stress ratio (:func:`peak_stress`) of the experiment
+    offset(a) + a * s on actuator ``actuator`` (the others at 0 N), from rest."""
+    from ..dynamics import Engine
+
     eng = engine if engine is not None else Engine.build(model)
-    forces = np.zeros((s.size, nact))
+    forces = np.zeros((s.size, len(model.actuator_names)))
 
     def peak(a):
-        forces[:, actuator] = offset_for(a) + a * s
-        return peak_stress(eng, forces, float(dt))
+        forces[:, actuator] = win.offset(a) + a * s
+        return peak_stress(eng, forces, dt)
 
-    # the substeps see a peak to within 1 - cos(pi / 32) = 0.5 %: aim that much lower
-    target = r * math.cos(math.pi / _PER_PERIOD) * (1.0 - 1e-9)
-    rho = peak(a_max)
-    if rho <= target:
-        a, rule = a_max, window
-    else:
-        rule = f"peak stress of the simulated response <= {r:g} x yield strength"
-        a, good, bad = a_max, 0.0, a_max
-        for _ in range(6):                     # exact in one step when the peak is linear
-            a = min(a * target / rho, bad) * (1.0 - 1e-9)
-            rho = peak(a)
-            if rho <= target:
-                good = a
-                if rho >= target * (1.0 - 1e-6):
-                    break
-            else:
-                bad = a
+    return peak
+
+
+def _largest_within(peak, a_max: float, target: float, rho: float):
+    """(a, peak(a)): the largest amplitude in [0, a_max] with peak(a) <= target, given
+    rho = peak(a_max) > target. Scales by target / peak, exact in one step when the peak is
+    proportional to the amplitude (then stops within 1e-6 of the target); otherwise, after
+    six such steps, bisects to 1e-9 a_max."""
+    a, good, bad = a_max, 0.0, a_max
+    for _ in range(6):
+        a = min(a * target / rho, bad) * (1.0 - 1e-9)
+        rho = peak(a)
+        if rho <= target:
+            good = a
+            if rho >= target * (1.0 - 1e-6):
+                break
         else:
-            while bad - good > 1e-9 * a_max:
-                mid = 0.5 * (good + bad)
-                good, bad = (mid, bad) if peak(mid) <= target else (good, mid)
-        a = good
-        rho = peak(a) if a > 0 else 0.0
-    c = offset_for(a)
-    return Levels(c, a, (c + a * smin, c + a * smax), rho, fy, (lo, hi), rule)
+            bad = a
+    else:
+        while bad - good > 1e-9 * a_max:
+            mid = 0.5 * (good + bad)
+            good, bad = (mid, bad) if peak(mid) <= target else (good, mid)
+    return good, (peak(good) if good > 0 else 0.0)
 
 
 def peak_stress(engine, forces, dt: float) -> float:
