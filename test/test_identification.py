@@ -146,6 +146,22 @@ def test_a_sweep_through_the_resonance_gets_a_smaller_amplitude(model, engine):
     assert 10 < step.amplitude / sweep.amplitude < 60
 
 
+def test_the_amplitude_search_takes_one_step_for_a_linear_peak_and_bisects_otherwise():
+    # a linear device: the peak stress ratio is proportional to the amplitude
+    calls = []
+
+    def linear(a):
+        calls.append(a)
+        return 0.8 * a
+
+    a, rho = ex._largest_within(linear, 2.0, 0.5, linear(2.0))
+    assert a == pytest.approx(0.5 / 0.8, rel=1e-8) and rho <= 0.5
+    assert len(calls) == 3        # a_max, the scaled step, and the peak reported
+    # a stiffening one (peak ~ a^3): the largest amplitude within the target, from below
+    a, rho = ex._largest_within(lambda a: a ** 3, 2.0, 0.5, 8.0)
+    assert rho == a ** 3 <= 0.5 and a == pytest.approx(0.5 ** (1 / 3), rel=1e-6)
+
+
 # ------------------------------------------------------------------------ Markov, known systems
 
 
