@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import InputError, Problems
 from ..mechanism.description import AXES
 from ..validate import is_time_step
+from . import excitation as ex
 
 __all__ = ["ExperimentData", "run_experiment"]
 
@@ -130,22 +131,43 @@ def run_experiment(model, kind: str = "prbs", *, dt: float = 1e-4, duration: flo
     noise added to y (seeded by ``seed``, which also picks the PRBS register state).
     """
     from ..dynamics import Engine
-    from . import excitation as ex
 
+    _check_experiment(model, kind, dt, actuator, noise)
+    dt = float(dt)
+    dur = float(duration) if duration is not None else _default_duration(kind, dt)
+    shape, params = _unit_signal(kind, dt, dur, f0=f0, f1=f1, method=method,
+                                 clock_period=clock_period, t_step=t_step, seed=seed)
+    eng = engine if engine is not None else Engine.build(model)
+    c, a, params["levels_rule"] = _levels(model, shape, dt, _given_levels(offset, amplitude),
+                                          fraction, actuator, eng)
+    tr, applied = _simulate(model, eng, c + a * shape, actuator, dt)
+    params.update(offset=c, amplitude=a, peak_force=float(np.abs(applied).max()),
+                  peak_stress_ratio=ex.peak_stress(eng, tr.force, dt),   # between samples too
+                  saturated_samples=int(np.count_nonzero(tr.saturated[:, actuator])))
+    name, axis = model.spec.controlled_output
+    axis_name = AXES[axis]
+    data = ExperimentData(tr.time[:-1], applied, tr.outputs[0, :-1],   # k: before force k acts
+                          dt, 0.0, model.actuator_names[actuator], f"{name}.{axis_name}",
+                          _AXIS_UNIT[axis_name], _provenance(model, eng, params, dt))
+    return data.with_noise(noise, seed) if noise else data
+
+
+def _check_experiment(model, kind, dt, actuator, noise) -> None:
+    """Raise every problem with the kind, sampling period, actuator and noise together."""
     p = Problems("experiment")
     if kind not in _KINDS:
         p.add("kind", f"must be one of {', '.join(_KINDS)}, got {kind!r}")
     if not is_time_step(dt):
         p.add("dt", f"must be a finite sampling period > 0 [s], got {dt!r}")
-    nact = len(model.actuator_names)
-    if isinstance(actuator, bool) or not isinstance(actuator, (int, np.integer)) or not (
-            0 <= actuator < nact):
-        p.add("actuator", f"must be an actuator index from 0 to {nact - 1}, got {actuator!r}")
+    ex.check_actuator(p, model, actuator)
     if not (isinstance(noise, (int, float, np.floating)) and math.isfinite(noise) and noise >= 0):
         p.add("noise", f"must be a finite standard deviation >= 0 [m], got {noise!r}")
     p.raise_if_any()
-    dt = float(dt)
-    dur = float(duration) if duration is not None else _default_duration(kind, dt)
+
+
+def _unit_signal(kind: str, dt: float, dur: float, *, f0, f1, method, clock_period, t_step,
+                 seed):
+    """(the experiment's signal of amplitude 1 from 0 N, its parameters for the provenance)."""
     params: dict = {"kind": kind, "duration": dur}
     if kind == "step":
         shape = ex.step(dur, dt, amplitude=1.0, t_step=t_step)
@@ -159,7 +181,12 @@ def run_experiment(model, kind: str = "prbs", *, dt: float = 1e-4, duration: flo
         cp = dt if clock_period is None else clock_period
         shape = ex.prbs(dur, dt, amplitude=1.0, clock_period=cp, seed=seed)
         params.update(clock_period=float(cp), seed=int(seed))
-    eng = engine if engine is not None else Engine.build(model)
+    return shape, params
+
+
+def _given_levels(offset, amplitude) -> dict:
+    """{"offset" and/or "amplitude": the finite force [N] given}; bad ones raised together."""
+    p = Problems("experiment")
     given = {}
     for key, value in (("offset", offset), ("amplitude", amplitude)):
         if value is not None:
@@ -170,30 +197,34 @@ def run_experiment(model, kind: str = "prbs", *, dt: float = 1e-4, duration: flo
             if not math.isfinite(given[key]):
                 p.add(key, f"must be a finite force [N], got {value!r}")
     p.raise_if_any()
-    if len(given) < 2:
-        lv = ex.safe_levels(model, shape, dt, fraction=fraction, actuator=actuator, engine=eng)
-        c, a = given.get("offset", lv.offset), given.get("amplitude", lv.amplitude)
-        params["levels_rule"] = lv.rule + (" (offset or amplitude given)" if given else "")
-    else:
-        c, a = given["offset"], given["amplitude"]
-        params["levels_rule"] = "given"
-    u = c + a * shape
-    forces = np.zeros((u.size, nact))
+    return given
+
+
+def _levels(model, shape, dt: float, given: dict, fraction, actuator: int, eng):
+    """(offset, amplitude, the rule that set them): the given ones, the missing ones from
+    :func:`~flexgripper.control.excitation.safe_levels` for this signal."""
+    if len(given) == 2:
+        return given["offset"], given["amplitude"], "given"
+    lv = ex.safe_levels(model, shape, dt, fraction=fraction, actuator=actuator, engine=eng)
+    return (given.get("offset", lv.offset), given.get("amplitude", lv.amplitude),
+            lv.rule + (" (offset or amplitude given)" if given else ""))
+
+
+def _simulate(model, eng, u, actuator: int, dt: float):
+    """(the trajectory, the force applied by the actuator) of u on ``actuator`` from rest,
+    the other actuators at 0 N."""
+    forces = np.zeros((u.size, len(model.actuator_names)))
     forces[:, actuator] = u
     tr = eng.new().run(forces, dt)
-    applied = tr.force[:, actuator]
-    y = tr.outputs[0, :-1]                      # sample k: before force k acts
-    params.update(offset=c, amplitude=a, peak_force=float(np.abs(applied).max()),
-                  peak_stress_ratio=ex.peak_stress(eng, tr.force, dt),   # between samples too
-                  saturated_samples=int(np.count_nonzero(tr.saturated[:, actuator])))
-    name, axis = model.spec.controlled_output
-    axis_name = AXES[axis]
-    prov = {"source": "simulation", "mechanism": model.spec.name,
+    return tr, tr.force[:, actuator]
+
+
+def _provenance(model, eng, params: dict, dt: float) -> dict:
+    """Where simulated data came from: the mechanism (name, file, SHA-256), the experiment's
+    parameters, the sampling period and the simulator."""
+    return {"source": "simulation", "mechanism": model.spec.name,
             "mechanism_file": Path(str(model.spec.source_path)).name,
             "mechanism_sha256": _sha256_text(model.spec.source_text),
             "experiment": params, "sampling_period": dt,
             "simulator": f"flexgripper.dynamics.Engine ({eng.size} of {model.ndof} modes "
                          "integrated, static correction for the rest)"}
-    data = ExperimentData(tr.time[:-1], applied, y, dt, 0.0, model.actuator_names[actuator],
-                          f"{name}.{axis_name}", _AXIS_UNIT[axis_name], prov)
-    return data.with_noise(noise, seed) if noise else data
