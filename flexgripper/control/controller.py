@@ -82,8 +82,8 @@ def _check(plant, Ts, u_min, u_max, settling_time):
     return float(k0)
 
 
-def _min_jerk(n: int, extra: int):
-    x = np.clip(np.arange(n + extra) / max(n, 1), 0.0, 1.0)
+def _min_jerk(x):
+    """The minimum-jerk move 10 x^3 - 15 x^4 + 6 x^5 from 0 to 1 at x = t / T in [0, 1]."""
     return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
 
 
@@ -106,8 +106,7 @@ def _reference(plant, Ts: float, n: int, sub: int = 16):
     extra = len(a) + 5
     steps = n + extra
     t = np.arange(steps * sub) / (sub * max(n, 1))
-    x = np.clip(t, 0.0, 1.0)
-    target = 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
+    target = _min_jerk(np.clip(t, 0.0, 1.0))
     cols = []
     for j in range(n):
         e = np.zeros(n)
@@ -152,73 +151,111 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     overshoot on a stiffer-than-modelled device). ``effort`` scales the optimiser's
     iterations (1: the default, a few seconds; results are cached).
     """
-    from scipy.optimize import differential_evolution, minimize
-
     K0 = _check(plant, Ts, u_min, u_max, settling_time)
     unc = uncertainty or UncertaintySet()
+    t_ref = _reference_time(Ts, settling_time, reference_time)
+    if not (math.isfinite(feedforward_gain) and 0.0 <= feedforward_gain <= 1.5):
+        raise InputError([f"feedforward_gain: must be in [0, 1.5], got {feedforward_gain!r}"])
+    key = _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort)
+    path = _cache_path(key) if use_cache else None
+    nominal = discretize(plant, Ts)
+    theta = _cached_theta(path)
+    fam = _Family([discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()])
+    if theta is None:
+        theta = _tune_feedback(nominal, fam, K0, seed, effort)
+        _store_theta(path, key, theta)
+    d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal)
+    d.report.update(_report(d, nominal))
+    d.report.update({"worst_spectral_radius": float(fam.radii(theta).max()),
+                     "uncertainty": unc.as_dict(), "reference_time": t_ref,
+                     "settling_target": settling_time, "feedforward_gain": feedforward_gain})
+    return d
+
+
+def _reference_time(Ts: float, settling_time: float, reference_time) -> float:
+    """The reference move's duration [s]: ``reference_time``, or 80 % of the settling time;
+    between one control period and the settling time."""
     t_ref = 0.8 * settling_time if reference_time is None else float(reference_time)
     if not (math.isfinite(t_ref) and Ts <= t_ref <= settling_time):
         raise InputError([f"reference_time: must be between one control period and the "
                           f"settling time ({Ts:g} .. {settling_time:g} s), got {t_ref!r}"])
-    if not (math.isfinite(feedforward_gain) and 0.0 <= feedforward_gain <= 1.5):
-        raise InputError([f"feedforward_gain: must be in [0, 1.5], got {feedforward_gain!r}"])
+    return t_ref
+
+
+def _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort) -> dict:
+    """What the tuned feedback depends on: the cache file's key."""
     num_c, den_c = _tf_coeffs(plant)
-    key = {"v": 4, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
-           "limits": [u_min, u_max], "settling": settling_time, "t_ref": t_ref,
-           "unc": unc.as_dict(), "seed": seed, "effort": effort}
-    path = _cache_path(key) if use_cache else None
-    nominal = discretize(plant, Ts)
+    return {"v": 4, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
+            "limits": [u_min, u_max], "settling": settling_time, "t_ref": t_ref,
+            "unc": unc.as_dict(), "seed": seed, "effort": effort}
+
+
+def _cached_theta(path: Path | None):
+    """The feedback coefficients cached at ``path``, or None (no cache, or unreadable)."""
+    if path is None or not path.exists():
+        return None
+    try:
+        return np.array(json.loads(path.read_text())["theta"], dtype=float)
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def _store_theta(path: Path | None, key: dict, theta) -> None:
+    """Cache the feedback coefficients at ``path`` (atomically; a failure only loses it)."""
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": key, "theta": theta.tolist()}))
+        tmp.replace(path)
+    except OSError:
+        pass
+
+
+def _feedback_den(theta) -> np.ndarray:
+    """C(z)'s denominator in z^-1: the integrator (1 - z^-1) times 1 + t4 z^-1 + t5 z^-2."""
+    return np.convolve([1.0, -1.0], [1.0, theta[4], theta[5]])
+
+
+def _tune_feedback(nominal, fam: _Family, K0: float, seed: int, effort: int) -> np.ndarray:
+    """C(z)'s six coefficients (numerator in z^-1, then the filter's denominator): the worst
+    closed-loop spectral radius over the family plus a quarter of its mean, with a penalty
+    below a stability margin of 0.4 on the nominal loop; differential evolution from
+    ``seed``, then Nelder-Mead."""
+    from scipy.optimize import differential_evolution, minimize
+
     b, a = nominal
-    theta = None
-    if path is not None and path.exists():
-        try:
-            theta = np.array(json.loads(path.read_text())["theta"], dtype=float)
-        except (OSError, ValueError, KeyError):
-            theta = None
-    family = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()]
-    fam = _Family(family)
-    if theta is None:
-        scale = np.array([1 / K0] * 4 + [1.0, 1.0])
+    scale = np.array([1 / K0] * 4 + [1.0, 1.0])
 
-        def cost(x):
-            th = x * scale
-            r = fam.radii(th)
-            if r.max() >= 1.0:
-                return 10.0 + r.max()
-            c = r.max() + 0.25 * r.mean()
-            sm = _stability_margin(b, a, th[:4], np.convolve([1.0, -1.0],
-                                                             [1.0, th[4], th[5]]), 400)
-            return c + 5.0 * max(0.0, 0.4 - sm)
+    def cost(x):
+        th = x * scale
+        r = fam.radii(th)
+        if r.max() >= 1.0:
+            return 10.0 + r.max()
+        c = r.max() + 0.25 * r.mean()
+        sm = _stability_margin(b, a, th[:4], _feedback_den(th), 400)
+        return c + 5.0 * max(0.0, 0.4 - sm)
 
-        bounds = [(-4.0, 4.0)] * 4 + [(-1.95, 1.95), (-0.97, 0.97)]
-        res = differential_evolution(cost, bounds, popsize=12, maxiter=120 * effort,
-                                     seed=seed, tol=1e-10, polish=False)
-        res2 = minimize(cost, res.x, method="Nelder-Mead",
-                        options=dict(maxiter=3000 * effort, xatol=1e-9, fatol=1e-12))
-        x = res2.x if res2.fun < res.fun else res.x
-        theta = x * scale
-        if path is not None:
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps({"key": key, "theta": theta.tolist()}))
-                tmp.replace(path)
-            except OSError:
-                pass
-    ctrl_num = theta[:4].copy()
-    ctrl_den = np.convolve([1.0, -1.0], [1.0, theta[4], theta[5]])
-    n_ref = max(1, int(round(t_ref / Ts)))
-    M = _reference(plant, Ts, n_ref)
+    bounds = [(-4.0, 4.0)] * 4 + [(-1.95, 1.95), (-0.97, 0.97)]
+    res = differential_evolution(cost, bounds, popsize=12, maxiter=120 * effort,
+                                 seed=seed, tol=1e-10, polish=False)
+    res2 = minimize(cost, res.x, method="Nelder-Mead",
+                    options=dict(maxiter=3000 * effort, xatol=1e-9, fatol=1e-12))
+    x = res2.x if res2.fun < res.fun else res.x
+    return x * scale
+
+
+def _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max,
+                   nominal) -> ControllerDesign:
+    """The design of feedback ``theta`` with the setpoint shaping and feedforward of a
+    reference move of ``t_ref`` [s]: F_u = g A M / B(1), F_y = B M / B(1)."""
+    b, a = nominal
+    M = _reference(plant, Ts, max(1, int(round(t_ref / Ts))))
     B1 = b.sum()
-    d = ControllerDesign(Ts, plant, K0, feedforward_gain * np.convolve(a, M) / B1,
-                         np.convolve(b, M) / B1, ctrl_num, ctrl_den, float(u_min),
-                         float(u_max), "robust")
-    radii = fam.radii(theta)
-    d.report.update(_report(d, nominal))
-    d.report.update({"worst_spectral_radius": float(radii.max()),
-                     "uncertainty": unc.as_dict(), "reference_time": t_ref,
-                     "settling_target": settling_time, "feedforward_gain": feedforward_gain})
-    return d
+    return ControllerDesign(Ts, plant, K0, feedforward_gain * np.convolve(a, M) / B1,
+                            np.convolve(b, M) / B1, theta[:4].copy(), _feedback_den(theta),
+                            float(u_min), float(u_max), "robust")
 
 
 def predicted_step(d: ControllerDesign, plant_d=None, steps: int | None = None,
