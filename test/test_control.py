@@ -167,6 +167,20 @@ def test_bad_designs_are_refused(plant):
         design_controller(plant, 1e-3, 0, 1, feedforward_gain=-1)
 
 
+def test_the_reference_move_is_minimum_jerk_and_the_feedback_integrates(designs):
+    from flexgripper.control.controller import _min_jerk
+
+    np.testing.assert_allclose(_min_jerk(np.array([0.0, 0.5, 1.0])), [0.0, 0.5, 1.0],
+                               atol=1e-15)
+    # at rest at both ends: the move leaves and reaches them as 10 h^3 (no velocity, no
+    # acceleration)
+    h = 1e-4
+    assert _min_jerk(h) == pytest.approx(10 * h ** 3, rel=1e-3)
+    assert 1.0 - _min_jerk(1.0 - h) == pytest.approx(10 * h ** 3, rel=1e-3)
+    for d in designs.values():      # C(z) has its integrator: a pole at z = 1
+        assert d.ctrl_den.sum() == pytest.approx(0.0, abs=1e-12)
+
+
 def test_variant_files_are_the_gripper_but_for_what_they_change():
     base = yaml.safe_load(config_path("gripper.yaml").read_text())
     for f, edit in (("gripper_thin.yaml", ("thickness", 0.9)), ("gripper_thick.yaml",

@@ -165,6 +165,19 @@ def test_the_amplitude_search_takes_one_step_for_a_linear_peak_and_bisects_other
 # ------------------------------------------------------------------------ Markov, known systems
 
 
+def test_a_mode_above_nyquist_rings_at_its_alias():
+    from flexgripper.control.aliasing import alias_frequency, damped_frequency
+
+    # the gripper's 902.6 Hz mode sampled at 1 kHz rings like one at 97.4 Hz (and at 10 kHz
+    # it is below Nyquist, seen as it is)
+    assert alias_frequency(902.6, 1000.0) == pytest.approx(97.4, rel=1e-12)
+    assert alias_frequency(1097.4, 1000.0) == pytest.approx(97.4, rel=1e-12)
+    assert alias_frequency(902.6, 10000.0) == pytest.approx(902.6, rel=1e-12)
+    # damped frequency f sqrt(1 - zeta^2); an overdamped mode does not ring
+    assert damped_frequency(1000.0, 0.6) == pytest.approx(800.0, rel=1e-12)
+    assert damped_frequency(1000.0, 1.5) == 0.0
+
+
 def test_markov_parameters_solve_the_same_least_squares_as_control_markov():
     rng = np.random.default_rng(1)
     u, y = rng.normal(size=500), rng.normal(size=500)
