@@ -92,15 +92,21 @@ def frequency_hints(values, model, dt: float, option: str = "frequency_hint"):
         return _hints_from_model(model, dt)
     out = []
     for w in values:
-        try:
-            v = float(w)
-        except (TypeError, ValueError):
-            v = math.nan
-        if not (math.isfinite(v) and v > 0):
+        v = _frequency(w)
+        if v is None:
             raise InputError([f"{option}: must be frequencies > 0 [Hz], 'auto' or "
                               f"'none', got {w!r}"])
         out.append(v)
     return out, "given: " + ", ".join(f"{v:g} Hz" for v in out)
+
+
+def _frequency(value) -> float | None:
+    """``value`` as a frequency [Hz]: a finite number > 0, else None."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) and v > 0 else None
 
 
 def _hints_from_model(model, dt: float):

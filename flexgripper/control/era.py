@@ -50,9 +50,11 @@ import math
 import numpy as np
 
 from ..errors import InputError, Problems
-from .aliasing import _continuous_poles, alias_frequency, damped_frequency, frequency_hints
+from .aliasing import (_continuous_poles, _frequency, alias_frequency, damped_frequency,
+                       frequency_hints)
 from .experiments import ExperimentData
-from .identified import Fit, IdentificationResult, Pole, _describe_source, _software, plain
+from .identified import (Fit, IdentificationResult, Pole, _by_frequency, _describe_source,
+                         _software, plain)
 from .markov import _era_poles, _hankel_rows, markov_parameters
 from .modal_tf import _Modal
 from .refinement import _best, _Estimation, _modal, _Start
@@ -107,11 +109,8 @@ def _hint_values(p: Problems, frequency_hint) -> list:
     if frequency_hint is None:
         return hints
     for h in np.atleast_1d(np.asarray(frequency_hint, dtype=object)).tolist():
-        try:
-            hv = float(h)
-        except (TypeError, ValueError):
-            hv = float("nan")
-        if not (math.isfinite(hv) and hv > 0):
+        hv = _frequency(h)
+        if hv is None:
             p.add("frequency_hint", f"must be frequencies > 0 [Hz], got {frequency_hint!r}")
             break
         hints.append(hv)
@@ -365,8 +364,7 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     notes = (_refinement_notes(sol) + _alias_notes(modal, data.dt)
              + _validation_notes(fit, data, est, val_data) + _coincidence_notes(modal.pairs))
     num, den = modal.polynomials()
-    poles = tuple(sorted((Pole.of(s) for s in modal.poles() if s.imag >= 0),
-                         key=lambda q: (q.frequency, q.damping_ratio)))
+    poles = _by_frequency(Pole.of(s) for s in modal.poles() if s.imag >= 0)
     prov = _provenance(data, val_data, order, feedthrough, m, hints, era_order, est.samples)
     return IdentificationResult(
         control.tf(num, den), int(order), modal.dc_gain, poles, fit,

@@ -49,6 +49,12 @@ class Pole:
         return cls(w / (2 * math.pi), -s.real / w if w > 0 else 1.0, s)
 
 
+def _by_frequency(poles) -> tuple:
+    """The poles sorted by frequency, then damping ratio: the order of
+    :attr:`IdentificationResult.poles`."""
+    return tuple(sorted(poles, key=lambda q: (q.frequency, q.damping_ratio)))
+
+
 @dataclass(frozen=True)
 class Fit:
     """NRMSE [%] of the simulated model (100 = perfect, 0 = as good as the mean)."""
@@ -272,10 +278,8 @@ def load_identified(path) -> IdentificationResult:
         raise InputError(["poles: repeated poles cannot be simulated from this file"],
                          where=where)
     return IdentificationResult(control.tf(num, den), int(order), float(dc),
-                                tuple(sorted(poles, key=lambda q: (q.frequency,
-                                                                   q.damping_ratio))),
-                                _fit_of(fit, vn, en), method, float(dtv), dict(inp),
-                                dict(out), dict(prov),
+                                _by_frequency(poles), _fit_of(fit, vn, en), method,
+                                float(dtv), dict(inp), dict(out), dict(prov),
                                 tuple(str(n) for n in (doc.get("notes") or [])), None, None,
                                 modal)
 
