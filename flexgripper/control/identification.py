@@ -8,7 +8,10 @@ importable from here before the split still is):
 - :mod:`flexgripper.control.recorded`: data from an MCAP recording (:func:`load_recording`,
   :func:`recorded_spec`);
 - :mod:`flexgripper.control.era`: the fit (:func:`identify`, the method described in its
-  docstring; :func:`markov_parameters`, :func:`frequency_hints`, :func:`nrmse`);
+  docstring; :func:`markov_parameters`, :func:`frequency_hints`, :func:`nrmse`), in steps:
+  :mod:`flexgripper.control.markov` (Markov parameters and ERA),
+  :mod:`flexgripper.control.aliasing` (continuous poles and the aliasing branch) and
+  :mod:`flexgripper.control.refinement` (the output-error refinement);
 - :mod:`flexgripper.control.modal_tf`: the modal model the fit simulates (private);
 - :mod:`flexgripper.control.identified`: the result (:class:`IdentificationResult`,
   :class:`Pole`, :class:`Fit`, :func:`plain`) and its YAML file (:func:`save_identified`,
