@@ -146,7 +146,36 @@ def test_a_sweep_through_the_resonance_gets_a_smaller_amplitude(model, engine):
     assert 10 < step.amplitude / sweep.amplitude < 60
 
 
+def test_the_amplitude_search_takes_one_step_for_a_linear_peak_and_bisects_otherwise():
+    # a linear device: the peak stress ratio is proportional to the amplitude
+    calls = []
+
+    def linear(a):
+        calls.append(a)
+        return 0.8 * a
+
+    a, rho = ex._largest_within(linear, 2.0, 0.5, linear(2.0))
+    assert a == pytest.approx(0.5 / 0.8, rel=1e-8) and rho <= 0.5
+    assert len(calls) == 3        # a_max, the scaled step, and the peak reported
+    # a stiffening one (peak ~ a^3): the largest amplitude within the target, from below
+    a, rho = ex._largest_within(lambda a: a ** 3, 2.0, 0.5, 8.0)
+    assert rho == a ** 3 <= 0.5 and a == pytest.approx(0.5 ** (1 / 3), rel=1e-6)
+
+
 # ------------------------------------------------------------------------ Markov, known systems
+
+
+def test_a_mode_above_nyquist_rings_at_its_alias():
+    from flexgripper.control.aliasing import alias_frequency, damped_frequency
+
+    # the gripper's 902.6 Hz mode sampled at 1 kHz rings like one at 97.4 Hz (and at 10 kHz
+    # it is below Nyquist, seen as it is)
+    assert alias_frequency(902.6, 1000.0) == pytest.approx(97.4, rel=1e-12)
+    assert alias_frequency(1097.4, 1000.0) == pytest.approx(97.4, rel=1e-12)
+    assert alias_frequency(902.6, 10000.0) == pytest.approx(902.6, rel=1e-12)
+    # damped frequency f sqrt(1 - zeta^2); an overdamped mode does not ring
+    assert damped_frequency(1000.0, 0.6) == pytest.approx(800.0, rel=1e-12)
+    assert damped_frequency(1000.0, 1.5) == 0.0
 
 
 def test_markov_parameters_solve_the_same_least_squares_as_control_markov():
