@@ -61,6 +61,33 @@ def test_command_in_state_out(model):
     assert js.effort[a] == 0.05 and abs(js.velocity[a]) < 1e-9
 
 
+def test_published_values_are_stored_as_rclpy_stores_them(model):
+    """The device and the controller store their values without the per-field check:
+    they must be of the exact types rclpy keeps (float, int, array('d')), which the check
+    of the same message by msgs.to_dict / a fresh checked copy confirms, and the samples
+    are new objects each time (a subscriber may keep them)."""
+    from array import array
+    from flexgripper.standalone import controller_parameters
+
+    s = Standalone(params=sim_parameters(), controller=controller_parameters())
+    seen = []
+    s.bus.listen(lambda topic, m, now: seen.append((topic, m)))
+    s.setpoint_at(0.001, 2e-5)
+    s.run(0.005)
+    state = [m for t, m in seen if t.endswith(("joint_states", "point_c", "force_command"))]
+    assert len({id(m) for m in state}) == len(state) >= 15
+    for m in state:
+        assert msgs.to_dict(msgs.from_dict(type(m), msgs.to_dict(m))) == msgs.to_dict(m)
+        if isinstance(m, msgs.PoseStamped):
+            p, q = m.pose.position, m.pose.orientation
+            assert {type(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)} == {float}
+            assert {type(m.header.stamp.sec), type(m.header.stamp.nanosec)} == {int}
+        else:
+            seqs = (m.position, m.velocity, m.effort) if isinstance(m, msgs.JointState) \
+                else (m.data,)
+            assert all(type(v) is array and v.typecode == "d" for v in seqs)
+
+
 def test_command_takes_effect_when_it_arrives(model):
     """A command between ticks is applied from its arrival, exactly."""
     a, _ = device(model)

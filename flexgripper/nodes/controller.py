@@ -24,6 +24,7 @@ previous setpoint stays.
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 
 from ..control.controller import design_controller, design_pid
@@ -147,7 +148,7 @@ class ControllerNode:
             msg.effort = data
         else:
             msg = self.msgs.Float64MultiArray()
-            msg.data = data
+            object.__setattr__(msg, "data", array("d", data))   # floats: nothing to check
         return [(self.params["command_topic"], msg)]
 
     def on_reset(self) -> tuple[bool, str]:

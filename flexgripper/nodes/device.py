@@ -53,6 +53,7 @@ from .topics import SIM_NODE
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
+_set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
 
 
 def joint_names(model: Model) -> list[str]:
@@ -120,7 +121,7 @@ class DeviceNode:
         self.actuator_index = {a: i for i, a in enumerate(model.actuator_names)}
         ctrl, axis = model.spec.controlled_output
         self.point_name = ctrl
-        self.rest = {o.name: o.point for o in model.spec.outputs}
+        self.rest = {o.name: tuple(map(float, o.point)) for o in model.spec.outputs}
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0
@@ -366,20 +367,31 @@ class DeviceNode:
         return js, pc
 
     def state_messages(self, stamp_ns: int):
-        """joint_states (hinge joints, then the actuators) and point_c at ``stamp_ns``."""
+        """joint_states (hinge joints, then the actuators) and point_c at ``stamp_ns``.
+
+        The values are stored with ``object.__setattr__``: they are of the stored types
+        already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
+        skipped here, the device's hot path; rclpy's field properties still check theirs."""
         js, pc = self._reuse or self._new_state_messages()
         y = self._state_map @ self.sim.z
         n = len(self.names)
-        time_from_ns(stamp_ns, out=js.header.stamp)
-        js.position = array("d", y[:n].tobytes())
-        js.velocity = array("d", y[n:2 * n].tobytes())
-        js.effort = array("d", y[2 * n:3 * n].tobytes())
-        time_from_ns(stamp_ns, out=pc.header.stamp)
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if not 0 <= sec < 2**31:
+            time_from_ns(stamp_ns)                  # says what is wrong with the stamp
+        for stamp in (js.header.stamp, pc.header.stamp):
+            _set(stamp, "sec", sec)
+            _set(stamp, "nanosec", nanosec)
+        _set(js, "position", array("d", y[:n].tobytes()))
+        _set(js, "velocity", array("d", y[n:2 * n].tobytes()))
+        _set(js, "effort", array("d", y[2 * n:3 * n].tobytes()))
         rest = self.rest[self.point_name]
-        dx, dy, th = y[3 * n:]
+        dx, dy, th = y[3 * n:].tolist()
         p, q = pc.pose.position, pc.pose.orientation
-        p.x, p.y, p.z = float(rest[0] + dx), float(rest[1] + dy), 0.0
-        q.z, q.w = math.sin(0.5 * th), math.cos(0.5 * th)
+        _set(p, "x", rest[0] + dx)
+        _set(p, "y", rest[1] + dy)
+        _set(p, "z", 0.0)
+        _set(q, "z", math.sin(0.5 * th))
+        _set(q, "w", math.cos(0.5 * th))
         return js, pc
 
     def markers(self, now_ns: int):
