@@ -1,6 +1,7 @@
 """ROS 2 Jazzy messages as plain Python dataclasses, for running node logic without ROS.
 
-Each class mirrors its Jazzy message field by field (names, order, types, defaults), so code
+Each class is made from the rosbags Jazzy typestore's definition of its message (field names,
+order, types, constants) with rclpy's defaults (``Quaternion().w == 1.0``), so code
 written as ``msg.header.stamp.sec = 3; msg.data = [0.1, 0.2]`` runs the same on these objects
 and on rclpy's. Values are stored the way rclpy stores them: numeric sequences as
 ``array.array`` (``'d'`` for float64[], ``'f'`` float32[], ``'B'`` uint8[]), string and message
@@ -13,7 +14,7 @@ bad value raises :class:`~flexgripper.errors.InputError` naming ``Type.field``.
 Each class carries:
 
 - ``ROS_TYPE``: the ROS 2 type name, e.g. ``"std_msgs/msg/Float64MultiArray"``;
-- ``DEFINITION``: its own ``.msg`` field and constant lines;
+- ``DEFINITION``: its own ``.msg`` field and constant lines, as Jazzy's file writes them;
 - ``FULL_TEXT``: the definition with all its dependencies, concatenated the way rosbag2
   stores it as an MCAP ``ros2msg`` schema (rosbag2_cpp ``LocalMessageDefinitionSource``: the
   top-level text, then for each dependency not yet written, in sorted order and depth first,
@@ -25,19 +26,18 @@ Module functions: :func:`to_cdr` / :func:`from_cdr` (CDR via the rosbags Jazzy t
 (REP-2011 RIHS01, what rosbag2 Jazzy records as ``type_description_hash``),
 :func:`message_class` and :data:`MESSAGE_TYPES`.
 
-The jobs by module: ``_base`` (primitive types, field lines, the checked message base and
-its class decorator), ``_types`` (the classes, the registry, full text and type hash),
-``_codec`` (plain dicts, CDR, time helpers).
-
-Only the field type/name lines and constants come from the ROS interface definitions
-(ros2/common_interfaces and ros2/rcl_interfaces, jazzy); they are the wire interface.
+The jobs by module: ``_base`` (primitive types, fields, the checked message base), ``_gen``
+(a class from the typestore: fields, constants, defaults, constructor, .msg text), ``_types``
+(the classes and their docs, the registry, full text and type hash), ``_codec``
+(plain dicts, CDR, time helpers).
 """
 
 from __future__ import annotations
 
 from ._base import _REGISTRY, _checked
 from ._codec import (duration_from_ns, from_cdr, from_decoded, from_dict, time_from_ns,
-                     to_cdr, to_dict, to_ns, typestore)
+                     to_cdr, to_dict, to_ns)
+from ._gen import typestore
 from ._types import (Time, Duration, Header, Float64, String, MultiArrayDimension,
                      MultiArrayLayout, Float64MultiArray, ColorRGBA, Point, Quaternion, Pose,
                      PoseStamped, Vector3, CompressedImage, JointState, UVCoordinate,
@@ -50,8 +50,8 @@ __all__ = [
     "Float64MultiArray", "ColorRGBA", "Point", "Quaternion", "Pose", "PoseStamped", "Vector3",
     "CompressedImage", "JointState", "UVCoordinate", "MeshFile", "Marker", "MarkerArray",
     "KeyValue", "DiagnosticStatus", "DiagnosticArray", "Clock",
-    "MESSAGE_TYPES", "message_class", "to_cdr", "from_cdr", "from_decoded", "to_dict", "from_dict",
-    "time_from_ns", "duration_from_ns", "to_ns", "type_hash", "typestore",
+    "MESSAGE_TYPES", "message_class", "to_cdr", "from_cdr", "from_decoded", "to_dict",
+    "from_dict", "time_from_ns", "duration_from_ns", "to_ns", "type_hash", "typestore",
 ]
 
 # used from here by the recording and the tests

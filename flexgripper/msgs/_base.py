@@ -1,6 +1,5 @@
-"""The message base: the .msg primitive types, the field lines of a definition, and the
-class decorator that makes a keyword-only slotted dataclass whose assignments are checked
-the way rclpy checks them."""
+"""The message base: the .msg primitive types, a message's fields, and the base class whose
+assignments are checked and stored the way rclpy checks and stores them."""
 
 from __future__ import annotations
 
@@ -8,21 +7,19 @@ import array
 import math
 from collections import UserList, UserString
 from collections.abc import Sequence, Set
-from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 from ..errors import InputError
 
 # --------------------------------------------------------------------------------------------
 # .msg primitive types: Python type rclpy stores, array.array typecode of a sequence, IDL name
-# (rclpy's get_fields_and_field_types), REP-2011 FieldType id, and the value range rclpy checks.
+# (rclpy's get_fields_and_field_types), and the value range rclpy checks.
 
 
 class _Prim(NamedTuple):
     py: type
     typecode: str | None
     idl: str
-    type_id: int
     lo: float | None = None
     hi: float | None = None
 
@@ -31,26 +28,26 @@ _F32_MAX = 3.402823466e+38
 _F64_MAX = 1.7976931348623157e+308
 
 _PRIMITIVES = {
-    "bool": _Prim(bool, None, "boolean", 15),
-    "byte": _Prim(bytes, None, "octet", 16),
-    "char": _Prim(int, "B", "uint8", 3, 0, 2**8),        # .msg char is IDL uint8
-    "int8": _Prim(int, "b", "int8", 2, -2**7, 2**7),
-    "uint8": _Prim(int, "B", "uint8", 3, 0, 2**8),
-    "int16": _Prim(int, "h", "int16", 4, -2**15, 2**15),
-    "uint16": _Prim(int, "H", "uint16", 5, 0, 2**16),
-    "int32": _Prim(int, "i", "int32", 6, -2**31, 2**31),
-    "uint32": _Prim(int, "I", "uint32", 7, 0, 2**32),
-    "int64": _Prim(int, "q", "int64", 8, -2**63, 2**63),
-    "uint64": _Prim(int, "Q", "uint64", 9, 0, 2**64),
-    "float32": _Prim(float, "f", "float", 10, -_F32_MAX, _F32_MAX),
-    "float64": _Prim(float, "d", "double", 11, -_F64_MAX, _F64_MAX),
-    "string": _Prim(str, None, "string", 17),
+    "bool": _Prim(bool, None, "boolean"),
+    "byte": _Prim(bytes, None, "octet"),
+    "char": _Prim(int, "B", "uint8", 0, 2**8),        # .msg char is IDL uint8
+    "int8": _Prim(int, "b", "int8", -2**7, 2**7),
+    "uint8": _Prim(int, "B", "uint8", 0, 2**8),
+    "int16": _Prim(int, "h", "int16", -2**15, 2**15),
+    "uint16": _Prim(int, "H", "uint16", 0, 2**16),
+    "int32": _Prim(int, "i", "int32", -2**31, 2**31),
+    "uint32": _Prim(int, "I", "uint32", 0, 2**32),
+    "int64": _Prim(int, "q", "int64", -2**63, 2**63),
+    "uint64": _Prim(int, "Q", "uint64", 0, 2**64),
+    "float32": _Prim(float, "f", "float", -_F32_MAX, _F32_MAX),
+    "float64": _Prim(float, "d", "double", -_F64_MAX, _F64_MAX),
+    "string": _Prim(str, None, "string"),
 }
-_SEQUENCE_TYPE_ID_OFFSET = 144      # REP-2011: unbounded sequence of T has id T + 144
 
 
 class _Field(NamedTuple):
-    """One field line of a definition: ``base`` is a primitive or ``pkg/Type``."""
+    """One field of a message: ``base`` is a primitive or ``pkg/Type``; ``seq`` for an
+    unbounded sequence of it."""
 
     name: str
     base: str
@@ -61,24 +58,8 @@ class _Field(NamedTuple):
         return _PRIMITIVES.get(self.base)
 
 
-def _parse_definition(package: str, text: str) -> tuple[_Field, ...]:
-    """Field lines of one of our own definitions (no comments; constants are skipped)."""
-    out = []
-    for line in text.splitlines():
-        words = line.split()
-        if not words or "=" in line:
-            continue
-        typ, name = words[0], words[1]
-        seq = typ.endswith("[]")
-        base = typ[:-2] if seq else typ
-        if base not in _PRIMITIVES and "/" not in base:
-            base = f"{package}/{base}"
-        out.append(_Field(name, base, seq))
-    return tuple(out)
-
-
 # --------------------------------------------------------------------------------------------
-# The message base: rclpy-style checked assignment on slotted, keyword-only dataclasses.
+# The message base: rclpy-style checked assignment on slotted dataclasses.
 
 _REGISTRY: dict[str, type] = {}     # "pkg/Type" -> class
 
@@ -178,25 +159,3 @@ def _checked(ros_type: str, spec: _Field, value):
     for i, v in enumerate(value):
         _check_scalar(f"{where}[{i}]", prim, v)
     return array.array(prim.typecode, value) if prim.typecode else value
-
-
-def _message(ros_type: str, definition: str):
-    """Class decorator: a keyword-only slotted dataclass carrying its ROS definition."""
-    package, _, name = ros_type.split("/")
-    specs = _parse_definition(package, definition)
-
-    def wrap(cls):
-        cls = dataclass(kw_only=True, slots=True)(cls)
-        names = tuple(f.name for f in fields(cls))
-        if names != tuple(s.name for s in specs):
-            raise AssertionError(f"{ros_type}: dataclass fields {names} do not match the "
-                                 f"definition {tuple(s.name for s in specs)}")
-        cls.ROS_TYPE = ros_type
-        cls.DEFINITION = definition
-        cls._FIELDS = specs
-        cls._BY_NAME = {s.name: s for s in specs}
-        cls._PLAIN = {s.name: {"float64": float, "string": str}[s.base] for s in specs
-                      if not s.seq and s.base in ("float64", "string")}
-        _REGISTRY[f"{package}/{name}"] = cls
-        return cls
-    return wrap

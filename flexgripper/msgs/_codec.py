@@ -9,6 +9,7 @@ from typing import Any
 
 from ..errors import InputError
 from ._base import _REGISTRY, _checked, _describe, _Prim
+from ._gen import typestore
 from ._types import Duration, Time, _class_of, message_class
 
 # --------------------------------------------------------------------------------------------
@@ -82,17 +83,7 @@ def from_dict(cls_or_type, data) -> Any:
 # it reads differently are given to it converted: numeric sequences as numpy views of their
 # array.array (no copy), ``byte`` as an int.
 
-_TYPESTORE = None
 _PLANS: dict[type, Any] = {}
-
-
-def typestore():
-    """The rosbags typestore of ROS 2 Jazzy (built once)."""
-    global _TYPESTORE
-    if _TYPESTORE is None:
-        from rosbags.typesys import Stores, get_typestore
-        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-    return _TYPESTORE
 
 
 def _plan(cls):
