@@ -20,7 +20,8 @@ Each class carries:
   top-level text, then for each dependency not yet written, in sorted order and depth first,
   a line of 80 ``=``, a line ``MSG: pkg/Type`` and that type's text).
 
-Module functions: :func:`to_cdr` / :func:`from_cdr` (CDR via the rosbags Jazzy typestore),
+Module functions: :func:`new` (a message by type name or class: defaults filled, each
+given field checked), :func:`to_cdr` / :func:`from_cdr` (CDR via the rosbags Jazzy typestore),
 :func:`to_dict` / :func:`from_dict` (JSON-compatible plain values), :func:`time_from_ns` /
 :func:`duration_from_ns` / :func:`to_ns` (builtin_interfaces time), :func:`type_hash`
 (REP-2011 RIHS01, what rosbag2 Jazzy records as ``type_description_hash``),
@@ -28,7 +29,7 @@ Module functions: :func:`to_cdr` / :func:`from_cdr` (CDR via the rosbags Jazzy t
 
 The jobs by module: ``_base`` (primitive types, fields, the checked message base), ``_gen``
 (a class from the typestore: fields, constants, defaults, constructor, .msg text), ``_types``
-(the classes and their docs, the registry, full text and type hash), ``_codec``
+(the classes and their docs, the registry, full text, type hash and :func:`new`), ``_codec``
 (plain dicts, CDR, time helpers).
 """
 
@@ -42,7 +43,7 @@ from ._types import (Time, Duration, Header, Float64, String, MultiArrayDimensio
                      MultiArrayLayout, Float64MultiArray, ColorRGBA, Point, Quaternion, Pose,
                      PoseStamped, Vector3, CompressedImage, JointState, UVCoordinate,
                      MeshFile, Marker, MarkerArray, KeyValue, DiagnosticStatus,
-                     DiagnosticArray, Clock, MESSAGE_TYPES, _class_of, message_class,
+                     DiagnosticArray, Clock, MESSAGE_TYPES, _class_of, message_class, new,
                      type_hash)
 
 __all__ = [
@@ -50,7 +51,7 @@ __all__ = [
     "Float64MultiArray", "ColorRGBA", "Point", "Quaternion", "Pose", "PoseStamped", "Vector3",
     "CompressedImage", "JointState", "UVCoordinate", "MeshFile", "Marker", "MarkerArray",
     "KeyValue", "DiagnosticStatus", "DiagnosticArray", "Clock",
-    "MESSAGE_TYPES", "message_class", "to_cdr", "from_cdr", "from_decoded", "to_dict",
+    "MESSAGE_TYPES", "message_class", "new", "to_cdr", "from_cdr", "from_decoded", "to_dict",
     "from_dict", "time_from_ns", "duration_from_ns", "to_ns", "type_hash", "typestore",
 ]
 

@@ -10,7 +10,7 @@ from typing import Any
 from ..errors import InputError
 from ._base import _REGISTRY, _checked, _describe, _Prim
 from ._gen import typestore
-from ._types import Duration, Time, _class_of, message_class
+from ._types import Duration, Time, _check_names, _class_of, _resolve
 
 # --------------------------------------------------------------------------------------------
 # Plain dicts
@@ -50,13 +50,10 @@ def from_dict(cls_or_type, data) -> Any:
     Missing fields keep their defaults; ints are accepted for float fields and for ``byte``.
     Unknown fields and wrong types raise InputError naming ``Type.field`` (or ``[i]``).
     """
-    cls = message_class(cls_or_type) if isinstance(cls_or_type, str) else _class_of(cls_or_type)
+    cls = _resolve(cls_or_type)
     if not isinstance(data, dict):
         raise InputError(f"must be a mapping, got {_describe(data)}", where=cls.ROS_TYPE)
-    unknown = sorted(set(data) - set(cls._BY_NAME))
-    if unknown:
-        raise InputError(f"unknown field(s) {', '.join(map(str, unknown))} (fields: "
-                         f"{', '.join(f.name for f in cls._FIELDS)})", where=cls.ROS_TYPE)
+    _check_names(cls, data)
     kwargs = {}
     for name, v in data.items():
         f = cls._BY_NAME[name]
@@ -187,7 +184,7 @@ def _as_stored(prim: _Prim, v):
 
 def from_cdr(cls_or_type, data: bytes):
     """A message of ``cls_or_type`` decoded from ROS 2 CDR bytes."""
-    cls = message_class(cls_or_type) if isinstance(cls_or_type, str) else _class_of(cls_or_type)
+    cls = _resolve(cls_or_type)
     try:
         return from_decoded(cls, typestore().deserialize_cdr(bytes(data), cls.ROS_TYPE))
     except InputError:

@@ -1,5 +1,6 @@
 """The message classes, made from the rosbags Jazzy typestore (each with its one-line doc),
-their registry, the full text rosbag2 stores as a schema, and the REP-2011 type hash."""
+their registry, the full text rosbag2 stores as a schema, the REP-2011 type hash, and
+:func:`new`."""
 
 from __future__ import annotations
 
@@ -188,6 +189,31 @@ def _class_of(msg_or_cls) -> type:
     if not issubclass(cls, _Message) or not cls.ROS_TYPE:
         raise InputError(f"{cls.__name__} is not a flexgripper message class", where="message")
     return cls
+
+
+def _resolve(type_or_cls) -> type:
+    """Our class for a type name (``pkg/msg/Type``, ``pkg/Type``) or a class (or message)."""
+    return message_class(type_or_cls) if isinstance(type_or_cls, str) else _class_of(type_or_cls)
+
+
+def _check_names(cls, names) -> None:
+    """InputError naming the type if any of ``names`` is not one of its fields."""
+    unknown = sorted(set(names) - set(cls._BY_NAME))
+    if unknown:
+        raise InputError(f"unknown field(s) {', '.join(map(str, unknown))} (fields: "
+                         f"{', '.join(f.name for f in cls._FIELDS)})", where=cls.ROS_TYPE)
+
+
+def new(type_or_cls, **fields):
+    """A message of ``type_or_cls`` (``"geometry_msgs/msg/PoseStamped"``, ``"pkg/Type"`` or a
+    class) with ``fields`` set and every other field at its default, as rclpy gives it.
+
+    Each value is checked as an assignment checks it; a bad value or a field the type does
+    not have raises InputError naming ``Type.field`` (or the type).
+    """
+    cls = _resolve(type_or_cls)
+    _check_names(cls, fields)
+    return cls(**fields)
 
 
 _HASHES: dict[type, str] = {}
