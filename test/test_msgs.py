@@ -250,3 +250,89 @@ def test_cdr_errors_are_input_errors():
         m.to_cdr(msg)
     with pytest.raises(InputError, match="cannot decode"):
         m.from_cdr(m.JointState, b"\x00\x01\x00\x00\x01")
+
+
+# --------------------------------------------------------------------------------------------
+# The classes as the typestore defines them, and the factory
+
+_KEPT_TEXTS = ("geometry_msgs/msg/Quaternion", "visualization_msgs/msg/Marker",
+               "diagnostic_msgs/msg/DiagnosticStatus")
+
+
+def _rclpy_default(f):
+    """What rclpy gives a field of this kind by default (Quaternion.w aside)."""
+    if f.seq:
+        return array.array(f.prim.typecode) if f.prim and f.prim.typecode else []
+    if f.prim is None:
+        return m._REGISTRY[f.base]()
+    return {bool: False, bytes: b"\x00", int: 0, float: 0.0, str: ""}[f.prim.py]
+
+
+@pytest.mark.parametrize("typename", ALL_TYPES)
+def test_every_class_is_the_typestores_definition(typename):
+    cls = m.MESSAGE_TYPES[typename]
+    consts, fields = JAZZY.fielddefs[typename]
+    assert [f.name for f in cls._FIELDS] == [name for name, _ in fields]
+    assert get_types_from_msg(cls.DEFINITION, typename)[typename] == JAZZY.fielddefs[typename]
+    for name, _, value in consts:
+        ours = getattr(cls, name)
+        assert (ours[0] if isinstance(ours, bytes) else ours) == value
+    msg = cls()
+    for f in cls._FIELDS:
+        want = 1.0 if (typename, f.name) == ("geometry_msgs/msg/Quaternion", "w") else \
+            _rclpy_default(f)
+        got = getattr(msg, f.name)
+        assert got == want and type(got) is type(want), f.name
+
+
+@pytest.mark.parametrize("typename", ALL_TYPES)
+def test_definition_is_the_librarys_but_where_kept(typename):
+    """The library's text with own-package types named bare; the kept ones differ from it
+    only by blank lines and written defaults."""
+    package = typename.split("/")[0] + "/"
+    theirs = "\n".join(line.removeprefix(package) for line in
+                       JAZZY.gendefhash(typename, {}, ros_version=2)[0].split("\n"))
+    ours = m.MESSAGE_TYPES[typename].DEFINITION
+    if typename in _KEPT_TEXTS:
+        assert ours != theirs
+        ours = "".join(" ".join(line.split()[:2]) + "\n" for line in ours.splitlines()
+                       if line)
+    assert ours == theirs
+
+
+def test_default_values_are_fresh_for_each_message():
+    a, b = m.JointState(), m.JointState()
+    a.position.append(1.0)
+    a.name.append("h1")
+    a.header.stamp.sec = 4
+    assert (len(b.position), b.name, b.header.stamp.sec) == (0, [], 0)
+    assert m.Marker().pose is not m.Marker().pose
+
+
+def test_constructor_checks_what_it_is_given():
+    assert m.Point(x=1.0).x == 1.0 and m.Point(x=1.0).y == 0.0
+    assert m.JointState(position=[1.0]).position == array.array("d", [1.0])
+    with pytest.raises(InputError, match="geometry_msgs/msg/Point.y"):
+        m.Point(x=1.0, y=2)
+    with pytest.raises(InputError, match="PoseStamped.header"):
+        m.PoseStamped(header=None)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'q'"):
+        m.Point(q=1.0)
+
+
+def test_new_fills_defaults_and_checks_every_field():
+    header = m.Header(frame_id="gripper_base")
+    msg = m.new("geometry_msgs/msg/PoseStamped", header=header)
+    assert type(msg) is m.PoseStamped and msg.header is header
+    assert msg.pose == m.Pose() and msg.pose.orientation.w == 1.0
+    assert m.new("sensor_msgs/JointState", position=[0.5]).position == array.array("d", [0.5])
+    assert m.new(m.Float64, data=2.0) == m.Float64(data=2.0)
+    assert m.new(m.Quaternion) == m.Quaternion()
+    with pytest.raises(InputError, match="geometry_msgs/msg/PoseStamped.pose: must be"):
+        m.new(m.PoseStamped, pose=m.Point())
+    with pytest.raises(InputError, match=r"JointState.position\[1\]"):
+        m.new(m.JointState, position=[1.0, 2])
+    with pytest.raises(InputError, match=r"geometry_msgs/msg/Point: unknown field\(s\) q"):
+        m.new(m.Point, q=1.0)
+    with pytest.raises(InputError, match="not a flexgripper message type"):
+        m.new("std_msgs/msg/Bool", data=True)
