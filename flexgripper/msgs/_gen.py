@@ -5,7 +5,7 @@ them, and a constructor that sets the defaults as they are and checks what it is
 from __future__ import annotations
 
 import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 
 from ._base import _REGISTRY, _Field, _Message, _checked
@@ -140,6 +140,11 @@ def _constructor(cls_name: str, defaults: dict):
     return init
 
 
+def _dataclass_defaults(defaults: dict) -> dict:
+    """The defaults as ``dataclasses.fields`` reports them (our constructor sets them)."""
+    return {n: field(default_factory=d) if callable(d) else d for n, d in defaults.items()}
+
+
 def generate(ros_type: str, doc: str, module: str, text: str | None = None) -> type:
     """The slotted dataclass of ``ros_type`` from the typestore, registered; ``text`` is its
     .msg text where the library's differs (:func:`library_text` otherwise)."""
@@ -150,8 +155,8 @@ def generate(ros_type: str, doc: str, module: str, text: str | None = None) -> t
     name = ros_type.split("/")[-1]
     namespace = {"__doc__": doc, "__module__": module, "__init__": _constructor(name, defaults),
                  "__annotations__": {s.name: _annotation(s) for s in specs},
-                 **_constants(ros_type)}
-    cls = dataclass(init=False, slots=True)(type(name, (_Message,), namespace))
+                 **_constants(ros_type), **_dataclass_defaults(defaults)}
+    cls = dataclass(init=False, slots=True, kw_only=True)(type(name, (_Message,), namespace))
     cls.ROS_TYPE = ros_type
     cls.DEFINITION = text
     cls._FIELDS = specs
