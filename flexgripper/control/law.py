@@ -5,7 +5,9 @@ integration (see :mod:`flexgripper.control.controller` for the design)."""
 from __future__ import annotations
 
 import json
+from collections import deque
 from dataclasses import dataclass, field
+from operator import mul
 
 import numpy as np
 
@@ -65,10 +67,15 @@ class ControlLaw:
 
     def reset(self) -> None:
         d = self.d
-        n = max(d.ff.size, d.ref.size)
-        self.r_hist = np.zeros(n)
-        self.e_hist = np.zeros(self.r_num.size)
-        self.v_hist = np.zeros(self.r_den.size - 1)
+        # plain floats and deques, newest first: a step is a dozen products, and numpy's
+        # call overhead would be most of it at the control rate
+        self._ff, self._ref = tuple(map(float, d.ff)), tuple(map(float, d.ref))
+        self._num, self._den = tuple(map(float, self.r_num)), tuple(map(float, self.r_den[1:]))
+        self._u_min, self._u_max = float(d.u_min), float(d.u_max)
+        self.r_hist = deque([0.0] * max(d.ff.size, d.ref.size), maxlen=max(d.ff.size,
+                                                                             d.ref.size))
+        self.e_hist = deque([0.0] * self.r_num.size, maxlen=self.r_num.size)
+        self.v_hist = deque([0.0] * (self.r_den.size - 1), maxlen=self.r_den.size - 1)
         self.w = 0.0                               # integrator output
         self.saturated = False
         self.u = 0.0
@@ -76,44 +83,35 @@ class ControlLaw:
 
     def hold(self, r: float, u: float) -> None:
         """Continue from rest at setpoint r with force u (e.g. after a reset or a restart)."""
-        self.r_hist[:] = r
-        self.e_hist[:] = 0.0
-        self.v_hist[:] = 0.0
+        for hist, value in ((self.r_hist, r), (self.e_hist, 0.0), (self.v_hist, 0.0)):
+            hist.extend([float(value)] * hist.maxlen)
         self.w = u - self.ff_sum * r
         self.u = u
 
     def step(self, r: float, y: float) -> float:
         """Force command [N] for setpoint r [m] and measurement y [m] at this sample."""
-        d = self.d
-        _push(self.r_hist, r)
-        ff = float(d.ff @ self.r_hist[:d.ff.size])
-        self.y_ref = float(d.ref @ self.r_hist[:d.ref.size])
+        self.r_hist.appendleft(r)
+        ff = sum(map(mul, self._ff, self.r_hist))
+        self.y_ref = sum(map(mul, self._ref, self.r_hist))
         e = self.y_ref - y
-        _push(self.e_hist, e)
-        v = float(self.r_num @ self.e_hist)
-        if self.v_hist.size:
-            v -= float(self.r_den[1:] @ self.v_hist)
-            _push(self.v_hist, v)
+        self.e_hist.appendleft(e)
+        v = sum(map(mul, self._num, self.e_hist))
+        if self._den:
+            v -= sum(map(mul, self._den, self.v_hist))
+            self.v_hist.appendleft(v)
         w = self.w + v
         u = ff + w
         self.saturated = False
         # conditional integration: while the command is held at a limit the integrator does
         # not integrate further into it, so it holds what it had and recovery is immediate
-        if u > d.u_max:
-            u, self.saturated = d.u_max, True
+        if u > self._u_max:
+            u, self.saturated = self._u_max, True
             if v > 0:
                 w = self.w
-        elif u < d.u_min:
-            u, self.saturated = d.u_min, True
+        elif u < self._u_min:
+            u, self.saturated = self._u_min, True
             if v < 0:
                 w = self.w
         self.w = w
         self.u = u
         return u
-
-
-def _push(history: np.ndarray, value: float) -> None:
-    """Newest first: shift the history by one in place (numpy copies overlapping slices
-    safely) and put ``value`` in front."""
-    history[1:] = history[:-1]
-    history[0] = value
