@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,9 +17,12 @@ from ..errors import InputError
 from ..validate import time_step
 from ..mechanism.description import AXES
 from ..nodes.pose import pose_axis
+from ..recording.timeline import (Grid, Timeline, build_timeline, command_slots, fit_grid,
+                                  held, stamped_slots)
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
 
-__all__ = ["load_recording", "recorded_spec"]
+__all__ = ["load_recording", "read_recording", "on_grid", "Recorded", "OnGrid",
+           "recorded_spec"]
 
 
 def _pick_topic(topics: dict, wanted: str, default: str, where: str) -> str:
@@ -105,21 +109,81 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     """
     from ..recording import BagReader
 
-    where = str(path)
     reader = BagReader(path)
+    rec = read_recording(reader, force_topic=force_topic, point_topic=point_topic,
+                         actuator=actuator, axis=axis, where=str(path))
+    g = on_grid(rec, dt, rest_force)
+    prov = _provenance(rec, g, reader)
+    return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
+                          _AXIS_UNIT[rec.axis], prov)
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What identification reads of a recording: its timeline (file order) and the values
+    on it -- the force of each finite command [N] and point C along the axis [m or rad]."""
+
+    where: str
+    timeline: Timeline
+    force: np.ndarray            # [N] per command of the timeline
+    command_stamp_ns: np.ndarray | None   # header stamps of stamped commands (JointState)
+    y: np.ndarray                # per sample of the timeline
+    topics: dict                 # force, point, axis
+    act_name: str
+    out_name: str
+    spec: object                 # MechanismSpec or None
+    refused: int                 # non-finite commands (the device keeps the last)
+    damage: list
+    lost: dict
+
+    @property
+    def axis(self) -> str:
+        return self.topics["axis"]
+
+
+def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
+                   point_topic: str = _POINT_TOPIC, actuator: int = 0,
+                   axis: str | None = None, setpoint_topic: str | None = None,
+                   where: str | None = None) -> Recorded:
+    """The timeline and values of a recording (a BagReader) as :func:`load_recording` takes
+    them; ``setpoint_topic``: also date its setpoints."""
+    where = str(reader.path) if where is None else where
     summary = reader.summary()
+    ft, pt = _topics(summary, force_topic, point_topic, where)
+    spec, _ = recorded_spec(summary.run_metadata, where)
+    act_name, controlled, axis = _names(spec, actuator, axis)
+    read = _read(reader, ft, pt, setpoint_topic, actuator, act_name, axis, where)
+    timeline = build_timeline(read.events, summary.start_ns or 0)
+    counts = {ft: len(read.force) + read.refused, pt: len(read.y)}
+    lost = {t: summary.topics[t].count - n for t, n in counts.items()
+            if summary.topics[t].count > n}
+    damage = list(reader.problems) + [
+        f"{t}: {n} of {summary.topics[t].count} message(s) lost in corrupt chunks"
+        for t, n in lost.items()]
+    stamps = (np.asarray(read.stamps, np.int64) if len(read.stamps) == len(read.force)
+              else None)
+    out_name = f"{controlled[0] if controlled else 'C'}.{axis}"
+    return Recorded(where, timeline, np.asarray(read.force, float), stamps,
+                    np.asarray(read.y, float), {"force": ft, "point": pt, "axis": axis},
+                    act_name, out_name, spec, read.refused, damage, lost)
+
+
+def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[str, str]:
+    """(force topic, point topic); the stamped commands when the plain ones are absent."""
     if force_topic == _FORCE_TOPIC and not any(
             t.endswith("/force_command") and summary.topics[t].count for t in summary.topics):
         try:                        # the force commands came stamped (lockstep, ros2_control)
             force_topic = _pick_topic(summary.topics, _STAMPED_TOPIC, _STAMPED_TOPIC, where)
         except InputError:
             pass
-    ft = _pick_topic(summary.topics, force_topic, _FORCE_TOPIC, where)
-    pt = _pick_topic(summary.topics, point_topic, _POINT_TOPIC, where)
-    spec, _ = recorded_spec(summary.run_metadata, where)
-    mech_name, controlled, act_name = None, None, "force"
+    return (_pick_topic(summary.topics, force_topic, _FORCE_TOPIC, where),
+            _pick_topic(summary.topics, point_topic, _POINT_TOPIC, where))
+
+
+def _names(spec, actuator, axis) -> tuple[str, tuple | None, str]:
+    """(actuator name, controlled output (point, axis) or None, axis), input checked."""
+    controlled, act_name = None, "force"
     if spec is not None:
-        mech_name = spec.name
         if isinstance(actuator, (int, np.integer)) and 0 <= actuator < len(spec.actuators):
             act_name = spec.actuators[actuator].name
         controlled = (spec.controlled_output[0], AXES[spec.controlled_output[1]])
@@ -129,164 +193,171 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         raise InputError([f"axis: must be x, y or theta, got {axis!r}"])
     if isinstance(actuator, bool) or not isinstance(actuator, (int, np.integer)) or actuator < 0:
         raise InputError([f"actuator: must be an index >= 0, got {actuator!r}"])
+    return act_name, controlled, axis
 
-    tc, fc, sc, bad = [], [], [], 0
-    for i, m in enumerate(reader.messages(ft)):
-        data, col = getattr(m.msg, "data", None), actuator
-        if data is None:           # a JointState: the actuator's effort, found by its name
-            data = getattr(m.msg, "effort", None)
-            names = list(getattr(m.msg, "name", ()))
-            col = names.index(act_name) if act_name in names else actuator
-        if data is None:
-            raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
-                              f"(type {m.type})"], where=where)
-        vals = list(data)
-        if len(vals) <= col:
-            raise InputError([f"{ft}: message {i} (log time {m.log_time_ns} ns) has "
-                              f"{len(vals)} value(s); actuator {actuator} needs "
-                              f"{actuator + 1}"], where=where)
-        v = float(vals[col])
-        if not math.isfinite(v):
-            bad += 1               # the device refuses it and keeps the last command
-            continue
-        tc.append(m.log_time_ns)
-        fc.append(v)
-        if hasattr(m.msg, "effort"):
-            sc.append(_stamp_ns(m.msg))
-    tp, yp, ts = [], [], []
-    for i, m in enumerate(reader.messages(pt)):
-        pose = getattr(m.msg, "pose", None)
-        if pose is None:
-            raise InputError([f"{pt}: message {i} is not a PoseStamped (type {m.type})"],
-                             where=where)
-        val = pose_axis(pose, AXES.index(axis))
-        tp.append(m.log_time_ns)
-        yp.append(val)
-        ts.append(_stamp_ns(m.msg))
-    lost = {t: summary.topics[t].count - n for t, n in ((ft, len(tc) + bad), (pt, len(tp)))
-            if summary.topics[t].count > n}
-    damage = list(reader.problems) + [
-        f"{t}: {n} of {summary.topics[t].count} message(s) lost in corrupt chunks"
-        for t, n in lost.items()]
-    why = f" (the recording is damaged: {'; '.join(damage)})" if damage else ""
-    if len(tc) == 0:
-        raise InputError([f"{ft}: no (finite) force command in the recording{why}"],
+
+@dataclass
+class _Read:
+    events: list = field(default_factory=list)    # (kind, stamp, log, pub), file order
+    force: list = field(default_factory=list)
+    stamps: list = field(default_factory=list)
+    y: list = field(default_factory=list)
+    refused: int = 0
+
+
+def _read(reader, ft, pt, st, actuator, act_name, axis, where) -> _Read:
+    """One pass over the recording's topics, in file order."""
+    out, i_cmd, i_pt, col = _Read(), 0, 0, AXES.index(axis)
+    for m in reader.messages([t for t in (ft, pt, st) if t]):
+        if m.topic == pt:
+            pose = getattr(m.msg, "pose", None)
+            if pose is None:
+                raise InputError([f"{pt}: message {i_pt} is not a PoseStamped (type "
+                                  f"{m.type})"], where=where)
+            i_pt += 1
+            out.y.append(pose_axis(pose, col))
+            out.events.append(("sample", _stamp_ns(m.msg), m.log_time_ns, m.publish_time_ns))
+        elif m.topic == ft:
+            v = _force(m, i_cmd, ft, actuator, act_name, where)
+            i_cmd += 1
+            if not math.isfinite(v):
+                out.refused += 1           # the device refuses it and keeps the last command
+                continue
+            out.force.append(v)
+            if hasattr(m.msg, "effort"):
+                out.stamps.append(_stamp_ns(m.msg))
+            out.events.append(("command", 0, m.log_time_ns, m.publish_time_ns))
+        else:
+            out.events.append(("setpoint", 0, m.log_time_ns, m.publish_time_ns))
+    return out
+
+
+def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> float:
+    """The actuator's force in command ``m``: Float64MultiArray data, or a JointState's
+    effort found by the actuator's name."""
+    data, col = getattr(m.msg, "data", None), actuator
+    if data is None:
+        data = getattr(m.msg, "effort", None)
+        names = list(getattr(m.msg, "name", ()))
+        col = names.index(act_name) if act_name in names else actuator
+    if data is None:
+        raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
+                          f"(type {m.type})"], where=where)
+    vals = list(data)
+    if len(vals) <= col:
+        raise InputError([f"{ft}: message {i} (log time {m.log_time_ns} ns) has "
+                          f"{len(vals)} value(s); actuator {actuator} needs "
+                          f"{actuator + 1}"], where=where)
+    return float(vals[col])
+
+
+@dataclass(frozen=True)
+class OnGrid:
+    """A recording on the uniform grid: y [slot] (NaN in gaps) from its rest position, the
+    force u [slot] held over each slot, and how each command and sample was placed."""
+
+    grid: Grid
+    t: np.ndarray                # [s] from the first slot
+    y: np.ndarray
+    u: np.ndarray                # [N]
+    rest: float                  # [N] force before the first command
+    origin: float                # point C's rest position
+    command_slot: np.ndarray     # first slot each command (file order) acts over
+    clock: str
+    notes: list
+
+
+def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
+    """:func:`load_recording`'s placing of a read recording on its grid (see there)."""
+    tl, pt, where = rec.timeline, rec.topics["point"], rec.where
+    why = f" (the recording is damaged: {'; '.join(rec.damage)})" if rec.damage else ""
+    if rec.force.size == 0:
+        raise InputError([f"{rec.topics['force']}: no (finite) force command in the "
+                          f"recording{why}"], where=where)
+    if rec.y.size < 3:
+        raise InputError([f"{pt}: {rec.y.size} point-C sample(s); need at least 3{why}"],
                          where=where)
-    if len(tp) < 3:
-        raise InputError([f"{pt}: {len(tp)} point-C sample(s); need at least 3{why}"],
-                         where=where)
-    tc, fc = np.asarray(tc, dtype=np.int64), np.asarray(fc)
-    tp, yp = np.asarray(tp, dtype=np.int64), np.asarray(yp)
-    ts = np.asarray(ts, dtype=np.int64)
-    op = np.argsort(tp, kind="stable")
-    tp, yp, ts = tp[op], yp[op], ts[op]
-    good = np.isfinite(yp)
-    tp, yp, ts = tp[good], yp[good], ts[good]
-    if tp.size < 3:
+    op = np.argsort(tl.sample_log_ns, kind="stable")
+    op = op[np.isfinite(rec.y[op])]
+    if op.size < 3:
         raise InputError([f"{pt}: fewer than 3 finite point-C samples"], where=where)
-    tl = tp.copy()              # the recorder's clock, on which the commands are too
-    # the samples' clock: header stamps if they advance with the samples, else log times
-    clock = "log times (both topics)"
-    lat = np.diff(ts)
-    if np.all(lat >= 0) and np.count_nonzero(lat) >= 0.9 * lat.size:
-        if np.median(np.abs(tp - ts)) < 1e9:
-            clock = "header stamps (point C), log times (force commands)"
-        else:       # another clock (simulated time)
-            clock = ("header stamps (point C, another clock than the recorder's; force "
-                     "commands placed by their log times among point C's)")
-        tp = ts
-    oc = np.argsort(tc, kind="stable")
-    tc, fc = tc[oc], fc[oc]
-    sc = np.asarray(sc, dtype=np.int64)[oc] if len(sc) == oc.size else None
-    if sc is not None and not (tp is ts and np.mean(np.isin(sc, ts)) > 0.9):
-        sc = None                  # stamps that are not the samples' own: use log times
-
-    # the grid: slot of each sample by its interval from the previous one (robust to jitter
-    # up to a quarter period), then the line t = t0 + k dt fitted through all of them
-    rel = (tp - tp[0]).astype(float)
-    gaps_ns = np.diff(rel)
-    med = float(np.median(gaps_ns))
-    if not med > 0:
-        raise InputError([f"{pt}: the samples do not advance in time (median interval 0)"],
-                         where=where)
     if dt is not None:
         time_step(dt, "dt", "sampling period")
-        if float(dt) * 1e9 < 0.9 * med:
-            raise InputError([f"dt: {dt:g} s is shorter than point C's sampling period "
-                              f"({med * 1e-9:g} s): the grid would repeat samples"])
-    step_ns = float(dt) * 1e9 if dt is not None else med
-    k = np.concatenate([[0], np.cumsum(np.maximum(np.rint(gaps_ns / step_ns), 0))])
-    for _ in range(3):
-        if dt is None and k[-1] > 0:
-            step_ns, t0_ns = np.polyfit(k, rel, 1)
-        else:
-            t0_ns = float(np.median(rel - k * step_ns))
-        k = np.rint((rel - t0_ns) / step_ns).astype(np.int64)
-    k -= k.min()
-    t0_ns = float(np.median(rel - k * step_ns))
-    n = int(k.max()) + 1
-    grid = t0_ns + step_ns * np.arange(n)      # [ns] from the first sample (float64: exact
-    y = np.full(n, np.nan)                     # enough relative to it, not to 1970)
-    sample_t = grid.copy()
-    first = np.ones(tp.size, dtype=bool)
-    first[1:] = k[1:] != k[:-1]                 # a second sample in one slot is dropped
-    y[k[first]] = yp[first]
-    sample_t[k[first]] = rel[first]
-    dropped = int(np.count_nonzero(~first))
-    runs = _runs(np.isnan(y))
-    # force held over slot k: the last command logged before the next slot's sample (its
-    # log time interpolated if it is missing) -- the device steps from t_k to t_k+1 with
-    # the command it holds at t_k+1, which a controller sends in reply to sample k; log
-    # times, the recorder's one clock, decide what came before what
-    log_k = np.interp(np.arange(n + 1), k[first],
-                      (tl[first] - tl[0]).astype(float), right=np.nan)
-    if np.isnan(log_k[-1]):                  # after the last sample: one period on
-        log_k[-1] = log_k[-2] + float(np.median(np.diff(tl))) if tl.size > 1 else np.inf
-    idx = np.searchsorted((tc - tl[0]).astype(float), log_k[1:], side="left") - 1
-    if sc is not None:
-        # stamped commands (joint_command) name the sample they answer: the force held over
-        # slot k is the newest command stamped with sample k's stamp or before
-        stamp_k = np.interp(np.arange(n), k[first], rel[first])
-        so = np.argsort(sc, kind="stable")
-        idx = so[np.clip(np.searchsorted((sc[so] - tp[0]).astype(float), stamp_k,
-                                         side="right") - 1, 0, None)]
-        idx = np.where(sc[so][0] - tp[0] <= stamp_k, idx, -1)
-        clock = "header stamps (point C and the stamped force commands)"
+    grid = fit_grid(tl.sample_ns[op], dt, pt, where)
+    n, k = grid.n, grid.slot
+    y = np.full(n, np.nan)
+    y[k[grid.kept]] = rec.y[op][grid.kept]
+    oc = np.argsort(tl.command_log_ns, kind="stable")
+    slots = np.empty(oc.size, dtype=np.int64)
+    slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
     rest = 0.0 if rest_force is None else float(rest_force)
-    u = np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest)
-    before = tl < tc[0]
-    origin = float(np.mean(yp[before])) if np.any(before) else float(yp[0])
+    u, clock = _held_force(rec, grid, op, oc, slots, rest)
+    origin = _origin(rec, op)
     notes = []
-    if tc[0] < tl[0]:
+    if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
         notes.append("the first force command precedes every point-C sample: the first "
                      f"sample is taken as the rest position (under {rest:g} N)")
-    if bad:
-        notes.append(f"{bad} non-finite force command(s) ignored (the device keeps the last)")
-    jitter = (rel[first] - grid[k[first]]) * 1e-9
-    dts = step_ns * 1e-9
-    prov = {"source": "recording", "recording": str(path),
+    if rec.refused:
+        notes.append(f"{rec.refused} non-finite force command(s) ignored (the device keeps "
+                     "the last)")
+    return OnGrid(grid, grid.t, y - origin, u, rest, origin, slots, clock, notes)
+
+
+def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple[np.ndarray, str]:
+    """(force held over each slot, the clock that placed it)."""
+    tl = rec.timeline
+    if not tl.stamps:
+        clock = "log times (both topics)"
+    elif np.median(np.abs(tl.sample_log_ns - tl.sample_stamp_ns)) < 1e9:
+        clock = "header stamps (point C), log times (force commands)"
+    else:       # another clock (simulated time)
+        clock = ("header stamps (point C, another clock than the recorder's; force "
+                 "commands placed by their log times among point C's)")
+    sc = rec.command_stamp_ns
+    if (sc is not None and tl.stamps
+            and np.mean(np.isin(sc, tl.sample_stamp_ns[op])) > 0.9):
+        # stamped commands (joint_command) name the sample they answer
+        idx = stamped_slots(grid, tl.sample_stamp_ns[op], sc[oc])
+        fc = rec.force[oc]
+        u = np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest)
+        return u, "header stamps (point C and the stamped force commands)"
+    return held(slots[oc], rec.force[oc], grid.n, rest), clock
+
+
+def _origin(rec: Recorded, op) -> float:
+    """Point C's rest position: its mean over the samples logged before the first command
+    (the first sample if there are none)."""
+    tl = rec.timeline
+    logs, y = tl.sample_log_ns[op], rec.y[op]
+    before = logs < tl.command_log_ns.min()
+    return float(np.mean(y[before])) if np.any(before) else float(y[0])
+
+
+def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
+    y, j = g.y, g.grid.jitter
+    runs = _runs(np.isnan(y))
+    notes = list(g.notes)
+    prov = {"source": "recording", "recording": rec.where,
             "recording_files": [str(p) for p in reader.files],
             "recording_sha256": _file_sha256(reader.files),
             "truncated": bool(reader.truncated),
-            "topics": {"force": ft, "point": pt, "axis": axis}, "clock": clock,
-            "sampling_period": dts,
-            "grid": {"samples": int(n), "missing": int(np.count_nonzero(np.isnan(y))),
+            "topics": dict(rec.topics), "clock": g.clock,
+            "sampling_period": g.grid.dt,
+            "grid": {"samples": int(g.grid.n), "missing": int(np.count_nonzero(np.isnan(y))),
                      "gaps": len(runs),
                      "longest_gap": max((b - a for a, b in runs), default=0),
-                     "dropped_samples": dropped,
-                     "jitter_rms": float(np.sqrt(np.mean(jitter ** 2))) if jitter.size else 0.0,
-                     "jitter_max": float(np.abs(jitter).max()) if jitter.size else 0.0,
-                     "force_commands": int(tc.size), "origin": origin},
-            "notes": notes, "damage": damage, "lost_messages": lost}
-    if spec is not None:
-        prov["mechanism"] = mech_name or "unknown"
-        prov["mechanism_sha256"] = _sha256_text(spec.source_text)
+                     "dropped_samples": int(np.count_nonzero(~g.grid.kept)),
+                     "jitter_rms": float(np.sqrt(np.mean(j ** 2))) if j.size else 0.0,
+                     "jitter_max": float(np.abs(j).max()) if j.size else 0.0,
+                     "force_commands": int(rec.force.size), "origin": g.origin},
+            "notes": notes, "damage": rec.damage, "lost_messages": rec.lost}
+    if rec.spec is not None:
+        prov["mechanism"] = rec.spec.name or "unknown"
+        prov["mechanism_sha256"] = _sha256_text(rec.spec.source_text)
     if reader.truncated:
         notes.append(f"recording truncated: {reader.problem}")
-    notes.extend(f"damaged: {d}" for d in damage)
-    out_name = f"{controlled[0] if controlled else 'C'}.{axis}"
-    return ExperimentData((grid - grid[0]) * 1e-9, u, y - origin, dts, rest, act_name, out_name,
-                          _AXIS_UNIT[axis], prov)
+    notes.extend(f"damaged: {d}" for d in rec.damage)
+    return prov
 
 
 def _stamp_ns(msg) -> int:
