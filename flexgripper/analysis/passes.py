@@ -11,6 +11,7 @@ from array import array
 import numpy as np
 
 from ..nodes import diag
+from ..recording.timeline import LEARN_INTERVALS, Clock
 from .accumulators import Envelope, Held, Quantiles, Stats
 from .metrics import step_metrics
 
@@ -186,103 +187,61 @@ class Diagnostics:
 
 
 class PointC:
-    """Point C's samples as the run's clock: header stamps while they advance with the
-    samples (else log times), a clock that went back (a reset in simulated time, a
-    restart) joined on one time line one period on; the sample period, its jitter and
-    gaps; the transport's arrival jitter."""
+    """The timing of point C's samples, which make the run's clock (the timeline's
+    :class:`~flexgripper.recording.timeline.Clock`: header stamps while they advance,
+    restarts joined on one time line): the sample period, its jitter and gaps; the
+    transport's arrival jitter."""
 
-    def __init__(self, log0: int):
-        self.log0 = log0
-        self.n = 0
-        self.first_stamp = self.first_log = None
-        self.last_stamp = self.last_log = self.last_pub = None
-        self.shift, self.restarts = 0, 0
-        self.stamps_ok = True
-        self.intervals: list = []          # the first intervals, to learn the period
-        self.period = None
+    def __init__(self, clock: Clock):
+        self.clock = clock
         self.periods, self.arrivals, self.quantiles = Stats(), Stats(), Quantiles()
         self.gaps = 0
+        self.learned = False           # the first intervals are in the statistics
 
-    def clock(self, log_ns: int) -> float:
-        """A log time on point C's clock [s from its first sample], through the latest
-        point-C sample before it."""
-        if self.last_log is None:
-            return (log_ns - self.log0) * 1e-9
-        if not self.stamps_ok:
-            return (log_ns - self.first_log) * 1e-9
-        return (self.last_stamp - self.first_stamp + (log_ns - self.last_log)) * 1e-9
-
-    def on_pub_clock(self, pub_ns: int, next_stamp=None, next_pub=None) -> float:
-        """A publish time on point C's clock, between the point-C samples published just
-        before and just after it (publish times: the publishers' clock, whatever order the
-        recorder received things in; the device's clock may be simulated)."""
-        if self.last_pub is None or not self.stamps_ok:
-            return self.clock(pub_ns)
-        frac = 0.0
-        if next_pub is not None and next_pub > self.last_pub:
-            frac = min(1.0, max(0.0, (pub_ns - self.last_pub) / (next_pub - self.last_pub)))
-        return (self.last_stamp - self.first_stamp
-                + frac * ((next_stamp or self.last_stamp) - self.last_stamp)) * 1e-9
-
-    def stamp(self, stamp_ns: int, log_ns: int) -> int:
-        """A new sample's stamp on the time line [ns]; its interval counted."""
-        self.n += 1
-        st = stamp_ns + self.shift
-        if self.first_log is None:
-            self.first_log, self.first_stamp = log_ns, st
-        if self.last_stamp is None:
-            return st
-        ds = (st - self.last_stamp) * 1e-9
-        if ds <= 0 and -ds > max(0.1, 10 * (self.period or 0.0)):
-            self.restarts += 1             # continue one period after the last sample
-            step = int((self.period or float(np.median(self.intervals or [1e-3]))) * 1e9)
-            self.shift += self.last_stamp - st + step
-            st, ds = self.last_stamp + step, step * 1e-9
-        if ds <= 0:
-            self.stamps_ok = False
-        self._interval(ds)
-        self.arrivals.add((log_ns - self.last_log) * 1e-9)
-        return st
+    def sample(self, stamp_ns: int, log_ns: int, pub_ns: int) -> float:
+        """A sample on the clock (the events before it delivered first); its time [s from
+        the first sample]."""
+        t = self.clock.sample(stamp_ns, log_ns, pub_ns)
+        if self.clock.interval is not None:
+            self._interval(self.clock.interval)
+            self.arrivals.add(self.clock.arrival)
+        return t
 
     def _interval(self, ds: float) -> None:
-        if self.period is None:
-            self.intervals.append(ds)
-            if len(self.intervals) >= 20:
-                self.period = float(np.median(self.intervals))
-                for d in self.intervals:
-                    self.periods.add(d)
-                    self.quantiles.add(d)
+        c = self.clock
+        if not self.learned:
+            if c.period is not None:       # the period is learned: its intervals count
+                self._learn()
             return
         self.periods.add(ds)
         self.quantiles.add(ds)
-        if ds > 1.5 * self.period:
+        if ds > 1.5 * c.period:
             self.gaps += 1
 
-    def advance(self, st: int, log_ns: int, pub_ns: int) -> float:
-        """The sample becomes the latest; its time [s from the first sample]."""
-        self.last_stamp, self.last_log, self.last_pub = st, log_ns, pub_ns
-        return ((st - self.first_stamp) if self.stamps_ok else (log_ns - self.first_log)) \
-            * 1e-9
+    def _learn(self) -> None:
+        for d in self.clock.intervals:
+            self.periods.add(d)
+            self.quantiles.add(d)
+        self.learned = True
 
     def report(self) -> dict:
-        if self.periods.n == 0 and self.intervals:
-            for d in self.intervals:
-                self.periods.add(d)
-                self.quantiles.add(d)
-        p, n = self.periods, self.n
-        span_stamp = ((self.last_stamp - self.first_stamp) * 1e-9 if n > 1 and self.stamps_ok
+        c = self.clock
+        if not self.learned and c.intervals:
+            self._learn()
+        p, n = self.periods, c.n
+        span_stamp = ((c.last_stamp - c.first_stamp) * 1e-9 if n > 1 and c.stamps_ok
                       else None)
-        span_log = (self.last_log - self.first_log) * 1e-9 if n > 1 else None
+        span_log = (c.last_log - c.first_log) * 1e-9 if n > 1 else None
         return {
             "time_origin": ("the first point-C sample (stamp "
-                            f"{self.first_stamp} ns, log time {self.first_log} ns)" if n
+                            f"{c.first_stamp} ns, log time {c.first_log} ns)" if n
                             else None),
             "point_c_samples": n,
-            "clock_restarts": self.restarts,
-            "sample_clock": ("header stamps" if self.stamps_ok else
+            "clock_restarts": c.restarts,
+            "sample_clock": ("header stamps" if c.stamps_ok else
                              "log times (stamps do not advance)"),
-            "period_nominal": (float(np.median(self.intervals[:20])) if self.intervals
-                               else None),
+            "period_nominal": (float(np.median(c.intervals[:LEARN_INTERVALS]))
+                               if c.intervals else None),
             "period_mean": p.mean if p.n else None,
             "period_jitter_std": p.std if p.n > 1 else None,
             "period_min": p.lo if p.n else None,
@@ -298,33 +257,19 @@ class PointC:
 
 
 class Setpoints:
-    """Setpoint changes, dated on point C's clock by their publish time (between the
-    samples published just before and after), or by their log time without one."""
+    """Setpoint changes, dated on point C's clock by the timeline's rule: by their publish
+    time between the samples published just before and after (by their log time without
+    one)."""
 
-    def __init__(self, steps: Steps, clock: PointC):
+    def __init__(self, steps: Steps, clock: Clock):
         self.steps, self.clock = steps, clock
-        self.pending: list = []            # waiting for the first sample published after
         self.series: list = []             # (t, value), thinned to at most 20000
 
     def add(self, log_ns: int, pub_ns: int, value: float) -> None:
-        if pub_ns and self.clock.last_pub:
-            # dated by when it was published: a recorder that takes it from its queue
-            # before samples published earlier would otherwise date it too early
-            self.pending.append((pub_ns, value))
-        else:
-            self._set(self.clock.clock(log_ns), value)
-
-    def before(self, pub_ns: int, stamp: int) -> None:
-        """A point-C sample published at ``pub_ns`` arrives: the setpoints published
-        before it take effect between it and the one before."""
-        while self.pending and self.pending[0][0] < pub_ns:
-            pub, value = self.pending.pop(0)
-            self._set(self.clock.on_pub_clock(pub, stamp, pub_ns), value)
+        self.clock.at_publish(pub_ns, log_ns, self._set, value)
 
     def close(self) -> None:
-        for pub, value in self.pending:
-            self._set(self.clock.on_pub_clock(pub), value)
-        self.pending = []
+        """The last step (after the clock has delivered every setpoint)."""
         self.steps.close(None)
 
     def _set(self, t: float, value: float) -> None:

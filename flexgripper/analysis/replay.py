@@ -47,6 +47,7 @@ from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .fastcdr import FAST_TYPES, Pose
+from ..recording.timeline import Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
 __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_model",
@@ -206,7 +207,8 @@ class _Pass:
                                                                        origin, notes)
         self.axis = AXES.index(_controlled(model)[1])      # read off every sample
         self.log0 = summary.start_ns or 0
-        self.clock = PointC(self.log0)
+        self.clock = Clock(self.log0, samples="point_c" in roles)
+        self.timing = PointC(self.clock)
         self.steps = Steps(window, band)
         self.setpoints = Setpoints(self.steps, self.clock)
         self.effort = Effort()
@@ -223,9 +225,7 @@ class _Pass:
     def point_c(self, m) -> None:
         self._seen(m)
         p = _pose(m.msg)
-        st = self.clock.stamp(p.stamp_ns, m.log_time_ns)
-        self.setpoints.before(m.publish_time_ns, st)
-        t = self.clock.advance(st, m.log_time_ns, m.publish_time_ns)
+        t = self.timing.sample(p.stamp_ns, m.log_time_ns, m.publish_time_ns)
         v = _axis_value(p, self.axis)
         if self.rest is None:
             self.rest = self.origin["value"] = v
@@ -236,7 +236,10 @@ class _Pass:
             self.track.add(self.steps.setpoint - y)
 
     def force_command(self, m) -> None:
-        self.effort.add(self._seen(m), self.clock.clock(m.log_time_ns), _values(m.msg))
+        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), _values(m.msg)))
+
+    def _command(self, t: float, seen) -> None:
+        self.effort.add(seen[0], t, seen[1])
 
     def setpoint(self, m) -> None:
         self._seen(m)
@@ -248,10 +251,11 @@ class _Pass:
 
     def diagnostics(self, m) -> None:
         self._seen(m)
-        self.diag.add(self.clock.clock(m.log_time_ns), _diag.read(m.msg))
+        self.clock.at_log(m.log_time_ns, self.diag.add, _diag.read(m.msg))
 
     # -- the report -------------------------------------------------------------------
     def report(self, where, reader, summary, wanted, read, ctrl_name, axis, model_note):
+        self.clock.close()
         self.setpoints.close()
         notes = self.notes
         if "point_c" in self.roles and self.clock.n == 0:
@@ -278,7 +282,7 @@ class _Pass:
                       "repeated_setpoints": self.steps.ignored},
             effort=self.effort.report(self.end_s, names), device=self.diag.device_report(),
             controller=self.diag.controller_report(),
-            timing={**self.clock.report(), **self.diag.timing_report()},
+            timing={**self.timing.report(), **self.diag.timing_report()},
             truncated=summary.truncated,
             problems=([summary.problem] if summary.problem else []) + list(summary.problems)
             + damage, notes=notes + [f"model: {model_note}"],

@@ -147,13 +147,6 @@ class Clock:
                 else:
                     deliver((self.last_t + x - x_last) * 1e-9, arg)
 
-    def now(self, log_ns: int) -> float:
-        """A recorder time [ns] on the device clock [s] through the latest sample only (slope
-        1 from it): for what must be dated at once."""
-        if self.last_log is None:
-            return (int(log_ns) - self.origin_ns) * 1e-9
-        return (self.last_t + int(log_ns) - self.last_log) * 1e-9
-
 
 def between(x: int, x0, x1: int, t0, t1: int) -> float:
     """The instant [s] of recorder time ``x`` between two samples at recorder times x0, x1
