@@ -13,13 +13,14 @@ Definitions (stated because tools differ):
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["StepMetrics", "step_metrics", "tracking_metrics"]
+__all__ = ["StepMetrics", "StepRow", "step_metrics", "tracking_metrics"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,44 @@ class StepMetrics:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class StepRow(Mapping):
+    """One setpoint change of a recording and point C's response to it (None: fewer than 3
+    samples, or no change), with why it is not a clean step (``note``). Reads as its row
+    of ``flexgripper analyze --json`` (a mapping: ``row["overshoot"]``)."""
+
+    time: float                # [s] of the change, on point C's clock
+    start: float               # setpoint before ("from")
+    target: float              # setpoint after ("to")
+    window: float              # [s] of the step analysed
+    samples: int
+    metrics: StepMetrics | None = None
+    note: str | None = None
+
+    def as_dict(self) -> dict:
+        row = {"time": self.time, "from": self.start, "to": self.target,
+               "window": self.window, "samples": self.samples}
+        m = self.metrics
+        if m is not None:
+            row.update({"rise_time": m.rise_time, "overshoot": m.overshoot,
+                        "settling_time": m.settling_time,
+                        "steady_state_error": m.steady_state_error,
+                        "steady_state_error_abs": m.steady_state_error_abs,
+                        "peak": m.peak, "final": m.final})
+        if self.note is not None:
+            row["note"] = self.note
+        return row
+
+    def __getitem__(self, key: str):
+        return self.as_dict()[key]
+
+    def __iter__(self):
+        return iter(self.as_dict())
+
+    def __len__(self) -> int:
+        return len(self.as_dict())
 
 
 def step_metrics(t, y, step_time: float, target: float, start: float | None = None,

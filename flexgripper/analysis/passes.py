@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import math
 from array import array
+from dataclasses import replace
 
 import numpy as np
 
 from ..nodes import diag
 from ..recording.timeline import LEARN_INTERVALS, Clock
 from .accumulators import Envelope, Held, Quantiles, Stats
-from .metrics import step_metrics
+from .metrics import StepRow, step_metrics
 
 __all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
 
@@ -56,31 +57,27 @@ class Steps:
 
     def close(self, t_next: float | None) -> None:
         c, self.current = self.current, None
-        if c is None:
-            return
-        row = {"time": c["time"], "from": c["from"], "to": c["to"],
-               "window": ((min(t_next, c["time"] + self.window) if t_next is not None
-                           else (c["t"][-1] if c["t"] else c["time"])) - c["time"]),
-               "samples": len(c["t"])}
+        if c is not None:
+            self.done.append(self._row(c, t_next))
+
+    def _row(self, c: dict, t_next: float | None) -> StepRow:
+        """The step ``c`` up to the next change at ``t_next`` (None: the end)."""
+        end = (min(t_next, c["time"] + self.window) if t_next is not None
+               else (c["t"][-1] if c["t"] else c["time"]))
+        row = StepRow(c["time"], c["from"], c["to"], end - c["time"], len(c["t"]))
         t, y = np.asarray(c["t"]), np.asarray(c["y"])
         if c["from"] == c["to"]:
-            row["note"] = "no change"
-        elif t.size < 3:
-            row["note"] = "fewer than 3 point-C samples after the change"
-        else:
-            m = step_metrics(t, y, c["time"], c["to"], start=c["from"], band=self.band)
-            row.update({"rise_time": m.rise_time, "overshoot": m.overshoot,
-                        "settling_time": m.settling_time,
-                        "steady_state_error": m.steady_state_error,
-                        "steady_state_error_abs": m.steady_state_error_abs,
-                        "peak": m.peak, "final": m.final})
-            moved = (m.final - c["from"]) / (c["to"] - c["from"])
-            if moved < 0.1:
-                row["note"] = ("point C did not follow (refused by the controller, or no "
-                               "controller running?)")
-            elif c["cut"] and m.settling_time is None:
-                row["note"] = f"not settled within the {self.window:g} s step window"
-        self.done.append(row)
+            return replace(row, note="no change")
+        if t.size < 3:
+            return replace(row, note="fewer than 3 point-C samples after the change")
+        m = step_metrics(t, y, c["time"], c["to"], start=c["from"], band=self.band)
+        note = None
+        if (m.final - c["from"]) / (c["to"] - c["from"]) < 0.1:
+            note = ("point C did not follow (refused by the controller, or no controller "
+                    "running?)")
+        elif c["cut"] and m.settling_time is None:
+            note = f"not settled within the {self.window:g} s step window"
+        return replace(row, metrics=m, note=note)
 
 
 class Diagnostics:

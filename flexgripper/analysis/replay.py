@@ -17,12 +17,13 @@ their reports make the :class:`Analysis`:
   the transport from the log times (arrival jitter);
 - plot series: min/max/mean envelopes of fixed size (:class:`Envelope`).
 
-The clock: point C's header stamp (its sample instant) when the stamps advance with the
-samples, else its log time; a setpoint (a Float64, no header) takes effect at its publish
-time, placed on point C's clock between the point-C samples published just before and
-just after it (the recorder may take messages from its queues out of order, so log times
-can date it several samples early); without publish times, at its log time through the
-latest point-C sample logged before it.
+The clock is the recording's timeline (:mod:`flexgripper.recording.timeline`, the rules
+identification places the force by): point C's header stamp (its sample instant) while
+the stamps advance with the samples, else its log time; a force command or diagnostics
+report at its log time, a setpoint (a Float64, no header) at its publish time -- the
+recorder may take messages from its queues out of order, so log times can date it several
+samples early -- each placed on point C's clock between the samples logged (published)
+just before and just after it.
 
 ``identify`` and ``resimulate`` work on point C and the force on a uniform grid
 (:func:`flexgripper.control.identification.load_recording`: 24 bytes per sample, 86 MB for an
@@ -171,7 +172,7 @@ class Analysis:
     topics: dict
     axis: str
     origin: dict
-    steps: list
+    steps: list                # StepRow per setpoint change
     tracking: dict
     effort: dict
     device: dict
@@ -193,7 +194,9 @@ class Analysis:
                 "problems", "notes", "identification", "resimulation")
         from ..control.identified import plain
 
-        return plain({k: getattr(self, k) for k in keys}, finite=True)
+        out = {k: getattr(self, k) for k in keys}
+        out["steps"] = [dict(r) for r in self.steps]
+        return plain(out, finite=True)
 
 
 # ------------------------------------------------------------------------------- the pass
