@@ -531,3 +531,19 @@ def test_a_windowed_run_log_keeps_what_the_metrics_need_and_pictures_the_rest():
     for (t1, y1), (t2, y2) in zip(live.windows, after.windows):
         np.testing.assert_array_equal(t1, t2)
         np.testing.assert_array_equal(y1, y2)
+
+
+def test_a_step_row_is_a_dataclass_that_reads_as_its_json_row(closed_loop):
+    from flexgripper.analysis.metrics import StepMetrics, StepRow
+
+    bag, _ = closed_loop
+    row = analyze(bag).steps[0]
+    assert isinstance(row, StepRow) and isinstance(row.metrics, StepMetrics)
+    assert list(row) == ["time", "from", "to", "window", "samples", "rise_time", "overshoot",
+                         "settling_time", "steady_state_error", "steady_state_error_abs",
+                         "peak", "final"]
+    assert row["overshoot"] == row.metrics.overshoot and row.get("note") is None
+    bare = StepRow(0.5, 1e-5, 1e-5, 0.1, 4, note="no change")
+    assert dict(bare) == {"time": 0.5, "from": 1e-5, "to": 1e-5, "window": 0.1,
+                          "samples": 4, "note": "no change"}
+    assert "overshoot" not in bare
