@@ -554,3 +554,19 @@ def test_between_samples_irregular_intervals_equal_a_fine_batch():
     np.testing.assert_allclose(t, ref.time, rtol=0, atol=1e-12)
     np.testing.assert_allclose(y, ref.outputs[0], rtol=1e-9, atol=1e-15)
     assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)
+
+
+def test_a_step_row_is_a_dataclass_that_reads_as_its_json_row(closed_loop):
+    from flexgripper.analysis.metrics import StepMetrics, StepRow
+
+    bag, _ = closed_loop
+    row = analyze(bag).steps[0]
+    assert isinstance(row, StepRow) and isinstance(row.metrics, StepMetrics)
+    assert list(row) == ["time", "from", "to", "window", "samples", "rise_time", "overshoot",
+                         "settling_time", "steady_state_error", "steady_state_error_abs",
+                         "peak", "final"]
+    assert row["overshoot"] == row.metrics.overshoot and row.get("note") is None
+    bare = StepRow(0.5, 1e-5, 1e-5, 0.1, 4, note="no change")
+    assert dict(bare) == {"time": 0.5, "from": 1e-5, "to": 1e-5, "window": 0.1,
+                          "samples": 4, "note": "no change"}
+    assert "overshoot" not in bare

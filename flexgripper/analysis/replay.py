@@ -17,12 +17,13 @@ their reports make the :class:`Analysis`:
   the transport from the log times (arrival jitter);
 - plot series: min/max/mean envelopes of fixed size (:class:`Envelope`).
 
-The clock: point C's header stamp (its sample instant) when the stamps advance with the
-samples, else its log time; a setpoint (a Float64, no header) takes effect at its publish
-time, placed on point C's clock between the point-C samples published just before and
-just after it (the recorder may take messages from its queues out of order, so log times
-can date it several samples early); without publish times, at its log time through the
-latest point-C sample logged before it.
+The clock is the recording's timeline (:mod:`flexgripper.recording.timeline`, the rules
+identification places the force by): point C's header stamp (its sample instant) while
+the stamps advance with the samples, else its log time; a force command or diagnostics
+report at its log time, a setpoint (a Float64, no header) at its publish time -- the
+recorder may take messages from its queues out of order, so log times can date it several
+samples early -- each placed on point C's clock between the samples logged (published)
+just before and just after it.
 
 ``identify`` and ``resimulate`` work on point C and the force on a uniform grid
 (:func:`flexgripper.control.identification.load_recording`: 24 bytes per sample, 86 MB for an
@@ -47,6 +48,7 @@ from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .fastcdr import FAST_TYPES, Pose
+from ..recording.timeline import Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
 __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_model",
@@ -170,7 +172,7 @@ class Analysis:
     topics: dict
     axis: str
     origin: dict
-    steps: list
+    steps: list                # StepRow per setpoint change
     tracking: dict
     effort: dict
     device: dict
@@ -192,7 +194,9 @@ class Analysis:
                 "problems", "notes", "identification", "resimulation")
         from ..control.identified import plain
 
-        return plain({k: getattr(self, k) for k in keys}, finite=True)
+        out = {k: getattr(self, k) for k in keys}
+        out["steps"] = [dict(r) for r in self.steps]
+        return plain(out, finite=True)
 
 
 # ------------------------------------------------------------------------------- the pass
@@ -206,7 +210,8 @@ class _Pass:
                                                                        origin, notes)
         self.axis = AXES.index(_controlled(model)[1])      # read off every sample
         self.log0 = summary.start_ns or 0
-        self.clock = PointC(self.log0)
+        self.clock = Clock(self.log0, samples="point_c" in roles)
+        self.timing = PointC(self.clock)
         self.steps = Steps(window, band)
         self.setpoints = Setpoints(self.steps, self.clock)
         self.effort = Effort()
@@ -223,9 +228,7 @@ class _Pass:
     def point_c(self, m) -> None:
         self._seen(m)
         p = _pose(m.msg)
-        st = self.clock.stamp(p.stamp_ns, m.log_time_ns)
-        self.setpoints.before(m.publish_time_ns, st)
-        t = self.clock.advance(st, m.log_time_ns, m.publish_time_ns)
+        t = self.timing.sample(p.stamp_ns, m.log_time_ns, m.publish_time_ns)
         v = _axis_value(p, self.axis)
         if self.rest is None:
             self.rest = self.origin["value"] = v
@@ -236,7 +239,10 @@ class _Pass:
             self.track.add(self.steps.setpoint - y)
 
     def force_command(self, m) -> None:
-        self.effort.add(self._seen(m), self.clock.clock(m.log_time_ns), _values(m.msg))
+        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), _values(m.msg)))
+
+    def _command(self, t: float, seen) -> None:
+        self.effort.add(seen[0], t, seen[1])
 
     def setpoint(self, m) -> None:
         self._seen(m)
@@ -248,10 +254,11 @@ class _Pass:
 
     def diagnostics(self, m) -> None:
         self._seen(m)
-        self.diag.add(self.clock.clock(m.log_time_ns), _diag.read(m.msg))
+        self.clock.at_log(m.log_time_ns, self.diag.add, _diag.read(m.msg))
 
     # -- the report -------------------------------------------------------------------
     def report(self, where, reader, summary, wanted, read, ctrl_name, axis, model_note):
+        self.clock.close()
         self.setpoints.close()
         notes = self.notes
         if "point_c" in self.roles and self.clock.n == 0:
@@ -278,7 +285,7 @@ class _Pass:
                       "repeated_setpoints": self.steps.ignored},
             effort=self.effort.report(self.end_s, names), device=self.diag.device_report(),
             controller=self.diag.controller_report(),
-            timing={**self.clock.report(), **self.diag.timing_report()},
+            timing={**self.timing.report(), **self.diag.timing_report()},
             truncated=summary.truncated,
             problems=([summary.problem] if summary.problem else []) + list(summary.problems)
             + damage, notes=notes + [f"model: {model_note}"],
