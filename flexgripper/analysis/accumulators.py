@@ -25,45 +25,64 @@ class Envelope:
         self._hi = np.empty(capacity)
         self._sum = np.empty(capacity)
         self._n = np.zeros(capacity, dtype=np.int64)
-        self.bins = 0
+        self._stored = 0
         self.count = 0
+        self._open = 0                     # samples in the bin being filled
+        self._ot = self._olo = self._ohi = self._osum = 0.0
 
     def add(self, t: float, y: float) -> None:
+        # the bin being filled is kept in plain floats (a numpy element costs 0.1 us a touch)
         self.count += 1
-        b = self.bins - 1
-        if b >= 0 and self._n[b] < self.width:
-            if y < self._lo[b]:
-                self._lo[b] = y
-            if y > self._hi[b]:
-                self._hi[b] = y
-            self._sum[b] += y
-            self._n[b] += 1
+        if self._open >= self.width:           # full: into the arrays, merged when full
+            self._store()
+            if self._stored == self.capacity:
+                self._merge()
+        if not self._open:
+            self._ot, self._olo, self._ohi, self._osum, self._open = t, y, y, y, 1
             return
-        if self.bins == self.capacity:
-            self._merge()
-        b = self.bins
-        self._t[b], self._lo[b], self._hi[b], self._sum[b], self._n[b] = t, y, y, y, 1
-        self.bins += 1
+        if y < self._olo:
+            self._olo = y
+        if y > self._ohi:
+            self._ohi = y
+        self._osum += y
+        self._open += 1
+
+    @property
+    def bins(self) -> int:
+        """Bins so far, the one being filled included (at most ``capacity``)."""
+        return self._stored + (self._open > 0)
+
+    def _store(self) -> None:
+        b = self._stored
+        self._t[b], self._lo[b], self._hi[b] = self._ot, self._olo, self._ohi
+        self._sum[b], self._n[b] = self._osum, self._open
+        self._stored += 1
+        self._open = 0
 
     def _merge(self) -> None:
-        h = self.bins // 2
+        h = self._stored // 2
         sl = slice(0, 2 * h)
         self._t[:h] = self._t[sl][0::2]
         self._lo[:h] = np.minimum(self._lo[sl][0::2], self._lo[sl][1::2])
         self._hi[:h] = np.maximum(self._hi[sl][0::2], self._hi[sl][1::2])
         self._sum[:h] = self._sum[sl][0::2] + self._sum[sl][1::2]
         self._n[:h] = self._n[sl][0::2] + self._n[sl][1::2]
-        if self.bins % 2:                  # an odd last bin stays on its own
+        if self._stored % 2:                  # an odd last bin stays on its own
             for a in (self._t, self._lo, self._hi, self._sum, self._n):
-                a[h] = a[self.bins - 1]
+                a[h] = a[self._stored - 1]
             h += 1
-        self.bins = h
+        self._stored = h
         self.width *= 2
 
     def arrays(self) -> dict:
-        n = self.bins
-        return {"t": self._t[:n].copy(), "min": self._lo[:n].copy(),
-                "max": self._hi[:n].copy(), "mean": self._sum[:n] / self._n[:n]}
+        """The bins so far (the one being filled last): t, min, max, mean."""
+        n, k = self._stored, int(self._open > 0)
+        out = {"t": np.r_[self._t[:n], [self._ot] * k],
+               "min": np.r_[self._lo[:n], [self._olo] * k],
+               "max": np.r_[self._hi[:n], [self._ohi] * k]}
+        out["mean"] = np.r_[self._sum[:n], [self._osum] * k] / np.r_[self._n[:n],
+                                                                      [self._open] * k]
+        return out
 
 
 class Quantiles:

@@ -33,7 +33,7 @@ class CommandError(InputError):
 
 @dataclass
 class CommandStatus:
-    requested: np.ndarray
+    requested: np.ndarray            # (a list on the nodes' path)
     applied: np.ndarray
     saturated: np.ndarray            # per actuator
 
@@ -160,10 +160,11 @@ class Simulator:
         if not all(map(math.isfinite, f)):
             return None
         applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
+        # new arrays each call, never changed in place: the status may share them
         self.saturated = np.array([a != x for a, x in zip(applied, f)])
         self.command = np.array(applied)
         self.z[self._m2:] = applied
-        return CommandStatus(np.array(f), self.command.copy(), self.saturated.copy())
+        return CommandStatus(f, self.command, self.saturated)
 
     # -- time -------------------------------------------------------------------------
     def step(self, dt: float) -> None:

@@ -363,7 +363,7 @@ class DeviceNode:
     def _new_state_messages(self):
         js, pc = self.msgs.JointState(), self.msgs.PoseStamped()
         js.header.frame_id = pc.header.frame_id = self.frame
-        js.name = self.names
+        _set(js, "name", self.names)             # strings (joint_names): nothing to check
         return js, pc
 
     def state_messages(self, stamp_ns: int):

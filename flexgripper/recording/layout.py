@@ -15,6 +15,8 @@ library's exact bytes; ``test_recording`` checks it on random messages too.
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 from .. import msgs
@@ -62,6 +64,8 @@ class Layout:
                                                msg)
         except _Unsupported:
             return None
+        if not leaves:                         # a text message: no numbers to lay out
+            return None
         values = _compile(f"({''.join(p + ', ' for p in parts)})")
         shape = _compile(f"({''.join(p + ', ' for p in shape_parts)})")
         proto = msgs.from_dict(type_name, msgs.to_dict(msg))
@@ -80,8 +84,14 @@ class Layout:
             return False
 
     def encode(self, rows) -> np.ndarray:
-        """(N, size) uint8: the CDR bytes of the N messages whose values are ``rows``."""
-        vals = np.array(rows, dtype=np.float64).reshape(len(rows), len(self.leaves))
+        """(N, size) uint8: the CDR bytes of the N messages whose values are ``rows``: N
+        tuples of ``values(msg)``, or all of them one after another in a flat
+        ``array('d')`` (what a writer keeps: no per-value conversion)."""
+        if isinstance(rows, array):
+            vals = np.frombuffer(rows, dtype=np.float64) if len(rows) else np.empty(0)
+        else:
+            vals = np.array(rows, dtype=np.float64)
+        vals = vals.reshape(-1, len(self.leaves))
         out = np.empty((vals.shape[0], self.size), dtype=np.uint8)
         out[:] = self.prototype
         for first, count, offset, dtype in self._blocks:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from array import array
 from collections import defaultdict
 
 import numpy as np
@@ -51,7 +52,8 @@ class _Rows:
 
     def __init__(self, layout):
         self.layout = layout
-        self.values, self.order, self.log, self.publish = [], [], [], []
+        self.values = array("d")              # flat, a message's values after another's
+        self.order, self.log, self.publish = [], [], []
 
 
 class McapStream:
@@ -129,7 +131,7 @@ class McapStream:
             rows = self._rows[channel] = _Rows(layout)
         elif rows.layout is not layout:
             raise ValueError(f"channel {channel}: one layout per channel")
-        rows.values.append(values)
+        rows.values.extend(values)
         rows.order.append(self._n)
         rows.log.append(log_time)
         rows.publish.append(publish_time)
