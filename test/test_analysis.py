@@ -10,7 +10,7 @@ import pytest
 
 from flexgripper import msgs as m
 from flexgripper.analysis import step_metrics
-from flexgripper.analysis.fastcdr import FAST_TYPES, NotFastCDR
+from flexgripper.analysis.decoding import NotFastCDR, fast_decoders
 from flexgripper.analysis.replay import Envelope, analyze
 from flexgripper.cli import main
 from flexgripper.errors import InputError
@@ -343,7 +343,8 @@ def _general(ros_type, data):
 
 @pytest.mark.parametrize("little_endian", [True, False])
 def test_fast_decoders_agree_with_the_general_decoder(little_endian):
-    """Bytes from rosbags' serializer (either byte order) decode to the same values."""
+    """Bytes from rosbags' serializer (either byte order) decode to the same values, the
+    first of a shape through the typestore, the next through the learnt layout."""
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -364,30 +365,44 @@ def test_fast_decoders_agree_with_the_general_decoder(little_endian):
     fl = T["std_msgs/msg/Float64"](data=2e-5)
     cases = [(pose, "geometry_msgs/msg/PoseStamped"), (arr, "std_msgs/msg/Float64MultiArray"),
              (js, "sensor_msgs/msg/JointState"), (fl, "std_msgs/msg/Float64")]
+    decoders = fast_decoders()
     for msg, name in cases:
-        data = bytes(ts.serialize_cdr(msg, name, little_endian=little_endian))
-        fast = FAST_TYPES[name](data)
-        if not little_endian:
-            continue             # the general decoder (mcap-ros2-support) reads LE only
-        g = _general(name, data)
-        if name.endswith("PoseStamped"):
-            p, o = g.pose.position, g.pose.orientation
-            assert fast.stamp_ns == g.header.stamp.sec * 10**9 + g.header.stamp.nanosec
-            assert fast.frame_id == g.header.frame_id
-            assert (fast.x, fast.y, fast.z, fast.qx, fast.qy, fast.qz, fast.qw) == (
-                p.x, p.y, p.z, o.x, o.y, o.z, o.w)
-        elif name.endswith("MultiArray"):
-            assert list(fast) == list(g.data)
-        elif name.endswith("JointState"):
-            assert fast[1] == tuple(g.name) and list(fast[2]) == list(g.position)
-            assert list(fast[4]) == list(g.effort)
-        else:
-            assert fast == g.data
-    # another layout: the fast decoder refuses, the general one is used
+        for k in range(3):            # the first through the typestore, then by the layout
+            if k and hasattr(msg, "header"):
+                msg.header.stamp.nanosec += k
+            elif k:
+                msg.data = msg.data + k
+            data = bytes(ts.serialize_cdr(msg, name, little_endian=little_endian))
+            fast = decoders[name](data)
+            _agrees(fast, ts.deserialize_cdr(data, name), name)
+            if little_endian:         # the general decoder (mcap-ros2-support) reads LE
+                _agrees(fast, _general(name, data), name)
+        assert len(decoders[name].layouts) == 1
+    # another layout of the type, or not CDR: refused, the general decoder takes it
     with pytest.raises(NotFastCDR):
-        FAST_TYPES["std_msgs/msg/Float64"](b"\x00\x01\x00\x00" + b"\x00" * 12)
+        decoders["std_msgs/msg/Float64"](b"\x00\x01\x00\x00" + b"\x00" * 12)
     with pytest.raises(NotFastCDR):
-        FAST_TYPES["geometry_msgs/msg/PoseStamped"](b"\x00\x07\x00\x00" + b"\x00" * 80)
+        decoders["geometry_msgs/msg/PoseStamped"](b"\x00\x07\x00\x00" + b"\x00" * 80)
+    with pytest.raises(NotFastCDR):          # a Float64 padded with a float64 more
+        decoders["std_msgs/msg/Float64"](bytes(ts.serialize_cdr(fl, "std_msgs/msg/Float64"))
+                                         + b"\x00" * 8)
+
+
+def _agrees(fast, g, name):
+    if name.endswith("PoseStamped"):
+        p, o = g.pose.position, g.pose.orientation
+        assert fast.stamp_ns == g.header.stamp.sec * 10**9 + g.header.stamp.nanosec
+        assert fast.frame_id == g.header.frame_id
+        assert (fast.x, fast.y, fast.z, fast.qx, fast.qy, fast.qz, fast.qw) == (
+            p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+    elif name.endswith("MultiArray"):
+        assert list(fast) == list(g.data)
+    elif name.endswith("JointState"):
+        assert fast[0] == g.header.stamp.sec * 10**9 + g.header.stamp.nanosec
+        assert fast[1] == tuple(g.name) and list(fast[2]) == list(g.position)
+        assert list(fast[3]) == list(g.velocity) and list(fast[4]) == list(g.effort)
+    else:
+        assert fast == g.data
 
 
 def test_between_samples_streams_what_one_batch_gives():

@@ -47,7 +47,7 @@ from ..nodes import diag as _diag
 from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
-from .fastcdr import FAST_TYPES, Pose
+from .decoding import Pose, fast_decoders
 from ..recording.timeline import Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
@@ -363,7 +363,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     wanted = [roles[r] for r in handlers if r in roles]
     role_of = {v: k for k, v in roles.items()}
     read: dict = {}                # messages read per topic, against the index's counts
-    for m in reader.messages(wanted, fast=FAST_TYPES):
+    for m in reader.messages(wanted, fast=fast_decoders()):
         read[m.topic] = read.get(m.topic, 0) + 1
         handlers[role_of[m.topic]](m)
     result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)

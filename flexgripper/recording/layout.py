@@ -15,6 +15,7 @@ library's exact bytes; ``test_recording`` checks it on random messages too.
 
 from __future__ import annotations
 
+import struct
 from array import array
 
 import numpy as np
@@ -43,16 +44,20 @@ class Layout:
 
     ``values(msg)``: the numeric fields as a tuple; ``fits(msg)``: whether msg has the
     prototype's strings and sequence lengths; ``encode(rows)``: CDR bytes of N messages
-    given their values, (N, size) uint8, each row what ``to_cdr`` gives.
+    given their values, (N, size) uint8, each row what ``to_cdr`` gives; ``decode(data)``:
+    the values back from one message's bytes (None if they are of another shape).
+    ``message``: the prototype, a message of this shape (its strings are every one's).
     """
 
-    def __init__(self, proto, leaves, values, shape, blocks):
+    def __init__(self, proto, leaves, values, shape, offsets):
+        self.message = proto
         self.prototype = np.frombuffer(msgs.to_cdr(proto), dtype=np.uint8)
         self.size = self.prototype.size
         self.leaves = leaves                 # (expression, .msg type) per value
         self.values, self._shape_of = values, shape
         self._shape = shape(proto)
-        self._blocks = blocks                # (first value, count, byte offset, dtype)
+        self._blocks = _blocks(leaves, offsets)   # (first value, count, offset, dtype)
+        self._struct, self._fixed = _reader(leaves, offsets, self.prototype.tobytes())
 
     @classmethod
     def learn(cls, msg) -> "Layout | None":
@@ -72,7 +77,7 @@ class Layout:
         offsets = [_offset(proto, e, t) for e, t in leaves]
         if any(o is None for o in offsets):
             return None
-        layout = cls(proto, leaves, values, shape, _blocks(leaves, offsets))
+        layout = cls(proto, leaves, values, shape, offsets)
         if layout.encode([values(proto)]).tobytes() != layout.prototype.tobytes():
             return None
         return layout
@@ -82,6 +87,18 @@ class Layout:
             return self._shape_of(msg) == self._shape
         except IndexError:                  # a sequence of messages shorter than ours
             return False
+
+    def decode(self, data) -> tuple | None:
+        """The values of one message of this shape from its CDR bytes, or None when the
+        bytes are not of this shape (another length, byte order, string or sequence
+        length). Up to 3 bytes of end padding (the encapsulation options) are allowed."""
+        extra = len(data) - self.size
+        if not 0 <= extra <= 3 or data[3] & 3 != extra:      # padding as the options say
+            return None
+        for a, b, want in self._fixed:
+            if data[a:b] != want:
+                return None
+        return self._struct.unpack_from(data)
 
     def encode(self, rows) -> np.ndarray:
         """(N, size) uint8: the CDR bytes of the N messages whose values are ``rows``: N
@@ -174,6 +191,27 @@ def _compile_setter(expr: str):
     namespace: dict = {}
     exec(f"def set(m, v):\n    {expr} = v\n", namespace)     # noqa: S102 -- built above
     return namespace["set"]
+
+
+_CODES = {"float64": "d", "float32": "f", "int32": "i", "uint32": "I", "int16": "h",
+          "uint16": "H", "int8": "b", "uint8": "B", "char": "B"}
+
+
+def _reader(leaves, offsets, proto: bytes):
+    """A struct reading the values at their offsets, and the spans of bytes that are not
+    values (start, end, the prototype's bytes), the encapsulation options left out."""
+    fmt, pos, fixed = "<", 0, []
+    for (_, base), off in zip(leaves, offsets):
+        fmt += "x" * (off - pos) + _CODES[base]
+        if off > pos:
+            fixed.append((pos, off))
+        pos = off + np.dtype(_NUMERIC[base]).itemsize
+    if pos < len(proto):
+        fixed.append((pos, len(proto)))
+    spans = []
+    for a, b in fixed:                       # bytes 2-3: options (the end padding's count)
+        spans += [(x, y) for x, y in ((a, min(b, 2)), (max(a, 4), b)) if x < y]
+    return struct.Struct(fmt), [(a, b, proto[a:b]) for a, b in spans]
 
 
 def _blocks(leaves, offsets):

@@ -134,7 +134,7 @@ class BagReader:
                  decode: bool = True, fast: dict | None = None) -> Iterator[BagMessage]:
         """Messages on ``topics`` (all if None) with start_ns <= log time < end_ns [ns], in
         file order; ``decode=False`` yields the raw CDR bytes (fast). ``fast``: ROS type ->
-        a decoder of the CDR bytes tried first (``flexgripper.analysis.fastcdr``); when it
+        a decoder of the CDR bytes tried first (``flexgripper.analysis.decoding``); when it
         raises ValueError the message is decoded the general way."""
         wanted = {topics} if isinstance(topics, str) else (
             None if topics is None else set(topics))
