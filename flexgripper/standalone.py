@@ -103,12 +103,15 @@ class RunLog:
     def command(self, t: float, values) -> None:
         self.force_picture.add(t, values[0])
         i = bisect.bisect_right(self.segments, t) - 1
-        for k in ((i,) if i >= 0 else ()):
-            old = self.segment_peak[k]
-            self.segment_peak[k] = list(values) if old is None else list(map(max, old,
-                                                                             values))
-        self.peak_force = list(values) if self.peak_force is None else \
-            list(map(max, self.peak_force, values))
+        if i >= 0:
+            if self.segment_peak[i] is None:
+                self.segment_peak[i] = list(values)
+            else:
+                _raise_to(self.segment_peak[i], values)
+        if self.peak_force is None:
+            self.peak_force = list(values)
+        else:
+            _raise_to(self.peak_force, values)
         if self.kept(t):
             self.cmd_t.append(t)
             self.cmd.extend(values)
@@ -121,6 +124,13 @@ class RunLog:
         n = len(self.cmd_t)
         out["cmd"] = out["cmd"].reshape(n, -1) if n else np.empty((0, 1))
         return out
+
+
+def _raise_to(peaks: list, values) -> None:
+    """peaks[j] = max(peaks[j], values[j]), in place."""
+    for j, v in enumerate(values):
+        if v > peaks[j]:
+            peaks[j] = v
 
 
 class Standalone:

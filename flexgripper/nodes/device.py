@@ -122,6 +122,7 @@ class DeviceNode:
         ctrl, axis = model.spec.controlled_output
         self.point_name = ctrl
         self.rest = {o.name: tuple(map(float, o.point)) for o in model.spec.outputs}
+        self._rest_xy = self.rest[ctrl][:2]
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0
@@ -131,7 +132,9 @@ class DeviceNode:
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
         self._state_map = self._build_state_map()
-        self._markers = None              # built at the first markers message
+        self._markers = None              # the drawing's template, built before the loop
+        if params.get("marker_rate", 0) > 0:  # starts: 10 ms once, an overrun inside it
+            self._markers = MarkerTemplate(model, self.point_name, self.frame)
         self._reuse = (self._new_state_messages() if reuse_messages else None)
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
@@ -212,7 +215,7 @@ class DeviceNode:
             self.log("info", f"good command again after {self._bad_burst} malformed force "
                              f"commands in a row")
         self._bad_burst = 0
-        if status.saturated.any():
+        if True in status.saturated.tolist():
             self.saturation_events += 1
         return True
 
@@ -373,7 +376,7 @@ class DeviceNode:
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
         js, pc = self._reuse or self._new_state_messages()
-        y = self._state_map @ self.sim.z
+        y = array("d", (self._state_map @ self.sim.z).tobytes())
         n = len(self.names)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if not 0 <= sec < 2**31:
@@ -381,14 +384,14 @@ class DeviceNode:
         for stamp in (js.header.stamp, pc.header.stamp):
             _set(stamp, "sec", sec)
             _set(stamp, "nanosec", nanosec)
-        _set(js, "position", array("d", y[:n].tobytes()))
-        _set(js, "velocity", array("d", y[n:2 * n].tobytes()))
-        _set(js, "effort", array("d", y[2 * n:3 * n].tobytes()))
-        rest = self.rest[self.point_name]
-        dx, dy, th = y[3 * n:].tolist()
+        _set(js, "position", y[:n])
+        _set(js, "velocity", y[n:2 * n])
+        _set(js, "effort", y[2 * n:3 * n])
+        x0, y0 = self._rest_xy
+        dx, dy, th = y[3 * n:]
         p, q = pc.pose.position, pc.pose.orientation
-        _set(p, "x", rest[0] + dx)
-        _set(p, "y", rest[1] + dy)
+        _set(p, "x", x0 + dx)
+        _set(p, "y", y0 + dy)
         _set(p, "z", 0.0)
         _set(q, "z", math.sin(0.5 * th))
         _set(q, "w", math.cos(0.5 * th))

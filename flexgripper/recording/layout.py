@@ -74,7 +74,7 @@ class Layout:
         values = _compile(f"({''.join(p + ', ' for p in parts)})")
         shape = _compile(f"({''.join(p + ', ' for p in shape_parts)})")
         proto = msgs.from_dict(type_name, msgs.to_dict(msg))
-        offsets = [_offset(proto, e, t) for e, t in leaves]
+        offsets = _offsets(proto, leaves)
         if any(o is None for o in offsets):
             return None
         layout = cls(proto, leaves, values, shape, offsets)
@@ -165,6 +165,40 @@ def _leaf(base: str, expr: str, leaves: list, shape: list) -> bool:
 
 def _compile(body: str):
     return eval(f"lambda m: {body}", {})       # noqa: S307 -- expressions built above
+
+
+def _offsets(proto, leaves) -> list:
+    """Each field's byte offset: all at once where each 4- or 8-byte field, given a value
+    whose bytes say which field it is, is found exactly once in one encoding; the others
+    (and any not found once) one at a time by :func:`_offset`. The layout's final check
+    (its encoding of the prototype is the library's) stands behind both."""
+    setters = [_compile_setter(e) for e, _ in leaves]
+    old = [eval(e, {"m": proto}) for e, _ in leaves]            # noqa: S307
+    marks = [_unique_mark(i, base) for i, (_, base) in enumerate(leaves)]
+    try:
+        for setter, (value, _) in zip(setters, marks):
+            if value is not None:
+                setter(proto, value)
+        data = msgs.to_cdr(proto)
+    finally:
+        for setter, value in zip(setters, old):
+            setter(proto, value)
+    out = []
+    for (expr, base), (_, pattern) in zip(leaves, marks):
+        at = data.find(pattern) if pattern else -1
+        if at < 0 or data.find(pattern, at + 1) >= 0:
+            at = _offset(proto, expr, base)
+        out.append(at)
+    return out
+
+
+def _unique_mark(i: int, base: str):
+    """(value, its bytes) telling field i apart, for 4- and 8-byte types; (None, b"")."""
+    size = np.dtype(_NUMERIC[base]).itemsize
+    if size < 4 or i >= 1 << 16:
+        return None, b""
+    pattern = (b"\xa5\x5a" + i.to_bytes(2, "little") + b"\x3c\xc3\x69\x96")[:size]
+    return np.frombuffer(pattern, dtype=_NUMERIC[base])[0].item(), pattern
 
 
 def _offset(proto, expr: str, base: str) -> int | None:
