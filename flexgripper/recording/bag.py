@@ -313,6 +313,7 @@ class BagWriter:
         self._mcap = McapStream(self._file, profile="ros2", library=_library(),
                                 compression=compression, chunk_size=chunk_size)
         self._layouts: dict[str, Layout | None] = {}      # learnt from a topic's first
+        self._fast: dict[str, tuple] = {}                 # topic -> class, channel, layout
         self._run = {**run, "flexgripper_version": run.get("flexgripper_version", __version__)}
         self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
         self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
@@ -366,19 +367,23 @@ class BagWriter:
         A topic whose messages keep the shape of its first (the same strings and sequence
         lengths) is kept as values and encoded a chunk at a time
         (:mod:`~flexgripper.recording.layout`); any other message is encoded now."""
+        fast = self._fast.get(topic)               # (class, channel, layout) once learnt
+        if fast is not None and type(msg) is fast[0] and fast[2].fits(msg) and \
+                not self._closed:
+            log_t, pub_t = self._times(log_time_ns, publish_time_ns)
+            layout = fast[2]
+            self._note(topic, log_t, self._mcap.add_values(fast[1], layout,
+                                                           layout.values(msg), log_t, pub_t))
+            return
         cls, _, channel = self._topic(topic)
         if type(msg) is not cls:
             raise InputError(f"expects {cls.ROS_TYPE}, got {type(msg).__name__}",
                              where=f"topic {topic!r}")
-        layout = self._layouts.get(topic, False)
-        if layout is False:
-            layout = self._layouts[topic] = Layout.learn(msg)
-        if layout is None or not layout.fits(msg):
-            self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
-            return
-        log_t, pub_t = self._times(log_time_ns, publish_time_ns)
-        self._note(topic, log_t, self._mcap.add_values(channel, layout, layout.values(msg),
-                                                       log_t, pub_t))
+        if topic not in self._layouts:
+            self._layouts[topic] = layout = Layout.learn(msg)
+            if layout is not None:
+                self._fast[topic] = (cls, channel, layout)
+        self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
 
     def write_cdr(self, topic: str, data: bytes, log_time_ns: int,
                   publish_time_ns: int | None = None):
