@@ -17,6 +17,18 @@ def _private_fem_cache(tmp_path_factory):
         os.environ["FLEXGRIPPER_CACHE"] = old
 
 
+def closed_loop_run(bag, setpoints, duration):
+    """A closed-loop run of the standalone device recorded to ``bag``, setpoints (time [s],
+    value [m]); returns the runner (its own log is the known answer)."""
+    from flexgripper.standalone import Standalone, controller_parameters
+
+    with Standalone(record=bag, controller=controller_parameters()) as s:
+        for t, v in setpoints:
+            s.setpoint_at(t, v)
+        s.run(duration)
+    return s
+
+
 @pytest.fixture()
 def ros(request):
     """An rclpy context on the test module's ``ROS_DOMAIN`` (77 by default), with a

@@ -7,6 +7,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import closed_loop_run
 
 from flexgripper import msgs as m
 from flexgripper.analysis import step_metrics
@@ -32,10 +33,7 @@ END = 0.13
 def closed_loop(tmp_path_factory):
     """A closed-loop run of the standalone device; its own log is the known answer."""
     bag = tmp_path_factory.mktemp("cl") / "run"
-    with Standalone(record=bag, controller=controller_parameters()) as s:
-        for t, v in SETPOINTS:
-            s.setpoint_at(t, v)
-        s.run(END)
+    s = closed_loop_run(bag, SETPOINTS, END)
     return bag, s
 
 

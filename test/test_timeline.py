@@ -5,6 +5,7 @@ over [t_k, t_k+1), a setpoint is dated by when it was published, not received.""
 
 import numpy as np
 import pytest
+from conftest import closed_loop_run
 
 from flexgripper import msgs as m
 from flexgripper.analysis.replay import analyze
@@ -13,7 +14,6 @@ from flexgripper.errors import InputError
 from flexgripper.recording import BagReader, BagWriter
 from flexgripper.recording.timeline import (Clock, build_timeline, command_slots, fit_grid,
                                             held)
-from flexgripper.standalone import Standalone, controller_parameters
 
 SETPOINTS = [(0.01, 2e-5), (0.05, 3e-5)]
 
@@ -43,11 +43,7 @@ def assert_same_instants(rec, a):
 @pytest.fixture(scope="module")
 def closed_loop(tmp_path_factory):
     bag = tmp_path_factory.mktemp("tl") / "run"
-    with Standalone(record=bag, controller=controller_parameters()) as s:
-        for t, v in SETPOINTS:
-            s.setpoint_at(t, v)
-        s.run(0.08)
-    return bag, s.log.arrays()
+    return bag, closed_loop_run(bag, SETPOINTS, 0.08).log.arrays()
 
 
 def test_a_standalone_run_has_one_timeline(closed_loop):
