@@ -25,6 +25,8 @@ def held_rms(t, f, end):
     """RMS over time of a force held from each command to the next (and the last to end)."""
     dt = np.diff(np.r_[t, end])
     return math.sqrt(np.sum(f ** 2 * dt) / (end - t[0]))
+
+
 SETPOINTS = [(0.01, 2e-5), (0.05, 3e-5), (0.09, 1e-5)]
 END = 0.13
 

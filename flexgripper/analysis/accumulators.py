@@ -80,8 +80,8 @@ class Envelope:
         out = {"t": np.r_[self._t[:n], [self._ot] * k],
                "min": np.r_[self._lo[:n], [self._olo] * k],
                "max": np.r_[self._hi[:n], [self._ohi] * k]}
-        out["mean"] = np.r_[self._sum[:n], [self._osum] * k] / np.r_[self._n[:n],
-                                                                      [self._open] * k]
+        counts = np.r_[self._n[:n], [self._open] * k]
+        out["mean"] = np.r_[self._sum[:n], [self._osum] * k] / counts
         return out
 
 

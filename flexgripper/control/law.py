@@ -72,8 +72,8 @@ class ControlLaw:
         self._ff, self._ref = tuple(map(float, d.ff)), tuple(map(float, d.ref))
         self._num, self._den = tuple(map(float, self.r_num)), tuple(map(float, self.r_den[1:]))
         self._u_min, self._u_max = float(d.u_min), float(d.u_max)
-        self.r_hist = deque([0.0] * max(d.ff.size, d.ref.size), maxlen=max(d.ff.size,
-                                                                             d.ref.size))
+        n = max(d.ff.size, d.ref.size)
+        self.r_hist = deque([0.0] * n, maxlen=n)
         self.e_hist = deque([0.0] * self.r_num.size, maxlen=self.r_num.size)
         self.v_hist = deque([0.0] * (self.r_den.size - 1), maxlen=self.r_den.size - 1)
         self.w = 0.0                               # integrator output

@@ -425,8 +425,9 @@ class DeviceNode:
             return diag.status(m, name, level, message, hw, values)
 
         if self.sim.yielded:
-            lvl, msg = S.ERROR, (f"a hinge went past its yield strength (peak {self.sim.peak_stress_ratio:.3f} "
-                                 f"of yield since reset): outside the linear model's validity")
+            lvl, msg = S.ERROR, (f"a hinge went past its yield strength (peak "
+                                 f"{self.sim.peak_stress_ratio:.3f} of yield since reset): "
+                                 f"outside the linear model's validity")
         elif peak > 0.8:
             lvl, msg = S.WARN, f"stress at {peak:.3f} of yield"
         else:

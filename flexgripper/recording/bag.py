@@ -209,7 +209,8 @@ def _prepare_folder(bag_dir: Path, overwrite: bool) -> None:
         entries = sorted(bag_dir.iterdir())
         if entries and not overwrite:
             raise InputError("folder exists and is not empty (a bag is already there?); "
-                             "choose a new folder or overwrite it (--overwrite)", where=str(bag_dir))
+                             "choose a new folder or overwrite it (--overwrite)",
+                             where=str(bag_dir))
         ours = [e for e in entries if e.is_file() and (
             e.name in ("metadata.yaml", ".metadata.yaml.tmp") or e.suffix == ".mcap")]
         others = [e.name for e in entries if e not in ours]
