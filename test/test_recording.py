@@ -698,15 +698,19 @@ def _library_copy(msg):
     return JAZZY.deserialize_cdr(m.to_cdr(msg), type(msg).ROS_TYPE)
 
 
-def test_batched_chunks_read_back_in_order_with_their_indexes(tmp_path):
+@pytest.mark.parametrize("shuffled", [False, True])
+def test_batched_chunks_read_back_in_order_with_their_indexes(tmp_path, shuffled):
     """Fixed-shape messages (kept as values) and others (bytes) interleaved over many
-    chunks: mcap's reader and rosbags give every message back in the order written, with
-    its times and bytes; each message index entry points at its message in the chunk."""
+    chunks, at a steady pace or in random order: mcap's reader and rosbags give every
+    message back in the order written, with its times and bytes; each message index entry
+    points at its message in the chunk."""
     from mcap.stream_reader import StreamReader
     from mcap.records import MessageIndex
 
     rng = np.random.default_rng(8)
     batch = _random_messages(rng, 300)
+    if shuffled:
+        batch = [batch[k] for k in rng.permutation(len(batch))]
     topics = {"sensor_msgs/msg/JointState": JS, "std_msgs/msg/Float64MultiArray": FC,
               "geometry_msgs/msg/PoseStamped": "/gripper/point_c",
               "std_msgs/msg/Float64": "/gripper/setpoint"}
