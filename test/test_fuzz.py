@@ -227,3 +227,82 @@ def test_damaged_recordings_are_never_analysed_silently(small_bag, tmp_path_fact
     read = a.timing["point_c_samples"]
     if read < recorded:
         assert a.damaged or a.truncated or a.problems, (read, a.problems)
+
+
+# --------------------------------------------------------------------------------------------
+# the recording's learnt layouts: any shape, any values, any interleaving, byte for byte
+
+_NAME = st.text(alphabet="abcxyz_0", min_size=0, max_size=6)
+_F64 = st.floats(allow_nan=False, allow_infinity=True, width=64)
+
+
+@st.composite
+def _message(draw):
+    from flexgripper import msgs
+
+    kind = draw(st.sampled_from(["js", "pc", "fc", "f"]))
+    if kind == "f":
+        return msgs.Float64(data=draw(_F64))
+    if kind == "fc":
+        return msgs.Float64MultiArray(data=draw(st.lists(_F64, max_size=3)))
+    header = msgs.Header(frame_id=draw(_NAME))
+    header.stamp.sec = draw(st.integers(0, 2**31 - 1))
+    header.stamp.nanosec = draw(st.integers(0, 2**32 - 1))
+    if kind == "pc":
+        m = msgs.PoseStamped(header=header)
+        m.pose.position.x, m.pose.orientation.w = draw(_F64), draw(_F64)
+        return m
+    n = draw(st.integers(0, 4))
+    return msgs.JointState(header=header, name=draw(st.lists(_NAME, min_size=n, max_size=n)),
+                           position=draw(st.lists(_F64, min_size=n, max_size=n)),
+                           effort=draw(st.lists(_F64, max_size=2)))
+
+
+@given(batch=st.lists(_message(), min_size=1, max_size=60),
+       chunk=st.sampled_from([1024, 2048, 1 << 20]))
+@settings(max_examples=60 if os.environ.get("HYPOTHESIS_PROFILE") != "long" else 1000)
+def test_recorded_messages_come_back_byte_for_byte_and_decode_as_the_library(
+        tmp_path_factory, batch, chunk):
+    """Whatever the shapes (the first of a topic learnt, later ones of another shape
+    encoded by the library), values and chunk size: the bag holds each message's library
+    bytes in the order written, and the replay's decoders give the library's values."""
+    from mcap.reader import make_reader
+
+    from flexgripper import msgs
+    from flexgripper.analysis.decoding import NotFastCDR, fast_decoders
+    from flexgripper.recording import BagWriter
+
+    path = tmp_path_factory.mktemp("lay") / "b"
+    topic = {t: f"/t{i}" for i, t in enumerate(["sensor_msgs/msg/JointState",
+                                                "geometry_msgs/msg/PoseStamped",
+                                                "std_msgs/msg/Float64MultiArray",
+                                                "std_msgs/msg/Float64"])}
+    with BagWriter(path, chunk_size=chunk) as bag:
+        for t, name in topic.items():
+            bag.add_topic(name, t)
+        for i, msg in enumerate(batch):
+            bag.write(topic[type(msg).ROS_TYPE], msg, i, i)
+    with open(path / "b_0.mcap", "rb") as f:
+        got = [(c.topic, g.log_time, g.data)
+               for _, c, g in make_reader(f).iter_messages(log_time_order=False)]
+    want = [(topic[type(x).ROS_TYPE], i, msgs.to_cdr(x)) for i, x in enumerate(batch)]
+    assert got == want
+    decoders = fast_decoders()
+    for (_, _, data), x in zip(got, batch):
+        try:
+            value = decoders[type(x).ROS_TYPE](data)
+        except NotFastCDR:
+            continue                               # the general decoder's turn
+        ref = msgs.from_cdr(type(x), data)
+        if isinstance(x, msgs.Float64):
+            assert value == ref.data
+        elif isinstance(x, msgs.Float64MultiArray):
+            assert list(value) == list(ref.data)
+        elif isinstance(x, msgs.PoseStamped):
+            assert (value.frame_id, value.x, value.qw) == (ref.header.frame_id,
+                                                           ref.pose.position.x,
+                                                           ref.pose.orientation.w)
+            assert value.stamp_ns == msgs.to_ns(ref.header.stamp)
+        else:
+            assert value[1] == tuple(ref.name) and list(value[2]) == list(ref.position)
+            assert list(value[4]) == list(ref.effort)
