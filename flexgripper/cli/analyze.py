@@ -119,11 +119,26 @@ def run(args) -> int:
 # ------------------------------------------------------------------------------- text
 
 def _g(v, scale=1.0, fmt="{:.4g}", none="--"):
+    """``v * scale`` in ``fmt``, or ``none`` when it is missing or not finite."""
     return none if v is None or (isinstance(v, float) and not math.isfinite(v)) else \
         fmt.format(v * scale)
 
 
+def _count(v) -> str:
+    """A count reported by the device or the controller, '--' when it never reported it."""
+    return _g(v, fmt="{:.0f}")
+
+
 def describe(a) -> str:
+    """The analysis as the text report of ``flexgripper analyze``."""
+    lines = (_recording_lines(a) + _response_lines(a) + _device_lines(a) + _timing_lines(a)
+             + _identification_lines(a) + _resimulation_lines(a))
+    lines += [f"note: {n}" for n in a.notes]
+    return "\n".join(lines)
+
+
+def _recording_lines(a) -> list[str]:
+    """The recording: its files, messages, metadata, topics and the problems found in it."""
     s = a.summary
     lines = [f"recording: {a.path}  ({', '.join(Path(f).name for f in s['files'])})",
              f"  {s['messages']} messages over {s['duration']:.6g} s"
@@ -138,19 +153,16 @@ def describe(a) -> str:
         lines.append(f"  {name:<{width}} {t['count']:>9}  {rate}  {t['type']}")
     for p in a.problems[1:] if a.truncated else a.problems:
         lines.append(f"  problem: {p}")
-    lines.append(f"\npoint {a.axis} as displacement from {a.origin['source']}")
+    return lines
+
+
+def _response_lines(a) -> list[str]:
+    """Point C's response: the setpoint changes' metrics, the tracking error and the force."""
+    lines = [f"\npoint {a.axis} as displacement from {a.origin['source']}"]
     if a.steps:
         lines.append("  setpoint change [um]      t [s] |  rise ms  overshoot  settle ms"
                      "    ss error")
-        for r in a.steps:
-            head = (f"  {r['from'] * 1e6:9.3f} -> {r['to'] * 1e6:9.3f}  {r['time']:9.4f} |")
-            if "overshoot" in r:
-                head += (f" {_g(r['rise_time'], 1e3, '{:8.2f}'):>8} "
-                         f"{r['overshoot']:9.2f}% {_g(r['settling_time'], 1e3, '{:10.2f}'):>10}"
-                         f"  {r['steady_state_error']:9.4f}%")
-            if r.get("note"):
-                head += f"  ({r['note']})"
-            lines.append(head)
+        lines += [_step_line(r) for r in a.steps]
     else:
         lines.append("  no setpoint change recorded")
     t = a.tracking
@@ -166,61 +178,95 @@ def describe(a) -> str:
     if e["non_finite_commands"]:
         lines.append(f"  {e['non_finite_commands']} non-finite force command(s) in the "
                      "recording (the device refuses them)")
+    return lines
+
+
+def _step_line(r) -> str:
+    """One setpoint change's row: from, to [um], time [s] and its metrics when it has any."""
+    line = f"  {r['from'] * 1e6:9.3f} -> {r['to'] * 1e6:9.3f}  {r['time']:9.4f} |"
+    if "overshoot" in r:
+        line += (f" {_g(r['rise_time'], 1e3, '{:8.2f}'):>8} "
+                 f"{r['overshoot']:9.2f}% {_g(r['settling_time'], 1e3, '{:10.2f}'):>10}"
+                 f"  {r['steady_state_error']:9.4f}%")
+    if r.get("note"):
+        line += f"  ({r['note']})"
+    return line
+
+
+def _device_lines(a) -> list[str]:
+    """What the device and the controller reported: stress, saturations, refusals."""
     d = a.device
-    lines.append(f"\ndevice ({d['diagnostics_messages']} diagnostics reports): peak stress "
-                 f"ratio {_g(d['peak_stress_ratio'], fmt='{:.3f}')} of yield"
-                 + (" -- YIELDED" if d["yielded"] else "")
-                 + f", saturation events {_g(d['saturation_events'], fmt='{:.0f}')}, refused "
-                 f"commands {_g(d['refused_commands'], fmt='{:.0f}')}")
+    lines = [f"\ndevice ({d['diagnostics_messages']} diagnostics reports): peak stress "
+             f"ratio {_g(d['peak_stress_ratio'], fmt='{:.3f}')} of yield"
+             + (" -- YIELDED" if d["yielded"] else "")
+             + f", saturation events {_count(d['saturation_events'])}, refused "
+             f"commands {_count(d['refused_commands'])}"]
     if d["hinge_peak_stress_ratio"]:
         lines.append("  per hinge (at the reports): " + ", ".join(
             f"{h} {v:.3f}" for h, v in d["hinge_peak_stress_ratio"].items()))
     c = a.controller
     if c["last_report"]:
-        lines.append(f"controller: refused setpoints {_g(c['refused_setpoints'], fmt='{:.0f}')}, "
-                     f"saturation events {_g(c['saturation_events'], fmt='{:.0f}')}")
+        lines.append(f"controller: refused setpoints {_count(c['refused_setpoints'])}, "
+                     f"saturation events {_count(c['saturation_events'])}")
+    return lines
+
+
+def _timing_lines(a) -> list[str]:
+    """The timing of point C's samples and the real-time factor the device reported."""
     tm = a.timing
-    if tm["point_c_samples"]:
-        rtf = tm["real_time_factor_reported"]
-        lines.append(f"timing: {tm['point_c_samples']} point-C samples ({tm['sample_clock']}), "
-                     f"period {_g(tm['period_mean'], 1e3)} ms (mean), jitter "
-                     f"{_g(tm['period_jitter_std'], 1e6)} us RMS, range "
-                     f"[{_g(tm['period_min'], 1e3)}, {_g(tm['period_max'], 1e3)}] ms, "
-                     f"{tm['gaps']} gap(s); arrival jitter {_g(tm['arrival_jitter_std'], 1e6)} "
-                     "us RMS")
-        qs = tm.get("period_quantiles")
-        if qs:
-            lines.append("  sample intervals: " + ", ".join(
-                f"{k} {_g(v, 1e3)} ms" for k, v in qs.items()) + " (within 1 %)")
-        lines.append("  real-time factor reported by the device: "
-                     + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
-                        "report(s)" if rtf else "--")
-                     + f"; overruns {_g(tm['overruns'], fmt='{:.0f}')}"
-                     + (f"; lockstep, late commands {_g(tm['late_commands'], fmt='{:.0f}')}"
-                        if tm.get("step_mode") == "lockstep" else ""))
-    if a.identification:
-        r = a.identification["result"]
-        lines.append(f"\nidentified ({r['order']} poles, frequency hint: "
-                     f"{a.identification['frequency_hint']}): DC gain {r['dc_gain']:.6g} m/N, "
-                     "poles " + ", ".join(f"{p['frequency']:.6g} Hz zeta {p['damping_ratio']:.4g}"
-                                          for p in r["poles"])
-                     + f"; validation NRMSE {r['fit']['validation_nrmse_percent']:.3f} %")
-        comp = a.identification["comparison"]
-        if comp:
-            lines.append(f"  against the model: first mode {_g(_first(comp, 'frequency_error'), 100, '{:+.4f}')} % "
-                         f"in frequency, {_g(_first(comp, 'damping_error'), 100, '{:+.3f}')} % in damping; "
-                         f"DC gain {_g(comp.get('dc_gain_error'), 100, '{:+.4f}')} %")
-    if a.resimulation:
-        r = a.resimulation
-        lines.append(f"\nre-simulated ({r['engine']}): {r['samples']} samples; recorded - "
-                     f"model: RMS {_g(r['rms_difference'], 1e6)} um, max "
-                     f"{_g(r['max_difference'], 1e6)} um ({_g(r['max_difference_of_peak'], 100)} "
-                     f"% of the peak), fit {_g(r['fit_nrmse_percent'], fmt='{:.4f}')} %; "
-                     f"model's peak stress ratio {r['model_peak_stress_ratio']:.3f} (between "
-                     "samples included)")
-    for n in a.notes:
-        lines.append(f"note: {n}")
-    return "\n".join(lines)
+    if not tm["point_c_samples"]:
+        return []
+    rtf = tm["real_time_factor_reported"]
+    lines = [f"timing: {tm['point_c_samples']} point-C samples ({tm['sample_clock']}), "
+             f"period {_g(tm['period_mean'], 1e3)} ms (mean), jitter "
+             f"{_g(tm['period_jitter_std'], 1e6)} us RMS, range "
+             f"[{_g(tm['period_min'], 1e3)}, {_g(tm['period_max'], 1e3)}] ms, "
+             f"{tm['gaps']} gap(s); arrival jitter {_g(tm['arrival_jitter_std'], 1e6)} "
+             "us RMS"]
+    qs = tm.get("period_quantiles")
+    if qs:
+        lines.append("  sample intervals: " + ", ".join(
+            f"{k} {_g(v, 1e3)} ms" for k, v in qs.items()) + " (within 1 %)")
+    lines.append("  real-time factor reported by the device: "
+                 + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
+                    "report(s)" if rtf else "--")
+                 + f"; overruns {_count(tm['overruns'])}"
+                 + (f"; lockstep, late commands {_count(tm['late_commands'])}"
+                    if tm.get("step_mode") == "lockstep" else ""))
+    return lines
+
+
+def _identification_lines(a) -> list[str]:
+    """The identified model and its errors against the mechanism's, with --identify."""
+    if not a.identification:
+        return []
+    r = a.identification["result"]
+    lines = [f"\nidentified ({r['order']} poles, frequency hint: "
+             f"{a.identification['frequency_hint']}): DC gain {r['dc_gain']:.6g} m/N, "
+             "poles " + ", ".join(f"{p['frequency']:.6g} Hz zeta {p['damping_ratio']:.4g}"
+                                  for p in r["poles"])
+             + f"; validation NRMSE {r['fit']['validation_nrmse_percent']:.3f} %"]
+    comp = a.identification["comparison"]
+    if comp:
+        frequency = _g(_first(comp, "frequency_error"), 100, "{:+.4f}")
+        damping = _g(_first(comp, "damping_error"), 100, "{:+.3f}")
+        lines.append(f"  against the model: first mode {frequency} % in frequency, "
+                     f"{damping} % in damping; "
+                     f"DC gain {_g(comp.get('dc_gain_error'), 100, '{:+.4f}')} %")
+    return lines
+
+
+def _resimulation_lines(a) -> list[str]:
+    """How far the recorded response is from the model's, with --resimulate."""
+    r = a.resimulation
+    if not r:
+        return []
+    return [f"\nre-simulated ({r['engine']}): {r['samples']} samples; recorded - "
+            f"model: RMS {_g(r['rms_difference'], 1e6)} um, max "
+            f"{_g(r['max_difference'], 1e6)} um ({_g(r['max_difference_of_peak'], 100)} "
+            f"% of the peak), fit {_g(r['fit_nrmse_percent'], fmt='{:.4f}')} %; "
+            f"model's peak stress ratio {r['model_peak_stress_ratio']:.3f} (between "
+            "samples included)"]
 
 
 def _first(comp: dict, key: str):
