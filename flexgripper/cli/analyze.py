@@ -286,77 +286,9 @@ def plot_analysis(a, folder) -> list[str]:
 
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    files = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=130)
-        plt.close(fig)
-        files.append(str(out / name))
-
-    y, f = a.series["y"], a.series["force"]
-    sp, st = a.series["setpoint"], a.series["stress"]
-
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    ax = axes[0]
-    if y["t"].size:
-        t0 = y["t"][0]
-        if a.series["y_bin_width"] > 1:
-            ax.fill_between(y["t"] - t0, y["min"] * 1e6, y["max"] * 1e6, color="C0",
-                            alpha=0.3, lw=0, label="point C (min-max per bin)")
-        ax.plot(y["t"] - t0, y["mean"] * 1e6, color="C0", lw=1.0,
-                label=f"point {a.axis}" + (" (bin mean)" if a.series["y_bin_width"] > 1
-                                            else ""))
-        if sp.size:
-            tt = np.r_[sp[:, 0], y["t"][-1]] - t0
-            vv = np.r_[sp[:, 1], sp[-1, 1]]
-            ax.step(tt, vv * 1e6, where="post", color="k", ls="--", lw=0.9, label="setpoint")
-        for r in a.steps:
-            if r.get("settling_time") is not None:
-                ts = r["time"] + r["settling_time"] - t0
-                ax.axvline(ts, color="C2", lw=0.6, alpha=0.7)
-                ax.annotate(f"{r['overshoot']:.2f} %\n{r['settling_time'] * 1e3:.1f} ms",
-                            (ts, r["to"] * 1e6), fontsize=7, color="C2",
-                            xytext=(3, 3), textcoords="offset points")
-        ax.set_ylabel("displacement [um]")
-        ax.legend(fontsize=8, loc="best")
-        ax.set_title(f"{Path(a.path).name}: point C and setpoint (green: 2 % settling, "
-                     "overshoot)", fontsize=9)
-        ax = axes[1]
-        if f["t"].size:
-            ax.step(f["t"] - t0, f["mean"], where="post", color="C1", lw=0.9,
-                    label="force command [N]")
-        ax.set_ylabel("force [N]")
-        ax.set_xlabel("time [s]")
-        ax2 = ax.twinx() if st.size or "resim_stress" in a.extras else None
-        if "resim_stress" in a.extras:
-            data = a.extras["data"]
-            tt = data.t + (y["t"][0] - t0 if y["t"].size else 0.0)
-            ax2.plot(tt, a.extras["resim_stress"], color="C3", lw=0.8, alpha=0.8,
-                     label="peak stress ratio per step (re-simulated)")
-        if st.size:
-            ax2.plot(st[:, 0] - t0, st[:, 1], "o", color="C3", ms=4,
-                     label="stress ratio at the device's reports")
-        if ax2 is not None:
-            ax2.set_ylabel("stress / yield", color="C3")
-            ax2.legend(fontsize=8, loc="upper right")
-        ax.legend(fontsize=8, loc="upper left")
-    save(fig, "response.png")
-
+    files = [_save(plt, _response_figure(plt, a), out / "response.png")]
     if "resim" in a.extras:
-        t, yr, ym = a.extras["resim"]
-        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        step = max(1, t.size // 20000)
-        axes[0].plot(t[::step], yr[::step] * 1e6, ".", ms=2, label="recorded")
-        axes[0].plot(t[::step], ym[::step] * 1e6, lw=0.8, label="re-simulated (model)")
-        axes[0].set_ylabel("point C [um]")
-        axes[0].legend(fontsize=8)
-        axes[0].set_title(f"recorded vs re-simulated: {a.resimulation['engine']}", fontsize=9)
-        axes[1].plot(t[::step], (yr - ym)[::step] * 1e6, lw=0.8, color="C3")
-        axes[1].set_ylabel("recorded - model [um]")
-        axes[1].set_xlabel("time [s]")
-        save(fig, "resimulation.png")
-
+        files.append(_save(plt, _resimulation_figure(plt, a), out / "resimulation.png"))
     if "identified" in a.extras:
         from .identify import plot_bode
 
@@ -364,3 +296,90 @@ def plot_analysis(a, folder) -> list[str]:
         plot_bode(str(path), a.extras["identified"], a.extras.get("model"))
         files.append(str(path))
     return files
+
+
+def _save(plt, fig, path) -> str:
+    """Write ``fig`` as a PNG at ``path``, close it, and return the path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return str(path)
+
+
+def _response_figure(plt, a):
+    """Point C against the setpoint with the settling marked (top), the force command and
+    the stress ratio (bottom), over the recording's time from point C's first sample."""
+    y = a.series["y"]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    if y["t"].size:
+        t0 = y["t"][0]
+        _plot_point_c(axes[0], a, t0)
+        _plot_force_and_stress(axes[1], a, t0)
+    return fig
+
+
+def _plot_point_c(ax, a, t0) -> None:
+    """Point C [um] (the min-max band when samples were binned), the setpoint steps and,
+    per setpoint change, its 2 % settling time and overshoot."""
+    y, sp = a.series["y"], a.series["setpoint"]
+    binned = a.series["y_bin_width"] > 1
+    if binned:
+        ax.fill_between(y["t"] - t0, y["min"] * 1e6, y["max"] * 1e6, color="C0",
+                        alpha=0.3, lw=0, label="point C (min-max per bin)")
+    ax.plot(y["t"] - t0, y["mean"] * 1e6, color="C0", lw=1.0,
+            label=f"point {a.axis}" + (" (bin mean)" if binned else ""))
+    if sp.size:
+        tt = np.r_[sp[:, 0], y["t"][-1]] - t0
+        vv = np.r_[sp[:, 1], sp[-1, 1]]
+        ax.step(tt, vv * 1e6, where="post", color="k", ls="--", lw=0.9, label="setpoint")
+    for r in a.steps:
+        if r.get("settling_time") is not None:
+            ts = r["time"] + r["settling_time"] - t0
+            ax.axvline(ts, color="C2", lw=0.6, alpha=0.7)
+            ax.annotate(f"{r['overshoot']:.2f} %\n{r['settling_time'] * 1e3:.1f} ms",
+                        (ts, r["to"] * 1e6), fontsize=7, color="C2",
+                        xytext=(3, 3), textcoords="offset points")
+    ax.set_ylabel("displacement [um]")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"{Path(a.path).name}: point C and setpoint (green: 2 % settling, "
+                 "overshoot)", fontsize=9)
+
+
+def _plot_force_and_stress(ax, a, t0) -> None:
+    """The force command [N] and, on a second axis, the stress ratio: per step of the
+    re-simulation (with --resimulate) and at the device's reports."""
+    f, st = a.series["force"], a.series["stress"]
+    if f["t"].size:
+        ax.step(f["t"] - t0, f["mean"], where="post", color="C1", lw=0.9,
+                label="force command [N]")
+    ax.set_ylabel("force [N]")
+    ax.set_xlabel("time [s]")
+    resimulated = "resim_stress" in a.extras
+    if st.size or resimulated:
+        ax2 = ax.twinx()
+        if resimulated:
+            ax2.plot(a.extras["data"].t, a.extras["resim_stress"], color="C3", lw=0.8,
+                     alpha=0.8, label="peak stress ratio per step (re-simulated)")
+        if st.size:
+            ax2.plot(st[:, 0] - t0, st[:, 1], "o", color="C3", ms=4,
+                     label="stress ratio at the device's reports")
+        ax2.set_ylabel("stress / yield", color="C3")
+        ax2.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left")
+
+
+def _resimulation_figure(plt, a):
+    """Recorded and re-simulated point C [um] (top) and their difference (bottom), at most
+    20000 points of each."""
+    t, yr, ym = a.extras["resim"]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    step = max(1, t.size // 20000)
+    axes[0].plot(t[::step], yr[::step] * 1e6, ".", ms=2, label="recorded")
+    axes[0].plot(t[::step], ym[::step] * 1e6, lw=0.8, label="re-simulated (model)")
+    axes[0].set_ylabel("point C [um]")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"recorded vs re-simulated: {a.resimulation['engine']}", fontsize=9)
+    axes[1].plot(t[::step], (yr - ym)[::step] * 1e6, lw=0.8, color="C3")
+    axes[1].set_ylabel("recorded - model [um]")
+    axes[1].set_xlabel("time [s]")
+    return fig
