@@ -8,9 +8,9 @@ import json
 import math
 import shlex
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-
 
 from ..errors import InputError
 from ..validate import time_step
@@ -142,18 +142,46 @@ def _describe_experiment(data) -> str:
     return text
 
 
+class _Inputs(NamedTuple):
+    """The identification's data, what it is validated on, and the model to compare with."""
+
+    data: object                 # the estimation data (IdentificationData)
+    validation: object           # a held-out fraction, or the validation data
+    validation_data: object      # the validation data when separate, else None
+    model: object                # the mechanism's model, or None
+    hints: object                # the frequency hints, as identify() takes them
+    hint_text: str               # and as the report states them
+    notes: list                  # what the report says first
+
+
+def check_order(order) -> None:
+    """Refuse a number of poles outside 2..8."""
+    if order is None or not 2 <= order <= 8:
+        raise InputError([f"--order: must be from 2 to 8, got {order}"])
+
+
 def run(args) -> int:
     from ..control.compare import compare_with_model
     from ..control.era import identify
-    from ..control.experiments import run_experiment
-    from ..control.identified import save_identified
-    from ..control.recorded import load_recording
-    from ..dynamics import Engine
-    from ..mechanism import load_model
-    from ..paths import resolve_mechanism
 
-    if args.order is None or not 2 <= args.order <= 8:
-        raise InputError([f"--order: must be from 2 to 8, got {args.order}"])
+    _check_options(args)
+    inputs = _from_recording(args) if _is_recording(args.source) else _from_experiments(args)
+    result = identify(inputs.data, args.order, validation=inputs.validation,
+                      feedthrough=args.feedthrough, frequency_hint=inputs.hints)
+    model = inputs.model
+    comparison = compare_with_model(result, model) if model is not None else None
+    files = _write_files(args, result, inputs)
+    if args.json:
+        print(json.dumps(_json_report(inputs, result, comparison, files), indent=2,
+                         default=_json_default))
+    else:
+        print(_text_report(inputs, result, comparison, files))
+    return 0
+
+
+def _check_options(args) -> None:
+    """The options' numbers, the frequency hint and the output paths, before any work."""
+    check_order(args.order)
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise InputError([f"--noise: must be a standard deviation >= 0 [m], got {args.noise}"])
     if args.dt is not None:
@@ -163,75 +191,101 @@ def run(args) -> int:
     _hints(args, None, 1.0)                    # refuse a bad --frequency-hint before any work
     output_file("-o", args.output, (".yaml", ".yml"))
     output_file("--plot", args.plot, (".png",))
-    model = None
-    messages = []
-    if _is_recording(args.source):
-        if args.noise:
-            raise InputError(["--noise: is for simulated experiments; a recording has its own"])
-        data = load_recording(args.source, dt=args.dt, force_topic=args.force_topic,
-                              point_topic=args.point_topic)
-        damage = data.provenance.get("damage")
-        if damage and not args.allow_damaged:
-            raise InputError([f"the recording is damaged: {'; '.join(damage)}. The "
-                              f"identification would leave those stretches out; add "
-                              f"--allow-damaged to accept that"], where=args.source)
-        if args.mechanism:
-            model = load_model(resolve_mechanism(args.mechanism))
-        else:
-            model = _recorded_model(args.source)
-            if model is not None:
-                messages.append(f"model to compare with: {model.spec.name}, from the "
-                                "recording's run metadata")
-        hints, hint_text = _hints(args, model, data.dt)
-        validation = args.validation
-        val_data = None
+
+
+def _from_recording(args) -> _Inputs:
+    """A recording's force and point C on a uniform grid, validated on its last
+    --validation fraction, compared with --mechanism or the mechanism recorded with it."""
+    from ..control.recorded import load_recording
+    from ..mechanism import load_model
+    from ..paths import resolve_mechanism
+
+    if args.noise:
+        raise InputError(["--noise: is for simulated experiments; a recording has its own"])
+    data = load_recording(args.source, dt=args.dt, force_topic=args.force_topic,
+                          point_topic=args.point_topic)
+    damage = data.provenance.get("damage")
+    if damage and not args.allow_damaged:
+        raise InputError([f"the recording is damaged: {'; '.join(damage)}. The "
+                          f"identification would leave those stretches out; add "
+                          f"--allow-damaged to accept that"], where=args.source)
+    notes = []
+    if args.mechanism:
+        model = load_model(resolve_mechanism(args.mechanism))
     else:
-        model = load_model(resolve_mechanism(args.source))
-        dt = 1e-4 if args.dt is None else args.dt
-        eng = Engine.build(model)
-        data = run_experiment(model, args.experiment, dt=dt, duration=args.duration,
-                              noise=args.noise, seed=args.seed, engine=eng)
-        val_data = run_experiment(model, "prbs", dt=dt,
-                                  duration=args.duration if args.experiment != "step" else None,
-                                  noise=args.noise, seed=args.seed + 1, engine=eng)
-        validation = val_data
-        hints, hint_text = _hints(args, model, dt)
-    result = identify(data, args.order, validation=validation, feedthrough=args.feedthrough,
-                      frequency_hint=hints)
-    comparison = compare_with_model(result, model) if model is not None else None
+        model = _recorded_model(args.source)
+        if model is not None:
+            notes.append(f"model to compare with: {model.spec.name}, from the "
+                         "recording's run metadata")
+    hints, hint_text = _hints(args, model, data.dt)
+    return _Inputs(data, args.validation, None, model, hints, hint_text, notes)
+
+
+def _from_experiments(args) -> _Inputs:
+    """--experiment on the simulated mechanism, validated on a second, independent PRBS
+    experiment (the next seed), compared with the mechanism itself."""
+    from ..control.experiments import run_experiment
+    from ..dynamics import Engine
+    from ..mechanism import load_model
+    from ..paths import resolve_mechanism
+
+    model = load_model(resolve_mechanism(args.source))
+    dt = 1e-4 if args.dt is None else args.dt
+    eng = Engine.build(model)
+    data = run_experiment(model, args.experiment, dt=dt, duration=args.duration,
+                          noise=args.noise, seed=args.seed, engine=eng)
+    val_data = run_experiment(model, "prbs", dt=dt,
+                              duration=args.duration if args.experiment != "step" else None,
+                              noise=args.noise, seed=args.seed + 1, engine=eng)
+    hints, hint_text = _hints(args, model, dt)
+    return _Inputs(data, val_data, val_data, model, hints, hint_text, [])
+
+
+def _write_files(args, result, inputs) -> dict:
+    """The identified model (-o, with a header saying where it came from) and the Bode plot
+    (--plot), when asked for; returns their paths by option."""
+    from ..control.identified import save_identified
+
     files = {}
     if args.output:
         header = (f"Identified transfer function: {result.input['name']} force [N] -> "
                   f"{result.output['name']} [{result.output['unit']}], {result.order} poles, "
                   f"continuous time\n"
-                  f"from: {_describe_experiment(data)}\n"
+                  f"from: {_describe_experiment(inputs.data)}\n"
                   f"regenerate: {_command_line(args)}\n"
                   "read it with flexgripper.control.identification.load_identified(path)")
         save_identified(result, args.output, header=header)
         files["output"] = str(args.output)
     if args.plot:
-        plot_bode(args.plot, result, model)
+        plot_bode(args.plot, result, inputs.model)
         files["plot"] = str(args.plot)
-    if args.json:
-        out = {"experiment": _describe_experiment(data),
-               "validation_experiment": (_describe_experiment(val_data)
-                                         if val_data is not None else None),
-               "frequency_hint": hint_text, "result": result.to_dict(),
-               "comparison": comparison.to_dict() if comparison is not None else None,
-               "files": files}
-        print(json.dumps(out, indent=2, default=_json_default))
-        return 0
-    messages.append(_describe_experiment(data))
-    if val_data is not None:
-        messages.append("validation: " + _describe_experiment(val_data))
-    messages.append(f"frequency hint: {hint_text}")
-    messages.append(result.describe())
+    return files
+
+
+def _json_report(inputs, result, comparison, files) -> dict:
+    """The report of ``identify --json``."""
+    val_data = inputs.validation_data
+    return {"experiment": _describe_experiment(inputs.data),
+            "validation_experiment": (_describe_experiment(val_data)
+                                      if val_data is not None else None),
+            "frequency_hint": inputs.hint_text, "result": result.to_dict(),
+            "comparison": comparison.to_dict() if comparison is not None else None,
+            "files": files}
+
+
+def _text_report(inputs, result, comparison, files) -> str:
+    """The text report: the data, the hint, the identified model, its comparison with the
+    model, and the files written."""
+    lines = list(inputs.notes)
+    lines.append(_describe_experiment(inputs.data))
+    if inputs.validation_data is not None:
+        lines.append("validation: " + _describe_experiment(inputs.validation_data))
+    lines.append(f"frequency hint: {inputs.hint_text}")
+    lines.append(result.describe())
     if comparison is not None:
-        messages.append(comparison.describe())
-    for key, path in files.items():
-        messages.append(f"wrote {path}")
-    print("\n".join(messages))
-    return 0
+        lines.append(comparison.describe())
+    lines += [f"wrote {path}" for path in files.values()]
+    return "\n".join(lines)
 
 
 def _recorded_model(source):
