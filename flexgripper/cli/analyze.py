@@ -79,10 +79,10 @@ def run(args) -> int:
     from ..analysis.replay import analyze
     from ..errors import InputError
     from ..progress import Progress
+    from .identify import check_order
     from .paths import output_folder
 
-    if args.order is None or not 2 <= args.order <= 8:
-        raise InputError([f"--order: must be from 2 to 8, got {args.order}"])
+    check_order(args.order)
     if not (math.isfinite(args.step_window) and args.step_window > 0):
         raise InputError([f"--step-window: must be a time > 0 [s], got {args.step_window}"])
     if not 0 < args.band < 1:
