@@ -173,8 +173,9 @@ def _closed_loop(args, params, record) -> int:
         raise InputError([f"--duration: must reach past the last setpoint change "
                           f"({setpoints[-1][0]:g} s), got {duration}"])
     runs, fines = {}, {}
-    designs = [("designed", cparams)] + ([] if args.no_pid else [("pid", dict(cparams,
-                                                                             design="pid"))])
+    designs = [("designed", cparams)]
+    if not args.no_pid:
+        designs.append(("pid", dict(cparams, design="pid")))
     windows = _windows(setpoints, duration)
     interrupted = None
     for label, cp in designs:
@@ -317,9 +318,11 @@ def _print_closed_loop(r) -> None:
         if label not in r:
             continue
         x = r[label]
-        print(f"\n{'designed controller' if label == 'designed' else 'plain PID (same TF, no shaping or feedforward)'}"
-              f": {x['real_time_factor']:.1f} x real time")
-        print(f"  {'step [um]':>14s} | {'published samples':^44s} | {'between samples (re-simulated)':^30s}")
+        title = ("designed controller" if label == "designed" else
+                 "plain PID (same TF, no shaping or feedforward)")
+        print(f"\n{title}: {x['real_time_factor']:.1f} x real time")
+        print(f"  {'step [um]':>14s} | {'published samples':^44s} | "
+              f"{'between samples (re-simulated)':^30s}")
         print(f"  {'':14s} | {'rise ms':>8s} {'overshoot':>9s} {'settle ms':>9s} "
               f"{'ss error':>9s} {'F max N':>7s} | {'overshoot':>9s} {'settle ms':>9s}")
         for s in x["steps"]:
