@@ -32,6 +32,22 @@ def test_open_loop_step_is_recorded(tmp_path, capsys):
     assert not s.truncated
 
 
+def test_open_loop_force_beyond_the_actuator_limit_is_saturated(capsys):
+    code, out, _ = run(capsys, "run", "--open-loop", "--force-step", "100", "--duration",
+                       "0.02", "--no-record", "--json")
+    assert code == 0
+    r = json.loads(out)
+    assert r["force_step"] == [100.0] and 0 < r["applied"][0] < 100
+    assert r["static_target"] == pytest.approx(r["applied"][0] * 6.93e-4, rel=0.01)
+    code, out, _ = run(capsys, "run", "--open-loop", "--force-step", "100", "--duration",
+                       "0.02", "--no-record")
+    assert code == 0 and f"step to {r['applied']} N" in out
+    assert "requested [100.0] N: saturated to the actuator limits" in out
+    code, out, _ = run(capsys, "run", "--open-loop", "--force-step", "0.05", "--duration",
+                       "0.02", "--no-record")
+    assert code == 0 and "saturated" not in out
+
+
 def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     bag = tmp_path / "b"
     assert run(capsys, "run", "--open-loop", "--duration", "0.01", "--record", bag)[0] == 0
