@@ -182,3 +182,23 @@ def test_stampless_samples_are_dated_by_their_log_times():
         fit_grid([0, 0, 0])
     # no sample at all: dated from the recording's start
     assert build_timeline([("command", 0, 7, 0)], origin_ns=2).command_t[0] == pytest.approx(5e-9)
+
+
+def test_events_wait_for_the_next_sample_in_bounded_memory(monkeypatch):
+    """When point C stops (or never starts) while commands go on, at most MAX_WAITING
+    events wait for a sample; the oldest are dated as after the last sample, which is the
+    date the end of the recording would give them, and they are counted."""
+    from flexgripper.recording import timeline
+
+    monkeypatch.setattr(timeline, "MAX_WAITING", 50)
+    clock, got, longest = Clock(origin_ns=0), [], 0
+    for k in range(10):
+        clock.sample(k * 1_000_000, 5_000 + k * 1_000_000)
+    for k in range(200):                   # the samples stopped; commands keep coming
+        clock.at_log(10_000_000 + k * 1_000_000, lambda t, a: got.append((t, a)), k)
+        longest = max(longest, len(clock._by_log))
+    clock.close()
+    assert longest <= 51 and clock.early == 150
+    assert [a for _, a in got] == list(range(200))
+    want = [(9_000_000 + (10_000_000 + k * 1_000_000 - 9_005_000)) * 1e-9 for k in range(200)]
+    np.testing.assert_allclose([t for t, _ in got], want, rtol=0, atol=1e-15)

@@ -48,7 +48,7 @@ from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .decoding import Pose, fast_decoders
-from ..recording.timeline import Clock
+from ..recording.timeline import MAX_WAITING, Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
 __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_model",
@@ -263,6 +263,10 @@ class _Pass:
         notes = self.notes
         if "point_c" in self.roles and self.clock.n == 0:
             notes.append(f"{self.roles['point_c']} holds no message")
+        if self.clock.early:
+            notes.append(f"{self.clock.early} command(s) or setpoint(s) came more than "
+                         f"{MAX_WAITING} events after the last point-C sample and were "
+                         "dated from it, at the recorder's pace (the samples stopped)")
         if self.clock.restarts:
             notes.append(f"the device's clock went back {self.clock.restarts} time(s) (a "
                          "~/reset in simulated time, or a restart); the samples are kept in "

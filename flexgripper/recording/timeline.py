@@ -43,6 +43,10 @@ __all__ = ["Clock", "Timeline", "Grid", "between", "build_timeline", "fit_grid",
 
 #: intervals that give the nominal period of the samples
 LEARN_INTERVALS = 20
+#: events that may wait for the next sample (100 s of 1 kHz commands); beyond, the oldest is
+#: dated as after the last sample, so that a recording whose samples stop, or never come,
+#: is read in fixed memory
+MAX_WAITING = 100_000
 
 
 class Clock:
@@ -62,6 +66,7 @@ class Clock:
         self.last_stamp = self.last_log = self.last_pub = None
         self.last_t = None         # [ns] instant of the latest sample, from the first
         self.shift, self.restarts = 0, 0
+        self.early = 0             # events dated before the sample after them came
         self.stamps_ok = True
         self.log_offset = None     # instant - log time, once the stamps fail
         self.intervals: list = []  # the first stamp intervals [s], to learn the period
@@ -82,8 +87,12 @@ class Clock:
     def _event(self, queue: deque, x: int, deliver: Callable, arg) -> None:
         if not self.samples:
             deliver((x - self.origin_ns) * 1e-9, arg)
-        else:
-            queue.append((x, deliver, arg))
+            return
+        queue.append((x, deliver, arg))
+        if len(queue) > MAX_WAITING:       # no sample for that long: memory stays bounded,
+            self.early += 1                # the oldest dated as after the last sample
+            self._deliver_after_last(queue, self.last_log if queue is self._by_log
+                                     else self.last_pub)
 
     # -- samples ------------------------------------------------------------------------
     def sample(self, stamp_ns: int, log_ns: int, pub_ns: int = 0) -> float:
@@ -141,11 +150,16 @@ class Clock:
         """Delivers the events after the last sample (slope 1 from it)."""
         for queue, x_last in ((self._by_log, self.last_log), (self._by_pub, self.last_pub)):
             while queue:
-                x, deliver, arg = queue.popleft()
-                if x_last is None:
-                    deliver((x - self.origin_ns) * 1e-9, arg)
-                else:
-                    deliver((self.last_t + x - x_last) * 1e-9, arg)
+                self._deliver_after_last(queue, x_last)
+
+    def _deliver_after_last(self, queue: deque, x_last) -> None:
+        """The oldest waiting event, dated at slope 1 from the last sample (from the
+        origin before any)."""
+        x, deliver, arg = queue.popleft()
+        if x_last is None:
+            deliver((x - self.origin_ns) * 1e-9, arg)
+        else:
+            deliver((self.last_t + x - x_last) * 1e-9, arg)
 
 
 def between(x: int, x0, x1: int, t0, t1: int) -> float:
