@@ -632,8 +632,9 @@ def test_damaged_run_metadata_is_named_and_not_used(tmp_path):
 def test_metadata_text_filled_in_equals_a_fresh_dump():
     """metadata.yaml is dumped once with its numbers left open and filled in at each chunk:
     the text must be what dumping the metadata gives, for any counts and times."""
-    from flexgripper.recording.bag import (_MetadataText, _numbers, bag_metadata, dump_yaml,
-                                          qos_profiles)
+    from flexgripper.recording.bag import qos_profiles
+    from flexgripper.recording.metadata import (_MetadataText, _numbers, bag_metadata,
+                                                dump_yaml)
 
     topics = [("/gripper/point_c", m.PoseStamped, qos_profiles("sensor_data")),
               ("/gripper/force_command", m.Float64MultiArray, qos_profiles("reliable"))]

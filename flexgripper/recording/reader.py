@@ -33,8 +33,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from ..errors import InputError
 from ..msgs import MESSAGE_TYPES, from_decoded, typestore
-from .bag import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
-                  run_metadata_checksum)
+from .metadata import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
+                       run_metadata_checksum)
 from .mcapfile import _READERS, _File, _bag_files, _cut_message, _metadata_record
 from .summary import BagMessage, BagSummary, TopicSummary, _rate
 
