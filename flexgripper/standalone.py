@@ -181,11 +181,11 @@ class Standalone:
                                 mechanism_path=str(self.mechanism_path), mode="standalone",
                                 **extra)
             self.recorder = RecorderNode(record, topics, meta, overwrite=overwrite)
-            self.bus.listen(self.recorder.on_message)
+            self.bus.listen(self.recorder.on_message, topics=self.recorder.topics)
         self.controlled = ControlledAxis.of(self.model.spec)
         self._n_act = len(self.model.actuator_names)
-        self._take = self._collectors()
-        self.bus.listen(self._collect)
+        for topic, take in self._collectors().items():   # each only on its own topic
+            self.bus.listen(take, topics=[topic])
         node.publish_all(self.device.description(str(self.mechanism_path)))
         self.wall_time = 0.0
 
@@ -220,19 +220,14 @@ class Standalone:
         self.log.logs.append((self.bus.now_ns * 1e-9, node, level, text))
 
     def _collectors(self) -> dict:
-        """What the run's log takes from each topic: topic -> f(msg, now_ns)."""
+        """What the run's log takes from each topic: topic -> f(topic, msg, now_ns)."""
         name = self.sim_node.resolve
         return {name("point_c"): self._on_point_c,
-                name("force_command"): lambda m, now: self._on_command(m.data, now),
-                name("joint_command"): lambda m, now: self._on_command(m.effort, now),
+                name("force_command"): lambda _, m, now: self._on_command(m.data, now),
+                name("joint_command"): lambda _, m, now: self._on_command(m.effort, now),
                 name("setpoint"): self._on_setpoint, name("diagnostics"): self._on_diagnostics}
 
-    def _collect(self, topic, msg, now_ns):
-        take = self._take.get(topic)
-        if take is not None:
-            take(msg, now_ns)
-
-    def _on_point_c(self, msg, now_ns) -> None:
+    def _on_point_c(self, topic, msg, now_ns) -> None:
         self.log.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
                         self.controlled.displacement(msg.pose))
 
@@ -243,11 +238,11 @@ class Standalone:
             for f in self.command_listeners:
                 f(t, vals)
 
-    def _on_setpoint(self, msg, now_ns) -> None:
+    def _on_setpoint(self, topic, msg, now_ns) -> None:
         self.log.sp_t.append(now_ns * 1e-9)
         self.log.sp.append(msg.data)
 
-    def _on_diagnostics(self, msg, now_ns) -> None:
+    def _on_diagnostics(self, topic, msg, now_ns) -> None:
         for st, values, _ in diag.read(msg):
             if diag.part(st) == diag.STRESS and diag.PEAK_SINCE_RESET in values:
                 self.log.stress_t.append(now_ns * 1e-9)

@@ -373,3 +373,20 @@ def test_diagnostics_read_back_exactly():
     assert stress[diag.YIELDED] == "false" and timing[diag.OVERRUNS] == "0"
     assert s.log.stress[-1] == s.device.sim.peak_stress_ratio       # the runner's reading
     assert math.isnan(diag.number(stress, "no such key"))
+
+
+def test_listeners_for_some_topics_keep_the_order_of_all_listeners_and_subscribers():
+    from flexgripper.nodes.bus import Bus
+
+    bus, seen = Bus(), []
+    bus.listen(lambda t, m, now: seen.append(("all", t, m)))
+    bus.listen(lambda t, m, now: seen.append(("a only", t, m)), topics=["/a"])
+    bus.subscribe("/a", lambda m: seen.append(("sub a", m)))
+    bus.listen(lambda t, m, now: seen.append(("all 2", t, m)))
+    bus.publish("/a", 1)
+    bus.publish("/b", 2)
+    assert seen == [("all", "/a", 1), ("a only", "/a", 1), ("all 2", "/a", 1), ("sub a", 1),
+                    ("all", "/b", 2), ("all 2", "/b", 2)]
+    bus.subscribe("/b", lambda m: seen.append(("sub b", m)))     # the wiring changes later
+    bus.publish("/b", 3)
+    assert seen[-3:] == [("all", "/b", 3), ("all 2", "/b", 3), ("sub b", 3)]

@@ -45,15 +45,26 @@ class Bus:
         self._pending = deque()
         self._delivering = False
         self.published: dict[str, int] = {}
-        self._listeners = []
+        self._listeners = []               # (callback, the topics it wants or None: all)
+        self._routes: dict[str, tuple] = {}   # topic -> (listeners, subscribers), cached
 
     # -- wiring ---------------------------------------------------------------------
     def subscribe(self, topic: str, callback) -> None:
         self._subs.setdefault(topic, []).append(callback)
+        self._routes.clear()
 
-    def listen(self, callback) -> None:
-        """``callback(topic, msg, now_ns)`` for every message on every topic (a recorder)."""
-        self._listeners.append(callback)
+    def listen(self, callback, topics=None) -> None:
+        """``callback(topic, msg, now_ns)`` for every message on every topic (a recorder),
+        or on ``topics`` only; listeners are called in the order they were added."""
+        self._listeners.append((callback, None if topics is None else frozenset(topics)))
+        self._routes.clear()
+
+    def _route(self, topic: str) -> tuple:
+        """The listeners and subscribers of ``topic``, found once until the wiring changes."""
+        route = self._routes[topic] = (
+            tuple(cb for cb, want in self._listeners if want is None or topic in want),
+            tuple(self._subs.get(topic, ())))
+        return route
 
     def timer(self, period_ns: int, callback, start_ns: int | None = None) -> None:
         if period_ns <= 0:
@@ -85,12 +96,15 @@ class Bus:
 
     def _deliver(self) -> None:
         self._delivering = True
+        pending, routes = self._pending, self._routes
         try:
-            while self._pending:
-                topic, msg = self._pending.popleft()
-                for listener in self._listeners:
-                    listener(topic, msg, self.now_ns)
-                for cb in self._subs.get(topic, ()):
+            while pending:
+                topic, msg = pending.popleft()
+                listeners, subscribers = routes.get(topic) or self._route(topic)
+                now = self.now_ns
+                for listener in listeners:
+                    listener(topic, msg, now)
+                for cb in subscribers:
                     cb(msg)
         finally:
             self._delivering = False
@@ -140,5 +154,6 @@ class BusNode:
         self.bus.service(self.resolve(name), callback)
 
     def publish_all(self, items) -> None:
+        publish, resolved = self.bus.publish, self._resolved   # once per batch, not per item
         for topic, msg in items:
-            self.publish(topic, msg)
+            publish(resolved.get(topic) or self.resolve(topic), msg)
