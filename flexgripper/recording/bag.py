@@ -262,6 +262,36 @@ class BagWriter:
                 self._fast[topic] = (cls, channel, layout)
         self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
 
+    def writer(self, topic: str):
+        """``write(msg, log_time_ns, publish_time_ns) -> bool`` for a topic whose layout is
+        learnt (None before): what :meth:`write` does for a message of that shape, with the
+        lookups done once; False, and nothing written, for anything else."""
+        fast = self._fast.get(topic)
+        if fast is None:
+            return None
+        cls, channel, layout = fast
+        shape_of, shape, values = layout._shape_of, layout._shape, layout.values
+        add, counts = self._mcap.add_values, self._counts
+
+        def write(msg, log_t, pub_t) -> bool:
+            if type(msg) is not cls or self._closed or type(log_t) is not int or \
+                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63):
+                return False
+            try:
+                if shape_of(msg) != shape:
+                    return False
+            except IndexError:              # a sequence of messages shorter than ours
+                return False
+            chunk_written = add(channel, layout, values(msg), log_t, pub_t)
+            counts[topic] += 1
+            if self._start_ns is not None and self._start_ns <= log_t <= self._end_ns:
+                if chunk_written:
+                    self._committed_now()
+            else:
+                self._note(topic, log_t, chunk_written, counted=True)
+            return True
+        return write
+
     def write_cdr(self, topic: str, data: bytes, log_time_ns: int,
                   publish_time_ns: int | None = None):
         """Record an already CDR-serialised message (e.g. rclpy.serialization output)."""
@@ -278,8 +308,9 @@ class BagWriter:
         return log_t, (log_t if publish_time_ns is None else
                        _time_ns(publish_time_ns, "publish_time_ns"))
 
-    def _note(self, topic: str, log_t: int, chunk_written: bool) -> None:
-        self._counts[topic] += 1
+    def _note(self, topic: str, log_t: int, chunk_written: bool, counted=False) -> None:
+        if not counted:
+            self._counts[topic] += 1
         if self._start_ns is None:
             self._start_ns = self._end_ns = log_t
         elif not self._start_ns <= log_t <= self._end_ns:
