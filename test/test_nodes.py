@@ -390,3 +390,17 @@ def test_listeners_for_some_topics_keep_the_order_of_all_listeners_and_subscribe
     bus.subscribe("/b", lambda m: seen.append(("sub b", m)))     # the wiring changes later
     bus.publish("/b", 3)
     assert seen[-3:] == [("all", "/b", 3), ("all 2", "/b", 3), ("sub b", 3)]
+
+
+def test_samples_made_slot_by_slot_equal_those_made_by_the_constructors(model):
+    d, _ = device(model)
+    d.on_force_command(cmd(0.03), 0)
+    d.on_timer(2_000_000)
+    fast = d.state_messages(3_000_000_123)
+    d._plain = False                       # the constructors' path, as under rclpy
+    slow = d.state_messages(3_000_000_123)
+    assert fast == slow
+    for a, b in zip(fast, slow):
+        assert msgs.to_cdr(a) == msgs.to_cdr(b)
+        assert a.header is not b.header and a.header.stamp is not b.header.stamp
+    assert fast[1].pose.position is not slow[1].pose.position

@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from .. import __version__
+from .. import msgs as _our_msgs
 from ..dynamics import CommandError, Engine
 from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
@@ -136,6 +137,7 @@ class DeviceNode:
         if params.get("marker_rate", 0) > 0:  # starts: 10 ms once, an overrun inside it
             self._markers = MarkerTemplate(model, self.point_name, self.frame)
         self._reuse = (self._new_state_messages() if reuse_messages else None)
+        self._plain = msgs is _our_msgs and not reuse_messages   # messages made slot by slot
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
 
@@ -375,12 +377,14 @@ class DeviceNode:
         The values are stored with ``object.__setattr__``: they are of the stored types
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
-        js, pc = self._reuse or self._new_state_messages()
         y = array("d", (self._state_map @ self.sim.z).tobytes())
         n = len(self.names)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if not 0 <= sec < 2**31:
             time_from_ns(stamp_ns)                  # says what is wrong with the stamp
+        if self._plain:
+            return self._plain_messages(y, n, sec, nanosec)
+        js, pc = self._reuse or self._new_state_messages()
         for stamp in (js.header.stamp, pc.header.stamp):
             _set(stamp, "sec", sec)
             _set(stamp, "nanosec", nanosec)
@@ -395,6 +399,36 @@ class DeviceNode:
         _set(p, "z", 0.0)
         _set(q, "z", math.sin(0.5 * th))
         _set(q, "w", math.cos(0.5 * th))
+        return js, pc
+
+    def _plain_messages(self, y: array, n: int, sec: int, nanosec: int):
+        """state_messages in flexgripper.msgs, made by object.__new__ and slot assignments:
+        a third of the constructors' cost, and equal to what they give (test_nodes)."""
+        M, new = _our_msgs, object.__new__
+        js, pc = new(M.JointState), new(M.PoseStamped)
+        for msg in (js, pc):
+            stamp, header = new(M.Time), new(M.Header)
+            _set(stamp, "sec", sec)
+            _set(stamp, "nanosec", nanosec)
+            _set(header, "stamp", stamp)
+            _set(header, "frame_id", self.frame)
+            _set(msg, "header", header)
+        _set(js, "name", self.names)
+        _set(js, "position", y[:n])
+        _set(js, "velocity", y[n:2 * n])
+        _set(js, "effort", y[2 * n:3 * n])
+        (x0, y0), (dx, dy, th) = self._rest_xy, y[3 * n:]
+        pose, p, q = new(M.Pose), new(M.Point), new(M.Quaternion)
+        _set(p, "x", x0 + dx)
+        _set(p, "y", y0 + dy)
+        _set(p, "z", 0.0)
+        _set(q, "x", 0.0)
+        _set(q, "y", 0.0)
+        _set(q, "z", math.sin(0.5 * th))
+        _set(q, "w", math.cos(0.5 * th))
+        _set(pose, "position", p)
+        _set(pose, "orientation", q)
+        _set(pc, "pose", pose)
         return js, pc
 
     def markers(self, now_ns: int):
