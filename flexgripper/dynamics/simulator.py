@@ -160,8 +160,10 @@ class Simulator:
         if not all(map(math.isfinite, f)):
             return None
         applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
-        # new arrays each call, never changed in place: the status may share them
-        self.saturated = np.array([a != x for a, x in zip(applied, f)])
+        # new arrays each call, never changed in place: the status may share them; the
+        # usual command, within the limits, needs no comparison value by value
+        self.saturated = (np.zeros(len(f), dtype=bool) if applied == f else
+                          np.array([a != x for a, x in zip(applied, f)]))
         self.command = np.array(applied)
         self.z[self._m2:] = applied
         return CommandStatus(f, self.command, self.saturated)
