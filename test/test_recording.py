@@ -753,3 +753,31 @@ def test_batched_chunks_read_back_in_order_with_their_indexes(tmp_path, shuffled
 def zstd_decompress(data: bytes) -> bytes:
     import zstandard
     return zstandard.ZstdDecompressor().decompress(data, max_output_size=1 << 26)
+
+
+def test_a_topics_bound_writer_writes_the_bytes_of_write(tmp_path):
+    """BagWriter.writer (what the recorder uses for a learnt topic) and BagWriter.write
+    give the same file, byte for byte, whatever the messages' shapes and times."""
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    s = Standalone(params=sim_parameters(), controller=controller_parameters())
+    s.setpoint_at(0.01, 2e-5)
+    seen = []
+    s.bus.listen(lambda topic, msg, now: seen.append((topic, msg, now)))
+    s.run(0.3)
+    seen = [x for x in seen if not isinstance(x[1], bytes)]        # markers: bytes as they are
+    odd = m.JointState(name=["a"], position=[1.0])          # another shape, then back
+    seen.insert(len(seen) // 2, ("/gripper/joint_states", odd, seen[len(seen) // 2][2]))
+    files = []
+    for bound in (False, True):
+        with BagWriter(tmp_path / f"{bound}" / "b", chunk_size=16384) as bag:
+            for name in dict.fromkeys(t for t, _, _ in seen):
+                bag.add_topic(name, type(next(x for t, x, _ in seen if t == name)))
+            writers = {}
+            for topic, msg, now in seen:
+                write = writers.get(topic)
+                if not (bound and write is not None and write(msg, now, now + 1)):
+                    bag.write(topic, msg, now, now + 1)
+                    writers[topic] = bag.writer(topic)
+        files.append((tmp_path / f"{bound}" / "b" / "b_0.mcap").read_bytes())
+    assert files[0] == files[1]

@@ -31,7 +31,8 @@ COMPRESSIONS = ("zstd", "lz4", "none")
 # Message record: opcode, record length, channel id, sequence, log time, publish time
 _MESSAGE = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"),
                      ("sequence", "<u4"), ("log", "<u8"), ("publish", "<u8")])
-_MESSAGE_FIXED = _MESSAGE.itemsize - 9          # the record's length counts from here
+_MESSAGE_SIZE = _MESSAGE.itemsize
+_MESSAGE_FIXED = _MESSAGE_SIZE - 9          # the record's length counts from here
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 
 
@@ -126,17 +127,23 @@ class McapStream:
                    publish_time: int) -> bool:
         """A message of ``layout`` (one per channel) as its values (``layout.values(msg)``);
         True when it filled the chunk and the chunk was written."""
+        return self.add_filled(channel, layout, array.extend, values, log_time, publish_time)
+
+    def add_filled(self, channel: int, layout, fill, msg, log_time: int,
+                   publish_time: int) -> bool:
+        """:meth:`add_values` of the values ``fill(out, msg)`` appends to the array('d')
+        ``out`` (all of them, or none and an exception)."""
         rows = self._rows.get(channel)
         if rows is None:
             rows = self._rows[channel] = _Rows(layout)
         elif rows.layout is not layout:
             raise ValueError(f"channel {channel}: one layout per channel")
-        rows.values.extend(values)
+        fill(rows.values, msg)
         rows.order.append(self._n)
         rows.log.append(log_time)
         rows.publish.append(publish_time)
         self._n += 1
-        self._size += _MESSAGE.itemsize + layout.size
+        self._size += _MESSAGE_SIZE + layout.size
         return self._size >= self._chunk_size and self.end_chunk()
 
     def end_chunk(self) -> bool:
