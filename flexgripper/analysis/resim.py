@@ -103,18 +103,22 @@ class BetweenSamples:
         """A command that arrived at t [s]; one that the device refuses (NaN/inf, a wrong
         number of values) or that arrives after the end is ignored, as the device ignores
         it."""
-        try:
-            f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
-                                    else np.ravel(force))]
-        except (TypeError, ValueError):
-            return
+        if type(force) is array and force.typecode == "d":
+            f = force.tolist()                 # floats already (what the run's log passes)
+        else:
+            try:
+                f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
+                                        else np.ravel(force))]
+            except (TypeError, ValueError):
+                return
         k = _ns(t)
         if len(f) != self._na or not all(map(math.isfinite, f)) or k >= self._end_ns:
             return
-        k = max(k, self._queue_t[-1] if self._queue_t else self._t_ns)   # never back
-        self._queue_t.append(k)
+        queue = self._queue_t
+        last = queue[-1] if queue else self._t_ns
+        queue.append(k if k > last else last)  # never back
         self._queue_f.append(f)
-        if len(self._queue_t) >= self.chunk:
+        if len(queue) >= self.chunk:
             self._advance(final=False)
 
     def finish(self, end: float | None = None, progress=None) -> Between:

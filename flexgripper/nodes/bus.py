@@ -112,10 +112,12 @@ class Bus:
     def run_until(self, end_ns: int) -> None:
         """Fire every timer due up to and including ``end_ns``."""
         while self._timers and self._timers[0][0] <= end_ns:
-            due, seq, period, cb = heapq.heappop(self._timers)
+            due, seq, period, cb = self._timers[0]
             self.now_ns = due
-            if period:
-                heapq.heappush(self._timers, (due + period, seq, period, cb))
+            if period:                     # the next firing replaces this one: one heap pass
+                heapq.heapreplace(self._timers, (due + period, seq, period, cb))
+            else:
+                heapq.heappop(self._timers)
             self._delivering = True
             try:
                 cb(due)

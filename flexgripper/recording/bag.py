@@ -285,11 +285,13 @@ class BagWriter:
                 return False
             chunk_written = add(channel, layout, fill, msg, log_t, pub_t)
             counts[topic] += 1
-            if self._start_ns is not None and self._start_ns <= log_t <= self._end_ns:
-                if chunk_written:
-                    self._committed_now()
-            else:
+            if self._start_ns is None or log_t < self._start_ns:
                 self._note(topic, log_t, chunk_written, counted=True)
+                return True
+            if log_t > self._end_ns:          # time goes on: the end moves, the start stays
+                self._end_ns = log_t
+            if chunk_written:
+                self._committed_now()
             return True
         return write
 
