@@ -404,3 +404,17 @@ def test_samples_made_slot_by_slot_equal_those_made_by_the_constructors(model):
         assert msgs.to_cdr(a) == msgs.to_cdr(b)
         assert a.header is not b.header and a.header.stamp is not b.header.stamp
     assert fast[1].pose.position is not slow[1].pose.position
+
+
+def test_publish_all_inside_and_outside_a_callback_keeps_publish_order():
+    bus, seen = Bus(), []
+    node = bus.node("n", "ns")
+    bus.listen(lambda t, m, now: seen.append((t, m)))
+    node.subscribe("a", lambda m: node.publish_all([("c", m + 10), ("d", m + 20)]))
+    node.publish_all([("a", 1), ("b", 2)])           # outside: a's replies come before b
+    assert seen == [("/ns/a", 1), ("/ns/c", 11), ("/ns/d", 21), ("/ns/b", 2)]
+    seen.clear()
+    bus.timer(10, lambda now: node.publish_all([("a", 3), ("b", 4)]))
+    bus.run_until(0)                                  # inside: queued after b, in order
+    assert seen == [("/ns/a", 3), ("/ns/b", 4), ("/ns/c", 13), ("/ns/d", 23)]
+    assert bus.published == {"/ns/a": 2, "/ns/b": 2, "/ns/c": 2, "/ns/d": 2}

@@ -156,6 +156,13 @@ class BusNode:
         self.bus.service(self.resolve(name), callback)
 
     def publish_all(self, items) -> None:
-        publish, resolved = self.bus.publish, self._resolved   # once per batch, not per item
+        bus, resolved = self.bus, self._resolved
+        if not bus._delivering:            # each delivered before the next is published
+            for topic, msg in items:
+                bus.publish(resolved.get(topic) or self.resolve(topic), msg)
+            return
+        pending, published = bus._pending, bus.published    # inside a callback: queued
         for topic, msg in items:
-            publish(resolved.get(topic) or self.resolve(topic), msg)
+            full = resolved.get(topic) or self.resolve(topic)
+            pending.append((full, msg))
+            published[full] = published.get(full, 0) + 1
