@@ -781,3 +781,19 @@ def test_a_topics_bound_writer_writes_the_bytes_of_write(tmp_path):
                     writers[topic] = bag.writer(topic)
         files.append((tmp_path / f"{bound}" / "b" / "b_0.mcap").read_bytes())
     assert files[0] == files[1]
+
+
+def test_rows_scattered_into_a_chunk_land_where_one_by_one_copies_put_them():
+    from flexgripper.recording.mcapstream import _scatter
+
+    rng = np.random.default_rng(3)
+    for n, width in [(1, 5), (2, 3), (40, 7), (300, 11)]:
+        gaps = np.where(rng.random(n) < 0.1, rng.integers(1, 30, n), 4)   # a pace, broken
+        dst = np.cumsum(width + gaps) - (width + gaps[0])
+        block = rng.integers(0, 255, (n, width), dtype=np.uint8)
+        want = np.zeros(int(dst[-1]) + width + 3, dtype=np.uint8)
+        for i in range(n):
+            want[dst[i]:dst[i] + width] = block[i]
+        got = np.zeros_like(want)
+        _scatter(got, dst, block)
+        assert np.array_equal(got, want)

@@ -258,11 +258,13 @@ def _scatter(out: np.ndarray, dst: np.ndarray, block: np.ndarray) -> None:
         for i, d in enumerate(dst.tolist()):
             out[d:d + width] = block[i]
         return
+    dst, step = dst.tolist(), step.tolist()
     for a, b in zip(starts.tolist(), ends.tolist()):
-        # the run of steps a..b-1 covers rows a..b (a row shared by two runs is copied twice)
-        view = np.lib.stride_tricks.as_strided(out[dst[a]:], shape=(b - a + 1, width),
-                                               strides=(int(step[a]), 1), writeable=True)
-        view[:] = block[a:b + 1]
+        # the run of steps a..b-1 covers rows a..b (a row shared by two runs is copied twice):
+        # rows a..b-1 as a reshaped slice (a view, cheaper to make than as_strided's), then b
+        d, s = dst[a], step[a]
+        out[d:d + (b - a) * s].reshape(b - a, s)[:, :width] = block[a:b]
+        out[dst[b]:dst[b] + width] = block[b]
 
 
 def _message_index(channel: int, log, offset) -> bytes:
