@@ -376,8 +376,6 @@ def test_diagnostics_read_back_exactly():
 
 
 def test_listeners_for_some_topics_keep_the_order_of_all_listeners_and_subscribers():
-    from flexgripper.nodes.bus import Bus
-
     bus, seen = Bus(), []
     bus.listen(lambda t, m, now: seen.append(("all", t, m)))
     bus.listen(lambda t, m, now: seen.append(("a only", t, m)), topics=["/a"])
