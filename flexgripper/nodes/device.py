@@ -44,31 +44,16 @@ from .. import __version__
 from .. import msgs as _our_msgs
 from ..dynamics import CommandError, Engine
 from ..mechanism.assembly import Model
-from ..mechanism.description import AXES
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .lockstep import Gate
+from .samples import JOINT_AXES, joint_names, plain_state_messages
 from .markers import MarkerTemplate
 from .topics import SIM_NODE
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
-JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
-
-
-def joint_names(model: Model) -> list[str]:
-    """``<hinge>_x``, ``<hinge>_y``, ``<hinge>_theta`` for every hinge (SPEC section 4),
-    then one joint per actuator (its name: the actuator's point along its direction, as
-    ros2_control's topic-based interface reads the joints it commands)."""
-    names = [f"{h.name}_{a}" for h in model.hinges for a in JOINT_AXES]
-    names += list(model.actuator_names)
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise CommandError([f"joint names: {', '.join(dup)} would name two joints (an "
-                            f"actuator named like a hinge joint); rename it in the "
-                            f"mechanism file"])
-    return names
 
 
 class _BlockDumper(yaml.SafeDumper):
@@ -383,7 +368,7 @@ class DeviceNode:
         if not 0 <= sec < 2**31:
             time_from_ns(stamp_ns)                  # says what is wrong with the stamp
         if self._plain:
-            return self._plain_messages(y, n, sec, nanosec)
+            return plain_state_messages(self.names, self.frame, self._rest_xy, y, sec, nanosec)
         js, pc = self._reuse or self._new_state_messages()
         for stamp in (js.header.stamp, pc.header.stamp):
             _set(stamp, "sec", sec)
@@ -399,36 +384,6 @@ class DeviceNode:
         _set(p, "z", 0.0)
         _set(q, "z", math.sin(0.5 * th))
         _set(q, "w", math.cos(0.5 * th))
-        return js, pc
-
-    def _plain_messages(self, y: array, n: int, sec: int, nanosec: int):
-        """state_messages in flexgripper.msgs, made by object.__new__ and slot assignments:
-        a third of the constructors' cost, and equal to what they give (test_nodes)."""
-        M, new = _our_msgs, object.__new__
-        js, pc = new(M.JointState), new(M.PoseStamped)
-        for msg in (js, pc):
-            stamp, header = new(M.Time), new(M.Header)
-            _set(stamp, "sec", sec)
-            _set(stamp, "nanosec", nanosec)
-            _set(header, "stamp", stamp)
-            _set(header, "frame_id", self.frame)
-            _set(msg, "header", header)
-        _set(js, "name", self.names)
-        _set(js, "position", y[:n])
-        _set(js, "velocity", y[n:2 * n])
-        _set(js, "effort", y[2 * n:3 * n])
-        (x0, y0), (dx, dy, th) = self._rest_xy, y[3 * n:]
-        pose, p, q = new(M.Pose), new(M.Point), new(M.Quaternion)
-        _set(p, "x", x0 + dx)
-        _set(p, "y", y0 + dy)
-        _set(p, "z", 0.0)
-        _set(q, "x", 0.0)
-        _set(q, "y", 0.0)
-        _set(q, "z", math.sin(0.5 * th))
-        _set(q, "w", math.cos(0.5 * th))
-        _set(pose, "position", p)
-        _set(pose, "orientation", q)
-        _set(pc, "pose", pose)
         return js, pc
 
     def markers(self, now_ns: int):

@@ -1,0 +1,66 @@
+"""What the device's samples hold: the joints' names, and the sample's two messages made
+slot by slot in flexgripper.msgs (the in-process run's hot path)."""
+
+from __future__ import annotations
+
+import math
+from array import array
+
+from .. import msgs as M
+from ..dynamics import CommandError
+from ..mechanism.assembly import Model
+from ..mechanism.description import AXES
+
+__all__ = ["JOINT_AXES", "joint_names", "plain_state_messages"]
+
+JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
+_set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
+
+
+def joint_names(model: Model) -> list[str]:
+    """``<hinge>_x``, ``<hinge>_y``, ``<hinge>_theta`` for every hinge (SPEC section 4),
+    then one joint per actuator (its name: the actuator's point along its direction, as
+    ros2_control's topic-based interface reads the joints it commands)."""
+    names = [f"{h.name}_{a}" for h in model.hinges for a in JOINT_AXES]
+    names += list(model.actuator_names)
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise CommandError([f"joint names: {', '.join(dup)} would name two joints (an "
+                            f"actuator named like a hinge joint); rename it in the "
+                            f"mechanism file"])
+    return names
+
+
+def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
+                         nanosec: int):
+    """joint_states and point_c of one sample in flexgripper.msgs, made by object.__new__
+    and slot assignments: a third of the constructors' cost, and equal to what they give
+    (test_nodes). ``y``: positions, velocities, efforts of the joints, then point C's
+    displacement (x, y, theta) from ``rest_xy``."""
+    n = len(names)
+    new = object.__new__
+    js, pc = new(M.JointState), new(M.PoseStamped)
+    for msg in (js, pc):
+        stamp, header = new(M.Time), new(M.Header)
+        _set(stamp, "sec", sec)
+        _set(stamp, "nanosec", nanosec)
+        _set(header, "stamp", stamp)
+        _set(header, "frame_id", frame)
+        _set(msg, "header", header)
+    _set(js, "name", names)
+    _set(js, "position", y[:n])
+    _set(js, "velocity", y[n:2 * n])
+    _set(js, "effort", y[2 * n:3 * n])
+    (x0, y0), (dx, dy, th) = rest_xy, y[3 * n:]
+    pose, p, q = new(M.Pose), new(M.Point), new(M.Quaternion)
+    _set(p, "x", x0 + dx)
+    _set(p, "y", y0 + dy)
+    _set(p, "z", 0.0)
+    _set(q, "x", 0.0)
+    _set(q, "y", 0.0)
+    _set(q, "z", math.sin(0.5 * th))
+    _set(q, "w", math.cos(0.5 * th))
+    _set(pose, "position", p)
+    _set(pose, "orientation", q)
+    _set(pc, "pose", pose)
+    return js, pc
