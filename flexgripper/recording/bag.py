@@ -30,10 +30,8 @@ from __future__ import annotations
 
 import operator
 import os
-import re
 from collections.abc import Mapping
 from pathlib import Path
-
 
 from .. import __version__
 from ..errors import InputError, Problems
@@ -271,7 +269,7 @@ class BagWriter:
         if fast is None:
             return None
         cls, channel, layout = fast
-        shape_of, shape, fill = layout._shape_of, layout._shape, _filler(layout)
+        shape_of, shape, fill = layout._shape_of, layout._shape, layout.filler()
         add, counts = self._mcap.add_filled, self._counts
 
         def write(msg, log_t, pub_t) -> bool:
@@ -402,31 +400,6 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
-
-
-_ITEM = re.compile(r"(.+)\[(\d+)\]")
-
-
-def _filler(layout):
-    """``fill(out, msg)``: the values of ``layout.values(msg)`` appended to the array('d')
-    ``out``, a float64 sequence extended whole (a memory copy where it is an array('d'), not
-    its values one by one); all of them or none, as the library's sequences are."""
-    lines, leaves, i = [], layout.leaves, 0
-    while i < len(leaves):
-        item = _ITEM.fullmatch(leaves[i][0])
-        seq = item.group(1) if item and item.group(2) == "0" else None
-        k = 0
-        while seq and i + k < len(leaves) and leaves[i + k] == (f"{seq}[{k}]", "float64"):
-            k += 1                        # the sequence's items, all of them (the shape's)
-        lines.append(f"out.extend({seq})" if k else f"out.append({leaves[i][0]})")
-        i += k or 1
-    if not any(line.startswith("out.extend") for line in lines):
-        lines = ["out.extend(values(m))"]           # no sequence: the tuple is as fast
-    body = "".join(f"        {line}\n" for line in lines)
-    namespace = {"values": layout.values}
-    exec(f"def fill(out, m):\n    n = len(out)\n    try:\n{body}"          # noqa: S102
-         f"    except BaseException:\n        del out[n:]\n        raise\n", namespace)
-    return namespace["fill"]
 
 
 def _library() -> str:

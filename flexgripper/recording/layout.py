@@ -15,6 +15,7 @@ library's exact bytes; ``test_recording`` checks it on random messages too.
 
 from __future__ import annotations
 
+import re
 import struct
 from array import array
 
@@ -81,6 +82,11 @@ class Layout:
         if layout.encode([values(proto)]).tobytes() != layout.prototype.tobytes():
             return None
         return layout
+
+    def filler(self):
+        """``fill(out, msg)``: ``values(msg)`` appended to the array('d') ``out``, whole
+        float64 sequences copied at once (see :func:`_filler`)."""
+        return _filler(self)
 
     def fits(self, msg) -> bool:
         try:
@@ -260,3 +266,28 @@ def _blocks(leaves, offsets):
                 continue
         blocks.append((i, 1, off, dtype))
     return blocks
+
+
+_ITEM = re.compile(r"(.+)\[(\d+)\]")
+
+
+def _filler(layout: "Layout"):
+    """``fill(out, msg)``: the values of ``layout.values(msg)`` appended to the array('d')
+    ``out``, a float64 sequence extended whole (a memory copy where it is an array('d'), not
+    its values one by one); all of them or none, as the library's sequences are."""
+    lines, leaves, i = [], layout.leaves, 0
+    while i < len(leaves):
+        item = _ITEM.fullmatch(leaves[i][0])
+        seq = item.group(1) if item and item.group(2) == "0" else None
+        k = 0
+        while seq and i + k < len(leaves) and leaves[i + k] == (f"{seq}[{k}]", "float64"):
+            k += 1                        # the sequence's items, all of them (the shape's)
+        lines.append(f"out.extend({seq})" if k else f"out.append({leaves[i][0]})")
+        i += k or 1
+    if not any(line.startswith("out.extend") for line in lines):
+        lines = ["out.extend(values(m))"]           # no sequence: the tuple is as fast
+    body = "".join(f"        {line}\n" for line in lines)
+    namespace = {"values": layout.values}
+    exec(f"def fill(out, m):\n    n = len(out)\n    try:\n{body}"          # noqa: S102
+         f"    except BaseException:\n        del out[n:]\n        raise\n", namespace)
+    return namespace["fill"]
