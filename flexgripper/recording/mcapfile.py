@@ -12,7 +12,8 @@ import yaml
 
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
 
 from ..errors import InputError
 
@@ -184,3 +185,110 @@ def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
         raise InputError("holds no .mcap file (not a bag folder, or not MCAP storage)",
                          where=str(path))
     return files, meta
+
+
+# --------------------------------------------------------------------------------------------
+# reading a file record by record (what _raw does, step by step)
+
+_READ = (Opcode.CHUNK, Opcode.MESSAGE, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA,
+         Opcode.DATA_END, Opcode.FOOTER)
+
+
+class _Wanted:
+    """Which messages and chunks a read wants: its topics and log-time range."""
+
+    def __init__(self, f: _File, wanted, start_ns, end_ns):
+        self.f, self.wanted, self.start_ns, self.end_ns = f, wanted, start_ns, end_ns
+
+    def keep(self, msg: Message) -> bool:
+        f = self.f
+        if self.start_ns is not None and msg.log_time < self.start_ns:
+            return False
+        if self.end_ns is not None and msg.log_time >= self.end_ns:
+            return False
+        ch = f.channels.get(msg.channel_id)
+        if ch is None:
+            note = f"{f.path.name}: messages on undeclared channel {msg.channel_id} skipped"
+            if note not in f.problems:
+                f.problems.append(note)
+            return False
+        return self.wanted is None or ch.topic in self.wanted
+
+    def skip_chunk(self, offset: int) -> bool:
+        """Whether the chunk at ``offset`` holds nothing wanted, by its index."""
+        f, wanted = self.f, self.wanted
+        info = f.chunk_channels.get(offset)
+        if info is None:
+            return False
+        ids, t0, t1 = info
+        if (self.start_ns is not None and t1 < self.start_ns) or \
+                (self.end_ns is not None and t0 >= self.end_ns):
+            return True
+        if wanted is None or ids is None or any(i not in f.channels for i in ids):
+            return False
+        return not any(f.channels[i].topic in wanted for i in ids)
+
+
+def _record_head(f: _File, fh, pos: int, last_chunk_end):
+    """(opcode, length, end) of the record at ``pos``; None at the end of the file or where
+    it is cut (the cut is noted on ``f``)."""
+    if pos + 9 > f.size:
+        f.metadata_known = True
+        if not f.complete:
+            f.problem = _cut_message(f, pos, None, None, last_chunk_end)
+        return None
+    opcode, length = struct.unpack("<BQ", fh.read(9))
+    end = pos + 9 + length
+    if end > f.size:
+        f.metadata_known = True
+        f.truncated = True
+        f.problem = _cut_message(f, pos, opcode, length, last_chunk_end)
+        return None
+    return opcode, length, end
+
+
+def _data_over(f: _File) -> None:
+    """DATA_END or FOOTER: every message was read; a missing summary is noted."""
+    f.metadata_known = True
+    if not f.complete:
+        f.problem = (f"{f.path.name}: the summary section was cut off after {f.size} bytes; "
+                     f"all messages were read")
+
+
+def _chunk_records(f: _File, stream, pos: int, last_chunk_end):
+    """The records of the chunk at ``pos`` (its CRC checked) and its end time; none, and
+    the problem noted, when it is corrupt."""
+    try:
+        chunk = Chunk.read(stream)
+        records = breakup_chunk(chunk, validate_crc=True)
+    except Exception as exc:
+        f.problems.append(f"{f.path.name}: chunk at byte {pos} is corrupt "
+                          f"({exc or type(exc).__name__}); skipped")
+        return [], last_chunk_end
+    return records, chunk.message_end_time
+
+
+def _outside_record(f: _File, opcode: int, stream, length: int, pos: int) -> list:
+    """The record outside the chunks at ``pos`` (no CRC: parsed with care), in a list;
+    none, and the problem noted, when it is corrupt. Metadata is taken here."""
+    try:
+        rec = _READERS[opcode](stream, length)
+    except Exception as exc:  # noqa: BLE001 -- damage, named here
+        f.problems.append(f"{f.path.name}: record at byte {pos} is corrupt "
+                          f"({type(exc).__name__}); skipped")
+        return []
+    if opcode == Opcode.METADATA:
+        f.metadata[rec.name] = rec.metadata
+        return []
+    return [rec]
+
+
+def _take(f: _File, rec) -> bool:
+    """Note a schema or channel on ``f``; True for a message."""
+    if isinstance(rec, Message):
+        return True
+    if isinstance(rec, Schema):
+        f.schemas[rec.id] = rec
+    elif isinstance(rec, Channel):
+        f.channels[rec.id] = rec
+    return False

@@ -27,15 +27,15 @@ import numpy as np
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Channel, Schema
 from mcap_ros2.decoder import DecoderFactory
 
 from ..errors import InputError
 from ..msgs import MESSAGE_TYPES, from_decoded, typestore
 from .metadata import (ROSBAG2_METADATA_NAME, RUN_METADATA_CHECKSUM, RUN_METADATA_NAME,
                        run_metadata_checksum)
-from .mcapfile import _READERS, _File, _bag_files, _cut_message, _metadata_record
+from .mcapfile import (_READ, _File, _Wanted, _bag_files, _chunk_records, _data_over,
+                       _metadata_record, _outside_record, _record_head, _take)
 from .summary import BagMessage, BagSummary, TopicSummary, _rate
 
 __all__ = ["BagReader", "BagMessage", "BagSummary", "TopicSummary", "summarize"]
@@ -285,30 +285,7 @@ class BagReader:
     def _raw(self, f: _File, wanted, start_ns, end_ns, done_before
              ) -> Iterator[tuple[int, int, int, bytes]]:
         """(channel id, log time, publish time, data) of every message of file ``f``."""
-        def keep(msg: Message) -> bool:
-            if start_ns is not None and msg.log_time < start_ns:
-                return False
-            if end_ns is not None and msg.log_time >= end_ns:
-                return False
-            ch = f.channels.get(msg.channel_id)
-            if ch is None:
-                note = f"{f.path.name}: messages on undeclared channel {msg.channel_id} skipped"
-                if note not in f.problems:
-                    f.problems.append(note)
-                return False
-            return wanted is None or ch.topic in wanted
-
-        def skip_chunk(offset: int) -> bool:
-            info = f.chunk_channels.get(offset)
-            if info is None:
-                return False
-            ids, t0, t1 = info
-            if (start_ns is not None and t1 < start_ns) or (end_ns is not None and t0 >= end_ns):
-                return True
-            if wanted is None or ids is None or any(i not in f.channels for i in ids):
-                return False
-            return not any(f.channels[i].topic in wanted for i in ids)
-
+        want = _Wanted(f, wanted, start_ns, end_ns)
         last_chunk_end = None
         reported = -2**20
         with open(f.path, "rb") as fh:
@@ -318,74 +295,30 @@ class BagReader:
                 if pos - reported >= 2**20:         # also reported before each chunk
                     self._report(done_before + pos)
                     reported = pos
-                if pos + 9 > f.size:
-                    f.metadata_known = True
-                    if not f.complete:
-                        f.problem = _cut_message(f, pos, None, None, last_chunk_end)
+                head = _record_head(f, fh, pos, last_chunk_end)
+                if head is None:                     # the end of the data, or a cut
                     return
-                opcode, length = struct.unpack("<BQ", fh.read(9))
-                end = pos + 9 + length
-                if end > f.size:
-                    f.metadata_known = True
-                    f.truncated = True
-                    f.problem = _cut_message(f, pos, opcode, length, last_chunk_end)
-                    return
+                opcode, length, end = head
                 if opcode == Opcode.CHUNK and reported != pos:
                     self._report(done_before + pos)
                     reported = pos
-                if opcode == Opcode.CHUNK and skip_chunk(pos):
-                    last_chunk_end = f.chunk_channels[pos][2]
+                if opcode not in _READ or (opcode == Opcode.CHUNK and want.skip_chunk(pos)):
+                    if opcode == Opcode.CHUNK:
+                        last_chunk_end = f.chunk_channels[pos][2]
                     fh.seek(end)
                     pos = end
                     continue
-                if opcode not in (Opcode.CHUNK, Opcode.MESSAGE, Opcode.SCHEMA, Opcode.CHANNEL,
-                                  Opcode.METADATA, Opcode.DATA_END, Opcode.FOOTER):
-                    fh.seek(end)
-                    pos = end
-                    continue
-                body = fh.read(length)
-                stream = ReadDataStream(io.BytesIO(body))
-                if opcode == Opcode.CHUNK:
-                    try:
-                        chunk = Chunk.read(stream)
-                        records = breakup_chunk(chunk, validate_crc=True)
-                    except Exception as exc:
-                        f.problems.append(f"{f.path.name}: chunk at byte {pos} is corrupt "
-                                          f"({exc or type(exc).__name__}); skipped")
-                        records = []
-                    else:
-                        last_chunk_end = chunk.message_end_time
-                    for rec in records:
-                        if isinstance(rec, Message):
-                            if keep(rec):
-                                yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
-                        elif isinstance(rec, Schema):
-                            f.schemas[rec.id] = rec
-                        elif isinstance(rec, Channel):
-                            f.channels[rec.id] = rec
-                elif opcode in _READERS:
-                    try:            # (a record outside chunks has no CRC: parse with care)
-                        rec = _READERS[opcode](stream, length)
-                    except Exception as exc:  # noqa: BLE001 -- damage, named below
-                        f.problems.append(f"{f.path.name}: record at byte {pos} is corrupt "
-                                          f"({type(exc).__name__}); skipped")
-                        pos = end
-                        continue
-                    if opcode == Opcode.MESSAGE:
-                        if keep(rec):
-                            yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
-                    elif opcode == Opcode.SCHEMA:
-                        f.schemas[rec.id] = rec
-                    elif opcode == Opcode.CHANNEL:
-                        f.channels[rec.id] = rec
-                    else:
-                        f.metadata[rec.name] = rec.metadata
-                else:   # DATA_END or FOOTER: the data section is over
-                    f.metadata_known = True
-                    if not f.complete:
-                        f.problem = (f"{f.path.name}: the summary section was cut off after "
-                                     f"{f.size} bytes; all messages were read")
+                if opcode in (Opcode.DATA_END, Opcode.FOOTER):  # the data section is over
+                    _data_over(f)
                     return
+                stream = ReadDataStream(io.BytesIO(fh.read(length)))
+                if opcode == Opcode.CHUNK:
+                    records, last_chunk_end = _chunk_records(f, stream, pos, last_chunk_end)
+                else:
+                    records = _outside_record(f, opcode, stream, length, pos)
+                for rec in records:
+                    if _take(f, rec) and want.keep(rec):
+                        yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
                 pos = end
 
     def _indexed_stats(self, f: _File) -> dict[int, tuple] | None:
