@@ -98,7 +98,7 @@ def test_a_signal_finishes_the_bag_and_prints_the_report_so_far(tmp_path, sig):
     from flexgripper.recording import BagReader
 
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-m", "flexgripper", "run", "--duration", "30",
+    proc = subprocess.Popen([sys.executable, "-m", "flexgripper", "run", "--duration", "600",
                              "--setpoints", "0.01:2e-5", "--no-pid", "--record", str(bag)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
