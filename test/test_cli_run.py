@@ -202,3 +202,27 @@ def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):
     assert head[:4] == b"\x89PNG"
     width, height = struct.unpack(">II", head[16:24])
     assert height > 1.0 * width                         # three panels (two: 840 x 1120)
+
+
+def test_a_signal_after_the_run_waits_for_the_report(tmp_path, capsys, monkeypatch):
+    """A signal during the re-simulation between samples (after the run itself) is held:
+    the report and the plot are written whole, then the command exits 130 and says so."""
+    import os
+    import signal
+
+    from flexgripper.analysis import resim
+    from flexgripper.cli import main
+
+    finish = resim.BetweenSamples.finish
+
+    def finish_with_a_signal(self, *a, **k):
+        os.kill(os.getpid(), signal.SIGINT)          # Ctrl-C while re-simulating
+        return finish(self, *a, **k)
+
+    monkeypatch.setattr(resim.BetweenSamples, "finish", finish_with_a_signal)
+    png = tmp_path / "run.png"
+    code = main(["run", "--no-pid", "--duration", "0.05", "--setpoints", "0.01:2e-5",
+                 "--plot", str(png)])
+    out, err = capsys.readouterr()
+    assert code == 130 and "interrupted after the runs" in err and "Traceback" not in err
+    assert "0.0 ->  20.0" in out and png.stat().st_size > 10_000

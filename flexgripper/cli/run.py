@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupts
 from ..analysis.metrics import step_metrics
 from ..analysis.resim import BetweenSamples
 from ..dynamics import Engine
@@ -198,9 +199,10 @@ def _closed_loop(args, params, record) -> int:
             break
         s.wall_time -= between.wall_time   # the pipeline's speed, not the analysis'
         rest = (interrupted or duration) - between.done
-        with Progress(f"re-simulating between the samples ({label})", rest) as bar:
-            fines[label] = between.finish(end=interrupted, progress=bar)
-        runs[label] = s
+        with interrupts.deferred(), \
+                Progress(f"re-simulating between the samples ({label})", rest) as bar:
+            fines[label] = between.finish(end=interrupted, progress=bar)   # a signal here
+        runs[label] = s                    # waits for the next run's first check, or the end
         if interrupted is not None:
             break
     if interrupted is not None:
@@ -210,6 +212,21 @@ def _closed_loop(args, params, record) -> int:
             print(f"flexgripper run: interrupted at simulated t = {interrupted:.4g} s, "
                   f"before anything to report", file=sys.stderr)
             return 130
+    with interrupts.deferred():            # the report and plot of what ran, whole
+        _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams, record,
+                            interrupted)
+    try:
+        interrupts.check()
+    except KeyboardInterrupt:              # a signal after the runs: all is written
+        print("flexgripper run: interrupted after the runs; the report and the files are "
+              "complete", file=sys.stderr)
+        return 130
+    return 130 if interrupted is not None else 0
+
+
+def _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams, record,
+                        interrupted) -> None:
+    """The closed loop's report (text or JSON) and plot."""
     report = _closed_loop_report(runs, fines, setpoints, duration, params, cparams)
     plot = args.plot or (f"{record}.png" if record else None)
     if plot and setpoints:
@@ -224,7 +241,6 @@ def _closed_loop(args, params, record) -> int:
         print(json.dumps(report, indent=2, default=float))
     else:
         _print_closed_loop(report)
-    return 130 if interrupted is not None else 0
 
 
 #: the motion between the samples is re-simulated at this step [s], and kept for at most
