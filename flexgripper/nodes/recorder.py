@@ -46,13 +46,9 @@ class RecorderNode:
             self.writer.add_topic(name, message_class(topic_type(name)), qos=[topic_qos(name)])
             self.topics.add(name)
         self.path = self.writer.path
-        self._writers = {}         # topic -> the bag's writer for its learnt shape
 
     def on_message(self, topic: str, msg, now_ns: int) -> None:
         """A message object, or its CDR bytes (what a node published as bytes)."""
-        write = self._writers.get(topic)
-        if write is not None and write(msg, now_ns, now_ns):
-            return
         if topic not in self.topics:
             return
         if isinstance(msg, (bytes, bytearray)):
@@ -61,8 +57,6 @@ class RecorderNode:
             self.writer.write(topic, msg, now_ns, now_ns)
             if topic.endswith("/device_description"):
                 self.writer.update_run_metadata(device_metadata(msg.data))
-            elif write is None:
-                self._writers[topic] = self.writer.writer(topic)
 
     def on_serialized(self, topic: str, data: bytes, log_time_ns: int,
                       publish_time_ns: int | None = None) -> None:

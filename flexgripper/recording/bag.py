@@ -190,6 +190,7 @@ class BagWriter:
                                 compression=compression, chunk_size=chunk_size)
         self._layouts: dict[str, Layout | None] = {}      # learnt from a topic's first
         self._fast: dict[str, tuple] = {}                 # topic -> class, channel, layout
+        self._writers: dict = {}                          # topic -> its bound writer
         self._run = {**run, "flexgripper_version": run.get("flexgripper_version", __version__)}
         self._mcap.add_metadata(RUN_METADATA_NAME, _sealed(self._run))
         self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
@@ -243,13 +244,9 @@ class BagWriter:
         A topic whose messages keep the shape of its first (the same strings and sequence
         lengths) is kept as values and encoded a chunk at a time
         (:mod:`~flexgripper.recording.layout`); any other message is encoded now."""
-        fast = self._fast.get(topic)               # (class, channel, layout) once learnt
-        if fast is not None and type(msg) is fast[0] and fast[2].fits(msg) and \
-                not self._closed:
-            log_t, pub_t = self._times(log_time_ns, publish_time_ns)
-            layout = fast[2]
-            self._note(topic, log_t, self._mcap.add_values(fast[1], layout,
-                                                           layout.values(msg), log_t, pub_t))
+        write = self._writers.get(topic)           # bound once the layout is learnt
+        if write is not None and write(msg, log_time_ns, log_time_ns if publish_time_ns is None
+                                       else publish_time_ns):
             return
         cls, _, channel = self._topic(topic)
         if type(msg) is not cls:
@@ -259,6 +256,7 @@ class BagWriter:
             self._layouts[topic] = layout = Layout.learn(msg)
             if layout is not None:
                 self._fast[topic] = (cls, channel, layout)
+                self._writers[topic] = self.writer(topic)
         self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
 
     def writer(self, topic: str):
@@ -269,17 +267,13 @@ class BagWriter:
         if fast is None:
             return None
         cls, channel, layout = fast
-        shape_of, shape, fill = layout._shape_of, layout._shape, layout.filler()
+        fits, fill = layout.fits, layout.filler()
         add, counts = self._mcap.add_filled, self._counts
 
         def write(msg, log_t, pub_t) -> bool:
             if type(msg) is not cls or self._closed or type(log_t) is not int or \
-                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63):
-                return False
-            try:
-                if shape_of(msg) != shape:
-                    return False
-            except IndexError:              # a sequence of messages shorter than ours
+                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) \
+                    or not fits(msg):
                 return False
             chunk_written = add(channel, layout, fill, msg, log_t, pub_t)
             counts[topic] += 1

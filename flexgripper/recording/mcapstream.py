@@ -59,7 +59,7 @@ class _Rows:
 
 class McapStream:
     """Writes an MCAP file to an open binary ``file``: ``add_schema``, ``add_channel``,
-    ``add_metadata``, then messages (``add`` for bytes, ``add_values`` for a fixed-shape
+    ``add_metadata``, then messages (``add`` for bytes, ``add_filled`` for a fixed-shape
     topic's values), ``end_chunk`` to put the chunk in progress on the file, ``finish``."""
 
     def __init__(self, file, *, profile: str, library: str, compression: str = "zstd",
@@ -123,16 +123,11 @@ class McapStream:
         self._size += _MESSAGE.itemsize + len(data)
         return self._size >= self._chunk_size and self.end_chunk()
 
-    def add_values(self, channel: int, layout, values: tuple, log_time: int,
-                   publish_time: int) -> bool:
-        """A message of ``layout`` (one per channel) as its values (``layout.values(msg)``);
-        True when it filled the chunk and the chunk was written."""
-        return self.add_filled(channel, layout, array.extend, values, log_time, publish_time)
-
     def add_filled(self, channel: int, layout, fill, msg, log_time: int,
                    publish_time: int) -> bool:
-        """:meth:`add_values` of the values ``fill(out, msg)`` appends to the array('d')
-        ``out`` (all of them, or none and an exception)."""
+        """A message of ``layout`` (one per channel) as the values ``fill(out, msg)``
+        appends to the array('d') ``out`` (all of them, or none and an exception); True when
+        it filled the chunk and the chunk was written."""
         rows = self._rows.get(channel)
         if rows is None:
             rows = self._rows[channel] = _Rows(layout)
