@@ -33,6 +33,7 @@ from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .pose import ControlledAxis
+from .samples import _set
 from .topics import CONTROLLER_NODE
 
 __all__ = ["ControllerNode"]
@@ -148,7 +149,7 @@ class ControllerNode:
             msg.effort = data
         else:
             msg = self.msgs.Float64MultiArray()
-            object.__setattr__(msg, "data", array("d", data))   # floats: nothing to check
+            _set(msg, "data", array("d", data))      # floats: nothing to check
         return [(self.params["command_topic"], msg)]
 
     def on_reset(self) -> tuple[bool, str]:

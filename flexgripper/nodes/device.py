@@ -47,13 +47,11 @@ from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .lockstep import Gate
-from .samples import JOINT_AXES, joint_names, plain_state_messages
+from .samples import JOINT_AXES, _set, joint_names, plain_state_messages
 from .markers import MarkerTemplate
 from .topics import SIM_NODE
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
-
-_set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
 
 
 class _BlockDumper(yaml.SafeDumper):
