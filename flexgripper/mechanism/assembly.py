@@ -78,6 +78,8 @@ class Model:
     modes: np.ndarray                # (ndof, ndof) mass-normalised mode shapes (columns)
     damping_ratios: np.ndarray       # one per mode
     damping_info: dict = field(default_factory=dict)
+    #: body name -> (ElasticBody, its DOF indices); empty with body_model rigid
+    elastic: dict = field(default_factory=dict)
 
     @property
     def ndof(self) -> int:
@@ -163,88 +165,150 @@ def _damping(spec: MechanismSpec, omegas: np.ndarray, M: np.ndarray, K: np.ndarr
                                           "basis": basis}
 
 
+class _Layout:
+    """Where each body's motion lives among the DOFs.
+
+    Rigid bodies: (x, y, theta) at the centroid of each body that is not grounded. Elastic
+    bodies: the (Ux, Uy, theta) of each face's centre and the body's fixed-interface modes
+    (grounded ones too: only their clamp is held)."""
+
+    def __init__(self, spec: MechanismSpec, progress=None):
+        self.spec = spec
+        self.names, self.index, self.elastic = [], {}, {}
+        self.grounded = {b.name for b in spec.bodies if b.grounded}
+        self.centroid = {b.name: b.centroid for b in spec.bodies}
+        if spec.body_model == "elastic":
+            self._elastic_bodies(progress)
+        else:
+            for b in spec.bodies:
+                if not b.grounded:
+                    self.index[b.name] = self._add([f"{b.name}.{a}" for a in AXES])
+
+    def _add(self, names) -> int:
+        k = len(self.names)
+        self.names += names
+        return k
+
+    def _elastic_bodies(self, progress) -> None:
+        from .elastic import elastic_body
+
+        spec = self.spec
+        for i, b in enumerate(spec.bodies):
+            pts = {o.name: o.point for o in spec.outputs if o.body == b.name}
+            eb = elastic_body(spec, b, pts)
+            k = self._add([f"{b.name}.{f.label}.{a}" for f in eb.faces for a in AXES]
+                          + [f"{b.name}.mode{j + 1}" for j in range(eb.modes)])
+            self.elastic[b.name] = (eb, np.arange(k, k + eb.size))
+            if progress is not None:
+                progress(i + 1, len(spec.bodies))
+
+    def face_slot(self, body: str, name: str, role: str) -> int:
+        eb, slots = self.elastic[body]
+        j = next(j for j, f in enumerate(eb.faces) if f.name == name and f.role == role)
+        return int(slots[3 * j])
+
+    def end_node(self, n: int, body: str, hinge: str, point) -> np.ndarray:
+        """(3, n): a hinge end's motion: its body's face, or the rigid body at that point."""
+        if body in self.elastic:
+            return _node_motion(n, {}, set(), {}, None, point,
+                                self.face_slot(body, hinge, "hinge"))
+        return _node_motion(n, self.index, self.grounded, self.centroid, body, point, None)
+
+    def point(self, n: int, body: str, name: str, point) -> np.ndarray:
+        """(3, n): the motion of a named point of a body (an output, or 'centroid')."""
+        if body in self.elastic:
+            eb, slots = self.elastic[body]
+            S = np.zeros((3, n))
+            S[:, slots] = eb.points[name]
+            return S
+        return _node_motion(n, self.index, self.grounded, self.centroid, body, point, None)
+
+    def add_bodies(self, M: np.ndarray, K: np.ndarray) -> None:
+        for b in self.spec.bodies:
+            if b.name in self.elastic:
+                eb, slots = self.elastic[b.name]
+                K[np.ix_(slots, slots)] += eb.K
+                M[np.ix_(slots, slots)] += eb.M
+            elif not b.grounded:
+                k = self.index[b.name]
+                M[k:k + 3, k:k + 3] += np.diag([b.mass, b.mass, b.inertia])
+
+    def force(self, n: int, act, body: str, role: str) -> np.ndarray:
+        """(n,): generalised force of a unit actuator force on ``body`` (action or reaction)."""
+        d = np.array([act.direction[0], act.direction[1], 0.0])
+        g = np.zeros(n)
+        if body in self.elastic:
+            eb, slots = self.elastic[body]
+            j = next(j for j, f in enumerate(eb.faces) if f.name == act.name and f.role == role)
+            k = int(slots[3 * j])
+            g[k:k + 3] = rigid_transfer(eb.faces[j].centre, act.point).T @ d
+        elif body not in self.grounded:
+            k = self.index[body]
+            g[k:k + 3] = rigid_transfer(self.centroid[body], act.point).T @ d
+        return g
+
+
+def _hinge_info(spec: MechanismSpec, layout: _Layout, h, node_slots, M, K) -> HingeInfo:
+    """Add one hinge's segments to M and K; its maps."""
+    n = K.shape[0]
+    hm = hinge_model(h.profile, spec.plate_thickness, spec.material, spec.hinge_method,
+                     spec.plane)
+    seg = hm.segments(h.segments)
+    R = rotation(h.direction)
+    nodes = []
+    for j, x in enumerate(seg.x_bounds):
+        point = h.start + x * h.direction
+        if j in (0, h.segments):
+            nodes.append(layout.end_node(n, h.bodies[0 if j == 0 else 1], h.name, point))
+        else:
+            nodes.append(_node_motion(n, {}, set(), {}, None, point, node_slots[j - 1]))
+    local = [R @ S for S in nodes]
+    ints = beam.shape_integrals(h.profile, spec.plate_thickness, spec.material.density,
+                                seg.x_bounds)
+    G_last = None
+    for k in range(h.segments):
+        Lk = seg.x_bounds[k + 1] - seg.x_bounds[k]
+        G = local[k + 1] - rigid_transfer((0.0, 0.0), (Lk, 0.0)) @ local[k]
+        Kk = seg.stiffness[k]
+        K += G.T @ Kk @ G
+        Gm = np.vstack([local[k], local[k + 1]])
+        M += Gm.T @ _segment_mass(ints[k], spec.mass_model == "lumped") @ Gm
+        G_last = (Kk, G)
+    deflection = local[-1] - rigid_transfer((0.0, 0.0), (h.profile.length, 0.0)) @ local[0]
+    return HingeInfo(h.name, hm, seg, h.start, h.direction, h.bodies,
+                     _readonly(np.array(nodes)), _readonly(deflection),
+                     _readonly(G_last[0] @ G_last[1]))
+
+
 def assemble(spec: MechanismSpec, progress=None) -> Model:
-    """Build the model of a validated mechanism."""
-    mat, w = spec.material, spec.plate_thickness
-    grounded = {b.name for b in spec.bodies if b.grounded}
-    centroid = {b.name: b.centroid for b in spec.bodies}
-    names, index = [], {}
-    for b in spec.bodies:
-        if b.grounded:
-            continue
-        index[b.name] = len(names)
-        names += [f"{b.name}.{a}" for a in AXES]
-    node_slots = []
-    for h in spec.hinges:
-        slots = []
-        for j in range(1, h.segments):
-            slots.append(len(names))
-            names += [f"{h.name}.node{j}.{a}" for a in AXES]
-        node_slots.append(slots)
+    """Build the model of a validated mechanism (progress: called (done, total))."""
+    steps = len(spec.hinges) + (len(spec.bodies) if spec.body_model == "elastic" else 0)
+    layout = _Layout(spec, None if progress is None else (lambda i, _: progress(i, steps)))
+    node_slots = [[layout._add([f"{h.name}.node{j}.{a}" for a in AXES])
+                   for j in range(1, h.segments)] for h in spec.hinges]
+    names = layout.names
     n = len(names)
     K = np.zeros((n, n))
     M = np.zeros((n, n))
-    for b in spec.bodies:
-        if not b.grounded:
-            k = index[b.name]
-            M[k:k + 3, k:k + 3] += np.diag([b.mass, b.mass, b.inertia])
-
+    layout.add_bodies(M, K)
     hinges = []
     for hi, h in enumerate(spec.hinges):
-        hm = hinge_model(h.profile, w, mat, spec.hinge_method, spec.plane)
-        seg = hm.segments(h.segments)
-        R = rotation(h.direction)
-        nodes = []
-        for j, x in enumerate(seg.x_bounds):
-            point = h.start + x * h.direction
-            if j == 0:
-                nodes.append(_node_motion(n, index, grounded, centroid, h.bodies[0], point, None))
-            elif j == h.segments:
-                nodes.append(_node_motion(n, index, grounded, centroid, h.bodies[1], point, None))
-            else:
-                nodes.append(_node_motion(n, index, grounded, centroid, None, point,
-                                          node_slots[hi][j - 1]))
-        local = [R @ S for S in nodes]
-        ints = beam.shape_integrals(h.profile, w, mat.density, seg.x_bounds)
-        G_last = None
-        for k in range(h.segments):
-            Lk = seg.x_bounds[k + 1] - seg.x_bounds[k]
-            Psi = rigid_transfer((0.0, 0.0), (Lk, 0.0))
-            G = local[k + 1] - Psi @ local[k]
-            Kk = seg.stiffness[k]
-            K += G.T @ Kk @ G
-            Gm = np.vstack([local[k], local[k + 1]])
-            M += Gm.T @ _segment_mass(ints[k], spec.mass_model == "lumped") @ Gm
-            G_last = (Kk, G)
-        Psi_total = rigid_transfer((0.0, 0.0), (h.profile.length, 0.0))
-        deflection = local[-1] - Psi_total @ local[0]
-        load = G_last[0] @ G_last[1]
-        hinges.append(HingeInfo(h.name, hm, seg, h.start, h.direction, h.bodies,
-                                _readonly(np.array(nodes)), _readonly(deflection),
-                                _readonly(load)))
+        hinges.append(_hinge_info(spec, layout, h, node_slots[hi], M, K))
         if progress is not None:
-            progress(hi + 1, len(spec.hinges))
-
+            progress(steps - len(spec.hinges) + hi + 1, steps)
     K = 0.5 * (K + K.T)
     M = 0.5 * (M + M.T)
     _check_stiff(K, names)
 
-    nact = len(spec.actuators)
-    Bu = np.zeros((n, nact))
+    Bu = np.zeros((n, len(spec.actuators)))
     for a, act in enumerate(spec.actuators):
-        for body, sign in ((act.body, 1.0), (act.reaction_body, -1.0)):
-            if body is None or body in grounded:
-                continue
-            k = index[body]
-            T = rigid_transfer(centroid[body], act.point)
-            Bu[k:k + 3, a] += sign * T.T @ np.array([act.direction[0], act.direction[1], 0.0])
-    outputs, body_dofs = {}, {}
-    for b in spec.bodies:
-        body_dofs[b.name] = _readonly(_node_motion(n, index, grounded, centroid, b.name,
-                                                   b.centroid, None))
-    for o in spec.outputs:
-        outputs[o.name] = _readonly(_node_motion(n, index, grounded, centroid, o.body, o.point,
-                                                 None))
+        Bu[:, a] += layout.force(n, act, act.body, "actuator")
+        if act.reaction_body is not None:
+            Bu[:, a] -= layout.force(n, act, act.reaction_body, "reaction")
+    body_dofs = {b.name: _readonly(layout.point(n, b.name, "centroid", b.centroid))
+                 for b in spec.bodies}
+    outputs = {o.name: _readonly(layout.point(n, o.body, o.name, o.point))
+               for o in spec.outputs}
 
     from scipy.linalg import eigh
 
@@ -256,7 +320,8 @@ def assemble(spec: MechanismSpec, progress=None) -> Model:
                  _readonly(Bu), tuple(a.name for a in spec.actuators),
                  _readonly(np.array([[a.force_min, a.force_max] for a in spec.actuators])),
                  outputs, tuple(hinges), body_dofs, _readonly(omegas / (2.0 * math.pi)),
-                 _readonly(modes), _readonly(ratios), info)
+                 _readonly(modes), _readonly(ratios), info,
+                 {k: (eb, _readonly(slots)) for k, (eb, slots) in layout.elastic.items()})
 
 
 def _check_stiff(K: np.ndarray, names) -> None:

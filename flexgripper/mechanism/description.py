@@ -36,7 +36,11 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
       - {name: C, body: lever_r, point: [x, y]}
     controlled_output: {name: C, axis: x}
     damping: {model: rayleigh, ratios: [0.01, 0.01], modes: [1, 2]}
-      # or {model: rayleigh, ratios: [...], frequencies: [f1, f2]} [Hz]
+    body_model: elastic                # each body a FEM of its outline (default) | rigid
+    body_modes_below: 40e3             # fixed-interface body modes kept [Hz]
+      # a grounded elastic body is clamped along its longest free edge, or
+      # bodies[i].clamp: [[x0, y0], [x1, y1]] (a piece of one of its edges)
+      # damping: or {model: rayleigh, ratios: [...], frequencies: [f1, f2]} [Hz]
       # or {model: modal, ratios: 0.01}  (one value for all modes, or a list per mode)
 """
 
@@ -51,8 +55,9 @@ from ..hinge.model import METHODS
 from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
+from .faces import check_faces
 from .geometry import distance_to_polygon, polygon_properties
-from .spec import (AXES, ActuatorSpec, BodySpec, DampingSpec, HingeSpec, MechanismSpec,
+from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec, MechanismSpec,
                    OutputSpec)
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
@@ -61,7 +66,7 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
 
 _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hinge_method",
              "segments", "mass_model", "bodies", "hinges", "actuators", "outputs",
-             "controlled_output", "damping"}
+             "controlled_output", "damping", "body_model", "body_modes_below"}
 
 
 _num = number
@@ -160,7 +165,7 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
             p.add(path, "must be a mapping")
             continue
         for k in sorted(set(map(str, b)) - {"name", "grounded", "outline", "mass", "centroid",
-                                            "inertia"}):
+                                            "inertia", "clamp"}):
             p.add(f"{path}.{k}", "is not a body field")
         name = _name(p, f"{path}.name", b.get("name"), seen)
         grounded = b.get("grounded", False)
@@ -189,14 +194,46 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
         mass = _num(p, f"{path}.mass", b.get("mass"), positive=True, required=False)
         inertia = _num(p, f"{path}.inertia", b.get("inertia"), positive=True, required=False)
         cen = _vec(p, f"{path}.centroid", b["centroid"]) if "centroid" in b else None
+        clamp = _clamp(p, f"{path}.clamp", b.get("clamp"), grounded)
         if name is None or outline is None:
             continue
         rho_w = (density or 0.0) * (width or 0.0)
         out.append(BodySpec(name, outline, grounded,
                             mass if mass is not None else rho_w * area,
                             cen if cen is not None else centroid,
-                            inertia if inertia is not None else rho_w * J))
+                            inertia if inertia is not None else rho_w * J, clamp))
     return out
+
+
+def _clamp(p: Problems, path: str, value, grounded: bool):
+    """A grounded body's clamp: two points [[x0, y0], [x1, y1]] [m] on one of its edges."""
+    if value is None:
+        return None
+    if not grounded:
+        p.add(path, "only a grounded body is clamped")
+        return None
+    if not (isinstance(value, list) and len(value) == 2):
+        p.add(path, f"must be two points [[x0, y0], [x1, y1]] [m], got {value!r}")
+        return None
+    ends = [_vec(p, f"{path}[{k}]", v) for k, v in enumerate(value)]
+    if any(e is None for e in ends):
+        return None
+    if np.array_equal(ends[0], ends[1]):
+        p.add(path, "its two points are the same")
+        return None
+    return np.array(ends)
+
+
+def _body_model(p: Problems, data: dict):
+    """(body_model, body_modes_below [Hz]) of the file; elastic unless it says rigid."""
+    model = data.get("body_model", "elastic")
+    if model not in ("rigid", "elastic"):
+        p.add("body_model", f"must be elastic (each body a FEM of its outline) or rigid (the "
+                            f"bodies as rigid plates), got {model!r}")
+        model = "rigid"
+    cut = _num(p, "body_modes_below", data.get("body_modes_below", BODY_MODES_BELOW),
+               positive=True)
+    return model, cut if cut is not None else BODY_MODES_BELOW
 
 
 def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
@@ -410,6 +447,9 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     actuators = _points(p, _list(p, data, "actuators"), by_name, "actuators")
     outputs = _points(p, _list(p, data, "outputs"), by_name, "outputs")
     damping = _damping(p, data.get("damping"))
+    body_model, modes_below = _body_model(p, data)
+    if body_model == "elastic" and not p:
+        check_faces(p, bodies, hinges, actuators)
     if bodies and not any(b.grounded for b in bodies):
         p.add("bodies", "no body is grounded (set grounded: true on the frame)")
     elif bodies and len(hinges) == len(_list(Problems(), data, "hinges", False)):
@@ -438,7 +478,8 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     p.raise_if_any()
     return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),
-                         tuple(outputs), damping, controlled, source_text, source_path)
+                         tuple(outputs), damping, controlled, source_text, source_path,
+                         body_model, modes_below)
 
 
 def load_mechanism(path) -> MechanismSpec:

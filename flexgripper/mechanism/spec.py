@@ -12,7 +12,11 @@ from ..hinge.profiles import Profile
 from ..materials import Material
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
-           "MechanismSpec", "AXES"]
+           "MechanismSpec", "AXES", "BODY_MODES_BELOW"]
+
+#: fixed-interface (Craig-Bampton) modes of an elastic body are kept up to this frequency
+#: [Hz]: twice the engine's default max_frequency (20 kHz), the usual margin of the method
+BODY_MODES_BELOW = 40e3
 
 
 @dataclass(frozen=True)
@@ -23,6 +27,7 @@ class BodySpec:
     mass: float                  # [kg]
     centroid: np.ndarray         # (2,) [m]
     inertia: float               # about the centroid [kg m^2]
+    clamp: np.ndarray | None = None  # grounded, elastic: the piece of outline held [m]
 
 
 @dataclass(frozen=True)
@@ -86,6 +91,8 @@ class MechanismSpec:
     controlled_output: tuple     # (output name, axis index 0 x | 1 y | 2 theta)
     source_text: str = ""
     source_path: str = ""
+    body_model: str = "rigid"    # rigid | elastic (the file's default is elastic)
+    body_modes_below: float = BODY_MODES_BELOW   # fixed-interface body modes kept [Hz]
 
     def body(self, name: str) -> BodySpec:
         return next(b for b in self.bodies if b.name == name)
