@@ -39,3 +39,5 @@ outputs:
 
 controlled_output: {name: P, axis: x}
 damping: {model: modal, ratios: 0.01}
+# the analytic rigid-body case: rigid plates on four hinges
+body_model: rigid

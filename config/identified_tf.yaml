@@ -1,5 +1,5 @@
 # Identified transfer function: piezo force [N] -> C.x [m], 2 poles, continuous time
-# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02331 N (offset 0.01165 N, amplitude 0.01165 N), peak stress 0.498 of yield
+# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02416 N (offset 0.01208 N, amplitude 0.01208 N), peak stress 0.498 of yield
 # regenerate: flexgripper identify gripper --experiment prbs --order 2 --dt 0.0001 -o config/identified_tf.yaml
 # read it with flexgripper.control.identification.load_identified(path)
 format: flexgripper/identified_tf
@@ -18,17 +18,17 @@ units:
   dc_gain: m/N
   sampling_period: s
 order: 2
-numerator: [5.895182590978927e-05, 22286.04922683824]
-denominator: [1.0, 113.42713584762109, 32162468.000748556]
-dc_gain: 0.0006929209918318318
+numerator: [-0.0002741639365335991, 22427.944656800555]
+denominator: [1.0, 112.30056137008002, 31536609.47358861]
+dc_gain: 0.0007111717153863224
 poles:
-- frequency: 902.598931792889
-  damping_ratio: 0.010000282913611488
-  real: -56.713567923810544
-  imag: 5670.912763564778
+- frequency: 893.7738248475059
+  damping_ratio: 0.009998720569542567
+  real: -56.15028068504001
+  imag: 5615.4658417238725
 fit:
-  validation_nrmse_percent: 99.99298824118092
-  estimation_nrmse_percent: 99.99292254178582
+  validation_nrmse_percent: 99.9693107673249
+  estimation_nrmse_percent: 99.96976959107838
   validation: 'a second experiment: simulated prbs on paper_gripper (seed 1)'
   estimation_samples: 20000
   validation_samples: 20000
@@ -47,15 +47,15 @@ provenance:
     clock_period: 0.0001
     seed: 0
     levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-    offset: 0.011652991427425072
-    amplitude: 0.011652991427425072
-    peak_force: 0.023305982854850145
-    peak_stress_ratio: 0.4975923623409136
+    offset: 0.012079585665943778
+    amplitude: 0.012079585665943778
+    peak_force: 0.024159171331887556
+    peak_stress_ratio: 0.4975923623409093
     saturated_samples: 0
   sampling_period: 0.0001
-  simulator: flexgripper.dynamics.Engine (2 of 45 modes integrated, static correction for the rest)
+  simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)
   identification:
-    date: '2026-12-13T10:45:42+00:00'
+    date: '2026-12-15T11:40:45+00:00'
     order: 2
     feedthrough: false
     markov_length: 500
@@ -74,11 +74,11 @@ provenance:
       clock_period: 0.0001
       seed: 1
       levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-      offset: 0.012220056545165664
-      amplitude: 0.012220056545165664
-      peak_force: 0.02444011309033133
-      peak_stress_ratio: 0.49759236234091464
+      offset: 0.012079681197253122
+      amplitude: 0.012079681197253122
+      peak_force: 0.024159362394506244
+      peak_stress_ratio: 0.49759236234092064
       saturated_samples: 0
     sampling_period: 0.0001
-    simulator: flexgripper.dynamics.Engine (2 of 45 modes integrated, static correction for the rest)
+    simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)
 notes: []

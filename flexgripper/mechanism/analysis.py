@@ -24,6 +24,7 @@ class StaticResult:
     hinge_deflection: dict   # name -> (ux, uy, theta) in the hinge frame
     hinge_load: dict         # name -> (Fx, Fy, Mz) in the hinge frame
     stress_ratio: dict       # name -> peak stress / yield strength
+    body_stress_ratio: dict = None   # elastic bodies: name -> peak von Mises / yield
 
     @property
     def max_stress_ratio(self) -> float:
@@ -54,7 +55,23 @@ def static_response(model: Model, force) -> StaticResult:
         defl[h.name] = h.deflection @ u
         load[h.name] = h.load @ u
         ratio[h.name] = float(h.model.stress_ratio(load[h.name]))
-    return StaticResult(f, u, outs, defl, load, ratio)
+    return StaticResult(f, u, outs, defl, load, ratio, body_stress_ratios(model, u))
+
+
+def body_stress_ratios(model: Model, u: np.ndarray) -> dict:
+    """Peak von Mises stress / yield strength inside each elastic body, at the mesh's nodes.
+    At a sharp re-entrant corner of an outline this peak grows as the mesh is refined (the
+    elastic corner stress is unbounded; a cut part has a radius there): read it as where the
+    body is loaded, and round the corner when it matters."""
+    from ..fem2d.plane import von_mises
+
+    spec = model.spec
+    nu = spec.material.poisson_ratio if spec.plane == "strain" else None
+    out = {}
+    for name, (eb, slots) in model.elastic.items():
+        s = np.tensordot(eb.stress, u[slots], axes=([2], [0]))
+        out[name] = float(von_mises(s, nu).max()) / spec.material.yield_strength
+    return out
 
 
 def unit_gains(model: Model) -> dict:

@@ -31,7 +31,7 @@ from ..fem2d import plane
 from ..materials import effective_modulus
 from .faces import body_faces
 
-__all__ = ["ElasticBody", "elastic_body", "MESH_DIVISIONS"]
+__all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 
 #: elements across the body's size: h = sqrt(area) / MESH_DIVISIONS away from faces (the
 #: default mesh; tests and ``validate`` measure its error by refining)
@@ -94,7 +94,7 @@ def _size_field(body, faces, divisions: float):
 
 def _mesh(body, faces, points, divisions: float):
     size, h_max = _size_field(body, faces, divisions)
-    extra = [f.a for f in faces] + [f.b for f in faces] + list(points)
+    extra = [f.a for f in faces] + [f.b for f in faces] + [np.asarray(q) for q in points]
     from ..fem2d import mesher
 
     p, t = mesher.mesh_domain([body.outline], size, points=np.array(extra))
@@ -147,9 +147,12 @@ def _centroid_map(fem, M_full) -> np.ndarray:
     return S
 
 
-def _build(spec, body, faces, points: dict, divisions: float) -> dict:
+def body_fem(spec, body, faces, points=(), divisions: float | None = None):
+    """(PlaneFem, RigidFaces, h_max): the meshed body with its faces rigid and its clamp
+    held, the faces in the order given (clamp left out)."""
     E, nu = effective_modulus(spec.material, spec.plane)
-    p, t, h_max = _mesh(body, faces, list(points.values()), divisions)
+    divisions = float(MESH_DIVISIONS if divisions is None else divisions)
+    p, t, h_max = _mesh(body, faces, list(points), divisions)
     fem = plane.plane_fem(p, t, E, nu, spec.plate_thickness, spec.material.density)
     tol = 1e-6 * h_max
     masters = [f for f in faces if f.role != "clamp"]
@@ -157,6 +160,11 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     rf = plane.rigid_faces(fem, [(plane.segment_nodes(fem, f.a, f.b, tol), f.centre)
                                  for f in masters],
                            np.concatenate(held) if held else np.zeros(0, int))
+    return fem, rf, h_max
+
+
+def _build(spec, body, faces, points: dict, divisions: float) -> dict:
+    fem, rf, h_max = body_fem(spec, body, faces, points.values(), divisions)
     Kt, Mt, T, freqs = _constraint_and_modes(fem, rf, spec.body_modes_below)
     K = T.T @ (Kt @ T)
     M = T.T @ (Mt @ T)
@@ -165,7 +173,7 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     out["centroid"] = _centroid_map(fem, fem.M) @ field
     stress = plane.nodal_stress(fem, field)
     return dict(K=0.5 * (K + K.T), M=0.5 * (M + M.T), mode_frequencies=freqs, field=field,
-                stress=stress, nodes=fem.nodes, p=p, t=t,
+                stress=stress, nodes=fem.nodes, p=fem.basis.mesh.p, t=fem.basis.mesh.t,
                 **{f"point:{k}": v for k, v in out.items()})
 
 
@@ -181,11 +189,13 @@ def _key(spec, body, faces, points, divisions) -> str:
 
 
 def elastic_body(spec, body, points: dict | None = None,
-                 divisions: float = MESH_DIVISIONS) -> ElasticBody:
+                 divisions: float | None = None) -> ElasticBody:
     """The reduced model of ``body`` of a validated mechanism; ``points``: name -> (2,) [m]
-    whose motion is wanted (the outputs on the body)."""
+    whose motion is wanted (the outputs on the body); ``divisions``: the mesh
+    (MESH_DIVISIONS by default)."""
     from ..hinge.fem import cache_dir
 
+    divisions = float(MESH_DIVISIONS if divisions is None else divisions)
     faces = body_faces(spec, body)
     points = dict(points or {})
     key = _key(spec, body, faces, points, divisions)

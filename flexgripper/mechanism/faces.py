@@ -197,7 +197,8 @@ def _overlaps(p: Problems, body, faces) -> None:
             e = (f.b - f.a) / f.width
             if abs(abs(float((g.b - g.a) @ e) / g.width) - 1.0) > 1e-9:
                 continue
-            if abs(float(np.cross(e, g.centre - f.a))) > 1e-9 * f.width:
+            r = g.centre - f.a
+            if abs(float(e[0] * r[1] - e[1] * r[0])) > 1e-9 * f.width:
                 continue
             s = sorted([float((g.a - f.a) @ e), float((g.b - f.a) @ e)])
             if s[0] < f.width - 1e-12 and s[1] > 1e-12:
