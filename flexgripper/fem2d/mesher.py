@@ -384,30 +384,21 @@ def _laplace(x, t, nfixed):
     moved = (np.arange(n) >= nfixed) & (deg > 0)
     new = x.copy()
     new[moved] = (adj @ x)[moved] / deg[moved, None]
-    vmin = _vertex_min(t, n)
-    least = np.minimum(vmin(_min_angle(x, t)), KEEP)
+    least = np.minimum(_vertex_min(_min_angle(x, t), t, n), KEEP)
     for _ in range(100):
         q = np.where(_areas(new, t) > 0, _min_angle(new, t), -1.0)
-        back = moved & (vmin(q) < least)
+        back = moved & (_vertex_min(q, t, n) < least)
         if not back.any():
             return new
         new[back], moved = x[back], moved & ~back
     return x
 
 
-def _vertex_min(t, n):
-    """A function of the triangles' values q: the least at each of the n vertices (inf at a
-    vertex of none)."""
-    flat = t.reshape(-1)
-    order = np.argsort(flat, kind="stable")
-    first = np.flatnonzero(np.diff(flat[order], prepend=-1))
-    at, pick = flat[order][first], order // 3
-
-    def least(q):
-        out = np.full(n, np.inf)
-        out[at] = np.minimum.reduceat(q[pick], first)
-        return out
-    return least
+def _vertex_min(q, t, n):
+    """The least value q of a triangle at each of the n vertices (inf at a vertex of none)."""
+    out = np.full(n, np.inf)
+    np.minimum.at(out, t.reshape(-1), np.repeat(q, 3))
+    return out
 
 
 def _size(size, xy):
