@@ -205,4 +205,4 @@ def test_variant_files_are_the_gripper_but_for_what_they_change():
     assert k(thin) / k(nominal) == pytest.approx(0.75, abs=0.03)    # "roughly -25 % stiffness"
     assert k(thick) / k(nominal) == pytest.approx(1.30, abs=0.03)
     assert thin.frequencies[0] < nominal.frequencies[0] < thick.frequencies[0]
-    assert math.isclose(nominal.frequencies[0], 902.6, rel_tol=1e-3)
+    assert math.isclose(nominal.frequencies[0], 893.8, rel_tol=1e-3)

@@ -270,9 +270,8 @@ def test_peak_only_and_envelope_equal_the_fine_grid(model):
 
 def _two_actuators():
     d = yaml.safe_load(config_path("gripper.yaml").read_text())
-    d["actuators"].append({"name": "side", "body": "lever_r", "point": [0.075e-3, 9.71e-3],
-                           "direction": [1, 0], "reaction_body": "base",
-                           "force_limits": [-0.05, 0.05]})
+    d["actuators"].append({"name": "side", "body": "lever_r", "point": [0.075e-3, 9.4e-3],
+                           "direction": [1, 0], "force_limits": [-0.05, 0.05]})
     return assemble(parse_mechanism(d))
 
 
@@ -308,6 +307,9 @@ def test_scalar_step_is_the_matrix_step(model, which):
         sims[scalar] = (np.array(Z), s)
     (Za, a), (Zb, b) = sims[True], sims[False]
     np.testing.assert_allclose(Za, Zb, rtol=0, atol=1e-12 * np.abs(Zb).max())
-    assert a.peak_stress_ratio == b.peak_stress_ratio and a.yielded == b.yielded
+    # the same instants checked: the peak of states equal to 1e-12 (not bit for bit: the
+    # scalar and the matrix transitions round differently)
+    assert a.peak_stress_ratio == pytest.approx(b.peak_stress_ratio, rel=1e-12)
+    assert a.yielded == b.yielded
     np.testing.assert_array_equal(a.saturated, b.saturated)
     np.testing.assert_array_equal(a.command, b.command)

@@ -544,7 +544,7 @@ def test_cli_identifies_the_gripper(tmp_path, capsys, first_mode):
     assert abs(comp["poles"][0]["frequency_error"]) < 1e-3
     assert abs(comp["poles"][0]["damping_error"]) < 0.1
     assert doc["result"]["fit"]["validation_nrmse_percent"] > 99
-    assert "902.599 Hz" in doc["frequency_hint"]
+    assert f"{f1:.3f} Hz" in doc["frequency_hint"]
     r = load_identified(out)
     assert r.provenance["noise"]["std"] == 1e-8 and r.sampling_period == 1e-3
     assert "regenerate: flexgripper identify gripper --experiment prbs --order 2 --dt 0.001" \

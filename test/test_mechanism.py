@@ -46,6 +46,7 @@ def single_hinge(direction=(0.6, 0.8), segments=4, method="default", mass_model=
         "actuators": [{"name": "f", "body": "body", "point": list(end), "direction": list(d),
                        "force_limits": [-1, 1]}],
         "outputs": [{"name": "tip", "body": "body", "point": list(end)}],
+        "body_model": "rigid",     # the hinge alone: the rigid plates add nothing
     }
     return data, d
 
@@ -96,16 +97,18 @@ def test_matrices_symmetric_and_definite():
 
 
 def test_maxwell_betti_between_two_actuators():
-    """Force at the jaw tip -> shuttle motion equals force at the shuttle -> jaw-tip motion."""
+    """Force on the jaw -> shuttle motion equals force at the shuttle -> jaw motion (elastic
+    bodies: each force acts through a face of its body, the motion is that point's)."""
     data = gripper_data()
     data["actuators"] = [
-        {"name": "at_jaw", "body": "lever_r", "point": [0.075e-3, 9.71e-3], "direction": [1, 0],
+        {"name": "at_jaw", "body": "lever_r", "point": [0.075e-3, 9.4e-3], "direction": [1, 0],
          "force_limits": [-1, 1]},
         {"name": "at_input", "body": "shuttle", "point": [0.0, 0.3e-3], "direction": [0, 1],
          "force_limits": [-1, 1]}]
+    data["outputs"].append({"name": "jaw_face", "body": "lever_r", "point": [0.075e-3, 9.4e-3]})
     model = assemble(parse_mechanism(data))
     g = unit_gains(model)
-    jaw_x_by_input = g["C"][0, 1]
+    jaw_x_by_input = g["jaw_face"][0, 1]
     input_y_by_jaw = g["input"][1, 0]
     assert jaw_x_by_input == pytest.approx(input_y_by_jaw, rel=1e-10)
     assert abs(jaw_x_by_input) > 1e-5

@@ -92,12 +92,96 @@ def _size_field(body, faces, divisions: float):
     return size, h_max
 
 
+def _canonical(outline) -> np.ndarray:
+    """The outline counter-clockwise from its lexicographically least vertex: a body and
+    its mirror image then reach the mesher as the same input."""
+    o = np.asarray(outline, dtype=float)
+    x, y = o[:, 0], o[:, 1]
+    if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() < 0:
+        o = o[::-1]
+    k = min(range(len(o)), key=lambda i: (o[i, 0], o[i, 1]))
+    return np.roll(o, -k, axis=0)
+
+
+def _key2(q) -> tuple:
+    return (float(q[0]) + 0.0, float(q[1]) + 0.0)          # -0.0 and 0.0 alike
+
+
+def _self_symmetric(body, faces) -> bool:
+    """The body is its own mirror image about x = 0: outline and faces."""
+    o = {_key2(q) for q in np.asarray(body.outline)}
+    if o != {_key2((-q[0], q[1])) for q in o}:
+        return False
+    segs = {frozenset((_key2(f.a), _key2(f.b))) for f in faces}
+    return segs == {frozenset((_key2((-f.a[0], f.a[1])), _key2((-f.b[0], f.b[1]))))
+                    for f in faces}
+
+
+def _right_half(outline):
+    """The part x >= 0 of a polygon (Sutherland-Hodgman against one half-plane), or None
+    when it is not one simple piece of exactly half the area."""
+    from .geometry import polygon_properties
+
+    o = _canonical(outline)
+    out = []
+    for a, b in zip(o, np.roll(o, -1, axis=0)):
+        if a[0] >= 0.0:
+            out.append(a)
+        if (a[0] < 0.0) != (b[0] < 0.0) and a[0] != 0.0 and b[0] != 0.0:
+            out.append(np.array([0.0, a[1] + (b[1] - a[1]) * (0.0 - a[0]) / (b[0] - a[0])]))
+    half = [q for i, q in enumerate(out) if not np.array_equal(q, out[i - 1])]
+    if len(half) < 3:
+        return None
+    h = np.array(half)
+    on_axis = np.flatnonzero(h[:, 0] == 0.0)
+    if on_axis.size != 2 or abs(polygon_properties(h)[0] * 2.0 / polygon_properties(o)[0]
+                                - 1.0) > 1e-12:
+        return None
+    return h
+
+
+def _mirror_mesh(p, t):
+    """A half mesh and its mirror image about x = 0, joined at their nodes on x = 0."""
+    n = p.shape[1]
+    on_axis = p[0] == 0.0
+    index = np.arange(n, 2 * n)
+    index[on_axis] = np.flatnonzero(on_axis)
+    keep = ~on_axis
+    remap = np.arange(2 * n)
+    remap[n:] = index
+    new_ids = np.full(2 * n, -1)
+    new_ids[:n] = np.arange(n)
+    new_ids[n + np.flatnonzero(keep)] = n + np.arange(keep.sum())
+    P = np.hstack([p, p[:, keep] * np.array([[-1.0], [1.0]])])
+    T = np.hstack([t, new_ids[remap[n + t[[0, 2, 1]]]]])
+    return P, T
+
+
 def _mesh(body, faces, points, divisions: float):
-    size, h_max = _size_field(body, faces, divisions)
-    extra = [f.a for f in faces] + [f.b for f in faces] + [np.asarray(q) for q in points]
+    """The body's mesh, symmetric where the mechanism is about x = 0: a body that is its own
+    mirror image is meshed on its right half and reflected; a body left of x = 0 is meshed
+    as its mirror image and reflected. So the halves of a symmetric mechanism get
+    mirror-image meshes, and its jaws move as mirror images to round-off."""
+    from dataclasses import replace
+
     from ..fem2d import mesher
 
-    p, t = mesher.mesh_domain([body.outline], size, points=np.array(extra))
+    half = _right_half(body.outline) if _self_symmetric(body, faces) else None
+    flip = half is None and float(np.asarray(body.outline)[:, 0].mean()) < 0.0
+    m = np.array([-1.0, 1.0]) if flip else np.ones(2)
+    outline = half if half is not None else _canonical(np.asarray(body.outline) * m)
+    mfaces = [replace(f, a=f.a * m, b=f.b * m) for f in faces]
+    size, h_max = _size_field(replace(body, outline=np.asarray(body.outline)), mfaces, divisions)
+    extra = [f.a for f in mfaces] + [f.b for f in mfaces] + [np.asarray(q) * m for q in points]
+    if half is not None:
+        extra = [(abs(q[0]), q[1]) for q in extra]
+    extra = sorted({_key2(q) for q in extra})
+    p, t = mesher.mesh_domain([outline], size, points=np.array(extra))
+    if half is not None:
+        return (*_mirror_mesh(p, t), h_max)
+    if flip:
+        p = p * m[:, None]
+        t = t[[0, 2, 1]]
     return p, t, h_max
 
 

@@ -66,20 +66,29 @@ def on_edge(outline, point, tol: float):
 
 
 def _snap(outline, centre, half, tangent, tol):
-    """The face centre +- half tangent, snapped onto one outline edge, or None."""
+    """The face centre +- half tangent, moved onto one outline edge, or None. The centre
+    moves along the edge's normal only, and an end beyond the edge's vertex (within tol)
+    becomes the vertex: a mirror-image face stays the mirror image to the last bit."""
     hit = on_edge(outline, centre, tol)
     if hit is None:
         return None
     k, a, b = hit
-    e = (b - a) / np.hypot(*(b - a))
+    L = float(np.hypot(*(b - a)))
+    e = (b - a) / L
     if abs(abs(float(e @ tangent)) - 1.0) > 1e-6:
         return None
-    c = a + float((centre - a) @ e) * e
-    lo, hi = float((c - a) @ e) - half, float((c - a) @ e) + half
-    L = float(np.hypot(*(b - a)))
-    if lo < -tol or hi > L + tol:
-        return None
-    return a + max(lo, 0.0) * e, a + min(hi, L) * e
+    n = np.array([-e[1], e[0]])
+    if n[0] == 0.0 or n[1] == 0.0:          # an axis-parallel edge: its fixed coordinate
+        c = np.where(n != 0.0, a, centre)
+    else:
+        c = centre - float((centre - a) @ n) * n
+    ends = []
+    for q in (c - half * e, c + half * e):
+        s = float((q - a) @ e)
+        if s < -tol or s > L + tol:
+            return None
+        ends.append(a.copy() if s <= 0.0 else b.copy() if s >= L else q)
+    return ends[0], ends[1]
 
 
 def _hinge_faces(p: Problems, body, hinges) -> list:
