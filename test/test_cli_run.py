@@ -195,9 +195,10 @@ def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):
     code, out, _ = run(capsys, *argv, "--duration", "0.06")
     short = json.loads(out)["designed"]["steps"][0]
     for k in ("rise_time", "overshoot", "settling_time"):
-        assert long["sampled"][k] == pytest.approx(short["sampled"][k], rel=1e-9, abs=1e-15)
+        # (abs: an overshoot of 0 % is 1e-13 % in one and 0 in the other)
+        assert long["sampled"][k] == pytest.approx(short["sampled"][k], rel=1e-9, abs=1e-12)
         assert long["continuous"][k] == pytest.approx(short["continuous"][k], rel=1e-9,
-                                                      abs=1e-15)
+                                                      abs=1e-12)
     head = png.read_bytes()[:24]
     assert head[:4] == b"\x89PNG"
     width, height = struct.unpack(">II", head[16:24])

@@ -126,24 +126,33 @@ def test_the_design_beats_a_plain_pid(plant, designs, devices):
 
 
 def test_anti_windup(plant, designs, devices):
-    """A push-only piezo cannot pull: a step down to 0 saturates at 0 N on the way; the loop
-    must come out of it without wind-up. And a setpoint beyond the actuator's reach (which
-    the node refuses, but the law must survive) holds the limit and recovers."""
+    """A push-only piezo cannot pull: a setpoint below the rest position (which the node
+    refuses, but the law must survive) holds 0 N for 100 ms; the loop must come out of it
+    without wind-up. And a setpoint beyond the actuator's reach holds the upper limit and
+    recovers."""
     d = designs[1e-3]
     law, sim = d.new(), devices["nominal"].new()
-    ys, sat = [], []
+    ys, sat, us, ws = [], [], [], []
     for k in range(400):
-        r = 40e-6 if k < 200 else 0.0
+        r = 40e-6 if k < 100 else -10e-6 if k < 200 else 20e-6
         y = sim.controlled()
         u = law.step(r, y)
         sat.append(law.saturated)
         ys.append(y)
+        us.append(u)
+        ws.append(law.w)
         sim.set_force([u])
         sim.advance(1e-3, 1e-4)
-    assert any(sat[200:220])                   # it did saturate at 0 N
-    assert abs(ys[-1]) < 0.001 * 40e-6
-    m = step_metrics(np.arange(400) * 1e-3, np.array(ys), 0.2, 0.0, start=40e-6)
-    assert m.settling_time < 0.02
+    assert all(sat[110:200]) and max(us[110:200]) == 0.0     # held at 0 N
+    # conditional integration: held at the lower limit, the integrator never moves down
+    assert all(b >= a for a, b in zip(ws[110:200], ws[111:200]))
+    assert abs(ys[199]) < 1e-3 * 40e-6                      # at rest
+    # out of 100 ms at the limit into a step up: the reference comes from -10 um and the
+    # feedback filter from its held error, so it takes longer than a step from rest (9 ms;
+    # measured: 45 ms and 16 % overshoot, which the node avoids by refusing the setpoint)
+    m = step_metrics(np.arange(400) * 1e-3, np.array(ys), 0.2, 20e-6, start=0.0)
+    assert m.settling_time < 0.06
+    assert ys[-1] == pytest.approx(20e-6, rel=1e-3)
     law, sim = d.new(), devices["nominal"].new()
     for k in range(300):
         r = 500e-6 if k < 100 else 20e-6      # 500 um needs 0.72 N, the piezo gives 0.5 N

@@ -261,11 +261,11 @@ def test_gripper_at_10khz_against_its_own_first_mode(model, engine, first_mode):
     assert row.mode.number == 1
     assert abs(row.frequency_error) < 1e-4          # aim: 0.1 %
     assert abs(row.damping_error) < 5e-3            # aim: 10 %
-    assert abs(c.dc_gain_error) < 1e-3               # 99.98 % of the gain is in mode 1
+    assert abs(c.dc_gain_error) < 1e-3               # mode 1 carries 100.09 % of the gain
     assert c.static_gain == pytest.approx(static)
     assert r.fit.validation_nrmse > 99.9
     assert "second experiment" in r.fit.validation
-    # what is left is the quasi-static share of the higher modes (0.02 % of the gain): with
+    # what is left is the quasi-static share of the higher modes (-0.09 % of the gain): with
     # a feedthrough term two poles reproduce the simulated device to round-off
     exact = compare_with_model(identify(d, 2, validation=v, feedthrough=True), model)
     assert abs(exact.first_mode.frequency_error) < 1e-9
@@ -313,10 +313,11 @@ def test_sensor_noise_degrades_the_fit_gracefully(model, engine, first_mode):
         fits.append(r.fit.validation_nrmse)
         zerr.append(abs(r.poles[0].damping_ratio / z1 - 1))
         assert abs(r.poles[0].frequency / f1 - 1) < 1e-3
-        # what white noise alone costs: 100 (1 - std / std(y)) on noisy validation data
+        # what white noise alone costs: 100 (1 - std / std(y)) on noisy validation data, and
+        # the error of a model estimated from noisy data on top (measured: 1.0 % at 1e-6)
         if std:
             assert r.fit.validation_nrmse == pytest.approx(
-                100 * (1 - std / math.hypot(sy, std)), abs=0.05 + 20 * std / sy)
+                100 * (1 - std / math.hypot(sy, std)), abs=0.05 + 40 * std / sy)
     assert fits == sorted(fits, reverse=True)
     assert zerr[2] < 0.02 and zerr[3] < 0.1
 

@@ -160,13 +160,16 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     path = _cache_path(key) if use_cache else None
     nominal = discretize(plant, Ts)
     theta = _cached_theta(path)
-    fam = _Family([discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()])
+    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()]
+    fam = _Family(plants)
+    dense = _dense_family(plant, Ts, unc)
     if theta is None:
         theta = _tune_feedback(nominal, fam, K0, seed, effort)
+        theta = _robust_between_points(nominal, plants, dense, theta, K0, effort)
         _store_theta(path, key, theta)
     d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal)
     d.report.update(_report(d, nominal))
-    d.report.update({"worst_spectral_radius": float(fam.radii(theta).max()),
+    d.report.update({"worst_spectral_radius": float(dense[0].radii(theta).max()),
                      "uncertainty": unc.as_dict(), "reference_time": t_ref,
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
@@ -185,7 +188,7 @@ def _reference_time(Ts: float, settling_time: float, reference_time) -> float:
 def _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort) -> dict:
     """What the tuned feedback depends on: the cache file's key."""
     num_c, den_c = _tf_coeffs(plant)
-    return {"v": 4, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
+    return {"v": 5, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
             "limits": [u_min, u_max], "settling": settling_time, "t_ref": t_ref,
             "unc": unc.as_dict(), "seed": seed, "effort": effort}
 
@@ -218,13 +221,10 @@ def _feedback_den(theta) -> np.ndarray:
     return np.convolve([1.0, -1.0], [1.0, theta[4], theta[5]])
 
 
-def _tune_feedback(nominal, fam: _Family, K0: float, seed: int, effort: int) -> np.ndarray:
-    """C(z)'s six coefficients (numerator in z^-1, then the filter's denominator): the worst
-    closed-loop spectral radius over the family plus a quarter of its mean, with a penalty
-    below a stability margin of 0.4 on the nominal loop; differential evolution from
-    ``seed``, then Nelder-Mead."""
-    from scipy.optimize import differential_evolution, minimize
-
+def _cost(nominal, fam: "_Family", K0: float):
+    """(cost of the scaled coefficients, their scale): the worst closed-loop spectral
+    radius over the family plus a quarter of its mean, with a penalty below a stability
+    margin of 0.4 on the nominal loop."""
     b, a = nominal
     scale = np.array([1 / K0] * 4 + [1.0, 1.0])
 
@@ -236,7 +236,15 @@ def _tune_feedback(nominal, fam: _Family, K0: float, seed: int, effort: int) -> 
         c = r.max() + 0.25 * r.mean()
         sm = _stability_margin(b, a, th[:4], _feedback_den(th), 400)
         return c + 5.0 * max(0.0, 0.4 - sm)
+    return cost, scale
 
+
+def _tune_feedback(nominal, fam: _Family, K0: float, seed: int, effort: int) -> np.ndarray:
+    """C(z)'s six coefficients (numerator in z^-1, then the filter's denominator) minimising
+    :func:`_cost`: differential evolution from ``seed``, then Nelder-Mead."""
+    from scipy.optimize import differential_evolution, minimize
+
+    cost, scale = _cost(nominal, fam, K0)
     bounds = [(-4.0, 4.0)] * 4 + [(-1.95, 1.95), (-0.97, 0.97)]
     res = differential_evolution(cost, bounds, popsize=12, maxiter=120 * effort,
                                  seed=seed, tol=1e-10, polish=False)
@@ -244,6 +252,40 @@ def _tune_feedback(nominal, fam: _Family, K0: float, seed: int, effort: int) -> 
                     options=dict(maxiter=3000 * effort, xatol=1e-9, fatol=1e-12))
     x = res2.x if res2.fun < res.fun else res.x
     return x * scale
+
+
+#: the stability check between the tuning grid's points: this many times as many stiffness
+#: points (the aliased first mode sweeps through a multiple of the sampling rate inside the
+#: set, where the loop's margin changes fast)
+DENSE_FACTOR = 8
+
+
+def _dense_family(plant, Ts, unc: UncertaintySet):
+    """(family, its plants): the uncertainty set on a grid DENSE_FACTOR times finer."""
+    fine = UncertaintySet(unc.stiffness_range, unc.damping_range,
+                          DENSE_FACTOR * (unc.points - 1) + 1)
+    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in fine.scales()]
+    return _Family(plants), plants
+
+
+def _robust_between_points(nominal, plants, dense, theta, K0, effort, rounds=3):
+    """Re-tune while some plant of the dense grid is unstable or nearly so: its worst
+    plants join the tuning family (cutting planes), and Nelder-Mead restarts from the last
+    coefficients."""
+    from scipy.optimize import minimize
+
+    fam_dense, dense_plants = dense
+    for _ in range(rounds):
+        r = fam_dense.radii(theta)
+        if r.max() < 0.999:
+            break
+        worst = np.argsort(-r)[:6]
+        plants = plants + [dense_plants[i] for i in worst]
+        cost, scale = _cost(nominal, _Family(plants), K0)
+        res = minimize(cost, theta / scale, method="Nelder-Mead",
+                       options=dict(maxiter=3000 * effort, xatol=1e-9, fatol=1e-12))
+        theta = res.x * scale
+    return theta
 
 
 def _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max,

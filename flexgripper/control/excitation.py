@@ -335,10 +335,14 @@ def peak_stress(engine, forces, dt: float) -> float:
     A mode faster than the sampling (the gripper's 903 Hz at 1 kHz) peaks between samples,
     where a sampled trajectory does not look; the held force is piecewise constant, so
     simulating it in substeps is exact. Substeps: at least 32 per period of the fastest
-    integrated mode the actuators excite.
+    integrated mode whose static share of the stress is above 1e-3 of the largest mode's.
+    A full model's MHz modes (hinge axial modes, stiff body faces) carry 1e-5 of it: they
+    are still simulated, only not resolved between substeps, where they would ask for
+    hundreds of millions of substeps (a memory bomb).
     """
     drive = np.abs(engine.modal_input).max(axis=1)
-    excited = drive > 1e-9 * max(float(drive.max()), 1e-300)
+    share = drive * np.asarray(engine.stress_weight) / np.maximum(engine.omega, 1e-300) ** 2
+    excited = share > 1e-3 * max(float(share.max()), 1e-300)
     f = float(engine.omega[excited].max()) / (2 * math.pi) if excited.any() else 0.0
     q = max(1, int(math.ceil(_PER_PERIOD * f * dt)))
     fine = np.repeat(np.asarray(forces, dtype=float), q, axis=0) if q > 1 else forces
