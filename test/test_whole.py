@@ -130,8 +130,12 @@ def test_gripper_converges_and_agrees_with_the_assembled_model(gripper):
     assert fine.stress["pivot_l"][0] == pytest.approx(fine.stress["pivot_r"][0], rel=5e-3)
     assert 0.95 < sum(fine.modal_share) < 1.01
     model = assemble(gripper)
-    gain = analysis.unit_gains(model)["C"][0, 0]
-    assert fine.gain[0] == pytest.approx(gain, rel=0.03)
+    C = analysis.unit_gains(model)["C"][:, 0]
+    assert fine.gain[0] == pytest.approx(C[0], rel=0.03)
+    # the jaw's rotation: the rigid fit around C takes none of the other jaw, 0.15 mm away
+    for r in conv.history:
+        assert r.outputs["C"][2, 0] == pytest.approx(C[2], rel=0.03)
+        assert r.outputs["jaw_l"][2, 0] == pytest.approx(-r.outputs["C"][2, 0], rel=1e-3)
     assert fine.frequencies[0] == pytest.approx(model.frequencies[0], rel=0.03)
     again = whole.solve_whole(gripper, 2)
     assert again.cached and again.figures() == fine.figures()

@@ -215,21 +215,25 @@ def _corners(spec):
     return np.array(out).reshape(-1, 3)
 
 
-def _peaks(spec, fem, U, regions, corners):
-    """Peak von Mises per part and actuator [Pa/N] and where, from the nodal stresses."""
+def _part_nodes(fem, regions):
+    """The P2 nodes of each part (hinges, then bodies): those of its triangles."""
     from skfem import ElementTriP2
 
-    nu_strain = spec.material.poisson_ratio if spec.plane == "strain" else None
-    vm = plane.von_mises(plane.nodal_stress(fem, U), nu_strain)       # (N, nact)
     dofs = fem.basis.with_element(ElementTriP2()).element_dofs        # (6, elements)
     mesh = fem.basis.mesh
     label = regions(mesh.p[:, mesh.t].mean(axis=1))
+    return [np.unique(dofs[:, label == i]) for i in range(len(regions.names))]
+
+
+def _peaks(spec, fem, U, regions, parts, corners):
+    """Peak von Mises per part and actuator [Pa/N] and where, from the nodal stresses."""
+    nu_strain = spec.material.poisson_ratio if spec.plane == "strain" else None
+    vm = plane.von_mises(plane.nodal_stress(fem, U), nu_strain)       # (N, nact)
     keep = np.ones(fem.nodes.shape[1], dtype=bool)
     for x, y, r in corners:
         keep &= np.hypot(fem.nodes[0] - x, fem.nodes[1] - y) > r
     stress, where = {}, {}
-    for i, (name, kind) in enumerate(zip(regions.names, regions.kinds)):
-        nodes = np.unique(dofs[:, label == i])
+    for name, kind, nodes in zip(regions.names, regions.kinds, parts):
         if kind == "hinge":
             nodes = nodes[keep[nodes]]
         k = np.argmax(vm[nodes], axis=0)
@@ -238,12 +242,19 @@ def _peaks(spec, fem, U, regions, corners):
     return stress, where
 
 
-def _controlled(spec, fem, size, P):
-    """(nr,): the controlled output on the reduced coordinates."""
-    name, axis = spec.controlled_output
-    o = next(o for o in spec.outputs if o.name == name)
-    S = plane.point_map(fem, o.point, 2.0 * float(size(o.point[:, None])[0]))
-    return np.asarray(P.T @ S[axis])
+def _point_maps(spec, fem, size, regions, parts) -> dict:
+    """Output name -> (3, ndof): (ux, uy) interpolated at the point and theta, the rigid
+    fit to the nodes of the point's own body within two element sizes (on the whole plate a
+    slot narrower than that, as between the gripper's jaws, would mix in the other side)."""
+    from dataclasses import replace
+
+    out = {}
+    for o in spec.outputs:
+        own = np.zeros(fem.nodes.shape[1], dtype=bool)
+        own[parts[regions.names.index(o.body, len(spec.hinges))]] = True
+        alone = replace(fem, nodes=np.where(own, fem.nodes, np.inf))
+        out[o.name] = plane.point_map(alone, o.point, 2.0 * float(size(o.point[:, None])[0]))
+    return out
 
 
 def _compute(spec, level, modes: int) -> WholeResult:
@@ -261,17 +272,17 @@ def _compute(spec, level, modes: int) -> WholeResult:
     lu = splu(Kt)
     X = lu.solve(B)
     U = P @ X
-    outs = {o.name: plane.point_map(fem, o.point, 2.0 * float(size(o.point[:, None])[0])) @ U
-            for o in spec.outputs}
-    c = _controlled(spec, fem, size, P)
+    parts = _part_nodes(fem, regions)
+    maps = _point_maps(spec, fem, size, regions, parts)
+    name, axis = spec.controlled_output
+    c = np.asarray(P.T @ maps[name][axis])
     gain = c @ X
     freqs, share = _modes(Kt, Mt, lu, c, B[:, 0], gain[0], modes)
-    stress, where = _peaks(spec, fem, U, regions, _corners(spec))
-    comp = B.T @ X
+    stress, where = _peaks(spec, fem, U, regions, parts, _corners(spec))
     return WholeResult(float(level), int(t.shape[1]), int(fem.ndof),
                        time.perf_counter() - start, tuple(a.name for a in spec.actuators),
-                       outs, comp, gain, freqs, share, stress, where,
-                       tuple(h.name for h in spec.hinges),
+                       {k: S @ U for k, S in maps.items()}, B.T @ X, gain, freqs, share,
+                       stress, where, tuple(h.name for h in spec.hinges),
                        float(spec.material.yield_strength))
 
 
