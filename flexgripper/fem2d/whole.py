@@ -44,7 +44,8 @@ from ..materials import effective_modulus
 from ..mechanism.faces import body_faces
 from ..mechanism.geometry import rigid_transfer
 
-__all__ = ["WholeResult", "WholeConvergence", "solve_whole", "converged", "MODES", "LEVELS"]
+__all__ = ["WholeResult", "WholeConvergence", "solve_whole", "converged", "MODES", "LEVELS",
+           "ORDERS"]
 
 _VERSION = "whole-1"
 #: modes computed by default
@@ -55,6 +56,10 @@ LEVELS = (1, 2, 4, 8)
 #: body are left out of the hinge's peak stress (the corner is singular; a notch that
 #: meets its body tangentially has no corner and keeps every node)
 CORNER = 0.25
+#: observed orders (in h) for which a Richardson estimate is given: below, the differences
+#: barely shrink and the estimate is all noise; above, they vanish by chance (a peak on the
+#: same node)
+ORDERS = (0.5, 6.0)
 
 
 @dataclass(frozen=True)
@@ -137,14 +142,6 @@ class WholeResult:
                    peak_at={k: np.array(v) for k, v in d["peak_at"].items()},
                    hinges=tuple(d["hinges"]), yield_strength=d["yield_strength"],
                    cached=True, **arr)
-
-
-def _mesh(spec, level):
-    from . import mesher
-
-    polys, size, points, regions = outline.pieces(spec, level)
-    p, t = mesher.mesh_domain(polys, size, points)
-    return p, t, size, regions
 
 
 def _constraints(spec, fem):
@@ -260,8 +257,11 @@ def _point_maps(spec, fem, size, regions, parts) -> dict:
 def _compute(spec, level, modes: int) -> WholeResult:
     from scipy.sparse.linalg import splu
 
+    from . import mesher
+
     start = time.perf_counter()
-    p, t, size, regions = _mesh(spec, level)
+    polys, size, points, regions = outline.pieces(spec, level)
+    p, t = mesher.mesh_domain(polys, size, points)
     E, nu = effective_modulus(spec.material, spec.plane)
     fem = plane.plane_fem(p, t, E, nu, spec.plate_thickness, spec.material.density)
     rf, masters = _constraints(spec, fem)
@@ -349,8 +349,8 @@ class WholeConvergence:
     change: figure -> |finest - previous| / scale (the finest value; for an output
     component, the output's whole displacement, so that a component zero by symmetry is not
     divided by round-off). extrapolated: Richardson's value from the last three levels where
-    the differences shrink monotonically, else nan; order: the observed order of convergence
-    in h. converged: figure -> change < tol.
+    the differences shrink monotonically at an observed order within ORDERS, else nan;
+    order: the observed order of convergence in h. converged: figure -> change < tol.
     """
 
     levels: tuple
@@ -396,6 +396,6 @@ def converged(spec, levels=LEVELS, tol: float = 1e-3, progress=None, modes: int 
         change[name] = (abs(seq[-1] - seq[-2]) / scale if len(seq) > 1 and scale > 0
                         else math.nan)
         value, q = _richardson(seq, 2.0)
-        extra[name] = value if math.isfinite(q) else math.nan
+        extra[name] = value if ORDERS[0] <= q <= ORDERS[1] else math.nan
         order[name] = q
     return WholeConvergence(tuple(levels), tuple(history), change, extra, order, float(tol))
