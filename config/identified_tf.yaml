@@ -1,5 +1,5 @@
 # Identified transfer function: piezo force [N] -> C.x [m], 2 poles, continuous time
-# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02416 N (offset 0.01208 N, amplitude 0.01208 N), peak stress 0.498 of yield
+# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02375 N (offset 0.01187 N, amplitude 0.01187 N), peak stress 0.498 of yield
 # regenerate: flexgripper identify gripper --experiment prbs --order 2 --dt 0.0001 -o config/identified_tf.yaml
 # read it with flexgripper.control.identification.load_identified(path)
 format: flexgripper/identified_tf
@@ -18,17 +18,17 @@ units:
   dc_gain: m/N
   sampling_period: s
 order: 2
-numerator: [-0.0002741639365335991, 22427.944656800555]
-denominator: [1.0, 112.30056137008002, 31536609.47358861]
-dc_gain: 0.0007111717153863224
+numerator: [-0.0002565324296314619, 22425.38174870011]
+denominator: [1.0, 111.66107222581027, 31178032.22435479]
+dc_gain: 0.0007192686692774175
 poles:
-- frequency: 893.7738248475059
-  damping_ratio: 0.009998720569542567
-  real: -56.15028068504001
-  imag: 5615.4658417238725
+- frequency: 888.6781094145642
+  damping_ratio: 0.009998790004733069
+  real: -55.830536112905136
+  imag: 5583.450114005867
 fit:
-  validation_nrmse_percent: 99.9693107673249
-  estimation_nrmse_percent: 99.96976959107838
+  validation_nrmse_percent: 99.96996507063236
+  estimation_nrmse_percent: 99.97035174621475
   validation: 'a second experiment: simulated prbs on paper_gripper (seed 1)'
   estimation_samples: 20000
   validation_samples: 20000
@@ -47,20 +47,20 @@ provenance:
     clock_period: 0.0001
     seed: 0
     levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-    offset: 0.012079585665943778
-    amplitude: 0.012079585665943778
-    peak_force: 0.024159171331887556
-    peak_stress_ratio: 0.4975923623409093
+    offset: 0.011874045792707313
+    amplitude: 0.011874045792707313
+    peak_force: 0.023748091585414625
+    peak_stress_ratio: 0.4975923623409171
     saturated_samples: 0
   sampling_period: 0.0001
   simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)
   identification:
-    date: '2026-12-15T11:40:45+00:00'
+    date: '2026-12-15T12:04:21+00:00'
     order: 2
     feedthrough: false
     markov_length: 500
     frequency_hint: null
-    start: the 2 poles of an order-4 ERA realization that carry most of the output
+    start: the 2 poles of an order-6 ERA realization that carry most of the output
     estimation_samples: 20000
     software: flexgripper 0.1.0, python-control 0.10.2, scipy 1.17.1, numpy 2.4.6
   validation_data:
@@ -74,10 +74,10 @@ provenance:
       clock_period: 0.0001
       seed: 1
       levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-      offset: 0.012079681197253122
-      amplitude: 0.012079681197253122
-      peak_force: 0.024159362394506244
-      peak_stress_ratio: 0.49759236234092064
+      offset: 0.011874156616124105
+      amplitude: 0.011874156616124105
+      peak_force: 0.02374831323224821
+      peak_stress_ratio: 0.49759236234091286
       saturated_samples: 0
     sampling_period: 0.0001
     simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)

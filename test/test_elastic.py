@@ -10,6 +10,8 @@ from flexgripper.errors import InputError
 from flexgripper.mechanism import assemble, parse_mechanism, unit_gains
 from flexgripper.mechanism import elastic
 from flexgripper.mechanism.faces import body_faces
+from flexgripper.mechanism import stubs
+from flexgripper.mechanism.stubs import cuts
 from flexgripper.paths import config_path
 
 L, H, W = 10e-3, 0.5e-3, 0.5e-3           # the cantilever arm [m]; plate thickness
@@ -36,7 +38,7 @@ def _cantilever(**top):
     return parse_mechanism(d)
 
 
-def _timoshenko(E, nu):
+def _timoshenko(E, nu, L):
     """Tip compliance (Ux, Uy, theta) of a clamped plane-stress beam under (Fx, Fy, Mz)."""
     A, I = W * H, W * H ** 3 / 12.0
     G, k = E / (2.0 * (1.0 + nu)), 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu)   # Cowper
@@ -49,19 +51,22 @@ def test_cantilever_body_matches_beam_theory():
     spec = _cantilever()
     arm = elastic.elastic_body(spec, spec.body("arm"))
     C = np.linalg.inv(arm.K[:3, :3])                      # the modes decouple (CB)
-    ref = _timoshenko(spec.material.youngs_modulus, spec.material.poisson_ratio)
+    # the arm carries the leaf's stub (as thick as the arm): its face is at the cut
+    length = L + cuts(spec.hinges[0].profile)[0]
+    assert arm.faces[0].centre == pytest.approx([length, 0.0], abs=1e-12)
+    ref = _timoshenko(spec.material.youngs_modulus, spec.material.poisson_ratio, length)
     # bending and rotation within 0.5 % (the clamp and the rigid face hold the Poisson
     # contraction at the ends: a stiffening of order nu H / L)
     for i, j in ((1, 1), (1, 2), (2, 2), (0, 0)):
         assert C[i, j] == pytest.approx(ref[i, j], rel=5e-3), (i, j)
-    assert abs(C[0, 1]) < 1e-3 * C[1, 1] and abs(C[0, 2]) < 1e-3 * C[2, 2] * L
+    assert abs(C[0, 1]) < 1e-3 * C[1, 1] and abs(C[0, 2]) < 1e-3 * C[2, 2] * length
 
 
 def test_guyan_condensation_reproduces_the_direct_solve():
     spec = _cantilever()
     body = spec.body("arm")
     eb = elastic.elastic_body(spec, body)
-    fem, rf, _ = elastic.body_fem(spec, body, body_faces(spec, body), ())
+    fem, rf, _, _ = elastic.body_fem(spec, body, body_faces(spec, body), ())
     from scipy.sparse.linalg import splu
 
     Kt = (rf.P.T @ fem.K @ rf.P).tocsc()
@@ -89,11 +94,17 @@ def test_condensed_matrices_are_symmetric_and_positive():
         rigid = 0 if b.grounded else 3                     # a free body keeps its 3 motions
         assert np.all(w[rigid:] > 1e-9 * w.max())
         assert np.all(np.abs(w[:rigid]) < 1e-9 * w.max())
-        # the mass of the condensed body is the outline's mass, its motion rigid
+        # the mass of the condensed body is its plate's (outline and stubs), its motion
+        # rigid
         if not b.grounded:
             ones = np.zeros(eb.size)
             ones[0::3][:len(eb.faces)] = 1.0                # every face moves along x
-            assert ones @ eb.M @ ones == pytest.approx(b.mass, rel=1e-9)
+            p, t = eb.p, eb.t
+            area = 0.5 * np.abs((p[0, t[1]] - p[0, t[0]]) * (p[1, t[2]] - p[1, t[0]])
+                                - (p[0, t[2]] - p[0, t[0]]) * (p[1, t[1]] - p[1, t[0]])).sum()
+            rho_w = spec.material.density * spec.plate_thickness
+            assert ones @ eb.M @ ones == pytest.approx(rho_w * area, rel=1e-9)
+            assert rho_w * area > b.mass                      # the stubs are in it
 
 
 def _gripper(**top):
@@ -103,11 +114,12 @@ def _gripper(**top):
 
 
 def test_stiff_bodies_give_the_rigid_model(monkeypatch):
-    """The elastic model with bodies 1e4 times stiffer is the rigid model (same hinges,
-    same masses): the bodies' 2.6 % at C becomes 2.6e-6, so statics and the first modes
-    agree to 1e-4."""
+    """The elastic model with bodies 1e4 times stiffer and no stubs (the hinges whole) is
+    the rigid model (same hinges, same masses): the bodies' 3.7 % at C becomes 3.7e-6, so
+    statics and the first modes agree to 1e-4."""
     rigid = assemble(_gripper(body_model="rigid"))
     build = elastic.elastic_body
+    monkeypatch.setattr(stubs, "cuts", lambda profile: (0.0, 0.0))
 
     def stiff(*a, **k):
         eb = build(*a, **k)

@@ -36,7 +36,7 @@ import numpy as np
 from ..mechanism.faces import body_faces
 from ..mechanism.geometry import polygon_properties
 
-__all__ = ["pieces", "SizeField", "Regions", "hinge_polygon", "hinge_end_faces",
+__all__ = ["pieces", "SizeField", "Regions", "hinge_polygon", "hinge_end_faces", "notch_x",
            "inside_polygon", "GRADING", "SAG"]
 
 #: slope of the size field away from a hinge or a body [m/m]
@@ -217,21 +217,23 @@ def _surface(profile, a: float, b: float):
     return x, t, s, kappa
 
 
-def _notch_x(hinge, size) -> np.ndarray:
-    """The x of the polygon's vertices along the hinge (both sides share them): spacing the
-    local element size, and at most the chord whose sag is SAG t there."""
+def notch_x(hinge, size, x0: float = 0.0, x1: float | None = None,
+            sag: float = SAG) -> np.ndarray:
+    """The x of the polygon's vertices along the hinge between x0 and x1 (both sides share
+    them): spacing the local element size, and at most the chord whose sag is ``sag`` t."""
     prof = hinge.profile
     L = prof.length
+    x1 = L if x1 is None else float(x1)
     d = np.asarray(hinge.direction, float)
     n = np.array([-d[1], d[0]])
-    cuts = [0.0] + sorted(b for b in prof.breakpoints if 0.0 < b < L) + [L]
-    out = [0.0]
+    cuts = [x0] + sorted(b for b in prof.breakpoints if x0 < b < x1) + [x1]
+    out = [x0]
     for a, b in zip(cuts[:-1], cuts[1:]):
         x, t, s, kappa = _surface(prof, a, b)
         axis = hinge.start[:, None] + d[:, None] * x
         h = np.minimum(size(axis + n[:, None] * 0.5 * t), size(axis - n[:, None] * 0.5 * t))
         with np.errstate(divide="ignore"):
-            chord = np.sqrt(8.0 * SAG * t / kappa)
+            chord = np.sqrt(8.0 * sag * t / kappa)
         rho = 1.0 / np.minimum(h, chord)
         cum = np.concatenate(([0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(s))))
         m = max(1, int(math.ceil(cum[-1] - 1e-9)))
@@ -247,7 +249,7 @@ def hinge_polygon(hinge, faces, size) -> np.ndarray:
     end points exactly (``faces``: the start and the end face, from ``hinge_end_faces``)."""
     d = np.asarray(hinge.direction, float)
     n = np.array([-d[1], d[0]])
-    x = _notch_x(hinge, size)
+    x = notch_x(hinge, size)
     half = 0.5 * np.asarray(hinge.profile.t(x), float)
     axis = hinge.start[None, :] + x[:, None] * d[None, :]
     low, high = axis - half[:, None] * n, axis + half[:, None] * n

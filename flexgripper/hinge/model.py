@@ -155,11 +155,13 @@ class HingeModel:
         S = _sqrtm_psd(self.compliance) @ _sqrtm_psd(total, inverse=True)
         return np.einsum("ij,njk,lk->nil", S, raw, S)
 
-    def segments(self, n: int) -> Segments:
-        """The hinge cut into n equal-length segments (paper eq. 3)."""
+    def segments(self, n: int, start: float = 0.0, end: float | None = None) -> Segments:
+        """The hinge cut into n equal-length segments (paper eq. 3); between ``start`` and
+        ``end`` [m along x] when its end stubs belong to elastic bodies."""
         if not isinstance(n, (int, np.integer)) or n < 1:
             raise InputError([f"segments: must be a whole number >= 1, got {n!r}"])
-        xb = np.linspace(0.0, self.length, int(n) + 1)
+        end = self.length if end is None else float(end)
+        xb = np.linspace(float(start), end, int(n) + 1)
         pieces = self.pieces(xb)
         local = np.empty_like(pieces)
         for k in range(int(n)):

@@ -25,9 +25,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..hinge import beam
-from ..hinge.model import HingeModel, Segments, hinge_model
+from ..hinge.model import HingeModel, Segments, hinge_model, segment_transfer
 from .description import AXES, MechanismSpec
 from .geometry import rigid_transfer, rotation
+from . import stubs
 
 __all__ = ["Model", "HingeInfo", "assemble", "AXES"]
 
@@ -249,11 +250,18 @@ class _Layout:
 
 
 def _hinge_info(spec: MechanismSpec, layout: _Layout, h, node_slots, M, K) -> HingeInfo:
-    """Add one hinge's segments to M and K; its maps."""
+    """Add one hinge's segments to M and K; its maps. With elastic bodies the hinge's end
+    stubs are theirs (``stubs``): the segments span the piece between the cuts, and the load
+    at the last cut is carried to the hinge's end for its stress check."""
     n = K.shape[0]
     hm = hinge_model(h.profile, spec.plate_thickness, spec.material, spec.hinge_method,
                      spec.plane)
-    seg = hm.segments(h.segments)
+    L = h.profile.length
+    x0, x1 = (0.0, L)
+    if spec.body_model == "elastic":
+        a0, a1 = stubs.cuts(h.profile)
+        x0, x1 = a0, L - a1
+    seg = hm.segments(h.segments, x0, x1)
     R = rotation(h.direction)
     nodes = []
     for j, x in enumerate(seg.x_bounds):
@@ -274,10 +282,11 @@ def _hinge_info(spec: MechanismSpec, layout: _Layout, h, node_slots, M, K) -> Hi
         Gm = np.vstack([local[k], local[k + 1]])
         M += Gm.T @ _segment_mass(ints[k], spec.mass_model == "lumped") @ Gm
         G_last = (Kk, G)
-    deflection = local[-1] - rigid_transfer((0.0, 0.0), (h.profile.length, 0.0)) @ local[0]
+    deflection = local[-1] - rigid_transfer((0.0, 0.0), (x1 - x0, 0.0)) @ local[0]
+    to_end = np.linalg.inv(segment_transfer(L, x1))      # the section's load -> the end's
     return HingeInfo(h.name, hm, seg, h.start, h.direction, h.bodies,
                      _readonly(np.array(nodes)), _readonly(deflection),
-                     _readonly(G_last[0] @ G_last[1]))
+                     _readonly(to_end @ G_last[0] @ G_last[1]))
 
 
 def assemble(spec: MechanismSpec, progress=None) -> Model:

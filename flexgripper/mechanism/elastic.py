@@ -10,7 +10,8 @@ Reduced coordinates r = [faces' (Ux, Uy, theta); eta]: u = Psi q + Phi eta, with
   face dof, the others held. With loads only on the faces (they are the only places loaded)
   they make the statics exact: the condensed stiffness K_bb + K_bi Psi is the body's exact
   stiffness at its faces;
-- the fixed-interface modes Phi (faces held), mass-normalised, those below
+- the fixed-interface modes Phi (faces held), each scaled to a largest nodal displacement
+  of 1 (its coordinate is in metres), those below
   ``body_modes_below``: the body's own dynamics, convergent as the cut-off rises.
 
 Any linear quantity of the field maps onto r once: the motion of an output point (its
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -36,7 +37,7 @@ __all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 #: elements across the body's size: h = sqrt(area) / MESH_DIVISIONS away from faces (the
 #: default mesh; tests and ``validate`` measure its error by refining)
 MESH_DIVISIONS = 24
-_VERSION = "body-1"
+_VERSION = "body-2"
 
 
 @dataclass(frozen=True)
@@ -73,118 +74,6 @@ class ElasticBody:
         return int(self.t.shape[1])
 
 
-def _size_field(body, faces, divisions: float):
-    from .geometry import polygon_properties
-
-    area = polygon_properties(body.outline)[0]
-    h_max = np.sqrt(area) / divisions
-    segs = [(f.a, f.b, f.width) for f in faces if f.role != "clamp"]
-
-    def size(q):
-        h = np.full(q.shape[1], h_max)
-        for a, b, w in segs:
-            d = b - a
-            s = np.clip(((q - a[:, None]) * d[:, None]).sum(0) / (d @ d), 0.0, 1.0)
-            gap = np.hypot(*(a[:, None] + s * d[:, None] - q))
-            h = np.minimum(h, w / 6.0 + 0.3 * gap)
-        return h
-
-    return size, h_max
-
-
-def _canonical(outline) -> np.ndarray:
-    """The outline counter-clockwise from its lexicographically least vertex: a body and
-    its mirror image then reach the mesher as the same input."""
-    o = np.asarray(outline, dtype=float)
-    x, y = o[:, 0], o[:, 1]
-    if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() < 0:
-        o = o[::-1]
-    k = min(range(len(o)), key=lambda i: (o[i, 0], o[i, 1]))
-    return np.roll(o, -k, axis=0)
-
-
-def _key2(q) -> tuple:
-    return (float(q[0]) + 0.0, float(q[1]) + 0.0)          # -0.0 and 0.0 alike
-
-
-def _self_symmetric(body, faces) -> bool:
-    """The body is its own mirror image about x = 0: outline and faces."""
-    o = {_key2(q) for q in np.asarray(body.outline)}
-    if o != {_key2((-q[0], q[1])) for q in o}:
-        return False
-    segs = {frozenset((_key2(f.a), _key2(f.b))) for f in faces}
-    return segs == {frozenset((_key2((-f.a[0], f.a[1])), _key2((-f.b[0], f.b[1]))))
-                    for f in faces}
-
-
-def _right_half(outline):
-    """The part x >= 0 of a polygon (Sutherland-Hodgman against one half-plane), or None
-    when it is not one simple piece of exactly half the area."""
-    from .geometry import polygon_properties
-
-    o = _canonical(outline)
-    out = []
-    for a, b in zip(o, np.roll(o, -1, axis=0)):
-        if a[0] >= 0.0:
-            out.append(a)
-        if (a[0] < 0.0) != (b[0] < 0.0) and a[0] != 0.0 and b[0] != 0.0:
-            out.append(np.array([0.0, a[1] + (b[1] - a[1]) * (0.0 - a[0]) / (b[0] - a[0])]))
-    half = [q for i, q in enumerate(out) if not np.array_equal(q, out[i - 1])]
-    if len(half) < 3:
-        return None
-    h = np.array(half)
-    on_axis = np.flatnonzero(h[:, 0] == 0.0)
-    if on_axis.size != 2 or abs(polygon_properties(h)[0] * 2.0 / polygon_properties(o)[0]
-                                - 1.0) > 1e-12:
-        return None
-    return h
-
-
-def _mirror_mesh(p, t):
-    """A half mesh and its mirror image about x = 0, joined at their nodes on x = 0."""
-    n = p.shape[1]
-    on_axis = p[0] == 0.0
-    index = np.arange(n, 2 * n)
-    index[on_axis] = np.flatnonzero(on_axis)
-    keep = ~on_axis
-    remap = np.arange(2 * n)
-    remap[n:] = index
-    new_ids = np.full(2 * n, -1)
-    new_ids[:n] = np.arange(n)
-    new_ids[n + np.flatnonzero(keep)] = n + np.arange(keep.sum())
-    P = np.hstack([p, p[:, keep] * np.array([[-1.0], [1.0]])])
-    T = np.hstack([t, new_ids[remap[n + t[[0, 2, 1]]]]])
-    return P, T
-
-
-def _mesh(body, faces, points, divisions: float):
-    """The body's mesh, symmetric where the mechanism is about x = 0: a body that is its own
-    mirror image is meshed on its right half and reflected; a body left of x = 0 is meshed
-    as its mirror image and reflected. So the halves of a symmetric mechanism get
-    mirror-image meshes, and its jaws move as mirror images to round-off."""
-    from dataclasses import replace
-
-    from ..fem2d import mesher
-
-    half = _right_half(body.outline) if _self_symmetric(body, faces) else None
-    flip = half is None and float(np.asarray(body.outline)[:, 0].mean()) < 0.0
-    m = np.array([-1.0, 1.0]) if flip else np.ones(2)
-    outline = half if half is not None else _canonical(np.asarray(body.outline) * m)
-    mfaces = [replace(f, a=f.a * m, b=f.b * m) for f in faces]
-    size, h_max = _size_field(replace(body, outline=np.asarray(body.outline)), mfaces, divisions)
-    extra = [f.a for f in mfaces] + [f.b for f in mfaces] + [np.asarray(q) * m for q in points]
-    if half is not None:
-        extra = [(abs(q[0]), q[1]) for q in extra]
-    extra = sorted({_key2(q) for q in extra})
-    p, t = mesher.mesh_domain([outline], size, points=np.array(extra))
-    if half is not None:
-        return (*_mirror_mesh(p, t), h_max)
-    if flip:
-        p = p * m[:, None]
-        t = t[[0, 2, 1]]
-    return p, t, h_max
-
-
 def _constraint_and_modes(fem, rf, cut_hz: float):
     from scipy.sparse.linalg import eigsh, splu
 
@@ -205,6 +94,9 @@ def _constraint_and_modes(fem, rf, cut_hz: float):
         if w[-1] > lam_cut or k >= min(200, nf - 2):
             keep = w <= lam_cut
             Phi, lam = V[:, keep], w[keep]
+            # each mode's coordinate in metres: its largest nodal displacement, so that
+            # its mass is of the body's order, not 1 (a well-scaled M for any solver)
+            Phi = Phi / np.abs(Phi).max(axis=0, initial=1e-300)
             break
         k = min(2 * k, nf - 2)
     T = np.zeros((nf + nb, nb + lam.size))
@@ -232,23 +124,26 @@ def _centroid_map(fem, M_full) -> np.ndarray:
 
 
 def body_fem(spec, body, faces, points=(), divisions: float | None = None):
-    """(PlaneFem, RigidFaces, h_max): the meshed body with its faces rigid and its clamp
-    held, the faces in the order given (clamp left out)."""
+    """(PlaneFem, RigidFaces, h_max, faces): the meshed body (its outline and its hinges'
+    stubs) with its faces rigid (the hinges' at their cuts) and its clamp held; the faces
+    in the order given, the clamp left out."""
+    from .bodymesh import mesh_body
+
     E, nu = effective_modulus(spec.material, spec.plane)
     divisions = float(MESH_DIVISIONS if divisions is None else divisions)
-    p, t, h_max = _mesh(body, faces, list(points), divisions)
+    p, t, h_max, cut = mesh_body(spec, body, faces, list(points), divisions)
     fem = plane.plane_fem(p, t, E, nu, spec.plate_thickness, spec.material.density)
     tol = 1e-6 * h_max
-    masters = [f for f in faces if f.role != "clamp"]
-    held = [plane.segment_nodes(fem, f.a, f.b, tol) for f in faces if f.role == "clamp"]
+    masters = [f for f in cut if f.role != "clamp"]
+    held = [plane.segment_nodes(fem, f.a, f.b, tol) for f in cut if f.role == "clamp"]
     rf = plane.rigid_faces(fem, [(plane.segment_nodes(fem, f.a, f.b, tol), f.centre)
                                  for f in masters],
                            np.concatenate(held) if held else np.zeros(0, int))
-    return fem, rf, h_max
+    return fem, rf, h_max, masters
 
 
 def _build(spec, body, faces, points: dict, divisions: float) -> dict:
-    fem, rf, h_max = body_fem(spec, body, faces, points.values(), divisions)
+    fem, rf, h_max, masters = body_fem(spec, body, faces, points.values(), divisions)
     Kt, Mt, T, freqs = _constraint_and_modes(fem, rf, spec.body_modes_below)
     K = T.T @ (Kt @ T)
     M = T.T @ (Mt @ T)
@@ -256,15 +151,24 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     out = {name: plane.point_map(fem, q, 2.0 * h_max) @ field for name, q in points.items()}
     out["centroid"] = _centroid_map(fem, fem.M) @ field
     stress = plane.nodal_stress(fem, field)
+    ends = np.array([[f.a, f.b] for f in masters])
     return dict(K=0.5 * (K + K.T), M=0.5 * (M + M.T), mode_frequencies=freqs, field=field,
+                face_ends=ends,
                 stress=stress, nodes=fem.nodes, p=fem.basis.mesh.p, t=fem.basis.mesh.t,
                 **{f"point:{k}": v for k, v in out.items()})
 
 
 def _key(spec, body, faces, points, divisions) -> str:
     E, nu = effective_modulus(spec.material, spec.plane)
+    from . import stubs as stub_rules
+
+    stubs = [(h.name, h.bodies.index(body.name), stub_rules.cuts(h.profile),
+              h.start.tolist(), h.direction.tolist(),
+              h.profile.length, np.asarray(h.profile.t(np.linspace(0.0, h.profile.length,
+                                                                  257))).tolist())
+             for h in spec.hinges if body.name in h.bodies]
     blob = json.dumps(dict(
-        v=_VERSION, outline=np.asarray(body.outline).tolist(),
+        v=_VERSION, outline=np.asarray(body.outline).tolist(), stubs=stubs,
         faces=[(f.role, f.a.tolist(), f.b.tolist()) for f in faces],
         points=sorted((k, np.asarray(v).tolist()) for k, v in points.items()),
         E=E, nu=nu, rho=spec.material.density, w=spec.plate_thickness,
@@ -300,6 +204,8 @@ def elastic_body(spec, body, points: dict | None = None,
             np.savez(tmp, **data)
             tmp.replace(path)
     pts = {k.split(":", 1)[1]: v for k, v in data.items() if k.startswith("point:")}
-    return ElasticBody(body.name, tuple(f for f in faces if f.role != "clamp"), data["K"],
+    masters = [f for f in faces if f.role != "clamp"]
+    masters = [replace(f, a=ends[0], b=ends[1]) for f, ends in zip(masters, data["face_ends"])]
+    return ElasticBody(body.name, tuple(masters), data["K"],
                        data["M"], data["mode_frequencies"], pts, data["field"], data["stress"],
                        data["nodes"], data["p"], data["t"])
