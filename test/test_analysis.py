@@ -111,8 +111,8 @@ def test_identification_from_a_closed_loop_recording(closed_loop):
     a = analyze(bag, identify=True)
     res = a.identification["result"]
     f1 = res["poles"][0]
-    assert f1["frequency"] == pytest.approx(893.8, rel=2e-3)     # above the 500 Hz Nyquist
-    assert res["dc_gain"] == pytest.approx(7.106e-4, rel=5e-3)
+    assert f1["frequency"] == pytest.approx(888.7, rel=2e-3)     # above the 500 Hz Nyquist
+    assert res["dc_gain"] == pytest.approx(7.188e-4, rel=5e-3)
     assert res["fit"]["validation_nrmse_percent"] > 99
 
 

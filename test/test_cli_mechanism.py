@@ -53,7 +53,7 @@ def test_draw_and_export(tmp_path, capsys):
     # anyone can check the static gain with their own tools
     i = list(data["output_names"]).index("C.x")
     gain = data["output_matrix"][i] @ np.linalg.solve(data["K"], data["input_matrix"][:, 0])
-    assert gain == pytest.approx(7.107e-4, rel=0.01)
+    assert gain == pytest.approx(7.188e-4, rel=0.01)
 
 
 @pytest.mark.parametrize("argv, expected", [

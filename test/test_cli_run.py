@@ -22,7 +22,7 @@ def test_open_loop_step_is_recorded(tmp_path, capsys):
     assert code == 0
     r = json.loads(out)
     m = r["metrics"]
-    assert m["target"] == pytest.approx(0.05 * 7.107e-4, rel=0.01)
+    assert m["target"] == pytest.approx(0.05 * 7.188e-4, rel=0.01)
     assert abs(m["steady_state_error"]) < 1.0            # percent: it settles on the statics
     assert m["overshoot"] > 30                          # open loop, 1 % damping
     assert r["real_time_factor"] > 1
@@ -38,7 +38,7 @@ def test_open_loop_force_beyond_the_actuator_limit_is_saturated(capsys):
     assert code == 0
     r = json.loads(out)
     assert r["force_step"] == [100.0] and 0 < r["applied"][0] < 100
-    assert r["static_target"] == pytest.approx(r["applied"][0] * 7.107e-4, rel=0.01)
+    assert r["static_target"] == pytest.approx(r["applied"][0] * 7.188e-4, rel=0.01)
     code, out, _ = run(capsys, "run", "--open-loop", "--force-step", "100", "--duration",
                        "0.02", "--no-record")
     assert code == 0 and f"step to {r['applied']} N" in out

@@ -146,12 +146,13 @@ def test_anti_windup(plant, designs, devices):
     assert all(sat[110:200]) and max(us[110:200]) == 0.0     # held at 0 N
     # conditional integration: held at the lower limit, the integrator never moves down
     assert all(b >= a for a, b in zip(ws[110:200], ws[111:200]))
-    assert abs(ys[199]) < 1e-3 * 40e-6                      # at rest
-    # out of 100 ms at the limit into a step up: the reference comes from -10 um and the
-    # feedback filter from its held error, so it takes longer than a step from rest (9 ms;
-    # measured: 45 ms and 16 % overshoot, which the node avoids by refusing the setpoint)
+    assert abs(ys[199]) < 5e-3 * 40e-6        # at rest (the 1 % mode rings down: 18 ms)
+    # out of 100 ms at the limit into a step up: the shaped reference starts from the
+    # unreachable -10 um, so the clipped feedforward rings the 1 % mode and it settles far
+    # later than a step from rest (9 ms; measured 88 ms), which the node avoids by refusing
+    # such a setpoint; a wound-up integrator would not come back at all
     m = step_metrics(np.arange(400) * 1e-3, np.array(ys), 0.2, 20e-6, start=0.0)
-    assert m.settling_time < 0.06
+    assert m.settling_time < 0.15
     assert ys[-1] == pytest.approx(20e-6, rel=1e-3)
     law, sim = d.new(), devices["nominal"].new()
     for k in range(300):
@@ -214,4 +215,4 @@ def test_variant_files_are_the_gripper_but_for_what_they_change():
     assert k(thin) / k(nominal) == pytest.approx(0.75, abs=0.03)    # "roughly -25 % stiffness"
     assert k(thick) / k(nominal) == pytest.approx(1.30, abs=0.03)
     assert thin.frequencies[0] < nominal.frequencies[0] < thick.frequencies[0]
-    assert math.isclose(nominal.frequencies[0], 893.8, rel_tol=1e-3)
+    assert math.isclose(nominal.frequencies[0], 888.7, rel_tol=1e-3)

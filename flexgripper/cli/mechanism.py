@@ -99,10 +99,29 @@ def static_summary(model, force, per_newton: bool) -> dict:
                        "stress_ratio": r.stress_ratio[h]} for h in r.stress_ratio},
         "yield_force": [{"actuator": model.actuator_names[a], "force": f, "hinge": hinge}
                         for a, (f, hinge) in enumerate(yf)],
+        "body_model": model.spec.body_model,
+        "bodies": {k: {"elements": eb.elements, "body_modes": eb.modes,
+                       "peak_stress_ratio": r.body_stress_ratio[k]}
+                   for k, (eb, _) in model.elastic.items()},
         "units": {"force": "N", "ux": "m", "uy": "m", "theta": "rad",
                   "gain": "m/N, rad/N", "load": "N, N, N m (hinge frame)",
                   "deflection": "m, m, rad (hinge frame, end relative to start)"},
     }
+
+
+def _print_bodies(model, s: dict) -> None:
+    if model.spec.body_model == "rigid":
+        print("\nbodies: rigid plates (body_model: rigid)")
+        return
+    print("\nbodies: elastic, a plane-stress FEM of each outline with its hinges' end stubs, "
+          f"condensed on its faces (fixed-interface modes below "
+          f"{model.spec.body_modes_below:g} Hz):")
+    print(f"  {'body':10s} {'elements':>9s} {'modes':>6s} {'peak stress/yield':>18s}")
+    for k, v in s["bodies"].items():
+        print(f"  {k:10s} {v['elements']:9d} {v['body_modes']:6d} "
+              f"{v['peak_stress_ratio']:18.4f}")
+    print("  (a body's peak sits at a sharp inside corner of its outline, where the elastic "
+          "stress has no bound: it grows with the mesh; give the corner a radius to read it)")
 
 
 def run_static(args) -> int:
@@ -127,6 +146,7 @@ def run_static(args) -> int:
         d, L = v["deflection"], v["load"]
         print(f"  {h:10s} {d[0]:11.3e} {d[1]:11.3e} {d[2]:11.3e} {L[0]:11.3e} {L[1]:11.3e} "
               f"{L[2]:11.3e} {v['stress_ratio']:12.4f}")
+    _print_bodies(model, s)
     print()
     name, axis = model.spec.controlled_output
     for a, y in enumerate(s["yield_force"]):

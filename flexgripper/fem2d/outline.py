@@ -37,7 +37,7 @@ from ..mechanism.faces import body_faces
 from ..mechanism.geometry import polygon_properties
 
 __all__ = ["pieces", "SizeField", "Regions", "hinge_polygon", "hinge_end_faces", "notch_x",
-           "inside_polygon", "GRADING", "SAG"]
+           "inside_polygon", "polygon_distance", "GRADING", "SAG"]
 
 #: slope of the size field away from a hinge or a body [m/m]
 GRADING = 0.3
@@ -110,7 +110,7 @@ def inside_polygon(q, poly) -> np.ndarray:
     return inside
 
 
-def _polygon_distance(q, poly) -> np.ndarray:
+def polygon_distance(q, poly) -> np.ndarray:
     """(n,) distance from q (2, n) to the polygon's edges."""
     a = np.asarray(poly, float)
     b = np.roll(a, -1, axis=0)
@@ -194,7 +194,7 @@ class SizeField:
         for cone in self.cones:
             h = np.minimum(h, cone(q, self.grading))
         for poly, hb in self.bodies:
-            gap = np.where(inside_polygon(q, poly), 0.0, _polygon_distance(q, poly))
+            gap = np.where(inside_polygon(q, poly), 0.0, polygon_distance(q, poly))
             h = np.minimum(h, hb + self.grading * gap)
         return h
 

@@ -18,14 +18,32 @@ def hinge_outline(h, n: int = 120) -> np.ndarray:
     return h.start + local @ np.array([h.direction, [-h.direction[1], h.direction[0]]])
 
 
+def _elastic_outline(model: Model, body, u: np.ndarray, scale: float) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    eb, slots = model.elastic[body.name]
+    o = np.asarray(body.outline, float)
+    s = np.linspace(0.0, 1.0, 24, endpoint=False)
+    pts = (o[:, None, :] + s[None, :, None] * (np.roll(o, -1, axis=0) - o)[:, None, :])
+    pts = np.vstack([pts.reshape(-1, 2), o[:1]])
+    _, idx = cKDTree(eb.nodes.T).query(pts)
+    disp = (eb.field @ u[slots]).reshape(-1, 2)
+    return pts + scale * disp[idx]
+
+
 def deformed_points(model: Model, u: np.ndarray, scale: float, hinge_points: int = 120):
     """Body outlines and hinge outlines displaced by ``scale`` x the motion ``u``.
 
-    Bodies move rigidly (the exaggerated rotation is applied exactly, so the picture stays
-    undistorted); a hinge's outline follows its nodes, interpolated along the hinge.
+    Rigid bodies move rigidly (the exaggerated rotation is applied exactly, so the picture
+    stays undistorted); an elastic body's outline follows its FEM field (each point of the
+    outline, 24 per edge, moves as its nearest mesh node); a hinge's outline follows its
+    nodes, interpolated along the hinge.
     """
     bodies = {}
     for b in model.spec.bodies:
+        if b.name in model.elastic:
+            bodies[b.name] = _elastic_outline(model, b, u, scale)
+            continue
         q = model.body_dofs[b.name] @ u * scale
         c, s = np.cos(q[2]), np.sin(q[2])
         rel = b.outline - b.centroid

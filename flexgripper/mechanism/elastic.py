@@ -37,7 +37,7 @@ __all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 #: elements across the body's size: h = sqrt(area) / MESH_DIVISIONS away from faces (the
 #: default mesh; tests and ``validate`` measure its error by refining)
 MESH_DIVISIONS = 24
-_VERSION = "body-2"
+_VERSION = "body-3"
 
 
 @dataclass(frozen=True)
@@ -45,8 +45,9 @@ class ElasticBody:
     """The reduced body: K, M on r (3 per face, then one per body mode), SI units.
 
     points: name -> (3, nr) (ux, uy, theta) of that point; 'centroid' is the mass-weighted
-    rigid motion of the whole body. field (2 N, nr) and stress (3, N, nr): the nodal
-    displacements and stresses [Pa]; p, t: the mesh; nodes (2, N): the P2 nodes.
+    rigid motion of the whole body. field (2 N, nr): the nodal displacements; stress
+    (3, N', nr): the stresses [Pa] at the N' nodes in the body's own outline (not its
+    hinges' stubs); p, t: the mesh; nodes (2, N): the P2 nodes.
     """
 
     name: str
@@ -142,6 +143,15 @@ def body_fem(spec, body, faces, points=(), divisions: float | None = None):
     return fem, rf, h_max, masters
 
 
+def _own_nodes(body, nodes, h_max: float) -> np.ndarray:
+    """The nodes inside the body's own outline (or on it): the stubs are the hinges', whose
+    stress check covers them (and their cut's rigid face is singular at its ends)."""
+    from ..fem2d.outline import inside_polygon, polygon_distance
+
+    poly = np.asarray(body.outline, float)
+    return inside_polygon(nodes, poly) | (polygon_distance(nodes, poly) < 1e-9 * h_max)
+
+
 def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     fem, rf, h_max, masters = body_fem(spec, body, faces, points.values(), divisions)
     Kt, Mt, T, freqs = _constraint_and_modes(fem, rf, spec.body_modes_below)
@@ -150,7 +160,7 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     field = np.asarray(rf.P @ T)
     out = {name: plane.point_map(fem, q, 2.0 * h_max) @ field for name, q in points.items()}
     out["centroid"] = _centroid_map(fem, fem.M) @ field
-    stress = plane.nodal_stress(fem, field)
+    stress = plane.nodal_stress(fem, field)[:, _own_nodes(body, fem.nodes, h_max)]
     ends = np.array([[f.a, f.b] for f in masters])
     return dict(K=0.5 * (K + K.T), M=0.5 * (M + M.T), mode_frequencies=freqs, field=field,
                 face_ends=ends,
