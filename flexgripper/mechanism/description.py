@@ -37,7 +37,7 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
     controlled_output: {name: C, axis: x}
     damping: {model: rayleigh, ratios: [0.01, 0.01], modes: [1, 2]}
     body_model: elastic                # each body a FEM of its outline (default) | rigid
-    body_modes_below: 40e3             # fixed-interface body modes kept [Hz]
+    body_modes_below: 80e3             # fixed-interface body modes kept [Hz]
       # a grounded elastic body is clamped along its longest free edge, or
       # bodies[i].clamp: [[x0, y0], [x1, y1]] (a piece of one of its edges)
       # damping: or {model: rayleigh, ratios: [...], frequencies: [f1, f2]} [Hz]

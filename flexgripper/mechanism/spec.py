@@ -15,8 +15,10 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
            "MechanismSpec", "AXES", "BODY_MODES_BELOW"]
 
 #: fixed-interface (Craig-Bampton) modes of an elastic body are kept up to this frequency
-#: [Hz]: twice the engine's default max_frequency (20 kHz), the usual margin of the method
-BODY_MODES_BELOW = 40e3
+#: [Hz]: four times the engine's default max_frequency (20 kHz). Against the whole-plate
+#: FEM, 40 kHz left the gripper's f3 (27 kHz, a lever-arm mode) 1.2 % high and the slim
+#: variant's 4 %; 80 kHz brings both to 0.6 % for two more DOFs
+BODY_MODES_BELOW = 80e3
 
 
 @dataclass(frozen=True)
