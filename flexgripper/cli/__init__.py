@@ -17,10 +17,11 @@ from . import identify as _identify
 from . import mechanism as _mechanism
 from . import run as _run
 from . import simulate as _simulate
+from . import validate as _validate
 
 __all__ = ["main", "build_parser"]
 
-_COMMANDS = (_run, _hinge, _mechanism, _simulate, _identify, _analyze)
+_COMMANDS = (_run, _hinge, _mechanism, _simulate, _identify, _analyze, _validate)
 
 EPILOG = """\
 examples:
@@ -33,6 +34,7 @@ examples:
   flexgripper export gripper -o gripper.npz
   flexgripper simulate gripper --force-step 0.05 --duration 0.02 --dt 1e-5 -o step.csv --plot step.png
   flexgripper identify gripper --experiment prbs --order 2 --dt 1e-4 -o tf.yaml --plot bode.png
+  flexgripper validate gripper --levels 1,2,4 --plot validation
   flexgripper analyze runs/flexgripper_20261213_133250 --identify --resimulate --plot runs/plots
 
 Units are SI everywhere (m, N, rad, s, Pa). 'flexgripper COMMAND --help' explains each.
