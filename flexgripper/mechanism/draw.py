@@ -7,7 +7,7 @@ import numpy as np
 from .assembly import Model
 from .geometry import rotation
 
-__all__ = ["hinge_outline", "draw_mechanism", "deformed_points"]
+__all__ = ["hinge_outline", "draw_mechanism", "deformed_points", "elastic_outline_map"]
 
 
 def hinge_outline(h, n: int = 120) -> np.ndarray:
@@ -18,17 +18,21 @@ def hinge_outline(h, n: int = 120) -> np.ndarray:
     return h.start + local @ np.array([h.direction, [-h.direction[1], h.direction[0]]])
 
 
-def _elastic_outline(model: Model, body, u: np.ndarray, scale: float) -> np.ndarray:
+def elastic_outline_map(model: Model, body, per_edge: int = 24):
+    """(points (P, 2), rows (P, 2, ndof)): an elastic body's outline, ``per_edge`` points
+    per edge (not closed), and each point's displacement from the DOFs: its nearest mesh
+    node's (within half an element of the outline's true motion)."""
     from scipy.spatial import cKDTree
 
     eb, slots = model.elastic[body.name]
     o = np.asarray(body.outline, float)
-    s = np.linspace(0.0, 1.0, 24, endpoint=False)
+    s = np.linspace(0.0, 1.0, per_edge, endpoint=False)
     pts = (o[:, None, :] + s[None, :, None] * (np.roll(o, -1, axis=0) - o)[:, None, :])
-    pts = np.vstack([pts.reshape(-1, 2), o[:1]])
+    pts = pts.reshape(-1, 2)
     _, idx = cKDTree(eb.nodes.T).query(pts)
-    disp = (eb.field @ u[slots]).reshape(-1, 2)
-    return pts + scale * disp[idx]
+    rows = np.zeros((len(pts), 2, model.ndof))
+    rows[:, :, slots] = eb.field.reshape(-1, 2, eb.size)[idx]
+    return pts, rows
 
 
 def deformed_points(model: Model, u: np.ndarray, scale: float, hinge_points: int = 120):
@@ -42,7 +46,8 @@ def deformed_points(model: Model, u: np.ndarray, scale: float, hinge_points: int
     bodies = {}
     for b in model.spec.bodies:
         if b.name in model.elastic:
-            bodies[b.name] = _elastic_outline(model, b, u, scale)
+            pts, rows = elastic_outline_map(model, b)
+            bodies[b.name] = pts + scale * (rows @ u)
             continue
         q = model.body_dofs[b.name] @ u * scale
         c, s = np.cos(q[2]), np.sin(q[2])

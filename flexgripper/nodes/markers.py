@@ -17,7 +17,7 @@ import struct
 import numpy as np
 
 from .. import msgs as _ours
-from ..mechanism.draw import hinge_outline
+from ..mechanism.draw import elastic_outline_map, hinge_outline
 from ..mechanism.geometry import rotation
 from ..msgs import time_from_ns
 from .pose import rest_point
@@ -31,13 +31,24 @@ _BODY, _GROUND, _HINGE, _POINT = (0.2, 0.45, 0.75), (0.6, 0.6, 0.6), (0.9, 0.4, 
 def marker_geometry(model, point_name: str, hinge_points: int = 24):
     """The linear picture of the mechanism: point i of the array is
     ``base[i] + d_i + R(theta_i) off[i]`` with (d_x, d_y, theta)_i = ``G[3i:3i+3] @ u``
-    for displacements ``u`` (ndof): bodies move rigidly with their dofs (the exaggerated
-    rotation applied exactly, so the picture stays undistorted), a hinge's outline follows
-    its nodes, interpolated along its axis; the last point is the output point.
+    for displacements ``u`` (ndof): rigid bodies move rigidly with their dofs (the
+    exaggerated rotation applied exactly, so the picture stays undistorted), an elastic
+    body's outline follows its FEM field (``draw.elastic_outline_map``), a hinge's outline
+    follows its nodes, interpolated along its axis; the last point is the output point.
     Returns (base (P, 2), off (P, 2), G (3P, ndof), rings: [(ns, grounded, n_points)])."""
     base, off, rows, rings = [], [], [], []
     grounded = {b.name: b.grounded for b in model.spec.bodies}
     for b in model.spec.bodies:
+        if b.name in model.elastic:                # the outline follows the body's field
+            pts, R = elastic_outline_map(model, b)
+            ring = np.vstack([pts, pts[:1]])
+            base.append(ring)
+            off.append(np.zeros_like(ring))
+            rows.append(np.concatenate([R, np.zeros((len(pts), 1, model.ndof))],
+                                       axis=1)[np.r_[np.arange(len(pts)), 0]]
+                        .reshape(-1, model.ndof))
+            rings.append(("bodies", grounded[b.name], len(ring)))
+            continue
         ring = np.vstack([b.outline, b.outline[:1]])
         base.append(np.repeat(np.asarray(b.centroid, float)[None, :], len(ring), 0))
         off.append(ring - b.centroid)
