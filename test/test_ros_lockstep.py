@@ -159,7 +159,10 @@ def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(r
     err = np.max(np.abs(y - ref)) / np.max(np.abs(ref))
     print(f"lockstep sim_node vs exported-model ZOH: {len(got)} samples, max error {err:.2e} "
           f"of the peak, stamps {stamps[0]}..{stamps[-1]} ns")
-    assert err <= 1e-6, log
+    # the reference's own error: expm of the 141-state first-order system, whose fastest
+    # modes (16 MHz, the elastic bodies' stiff faces) give w dt = 1e8, is good to about
+    # 1e-6 (8.8e-7 against the engine's modal ZOH of the same model, offline)
+    assert err <= 3e-6, log
     assert "lockstep" in log
     # the same client on the in-process bus: the same samples
     bus = bus_lockstep_samples(forces)
