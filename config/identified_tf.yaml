@@ -1,5 +1,5 @@
 # Identified transfer function: piezo force [N] -> C.x [m], 2 poles, continuous time
-# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02375 N (offset 0.01187 N, amplitude 0.01187 N), peak stress 0.498 of yield
+# from: paper_gripper: prbs experiment, 20000 samples of 0.0001 s (2 s), force 0 .. 0.02376 N (offset 0.01188 N, amplitude 0.01188 N), peak stress 0.498 of yield
 # regenerate: flexgripper identify gripper --experiment prbs --order 2 --dt 0.0001 -o config/identified_tf.yaml
 # read it with flexgripper.control.identification.load_identified(path)
 format: flexgripper/identified_tf
@@ -18,17 +18,17 @@ units:
   dc_gain: m/N
   sampling_period: s
 order: 2
-numerator: [-0.0002565324296314619, 22425.38174870011]
-denominator: [1.0, 111.66107222581027, 31178032.22435479]
-dc_gain: 0.0007192686692774175
+numerator: [-0.0002316216799136319, 22423.547191769187]
+denominator: [1.0, 111.63778452661812, 31164293.3843835]
+dc_gain: 0.0007195268930116568
 poles:
-- frequency: 888.6781094145642
-  damping_ratio: 0.009998790004733069
-  real: -55.830536112905136
-  imag: 5583.450114005867
+- frequency: 888.4822864135803
+  damping_ratio: 0.009998907977647896
+  real: -55.81889226330906
+  imag: 5582.21977672413
 fit:
-  validation_nrmse_percent: 99.96996507063236
-  estimation_nrmse_percent: 99.97035174621475
+  validation_nrmse_percent: 99.9728426619188
+  estimation_nrmse_percent: 99.9731846148858
   validation: 'a second experiment: simulated prbs on paper_gripper (seed 1)'
   estimation_samples: 20000
   validation_samples: 20000
@@ -47,15 +47,15 @@ provenance:
     clock_period: 0.0001
     seed: 0
     levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-    offset: 0.011874045792707313
-    amplitude: 0.011874045792707313
-    peak_force: 0.023748091585414625
-    peak_stress_ratio: 0.4975923623409171
+    offset: 0.011881749028979871
+    amplitude: 0.011881749028979871
+    peak_force: 0.023763498057959742
+    peak_stress_ratio: 0.4975923623409144
     saturated_samples: 0
   sampling_period: 0.0001
-  simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)
+  simulator: flexgripper.dynamics.Engine (2 of 70 modes integrated, static correction for the rest)
   identification:
-    date: '2026-12-15T12:04:21+00:00'
+    date: '2026-12-15T12:25:48+00:00'
     order: 2
     feedthrough: false
     markov_length: 500
@@ -74,11 +74,11 @@ provenance:
       clock_period: 0.0001
       seed: 1
       levels_rule: peak stress of the simulated response <= 0.5 x yield strength
-      offset: 0.011874156616124105
-      amplitude: 0.011874156616124105
-      peak_force: 0.02374831323224821
-      peak_stress_ratio: 0.49759236234091286
+      offset: 0.01188181924893676
+      amplitude: 0.01188181924893676
+      peak_force: 0.02376363849787352
+      peak_stress_ratio: 0.49759236234091314
       saturated_samples: 0
     sampling_period: 0.0001
-    simulator: flexgripper.dynamics.Engine (2 of 68 modes integrated, static correction for the rest)
+    simulator: flexgripper.dynamics.Engine (2 of 70 modes integrated, static correction for the rest)
 notes: []

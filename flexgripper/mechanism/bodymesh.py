@@ -2,8 +2,8 @@
 
 The body's FEM domain is its outline fused with the stub of every hinge that ends on it
 (:mod:`.stubs`), and its faces are the hinges' cuts, the actuator and reaction faces and the
-clamp. Elements follow the faces (h = width / 6 growing at 0.3 per unit distance) up to
-h_max = sqrt(outline area) / divisions.
+clamp. Elements follow the faces (h = width / FACE_DIVISIONS growing at 0.3 per unit
+distance) up to h_max = sqrt(outline area) / divisions.
 
 Meshes are symmetric where the mechanism is about x = 0: a body that is its own mirror
 image is meshed on its right half and reflected; a body left of x = 0 is meshed as its
@@ -22,6 +22,10 @@ from .stubs import stub
 __all__ = ["body_domain", "mesh_body"]
 
 _MIRROR = np.array([-1.0, 1.0])
+#: elements across a face at the face (then growing at 0.3 per unit distance): the stub
+#: ends there, bending; 6 left the elliptical-pivot variant 0.1 % stiffer than 12 does,
+#: and 24 moves it by 0.01 %
+FACE_DIVISIONS = 12.0
 
 
 def _size_field(body, faces, divisions: float):
@@ -37,7 +41,7 @@ def _size_field(body, faces, divisions: float):
             d = b - a
             s = np.clip(((q - a[:, None]) * d[:, None]).sum(0) / (d @ d), 0.0, 1.0)
             gap = np.hypot(*(a[:, None] + s * d[:, None] - q))
-            h = np.minimum(h, w / 6.0 + 0.3 * gap)
+            h = np.minimum(h, w / FACE_DIVISIONS + 0.3 * gap)
         return h
 
     return size, h_max

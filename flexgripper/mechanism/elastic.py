@@ -37,7 +37,7 @@ __all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 #: elements across the body's size: h = sqrt(area) / MESH_DIVISIONS away from faces (the
 #: default mesh; tests and ``validate`` measure its error by refining)
 MESH_DIVISIONS = 24
-_VERSION = "body-3"
+_VERSION = "body-4"
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,7 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
 
 def _key(spec, body, faces, points, divisions) -> str:
     E, nu = effective_modulus(spec.material, spec.plane)
-    from . import stubs as stub_rules
+    from . import bodymesh, stubs as stub_rules
 
     stubs = [(h.name, h.bodies.index(body.name), stub_rules.cuts(h.profile),
               h.start.tolist(), h.direction.tolist(),
@@ -182,7 +182,8 @@ def _key(spec, body, faces, points, divisions) -> str:
         faces=[(f.role, f.a.tolist(), f.b.tolist()) for f in faces],
         points=sorted((k, np.asarray(v).tolist()) for k, v in points.items()),
         E=E, nu=nu, rho=spec.material.density, w=spec.plate_thickness,
-        cut=spec.body_modes_below, divisions=divisions), sort_keys=True)
+        cut=spec.body_modes_below, divisions=divisions, face=bodymesh.FACE_DIVISIONS,
+        sag=stub_rules.STUB_SAG), sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 

@@ -30,9 +30,9 @@ __all__ = ["CUT_THICKNESS", "cuts", "cut_face", "stub", "STUB_SAG"]
 
 #: the cut is where t = t_min + CUT_THICKNESS (t_end - t_min)
 CUT_THICKNESS = 0.2
-#: chord sag of a stub's polygonised surface, relative to its thickness (the stubs are wide
-#: and stiff: a coarser polygon than the whole-plate FEM's costs nothing measurable)
-STUB_SAG = 1e-3
+#: chord sag of a stub's polygonised surface, relative to its thickness, as in the
+#: whole-plate FEM (1e-3 made the gripper 0.04 % and the elliptical variant 0.05 % stiffer)
+STUB_SAG = 1e-4
 
 
 def cuts(profile) -> tuple[float, float]:
