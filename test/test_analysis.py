@@ -424,7 +424,9 @@ def test_between_samples_streams_what_one_batch_gives():
     for (a, b), (t, y) in zip([(0.01, 0.04), (0.12, 0.15)], got.windows):
         w = (ref.time >= a - 1e-12) & (ref.time <= b + 1e-12)
         np.testing.assert_allclose(t, ref.time[w], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(y, ref.outputs[0][w], rtol=1e-9, atol=1e-18)
+        # (atol: 1e-12 of the peak, for the samples that cross zero)
+        np.testing.assert_allclose(y, ref.outputs[0][w], rtol=1e-9,
+                                   atol=1e-12 * np.abs(ref.outputs[0]).max())
     assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)
     pic = got.picture
     assert pic["t"].size <= 500 + 20

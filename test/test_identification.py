@@ -356,7 +356,9 @@ def test_model_frequency_response_is_the_full_model(model):
     b, c = model.input_matrix[:, 0], model.controlled
     direct = [c @ np.linalg.solve(model.K - wi ** 2 * model.M + 1j * wi * model.B, b)
               for wi in w]
-    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=1e-6)
+    # 902 Hz is 14 Hz off the first mode: there the response carries the mode's frequency
+    # error x 60, and eigh's error on it is 1.5e-8 (its fastest mode, 16 MHz, sets the scale)
+    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=3e-6)
 
 
 # ------------------------------------------------------------------------------------- YAML
