@@ -164,3 +164,21 @@ def test_a_mode_count_that_is_not_a_number(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["validate", "gripper", "--modes", "x"])
     assert exc.value.code == 2 and "--modes" in capsys.readouterr().err
+
+
+def test_refinement_goes_on_while_a_bounded_figure_moves():
+    """One more level while C, the input, a frequency or (at a tenth of its 2 % bound) a
+    first-yield force changed too much over the last one; a body's stress never asks."""
+    from types import SimpleNamespace
+
+    from flexgripper.cli.validate import _unsettled
+
+    def conv(**change):
+        return SimpleNamespace(change={k.replace("__", "/").replace("_dot_", "."): v
+                                       for k, v in change.items()})
+    assert _unsettled(conv(C_dot_ux__piezo=5e-4, f1=2e-4)) is None
+    assert _unsettled(conv(C_dot_ux__piezo=2e-3, f1=2e-4))[0] == "C.ux/piezo"
+    assert _unsettled(conv(f2=1.5e-3))[0] == "f2"
+    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=1.5e-3)) is None
+    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=2.5e-3)) is not None
+    assert _unsettled(conv(stress_dot_shuttle__piezo=0.3)) is None
