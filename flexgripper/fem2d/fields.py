@@ -46,16 +46,10 @@ class WholeFields:
 
 
 def _eigen(Kt, Mt, lu, count: int):
-    """The first ``count`` eigenpairs of Kt v = lam Mt v (shift-invert about 0, as
-    ``whole._modes``): frequencies [Hz] and mass-normalised vectors."""
-    from scipy.sparse.linalg import LinearOperator, eigsh
+    """Frequencies [Hz] and mass-normalised vectors of the first ``count`` modes."""
+    from .whole import eigen
 
-    count = min(count, Kt.shape[0] - 2)
-    inv = LinearOperator(Kt.shape, matvec=lu.solve, dtype=float)
-    lam, V = eigsh(Kt, k=count, M=Mt, sigma=0.0, which="LM", OPinv=inv)
-    order = np.argsort(lam)
-    lam, V = np.clip(lam[order], 0.0, None), V[:, order]
-    V = V / np.sqrt(np.einsum("ij,ij->j", V, Mt @ V))
+    lam, V = eigen(Kt, Mt, lu, count)
     return np.sqrt(lam) / (2.0 * math.pi), V
 
 
@@ -83,7 +77,7 @@ def whole_fields(spec, level: float, modes: int = 3) -> WholeFields:
     U = P @ lu.solve(whole._loads(spec, rf, masters))
     freqs, V = _eigen(Kt, Mt, lu, modes)
     Phi = P @ V
-    maps = whole._point_maps(spec, fem, size, regions, whole._part_nodes(fem, regions))
+    maps = whole._point_maps(spec, fem)
     nu_strain = spec.material.poisson_ratio if spec.plane == "strain" else None
     vm = plane.von_mises(plane.nodal_stress(fem, U), nu_strain)
     nv = p.shape[1]

@@ -153,18 +153,21 @@ def von_mises(s: np.ndarray, nu_strain: float | None = None) -> np.ndarray:
                    + 3.0 * sxy ** 2)
 
 
-def point_map(fem: PlaneFem, point, radius: float) -> np.ndarray:
+def point_map(fem: PlaneFem, point) -> np.ndarray:
     """(3, ndof): (ux, uy, theta) at ``point`` from the plate's dofs: the displacement
-    interpolated there, and the rotation of the least-squares rigid fit to the nodes within
-    ``radius`` (the material's local rotation, converging with the mesh)."""
+    interpolated there, and the rotation of the least-squares rigid fit to the nodes of the
+    element holding the point and of the elements that share a vertex with it (the
+    material's local rotation, converging with the mesh; only material connected to the
+    point, never across a slot)."""
     point = np.asarray(point, dtype=float)
     S = np.zeros((3, fem.ndof))
     S[:2] = fem.basis.probes(point[:, None]).toarray()          # (ux, uy) at the point
-    r = fem.nodes - point[:, None]
-    near = np.flatnonzero(np.hypot(r[0], r[1]) <= radius)
-    if near.size < 3:
-        near = np.argsort(np.hypot(r[0], r[1]))[:6]
-    rx, ry = r[0, near] - r[0, near].mean(), r[1, near] - r[1, near].mean()
+    mesh = fem.basis.mesh
+    home = int(mesh.element_finder()(point[:1], point[1:])[0])
+    touching = np.flatnonzero(np.isin(mesh.t, mesh.t[:, home]).any(axis=0))
+    near = np.unique(fem.basis.element_dofs[:, touching][::2] // 2)
+    r = fem.nodes[:, near] - point[:, None]
+    rx, ry = r[0] - r[0].mean(), r[1] - r[1].mean()
     J = float((rx * rx + ry * ry).sum())
     m = near.size
     # theta = sum(rx uy - ry ux) / J over the nodes, with their mean motion removed

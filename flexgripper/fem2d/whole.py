@@ -177,8 +177,9 @@ def _loads(spec, rf, masters) -> np.ndarray:
     return B
 
 
-def _modes(Kt, Mt, lu, c, b, gain, count):
-    """The first ``count`` frequencies [Hz] and each mode's share of the static gain."""
+def eigen(Kt, Mt, lu, count: int):
+    """(lam (count,), V): the first ``count`` eigenpairs of Kt v = lam Mt v, shift-invert
+    about 0 with the factorised Kt, mass-normalised."""
     from scipy.sparse.linalg import LinearOperator, eigsh
 
     count = min(count, Kt.shape[0] - 2)
@@ -186,8 +187,13 @@ def _modes(Kt, Mt, lu, c, b, gain, count):
     lam, V = eigsh(Kt, k=count, M=Mt, sigma=0.0, which="LM", OPinv=inv)
     order = np.argsort(lam)
     lam, V = np.clip(lam[order], 0.0, None), V[:, order]
-    V = V / np.sqrt(np.einsum("ij,ij->j", V, Mt @ V))
-    share = (c @ V) * (V.T @ b) / lam / gain if gain != 0 else np.full(count, math.nan)
+    return lam, V / np.sqrt(np.einsum("ij,ij->j", V, Mt @ V))
+
+
+def _modes(Kt, Mt, lu, c, b, gain, count):
+    """The first ``count`` frequencies [Hz] and each mode's share of the static gain."""
+    lam, V = eigen(Kt, Mt, lu, count)
+    share = (c @ V) * (V.T @ b) / lam / gain if gain != 0 else np.full(lam.size, math.nan)
     return np.sqrt(lam) / (2.0 * math.pi), share
 
 
@@ -239,19 +245,11 @@ def _peaks(spec, fem, U, regions, parts, corners):
     return stress, where
 
 
-def _point_maps(spec, fem, size, regions, parts) -> dict:
+def _point_maps(spec, fem) -> dict:
     """Output name -> (3, ndof): (ux, uy) interpolated at the point and theta, the rigid
-    fit to the nodes of the point's own body within two element sizes (on the whole plate a
-    slot narrower than that, as between the gripper's jaws, would mix in the other side)."""
-    from dataclasses import replace
-
-    out = {}
-    for o in spec.outputs:
-        own = np.zeros(fem.nodes.shape[1], dtype=bool)
-        own[parts[regions.names.index(o.body, len(spec.hinges))]] = True
-        alone = replace(fem, nodes=np.where(own, fem.nodes, np.inf))
-        out[o.name] = plane.point_map(alone, o.point, 2.0 * float(size(o.point[:, None])[0]))
-    return out
+    fit to the nodes of the elements around it (``plane.point_map``: connected material
+    only, never across the slot between the jaws)."""
+    return {o.name: plane.point_map(fem, o.point) for o in spec.outputs}
 
 
 def _compute(spec, level, modes: int) -> WholeResult:
@@ -273,7 +271,7 @@ def _compute(spec, level, modes: int) -> WholeResult:
     X = lu.solve(B)
     U = P @ X
     parts = _part_nodes(fem, regions)
-    maps = _point_maps(spec, fem, size, regions, parts)
+    maps = _point_maps(spec, fem)
     name, axis = spec.controlled_output
     c = np.asarray(P.T @ maps[name][axis])
     gain = c @ X

@@ -19,7 +19,7 @@ import numpy as np
 
 from .stubs import stub
 
-__all__ = ["body_domain", "mesh_body"]
+__all__ = ["cut_faces", "mesh_body"]
 
 _MIRROR = np.array([-1.0, 1.0])
 #: elements across a face at the face (then growing at 0.3 per unit distance): the stub

@@ -158,7 +158,7 @@ def _build(spec, body, faces, points: dict, divisions: float) -> dict:
     K = T.T @ (Kt @ T)
     M = T.T @ (Mt @ T)
     field = np.asarray(rf.P @ T)
-    out = {name: plane.point_map(fem, q, 2.0 * h_max) @ field for name, q in points.items()}
+    out = {name: plane.point_map(fem, q) @ field for name, q in points.items()}
     out["centroid"] = _centroid_map(fem, fem.M) @ field
     stress = plane.nodal_stress(fem, field)[:, _own_nodes(body, fem.nodes, h_max)]
     ends = np.array([[f.a, f.b] for f in masters])

@@ -190,7 +190,7 @@ def _clamp(p: Problems, index: int, body, faces) -> list:
             return []
         return [Face("clamp", "clamp", *ends)]
     a, b = _edges(body.outline)
-    order = np.argsort(-np.hypot(*(b - a).T))
+    order = np.argsort(-np.hypot(*(b - a).T), kind="stable")
     for k in order:
         if not any(on_edge(np.array([a[k], b[k]]), f.centre, 1e-9 + 1e-6 * _size(body))
                    for f in faces):
@@ -203,6 +203,10 @@ def _clamp(p: Problems, index: int, body, faces) -> list:
 def _overlaps(p: Problems, body, faces) -> None:
     for i, f in enumerate(faces):
         for g in faces[i + 1:]:
+            if any(np.array_equal(x, y) for x in (f.a, f.b) for y in (g.a, g.b)):
+                p.add("bodies", f"body {body.name!r}: the faces of {f.label} and {g.label} "
+                                f"meet at a corner of its outline; move one off the corner")
+                continue
             e = (f.b - f.a) / f.width
             if abs(abs(float((g.b - g.a) @ e) / g.width) - 1.0) > 1e-9:
                 continue

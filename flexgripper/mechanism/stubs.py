@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fem2d.outline import notch_x
 from .faces import Face
 
 __all__ = ["CUT_THICKNESS", "cuts", "cut_face", "stub", "STUB_SAG"]
@@ -73,6 +72,8 @@ def stub(hinge, k: int, size, end_face: Face) -> np.ndarray:
     """(m, 2) polygon of the stub of ``hinge`` on its body ``k``, global frame: from the
     hinge's end face on the body (``end_face`` of faces.py, its ends exact) to its cut (the
     ends of :func:`cut_face` exact), vertices spaced by ``size`` and the chord of STUB_SAG."""
+    from ..fem2d.outline import notch_x     # (fem2d.outline reads the mechanism's faces)
+
     L = hinge.profile.length
     xc = _x_cut(hinge, k)
     x0, x1 = (0.0, xc) if k == 0 else (xc, L)
