@@ -1,16 +1,23 @@
 """Assembly of a described mechanism into M, K, B and its input and output maps (paper eq. 1).
 
-Degrees of freedom (all in the global frame, SI): (x, y, theta) of every body that is not
-grounded, at its centroid, and of every interior segment node of every hinge. The two end
-nodes of a hinge are attached rigidly to their bodies (their motion is the body's rigid
-motion at that point); grounded bodies carry none.
+Degrees of freedom (all in the global frame, SI): the bodies' (see below) and (x, y, theta)
+of every interior segment node of every hinge.
+
+- Elastic bodies (the default): each body's faces, 3 each (a hinge's end node is the face
+  at its cut, the actuator pushes through its face), and its fixed-interface modes; the
+  body adds its condensed K and M (``elastic.py``), grounded ones too (only the clamp is
+  held). A hinge's segments span the piece between its cuts (``stubs.py``).
+- Rigid bodies: (x, y, theta) of every body that is not grounded, at its centroid. The two
+  end nodes of a hinge are attached rigidly to their bodies (their motion is the body's
+  rigid motion at that point); grounded bodies carry none.
 
 A segment k of a hinge, between nodes a and b, has the compliance C_k of its end relative to
 its start under loads at its end (hinge model, paper Fig. 1); its strain energy is
 (1/2) d^T C_k^-1 d with d = u_b - Psi_k u_a in the hinge frame, Psi_k carrying a rigid motion
 of node a to node b. Its mass is either consistent (ux, uy, theta interpolated linearly
 between a and b, so that a rigid motion carries exactly the segment's mass and inertia) or
-lumped at its ends (paper eq. 3-4 per node). Bodies add diag(m, m, I) at their centroid.
+lumped at its ends (paper eq. 3-4 per node). Rigid bodies add diag(m, m, I) at their
+centroid.
 
 The assembled :class:`Model` is immutable (arrays are read-only) and cheap to share: the
 simulator keeps its state elsewhere.
@@ -31,7 +38,6 @@ from .geometry import rigid_transfer, rotation
 from . import stubs
 
 __all__ = ["Model", "HingeInfo", "assemble", "AXES"]
-
 
 
 @dataclass(frozen=True)

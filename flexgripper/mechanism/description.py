@@ -57,8 +57,8 @@ from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .faces import check_faces
 from .geometry import distance_to_polygon, polygon_properties
-from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec, MechanismSpec,
-                   OutputSpec)
+from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec,
+                   MechanismSpec, OutputSpec)
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
            "MechanismSpec", "AXES", "load_mechanism", "parse_mechanism"]

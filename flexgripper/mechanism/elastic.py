@@ -76,6 +76,9 @@ class ElasticBody:
 
 
 def _constraint_and_modes(fem, rf, cut_hz: float):
+    """(Kt, Mt, T, frequencies): the plate on [free dofs; face masters], and the reduction
+    T from r = [masters; eta] (constraint modes, then the fixed-interface modes below
+    ``cut_hz``, found by doubling the count asked of eigsh until one lies above it)."""
     from scipy.sparse.linalg import eigsh, splu
 
     P = rf.P
@@ -172,10 +175,12 @@ def _key(spec, body, faces, points, divisions) -> str:
     E, nu = effective_modulus(spec.material, spec.plane)
     from . import bodymesh, stubs as stub_rules
 
+    def shape(h):
+        x = np.linspace(0.0, h.profile.length, 257)
+        return np.asarray(h.profile.t(x)).tolist()
+
     stubs = [(h.name, h.bodies.index(body.name), stub_rules.cuts(h.profile),
-              h.start.tolist(), h.direction.tolist(),
-              h.profile.length, np.asarray(h.profile.t(np.linspace(0.0, h.profile.length,
-                                                                  257))).tolist())
+              h.start.tolist(), h.direction.tolist(), h.profile.length, shape(h))
              for h in spec.hinges if body.name in h.bodies]
     blob = json.dumps(dict(
         v=_VERSION, outline=np.asarray(body.outline).tolist(), stubs=stubs,
