@@ -16,7 +16,7 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
 
 #: fixed-interface (Craig-Bampton) modes of an elastic body are kept up to this frequency
 #: [Hz]: four times the engine's default max_frequency (20 kHz). Against the whole-plate
-#: FEM, 40 kHz left the gripper's f3 (27 kHz, a lever-arm mode) 1.2 % high and the slim
+#: FEM, 40 kHz left the gripper's f3 (27 kHz, the shuttle swaying) 1.2 % high and the slim
 #: variant's 4 %; 80 kHz brings both to 0.6 % for two more DOFs
 BODY_MODES_BELOW = 80e3
 
