@@ -354,11 +354,14 @@ def test_identify_refuses_bad_requests():
 def test_model_frequency_response_is_the_full_model(model):
     w = 2 * np.pi * np.array([10.0, 902.0, 5000.0])
     b, c = model.input_matrix[:, 0], model.controlled
-    direct = [c @ np.linalg.solve(model.K - wi ** 2 * model.M + 1j * wi * model.B, b)
-              for wi in w]
-    # 902 Hz is 14 Hz off the first mode: there the response carries the mode's frequency
-    # error x 60, and eigh's error on it is 1.5e-8 (its fastest mode, 16 MHz, sets the scale)
-    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=3e-6)
+    # the direct solve, Jacobi-scaled: the elastic model's K spans metres and radians of
+    # stiff faces (condition 1e11, 6e4 scaled), and unscaled its error moved with BLAS's
+    # blocking from 1e-8 to 1e-6
+    d = 1.0 / np.sqrt(np.diag(model.K))
+    direct = [(c * d) @ np.linalg.solve(d[:, None] * (model.K - wi ** 2 * model.M
+                                                       + 1j * wi * model.B) * d[None, :],
+                                        b * d) for wi in w]
+    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=1e-6)
 
 
 # ------------------------------------------------------------------------------------- YAML

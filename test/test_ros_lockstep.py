@@ -79,6 +79,11 @@ def exported_zoh(tmp_path, forces, dt=1e-3):
     d = np.load(out)
     M, K, B, Bu = d["M"], d["K"], d["B"], d["input_matrix"]
     row = d["output_matrix"][list(d["output_names"]).index("C.x")]
+    # in coordinates of unit mass (q = D q'): the elastic model's DOFs span metres and
+    # radians of stiff faces, and unscaled the expm is good to a few 1e-7 only
+    D = 1.0 / np.sqrt(np.diag(M))
+    M, K, B = (D[:, None] * A * D[None, :] for A in (M, K, B))
+    Bu, row = D[:, None] * Bu, row * D
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     Z = np.zeros((2 * n + 1, 2 * n + 1))
@@ -159,10 +164,7 @@ def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(r
     err = np.max(np.abs(y - ref)) / np.max(np.abs(ref))
     print(f"lockstep sim_node vs exported-model ZOH: {len(got)} samples, max error {err:.2e} "
           f"of the peak, stamps {stamps[0]}..{stamps[-1]} ns")
-    # the reference's own error: expm of the 141-state first-order system, whose fastest
-    # modes (16 MHz, the elastic bodies' stiff faces) give w dt = 1e8, is good to about
-    # 1e-6 (8.8e-7 against the engine's modal ZOH of the same model, offline)
-    assert err <= 3e-6, log
+    assert err <= 1e-6, log
     assert "lockstep" in log
     # the same client on the in-process bus: the same samples
     bus = bus_lockstep_samples(forces)
