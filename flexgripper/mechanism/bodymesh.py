@@ -23,8 +23,8 @@ __all__ = ["cut_faces", "mesh_body"]
 
 _MIRROR = np.array([-1.0, 1.0])
 #: elements across a face at the face (then growing at 0.3 per unit distance): the stub
-#: ends there, bending; 6 left the elliptical-pivot variant 0.1 % stiffer than 12 does,
-#: and 24 moves it by 0.01 %
+#: ends there, bending; 6 left the elliptical-pivot variant 0.08 % stiffer than 12 does,
+#: and 24 moves it by 0.02 % more
 FACE_DIVISIONS = 12.0
 
 
