@@ -361,7 +361,10 @@ def test_model_frequency_response_is_the_full_model(model):
     direct = [(c * d) @ np.linalg.solve(d[:, None] * (model.K - wi ** 2 * model.M
                                                        + 1j * wi * model.B) * d[None, :],
                                         b * d) for wi in w]
-    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=1e-6)
+    # 902 Hz is 14 Hz above the first mode (Q 50): there the response moves 67 times the
+    # mode's frequency error, and eigh's is 1-4e-8 on a model whose fastest mode is 16 MHz
+    # (measured 0.7e-6 on scipy 1.17, 1.9e-6 on 1.11)
+    np.testing.assert_allclose(model_frequency_response(model, w), direct, rtol=5e-6)
 
 
 # ------------------------------------------------------------------------------------- YAML
