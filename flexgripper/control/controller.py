@@ -43,7 +43,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -159,17 +158,13 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     key = _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort)
     path = _cache_path(key) if use_cache else None
     nominal = discretize(plant, Ts)
-    theta = _cached_theta(path)
-    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()]
-    fam = _Family(plants)
-    dense = _dense_family(plant, Ts, unc)
+    theta, worst = _cached_theta(path)
     if theta is None:
-        theta = _tune_feedback(nominal, fam, K0, seed, effort)
-        theta = _robust_between_points(nominal, plants, dense, theta, K0, effort)
-        _store_theta(path, key, theta)
+        theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
+        _store_theta(path, key, theta, worst)
     d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal)
     d.report.update(_report(d, nominal))
-    d.report.update({"worst_spectral_radius": float(dense[0].radii(theta).max()),
+    d.report.update({"worst_spectral_radius": worst,
                      "uncertainty": unc.as_dict(), "reference_time": t_ref,
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
@@ -188,32 +183,41 @@ def _reference_time(Ts: float, settling_time: float, reference_time) -> float:
 def _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort) -> dict:
     """What the tuned feedback depends on: the cache file's key."""
     num_c, den_c = _tf_coeffs(plant)
-    return {"v": 5, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
+    return {"v": 6, "num": num_c.tolist(), "den": den_c.tolist(), "Ts": Ts,
             "limits": [u_min, u_max], "settling": settling_time, "t_ref": t_ref,
             "unc": unc.as_dict(), "seed": seed, "effort": effort}
 
 
+def _tuned(plant, Ts, unc, nominal, K0, seed, effort):
+    """(theta, worst spectral radius over the dense grid): the tuned feedback."""
+    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()]
+    dense = _dense_family(plant, Ts, unc)
+    theta = _tune_feedback(nominal, _Family(plants), K0, seed, effort)
+    theta = _robust_between_points(nominal, plants, dense, theta, K0, effort)
+    return theta, float(dense[0].radii(theta).max())
+
+
 def _cached_theta(path: Path | None):
-    """The feedback coefficients cached at ``path``, or None (no cache, or unreadable)."""
-    if path is None or not path.exists():
-        return None
+    """(feedback coefficients, worst spectral radius) cached at ``path``, or (None, None)
+    (no cache, or unreadable)."""
+    from ..diskcache import load_text
+
+    text = load_text(path)
+    if text is None:
+        return None, None
     try:
-        return np.array(json.loads(path.read_text())["theta"], dtype=float)
-    except (OSError, ValueError, KeyError):
-        return None
+        d = json.loads(text)
+        return np.array(d["theta"], dtype=float), float(d["worst_spectral_radius"])
+    except (ValueError, KeyError, TypeError):
+        return None, None
 
 
-def _store_theta(path: Path | None, key: dict, theta) -> None:
+def _store_theta(path: Path | None, key: dict, theta, worst: float) -> None:
     """Cache the feedback coefficients at ``path`` (atomically; a failure only loses it)."""
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"key": key, "theta": theta.tolist()}))
-        tmp.replace(path)
-    except OSError:
-        pass
+    from ..diskcache import save_text
+
+    save_text(path, json.dumps({"key": key, "theta": theta.tolist(),
+                                "worst_spectral_radius": worst}))
 
 
 def _feedback_den(theta) -> np.ndarray:

@@ -32,13 +32,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from . import outline, plane
+from ..diskcache import load_text, save_text
 from ..hinge.fem import _richardson, cache_dir
 from ..materials import effective_modulus
 from ..mechanism.faces import body_faces
@@ -323,20 +323,14 @@ def solve_whole(spec, level: float = 1, modes: int = MODES,
     halves the element size), cached on disk (``cached`` tells whether it came from there)."""
     where = cache_dir() if use_cache else None
     path = where / "whole" / f"{_key(spec, level, modes)}.json" if where is not None else None
-    if path is not None and path.exists():
+    text = load_text(path)
+    if text is not None:
         try:
-            return WholeResult.from_json(path.read_text())
-        except (OSError, ValueError, KeyError, TypeError):
+            return WholeResult.from_json(text)
+        except (ValueError, KeyError, TypeError):
             pass                   # a damaged entry is recomputed and rewritten
     result = _compute(spec, level, modes)
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
-            tmp.write_text(result.to_json())
-            tmp.replace(path)
-        except OSError:
-            pass                   # no cache is no error
+    save_text(path, result.to_json())
     return result
 
 

@@ -355,26 +355,21 @@ def _cached_solve(profile: Profile, poisson_ratio: float, mesh: dict,
     key = shape_key(profile, poisson_ratio, mesh)
     if key in _memory:
         return _memory[key]
+    from ..diskcache import load_npz, save_npz
+
     cdir = cache_dir() if use_cache else None
     path = cdir / f"{key}.npz" if cdir is not None else None
-    if path is not None and path.exists():
+    data = load_npz(path)
+    if data is not None:
         try:
-            with np.load(path) as data:
-                result = FemSolution.from_arrays(data)
+            result = FemSolution.from_arrays(data)
             _memory[key] = result
             return result
-        except (OSError, ValueError, KeyError):
+        except (ValueError, KeyError):
             pass  # a damaged entry is recomputed and rewritten
     result = solve(profile, poisson_ratio, **mesh)
     _memory[key] = result
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{key}.{os.getpid()}.tmp.npz")
-            np.savez(tmp, **result.to_arrays())
-            tmp.replace(path)
-        except OSError:
-            pass  # no cache is no error
+    save_npz(path, result.to_arrays())
     return result
 
 

@@ -38,6 +38,8 @@ __all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 #: default mesh; tests and ``validate`` measure its error by refining)
 MESH_DIVISIONS = 24
 _VERSION = "body-4"
+#: what a cache entry holds besides its points
+_ENTRY = {"K", "M", "mode_frequencies", "field", "face_ends", "stress", "nodes", "p", "t"}
 
 
 @dataclass(frozen=True)
@@ -197,6 +199,7 @@ def elastic_body(spec, body, points: dict | None = None,
     """The reduced model of ``body`` of a validated mechanism; ``points``: name -> (2,) [m]
     whose motion is wanted (the outputs on the body); ``divisions``: the mesh
     (MESH_DIVISIONS by default)."""
+    from ..diskcache import load_npz, save_npz
     from ..hinge.fem import cache_dir
 
     divisions = float(MESH_DIVISIONS if divisions is None else divisions)
@@ -205,20 +208,10 @@ def elastic_body(spec, body, points: dict | None = None,
     key = _key(spec, body, faces, points, divisions)
     where = cache_dir()
     path = where / "bodies" / f"{key}.npz" if where is not None else None
-    data = None
-    if path is not None and path.exists():
-        try:
-            with np.load(path) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError):
-            data = None
-    if data is None:
+    data = load_npz(path)
+    if data is None or not _ENTRY.issubset(data):
         data = _build(spec, body, faces, points, divisions)
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
-            np.savez(tmp, **data)
-            tmp.replace(path)
+        save_npz(path, data)
     pts = {k.split(":", 1)[1]: v for k, v in data.items() if k.startswith("point:")}
     masters = [f for f in faces if f.role != "clamp"]
     masters = [replace(f, a=ends[0], b=ends[1]) for f, ends in zip(masters, data["face_ends"])]
