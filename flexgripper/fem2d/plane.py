@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PlaneFem", "plane_fem", "segment_nodes", "RigidFaces", "rigid_faces",
+           "face_constraints",
            "nodal_stress", "von_mises", "point_map"]
 
 #: Reference coordinates of the six P2 nodes in scikit-fem's order (vertices, then edges
@@ -116,6 +117,17 @@ def rigid_faces(fem: PlaneFem, faces, clamped=()) -> RigidFaces:
     P = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                    shape=(n, nf + 3 * len(faces))).tocsr()
     return RigidFaces(P, free, nf, len(faces))
+
+
+def face_constraints(fem: PlaneFem, faces, tol: float):
+    """(RigidFaces, masters): each face (``mechanism.faces.Face``) on the plate's outline
+    made rigid, in the order given, except the clamps, which are held; ``tol`` [m] finds
+    the nodes on each face."""
+    masters = [f for f in faces if f.role != "clamp"]
+    held = [segment_nodes(fem, f.a, f.b, tol) for f in faces if f.role == "clamp"]
+    rf = rigid_faces(fem, [(segment_nodes(fem, f.a, f.b, tol), f.centre) for f in masters],
+                     np.concatenate(held) if held else np.zeros(0, int))
+    return rf, masters
 
 
 def nodal_stress(fem: PlaneFem, U: np.ndarray) -> np.ndarray:

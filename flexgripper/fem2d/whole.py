@@ -42,7 +42,7 @@ from ..diskcache import load_text, save_text
 from ..hinge.fem import _richardson, cache_dir
 from ..materials import effective_modulus
 from ..mechanism.faces import body_faces
-from ..mechanism.geometry import rigid_transfer
+from ..mechanism.geometry import point_force
 
 __all__ = ["WholeResult", "WholeConvergence", "solve_whole", "converged", "MODES", "LEVELS",
            "ORDERS"]
@@ -146,19 +146,9 @@ class WholeResult:
 
 def _constraints(spec, fem):
     """The rigid actuator and reaction faces and the clamp: (RigidFaces, faces in order)."""
-    scale = float(np.ptp(fem.nodes, axis=1).max())
-    tol = 1e-9 * scale
-    masters, held = [], []
-    for b in spec.bodies:
-        for f in body_faces(spec, b):
-            if f.role in ("actuator", "reaction"):
-                masters.append(f)
-            elif f.role == "clamp":
-                held.append(plane.segment_nodes(fem, f.a, f.b, tol))
-    rf = plane.rigid_faces(fem, [(plane.segment_nodes(fem, f.a, f.b, tol), f.centre)
-                                 for f in masters],
-                           np.concatenate(held) if held else np.zeros(0, int))
-    return rf, masters
+    faces = [f for b in spec.bodies for f in body_faces(spec, b)
+             if f.role in ("actuator", "reaction", "clamp")]
+    return plane.face_constraints(fem, faces, 1e-9 * float(np.ptp(fem.nodes, axis=1).max()))
 
 
 def _loads(spec, rf, masters) -> np.ndarray:
@@ -167,13 +157,12 @@ def _loads(spec, rf, masters) -> np.ndarray:
     assembled model does (``assembly._Layout.force``)."""
     B = np.zeros((rf.nfree + 3 * rf.nfaces, len(spec.actuators)))
     for a, act in enumerate(spec.actuators):
-        d = np.array([act.direction[0], act.direction[1], 0.0])
         for role, sign in (("actuator", 1.0), ("reaction", -1.0)):
             j = next((j for j, f in enumerate(masters) if f.name == act.name and f.role == role),
                      None)
             if j is not None:
                 k = rf.nfree + 3 * j
-                B[k:k + 3, a] += sign * rigid_transfer(masters[j].centre, act.point).T @ d
+                B[k:k + 3, a] += sign * point_force(masters[j].centre, act.point, act.direction)
     return B
 
 

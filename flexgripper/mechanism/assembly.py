@@ -34,7 +34,7 @@ from ..errors import InputError
 from ..hinge import beam
 from ..hinge.model import HingeModel, Segments, hinge_model, segment_transfer
 from .description import AXES, MechanismSpec
-from .geometry import rigid_transfer, rotation
+from .geometry import point_force, rigid_transfer, rotation
 from . import stubs
 
 __all__ = ["Model", "HingeInfo", "assemble", "AXES"]
@@ -241,17 +241,17 @@ class _Layout:
                 M[k:k + 3, k:k + 3] += np.diag([b.mass, b.mass, b.inertia])
 
     def force(self, n: int, act, body: str, role: str) -> np.ndarray:
-        """(n,): generalised force of a unit actuator force on ``body`` (action or reaction)."""
-        d = np.array([act.direction[0], act.direction[1], 0.0])
+        """(n,): generalised force of a unit actuator force on ``body`` (action or reaction):
+        on its face (elastic) or its centroid (rigid)."""
         g = np.zeros(n)
         if body in self.elastic:
-            eb, slots = self.elastic[body]
-            j = next(j for j, f in enumerate(eb.faces) if f.name == act.name and f.role == role)
-            k = int(slots[3 * j])
-            g[k:k + 3] = rigid_transfer(eb.faces[j].centre, act.point).T @ d
+            eb, _ = self.elastic[body]
+            face = next(f for f in eb.faces if f.name == act.name and f.role == role)
+            k = self.face_slot(body, act.name, role)
+            g[k:k + 3] = point_force(face.centre, act.point, act.direction)
         elif body not in self.grounded:
             k = self.index[body]
-            g[k:k + 3] = rigid_transfer(self.centroid[body], act.point).T @ d
+            g[k:k + 3] = point_force(self.centroid[body], act.point, act.direction)
         return g
 
 

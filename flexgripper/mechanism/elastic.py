@@ -139,12 +139,7 @@ def body_fem(spec, body, faces, points=(), divisions: float | None = None):
     divisions = float(MESH_DIVISIONS if divisions is None else divisions)
     p, t, h_max, cut = mesh_body(spec, body, faces, list(points), divisions)
     fem = plane.plane_fem(p, t, E, nu, spec.plate_thickness, spec.material.density)
-    tol = 1e-6 * h_max
-    masters = [f for f in cut if f.role != "clamp"]
-    held = [plane.segment_nodes(fem, f.a, f.b, tol) for f in cut if f.role == "clamp"]
-    rf = plane.rigid_faces(fem, [(plane.segment_nodes(fem, f.a, f.b, tol), f.centre)
-                                 for f in masters],
-                           np.concatenate(held) if held else np.zeros(0, int))
+    rf, masters = plane.face_constraints(fem, cut, 1e-6 * h_max)
     return fem, rf, h_max, masters
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["polygon_properties", "distance_to_polygon", "rotation", "rigid_transfer"]
+__all__ = ["polygon_properties", "distance_to_polygon", "rotation", "rigid_transfer",
+           "point_force"]
 
 
 def polygon_properties(outline: np.ndarray):
@@ -54,3 +55,10 @@ def rigid_transfer(from_point, to_point) -> np.ndarray:
     """3x3 map of a small rigid motion (ux, uy, theta) at one point to another point."""
     dx, dy = np.asarray(to_point, float) - np.asarray(from_point, float)
     return np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx], [0.0, 0.0, 1.0]])
+
+
+def point_force(origin, point, direction) -> np.ndarray:
+    """(Fx, Fy, Mz) about ``origin`` of a unit force along ``direction`` at ``point``: the
+    generalised force on the (ux, uy, theta) of a rigid body or face at ``origin``."""
+    d = np.array([direction[0], direction[1], 0.0])
+    return rigid_transfer(origin, point).T @ d
