@@ -3,9 +3,9 @@
 :func:`flexgripper.fem2d.whole.solve_whole` keeps only the figures (a few numbers per
 level, cached as JSON): the mesh and the fields of a level of 400 000 dofs would make the
 cache hundreds of MB. A picture of the solution needs them, so this module solves one level
-again, with the same mesh (the mesher is deterministic), constraints and loads as
-``whole._compute``, and returns the fields at the mesh's vertices (the corner nodes of the
-P2 triangles, enough to draw).
+again with ``whole.solve_level``, as the figures are (the mesher is deterministic: the same
+mesh, constraints and loads), and returns the fields at the mesh's vertices (the corner
+nodes of the P2 triangles, enough to draw).
 """
 
 from __future__ import annotations
@@ -15,9 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import mesher, outline, plane
-from . import whole
-from ..materials import effective_modulus
+from . import plane, whole
 
 __all__ = ["WholeFields", "whole_fields"]
 
@@ -63,20 +61,12 @@ def whole_fields(spec, level: float, modes: int = 3) -> WholeFields:
     """Solve the whole plate of a validated mechanism at ``level`` again and keep its
     fields: the displacement and von Mises stress per unit force of each actuator and the
     first ``modes`` mode shapes."""
-    from scipy.sparse.linalg import splu
-
-    polys, size, points, regions = outline.pieces(spec, level)
-    p, t = mesher.mesh_domain(polys, size, points)
-    E, nu = effective_modulus(spec.material, spec.plane)
-    fem = plane.plane_fem(p, t, E, nu, spec.plate_thickness, spec.material.density)
-    rf, masters = whole._constraints(spec, fem)
-    P = rf.P
-    Kt = (P.T @ fem.K @ P).tocsc()
-    Mt = (P.T @ fem.M @ P).tocsc()
-    lu = splu(Kt)
-    U = P @ lu.solve(whole._loads(spec, rf, masters))
-    freqs, V = _eigen(Kt, Mt, lu, modes)
-    Phi = P @ V
+    s = whole.solve_level(spec, level)
+    fem = s.fem
+    p, t = fem.basis.mesh.p, fem.basis.mesh.t
+    U = s.P @ s.X
+    freqs, V = _eigen(s.Kt, s.Mt, s.lu, modes)
+    Phi = s.P @ V
     maps = whole._point_maps(spec, fem)
     nu_strain = spec.material.poisson_ratio if spec.plane == "strain" else None
     vm = plane.von_mises(plane.nodal_stress(fem, U), nu_strain)

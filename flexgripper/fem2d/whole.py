@@ -241,12 +241,28 @@ def _point_maps(spec, fem) -> dict:
     return {o.name: plane.point_map(fem, o.point) for o in spec.outputs}
 
 
-def _compute(spec, level, modes: int) -> WholeResult:
+@dataclass(frozen=True)
+class Level:
+    """One level's plate, solved for the unit forces: the FEM, its constraints (u = P x),
+    the reduced K, M and the factorised K, the loads B and their solution X."""
+
+    fem: plane.PlaneFem
+    regions: object
+    P: object
+    Kt: object
+    Mt: object
+    lu: object
+    B: np.ndarray
+    X: np.ndarray
+
+
+def solve_level(spec, level) -> Level:
+    """Mesh the whole plate at ``level``, constrain it as the model is, and solve the unit
+    forces of every actuator (shared by the figures and by ``fields``' pictures)."""
     from scipy.sparse.linalg import splu
 
     from . import mesher
 
-    start = time.perf_counter()
     polys, size, points, regions = outline.pieces(spec, level)
     p, t = mesher.mesh_domain(polys, size, points)
     E, nu = effective_modulus(spec.material, spec.plane)
@@ -254,17 +270,24 @@ def _compute(spec, level, modes: int) -> WholeResult:
     rf, masters = _constraints(spec, fem)
     P = rf.P
     Kt = (P.T @ fem.K @ P).tocsc()
-    Mt = (P.T @ fem.M @ P).tocsc()
     B = _loads(spec, rf, masters)
     lu = splu(Kt)
-    X = lu.solve(B)
+    return Level(fem, regions, P, Kt, (P.T @ fem.M @ P).tocsc(), lu, B, lu.solve(B))
+
+
+def _compute(spec, level, modes: int) -> WholeResult:
+    start = time.perf_counter()
+    s = solve_level(spec, level)
+    fem, P, B, X = s.fem, s.P, s.B, s.X
     U = P @ X
+    t = fem.basis.mesh.t
+    regions = s.regions
     parts = _part_nodes(fem, regions)
     maps = _point_maps(spec, fem)
     name, axis = spec.controlled_output
     c = np.asarray(P.T @ maps[name][axis])
     gain = c @ X
-    freqs, share = _modes(Kt, Mt, lu, c, B[:, 0], gain[0], modes)
+    freqs, share = _modes(s.Kt, s.Mt, s.lu, c, B[:, 0], gain[0], modes)
     stress, where = _peaks(spec, fem, U, regions, parts, _corners(spec))
     return WholeResult(float(level), int(t.shape[1]), int(fem.ndof),
                        time.perf_counter() - start, tuple(a.name for a in spec.actuators),

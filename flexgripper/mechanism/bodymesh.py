@@ -99,47 +99,34 @@ def _mirror_mesh(p, t):
     """A half mesh and its mirror image about x = 0, joined at their nodes on x = 0."""
     n = p.shape[1]
     on_axis = p[0] == 0.0
-    index = np.arange(n, 2 * n)
-    index[on_axis] = np.flatnonzero(on_axis)
-    keep = ~on_axis
-    remap = np.arange(2 * n)
-    remap[n:] = index
-    new_ids = np.full(2 * n, -1)
-    new_ids[:n] = np.arange(n)
-    new_ids[n + np.flatnonzero(keep)] = n + np.arange(keep.sum())
-    P = np.hstack([p, p[:, keep] * np.array([[-1.0], [1.0]])])
-    T = np.hstack([t, new_ids[remap[n + t[[0, 2, 1]]]]])
-    return P, T
+    mirror = np.where(on_axis, np.arange(n), n + np.cumsum(~on_axis) - 1)   # node's image
+    P = np.hstack([p, p[:, ~on_axis] * _MIRROR[:, None]])
+    return P, np.hstack([t, mirror[t[[0, 2, 1]]]])
+
+
+def _stubbed(spec, body, faces):
+    """(face, hinge, its end on this body) of each hinge end face that carries a stub."""
+    from . import stubs
+
+    for f in faces:
+        if f.role == "hinge":
+            h = next(h for h in spec.hinges if h.name == f.name)
+            k = h.bodies.index(body.name)
+            if stubs.cuts(h.profile)[k] > 0.0:
+                yield f, h, k
 
 
 def cut_faces(spec, body, faces) -> list:
     """The body's faces with each hinge's end face replaced by its stub's cut face."""
     from .stubs import cut_face
 
-    out = []
-    for f in faces:
-        if f.role == "hinge" and _has_stub(spec, body, f):
-            h = next(h for h in spec.hinges if h.name == f.name)
-            f = cut_face(h, h.bodies.index(body.name))
-        out.append(f)
-    return out
-
-
-def _has_stub(spec, body, face) -> bool:
-    from . import stubs
-
-    h = next(h for h in spec.hinges if h.name == face.name)
-    return stubs.cuts(h.profile)[h.bodies.index(body.name)] > 0.0
+    cut = {id(f): cut_face(h, k) for f, h, k in _stubbed(spec, body, faces)}
+    return [cut.get(id(f), f) for f in faces]
 
 
 def _stubs(spec, body, faces, size) -> list:
     """The stub polygons of the hinges ending on ``body`` (``faces``: its edge faces)."""
-    out = []
-    for f in faces:
-        if f.role == "hinge" and _has_stub(spec, body, f):
-            h = next(h for h in spec.hinges if h.name == f.name)
-            out.append(stub(h, h.bodies.index(body.name), size, f))
-    return out
+    return [stub(h, k, size, f) for f, h, k in _stubbed(spec, body, faces)]
 
 
 def _half_pieces(pieces):
