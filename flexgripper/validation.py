@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Row", "Bound", "Validation", "model_figures", "fem_figures", "compare",
-           "BOUNDS", "SMALL"]
+           "BOUNDS", "SMALL", "bound_keys"]
 
 #: (figure kind, largest |elastic - FEM| / |FEM|): C_x, C_y, input displacement,
 #: amplification, f1, f2 at 0.5 %; f3 at 3 %; each hinge's first-yield force at 2 %
@@ -194,7 +194,7 @@ def _keys(spec, actuators, modes: int) -> list:
     return keys
 
 
-def _bound_keys(spec, actuators) -> list:
+def bound_keys(spec, actuators) -> list:
     """(figure key, limit) of every bound, for each actuator."""
     ctrl = spec.controlled_output[0]
     out = []
@@ -235,7 +235,7 @@ def compare(rigid, elastic, conv, modes: int) -> Validation:
                         float(conv.extrapolated.get(key, math.nan)),
                         bool(abs(fem[key]) < SMALL * scale)))
     bounds = []
-    for key, limit in _bound_keys(spec, acts):
+    for key, limit in bound_keys(spec, acts):
         if key not in fem or key not in me:
             continue                  # fewer modes than the bound needs
         scale = _scale(key, fem)

@@ -172,13 +172,17 @@ def test_refinement_goes_on_while_a_bounded_figure_moves():
     from types import SimpleNamespace
 
     from flexgripper.cli.validate import _unsettled
+    from flexgripper.mechanism import load_mechanism
+
+    spec = load_mechanism(config_path("gripper.yaml"))
 
     def conv(**change):
-        return SimpleNamespace(change={k.replace("__", "/").replace("_dot_", "."): v
+        return SimpleNamespace(finest=SimpleNamespace(actuators=("piezo",)),
+                               change={k.replace("__", "/").replace("_dot_", "."): v
                                        for k, v in change.items()})
-    assert _unsettled(conv(C_dot_ux__piezo=5e-4, f1=2e-4)) is None
-    assert _unsettled(conv(C_dot_ux__piezo=2e-3, f1=2e-4))[0] == "C.ux/piezo"
-    assert _unsettled(conv(f2=1.5e-3))[0] == "f2"
-    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=1.5e-3)) is None
-    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=2.5e-3)) is not None
-    assert _unsettled(conv(stress_dot_shuttle__piezo=0.3)) is None
+    assert _unsettled(conv(C_dot_ux__piezo=5e-4, f1=2e-4), spec) is None
+    assert _unsettled(conv(C_dot_ux__piezo=2e-3, f1=2e-4), spec)[0] == "C.ux/piezo"
+    assert _unsettled(conv(f2=1.5e-3), spec)[0] == "f2"
+    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=1.5e-3), spec) is None
+    assert _unsettled(conv(yield_force_dot_pivot_r__piezo=2.5e-3), spec) is not None
+    assert _unsettled(conv(stress_dot_shuttle__piezo=0.3), spec) is None

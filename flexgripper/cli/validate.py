@@ -47,8 +47,8 @@ def add_parser(sub) -> None:
     p.add_argument("--levels", default="1,2,4", metavar="L1,L2,...",
                    help="FEM refinement levels, coarse to fine (each doubling halves the "
                         "elements; default 1,2,4); while a bounded figure still changes by "
-                        "more than 0.1 %% over the last level, the next level is added (up "
-                        "to 8)")
+                        "more than a tenth of its bound (at least 0.1 %%) over the last level, "
+                        "the next level is added (up to 8)")
     p.add_argument("--modes", type=int, default=4, help="modes compared (default 4)")
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.add_argument("--plot", metavar="DIR", help="write PNGs of the FEM's fields beside the "
@@ -119,7 +119,7 @@ def solve(spec, levels, modes):
             conv = whole.converged(spec, levels,
                                    progress=lambda k, n: bar(float(cost[k - 1])),
                                    modes=max(modes, whole.MODES))
-        worst = _unsettled(conv)
+        worst = _unsettled(conv, spec)
         if worst is None or len(levels) < 2 or levels[-1] >= MAX_LEVEL:
             return models["rigid"], models["elastic"], conv
         print(f"whole-plate FEM: {worst[0]} changed {100 * worst[1]:.3g} % at level "
@@ -128,31 +128,25 @@ def solve(spec, levels, modes):
         levels = tuple(levels) + (2 * levels[-1],)
 
 
-#: the FEM is refined until the bounded figures change by less than this over a level (a
-#: first-yield force, a peak stress bounded at 2 %, by less than a tenth of that)...
+#: the FEM is refined until every bounded figure changes over a level by less than a tenth
+#: of its bound, and at least by less than this...
 SETTLED = 1e-3
 #: ... or up to this level (about 370 000 elements and 10 GB on the gripper)
 MAX_LEVEL = 8
 
 
-def _unsettled(conv):
-    """(figure, change) of the bounded figure that changed most over the last level beyond
-    what it may; a body's peak stress (singular at sharp corners) and the modal shares are
-    not bounded."""
-    from ..validation import BOUNDS
+def _unsettled(conv, spec):
+    """(figure, change, allowed) of the bounded figure (``validation.bound_keys``) that
+    changed most beyond what it may over the last level, or None."""
+    from ..validation import bound_keys
 
-    limits = {k.split(".")[0]: v for k, v in BOUNDS}
     worst = None
-    for name, change in conv.change.items():
-        head = name.split("/")[0]
-        if head.startswith(("stress.", "share")) or not math.isfinite(change):
-            continue
-        kind = next((k for k in limits if head.startswith(k)), None)
-        if kind is None and not head.endswith((".ux", ".uy")):
-            continue
-        allowed = max(SETTLED, 0.1 * limits[kind]) if kind == "yield_force" else SETTLED
-        if change > allowed and (worst is None or change - allowed > worst[1] - worst[2]):
-            worst = (name, change, allowed)
+    for key, limit in bound_keys(spec, conv.finest.actuators):
+        change = conv.change.get(key, math.nan)
+        allowed = max(SETTLED, 0.1 * limit)
+        if math.isfinite(change) and change > allowed and (
+                worst is None or change - allowed > worst[1] - worst[2]):
+            worst = (key, change, allowed)
     return worst
 
 
