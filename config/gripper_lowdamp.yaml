@@ -58,4 +58,9 @@ outputs:
 
 controlled_output: {name: C, axis: x}    # the jaw opens along +x
 
+# the jaws' inner faces, where an object is gripped; each moves with its tip
+jaws:
+  - {name: jaw_r, output: C, face: [[0.075e-3, 8.9e-3], [0.075e-3, 9.71e-3]]}
+  - {name: jaw_l, output: jaw_l, face: [[-0.075e-3, 8.9e-3], [-0.075e-3, 9.71e-3]]}
+
 damping: {model: rayleigh, ratios: [0.005, 0.005], modes: [1, 2]}

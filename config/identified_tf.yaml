@@ -40,7 +40,7 @@ provenance:
   source: simulation
   mechanism: paper_gripper
   mechanism_file: gripper.yaml
-  mechanism_sha256: d47ee0ddbc470e76b2bc096892ccda64261bb2cfd9953ada93b17e7ed1f93d94
+  mechanism_sha256: 742af5ed26fc55cb70469ac3d32d4cc8ae2d4a7fe1bbe5fe0d9fe2033fd72296
   experiment:
     kind: prbs
     duration: 2.0
@@ -67,7 +67,7 @@ provenance:
     source: simulation
     mechanism: paper_gripper
     mechanism_file: gripper.yaml
-    mechanism_sha256: d47ee0ddbc470e76b2bc096892ccda64261bb2cfd9953ada93b17e7ed1f93d94
+    mechanism_sha256: 742af5ed26fc55cb70469ac3d32d4cc8ae2d4a7fe1bbe5fe0d9fe2033fd72296
     experiment:
       kind: prbs
       duration: 2.0

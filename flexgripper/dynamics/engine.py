@@ -115,29 +115,32 @@ class Engine:
         def rate(rows):     # u' = Phi v (the static part has no rate between steps)
             return np.hstack([np.zeros((rows.shape[0], m)), rows @ Phi, np.zeros((rows.shape[0], na))])
 
-        blocks, index = [], {}
+        blocks, index, physical = [], {}, []
 
-        def add(key, mat):
+        def add(key, mat, rows=None):
+            """rows: the physical rows (k, ndof) of a displacement block (None: a rate)."""
             start = sum(b.shape[0] for b in blocks)
             blocks.append(mat)
+            physical.append(np.zeros((mat.shape[0], model.ndof)) if rows is None else rows)
             index[key] = slice(start, start + mat.shape[0])
 
         for name, rows in model.outputs.items():
-            add(("pos", name), disp(rows))
+            add(("pos", name), disp(rows), rows)
             add(("vel", name), rate(rows))
         # each actuator's point along its direction: the work-conjugate of its force, B_u^T u
-        add(("actuator", "pos"), disp(model.input_matrix.T))
+        add(("actuator", "pos"), disp(model.input_matrix.T), model.input_matrix.T)
         add(("actuator", "vel"), rate(model.input_matrix.T))
         for h in model.hinges:
-            add(("defl", h.name), disp(h.deflection))
+            add(("defl", h.name), disp(h.deflection), h.deflection)
             add(("rate", h.name), rate(h.deflection))
-            add(("load", h.name), disp(h.load))
+            add(("load", h.name), disp(h.load), h.load)
             S = _support_points(h.model.stress_matrix) / h.model.material.yield_strength
-            add(("stress", h.name), S @ disp(h.load))
+            add(("stress", h.name), S @ disp(h.load), S @ h.load)
         Y = np.vstack(blocks)
         Y.setflags(write=False)
         self._out["Y"] = Y
         self._out["index"] = index
+        self._out["physical"] = np.vstack(physical)
         S = np.vstack([Y[index[("stress", h.name)]] for h in model.hinges])
         S.setflags(write=False)
         self._out["stress_all"] = S
@@ -247,6 +250,17 @@ class Engine:
         x = q - (self.modal_input @ f) / w ** 2
         r = np.sqrt(x * x + (v / w) ** 2)
         return np.abs(self.stress_static @ f).max(axis=0) + self.stress_weight @ r
+
+    def extra_inputs(self, G: np.ndarray) -> tuple:
+        """What generalised forces G (ndof, k) other than the actuators' (contact loads)
+        add to this engine: (modal input phi^T G (m, k), output-matrix columns (rows, k) of
+        their static correction K^-1 G - sum_kept phi phi^T G / w^2, and that correction
+        itself (ndof, k)). With them every output and stress row of a state [q; v; f] plus
+        loads g is ``output_matrix @ z + columns @ g``, the DC gain exact as for a force."""
+        G = np.asarray(G, dtype=float)
+        Bm = self.Phi.T @ G
+        R = np.linalg.solve(self.model.K, G) - self.Phi @ (Bm / (self.omega ** 2)[:, None])
+        return Bm, self._out["physical"] @ R, R
 
     @property
     def controlled_index(self) -> int:

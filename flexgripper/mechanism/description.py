@@ -38,6 +38,8 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
     damping: {model: rayleigh, ratios: [0.01, 0.01], modes: [1, 2]}
     body_model: elastic                # each body a FEM of its outline (default) | rigid
     body_modes_below: 80e3             # fixed-interface body modes kept [Hz]
+    jaws:                              # optional: faces an object can touch (jaws.py)
+      - {name: jaw_r, output: C, face: [[x0, y0], [x1, y1]]}
       # a grounded elastic body is clamped along its longest free edge, or
       # bodies[i].clamp: [[x0, y0], [x1, y1]] (a piece of one of its edges)
       # damping: or {model: rayleigh, ratios: [...], frequencies: [f1, f2]} [Hz]
@@ -56,6 +58,7 @@ from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .faces import check_faces
+from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
 from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec,
                    MechanismSpec, OutputSpec)
@@ -66,7 +69,7 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
 
 _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hinge_method",
              "segments", "mass_model", "bodies", "hinges", "actuators", "outputs",
-             "controlled_output", "damping", "body_model", "body_modes_below"}
+             "controlled_output", "damping", "body_model", "body_modes_below", "jaws"}
 
 
 _num = number
@@ -475,11 +478,12 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
             controlled = (ctrl["name"], AXES.index(ctrl.get("axis", "x")))
     if not outputs and not p:
         p.add("outputs", "at least one output point (point C) is needed")
+    jaws = parse_jaws(p, data.get("jaws"), by_name, outputs) if not p else ()
     p.raise_if_any()
     return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),
                          tuple(outputs), damping, controlled, source_text, source_path,
-                         body_model, modes_below)
+                         body_model, modes_below, jaws)
 
 
 def load_mechanism(path) -> MechanismSpec:

@@ -95,6 +95,7 @@ class MechanismSpec:
     source_path: str = ""
     body_model: str = "rigid"    # rigid | elastic (the file's default is elastic)
     body_modes_below: float = BODY_MODES_BELOW   # fixed-interface body modes kept [Hz]
+    jaws: tuple = ()             # JawSpec: faces an object can touch (mechanism/jaws.py)
 
     def body(self, name: str) -> BodySpec:
         return next(b for b in self.bodies if b.name == name)

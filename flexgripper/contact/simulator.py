@@ -1,0 +1,445 @@
+"""A simulated device with an object between its jaws: the engine's simulator plus contact.
+
+With no object, or while no jaw can reach it within a step (a certified bound), a step is
+the engine simulator's own (:class:`~flexgripper.dynamics.Simulator`), bit for bit. Else the
+step runs through the pieces of the piecewise-linear system (:mod:`.system`): each piece in
+closed form, every event (touch, parting, a Hertz grid crossing, stick to slip and back)
+located inside the step (:mod:`.events`) and the step continued from it in the next piece.
+Any step length stays exact, and nothing passes through the object.
+
+Reported per jaw: the normal and tangential force on the object [N], the penetration [m],
+the state, the peak contact pressure [Pa]; the object's pose; the peak normal force since
+each touch (the impact); crush of the object and onset of yield at the jaw's surface.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .events import cleared, earliest_zero
+from .law import YIELD_ONSET, normal_law
+from .objects import ObjectSpec, placed
+from .system import ContactModel, PairMode
+
+__all__ = ["ContactSimulator", "JawContact", "ContactState"]
+
+#: events allowed in one step before it is refused as chattering
+MAX_EVENTS = 20000
+_PROBE = 1e-12                          # [s] after an event: which way a zero goes
+
+
+@dataclass(frozen=True)
+class JawContact:
+    name: str
+    state: str                   # apart | touching | sticking | slipping
+    normal: float                # [N] on the object, along the jaw's normal
+    tangential: float            # [N] on the object, along the jaw's tangent
+    penetration: float           # [m] (negative: the gap)
+    pressure: float              # peak contact pressure [Pa]
+    impact_peak: float           # the largest normal force since it last touched [N]
+    point: tuple                 # the contact point at rest [m]
+    normal_dir: tuple
+    tangent_dir: tuple
+
+
+@dataclass(frozen=True)
+class ContactState:
+    object: str
+    position: tuple              # the object's centre [m]
+    velocity: tuple              # [m/s]
+    held: bool                   # the holder still holds it
+    jaws: tuple                  # JawContact
+    touches: int                 # touch events since placement
+    slips: int                   # stick -> slip events since placement
+    crushed: bool
+    compression: float           # (sum of penetrations) / diameter [-]
+    pressure_ratio: float        # peak contact pressure / the object's crush pressure
+    jaw_yield_ratio: float       # peak contact pressure / (1.6 x the jaws' yield)
+    events: int
+
+    @property
+    def grip_force(self) -> float:
+        """The mean normal force of the jaws [N]."""
+        return sum(j.normal for j in self.jaws) / max(1, len(self.jaws))
+
+
+class ContactSimulator:
+    """The engine's :class:`Simulator` with an object that can be placed between the jaws
+    (``place``), released from its holder, pulled on and removed."""
+
+    def __init__(self, sim, jaws: tuple, material, plate_thickness: float):
+        if not jaws:
+            raise InputError(["jaws: the mechanism has no jaws (a 'jaws:' list of faces); "
+                              "an object needs faces to touch"])
+        self.sim, self.jaws = sim, tuple(jaws)
+        self.material, self.plate = material, plate_thickness
+        self.cm = None
+        self._state_map_c = None
+        self.peak_grip = 0.0
+
+    # the simulator's own interface, passed through ---------------------------------
+    @property
+    def engine(self):
+        return self.sim.engine
+
+    @property
+    def time(self) -> float:
+        return self.sim.time
+
+    @property
+    def command(self):
+        return self.sim.command
+
+    @property
+    def peak_stress_ratio(self) -> float:
+        return self.sim.peak_stress_ratio
+
+    @property
+    def yielded(self) -> bool:
+        return self.sim.yielded
+
+    @property
+    def z(self) -> np.ndarray:
+        """The engine simulator's state [q; v; f] (the contact loads are ``loads``)."""
+        return self.sim.z
+
+    @property
+    def saturated(self):
+        return self.sim.saturated
+
+    def controlled(self) -> float:
+        return float(self.output_vector()[self.sim.engine.controlled_index])
+
+    def outputs(self):
+        return self.sim.outputs(self.output_vector())
+
+    def set_force(self, force):
+        return self.sim.set_force(force)
+
+    def reset(self) -> None:
+        self.sim.reset()
+        if self.cm is not None:
+            self._start(self.obj, self._holder_given)
+
+    # objects -----------------------------------------------------------------------
+    def default_position(self) -> np.ndarray:
+        """The middle of the gap between the jaws' faces."""
+        return np.mean([0.5 * (j.a + j.b) for j in self.jaws], axis=0)
+
+    def place(self, obj: ObjectSpec, holder: bool = True) -> None:
+        """Put ``obj`` between the jaws, at rest, where it says (or in the middle of the
+        gap); refused, with the field, when it overlaps a jaw as they are now or is wider
+        than the jaws open at their actuator's limit."""
+        if obj.position is None:
+            obj = placed(obj, self.default_position())
+        cm = self._model(obj)
+        x = self._x_now(cm)
+        u = self._u(cm, np.zeros(2), np.zeros(cm.J))
+        gaps = cm.gap0 + cm.Rx[0::2] @ x + cm.Ru[0::2] @ u
+        problems = []
+        for j, g in zip(self.jaws, gaps):
+            if g < 0:
+                problems.append(f"object.position: it would overlap jaw {j.name!r} by "
+                                f"{-g * 1e6:.3g} um as the jaws are now (the contact law "
+                                f"would start with a force of that penetration): open the "
+                                f"jaws first, or place it elsewhere")
+        widest = self._widest_opening(cm)
+        if widest is not None and obj.size[0] > widest:
+            problems.append(f"object.diameter: {obj.size[0] * 1e3:.4g} mm is wider than the "
+                            f"jaws open ({widest * 1e3:.4g} mm at the actuators' force "
+                            f"limits)")
+        if problems:
+            raise InputError(problems)
+        self._start(obj, holder)
+
+    def _model(self, obj: ObjectSpec) -> ContactModel:
+        laws = [normal_law(obj, self.material, self.plate) for _ in self.jaws]
+        return ContactModel(self.sim.engine, self.jaws, obj, laws, obj.position,
+                            obj.object_mass(self.plate))
+
+    def _widest_opening(self, cm: ContactModel):
+        """The gap between the faces (at the contact points) with every actuator at the
+        limit that opens it most [m]; None with more than one actuator."""
+        if cm.na != 1:
+            return None
+        eng = self.sim.engine
+        rest = float(sum(cm.gap0)) + cm.obj.size[0]
+        q = eng.modal_input[:, 0] / eng.omega ** 2        # the static modes per newton
+        per_newton = float((cm.Rx[0::2, :cm.m] @ q + cm.Ru[0::2, 0]).sum())
+        lo, hi = eng.model.force_limits[0]
+        return rest + max(per_newton * lo, per_newton * hi)
+
+    def _start(self, obj, holder: bool) -> None:
+        self.obj, self._holder_given = obj, holder
+        self.cm = self._model(obj)
+        self.x_obj = np.zeros(4)                          # s, r
+        self.pull = np.zeros(2)
+        self.anchors = np.zeros(self.cm.J)
+        self.modes = tuple(PairMode() for _ in self.jaws)
+        self.holder = holder and obj.holder is not None
+        self.lam = np.zeros(2 * self.cm.J)
+        self.impact = np.zeros(self.cm.J)
+        self.touches = self.slips = self.events = 0
+        self.crushed = False
+        self.peak_pressure = 0.0
+        self.peak_grip = 0.0
+        self.friction_used = self.peak_friction = 0.0
+        self.peak_compression = 0.0
+        self._state_map_c = None
+
+    def remove(self) -> None:
+        """Take the object away (its forces vanish with it)."""
+        self.cm = None
+        self._state_map_c = None
+
+    def release(self) -> None:
+        """The holder lets go: the object is held by the jaws alone (or falls free)."""
+        self._require()
+        self.holder = False
+
+    def set_pull(self, force) -> None:
+        """An external force on the object [N] (x, y), held until changed."""
+        self._require()
+        f = np.asarray(force, dtype=float).reshape(-1)
+        if f.size != 2 or not np.all(np.isfinite(f)):
+            raise InputError([f"pull: must be two finite forces [fx, fy] in N, got "
+                              f"{force!r}"])
+        self.pull = f
+
+    def _require(self) -> None:
+        if self.cm is None:
+            raise InputError(["object: no object is placed (place one first)"])
+
+    @property
+    def placed(self) -> bool:
+        return self.cm is not None
+
+    # state --------------------------------------------------------------------------
+    def _x_now(self, cm) -> np.ndarray:
+        z = self.sim.z
+        x = np.zeros(cm.n)
+        x[:2 * cm.m] = z[:2 * cm.m]
+        if self.cm is cm:
+            x[2 * cm.m:] = self.x_obj
+        return x
+
+    def _u(self, cm, pull, anchors) -> np.ndarray:
+        u = np.zeros(cm.nu)
+        u[:cm.na] = self.sim.command
+        u[cm.na:cm.na + 2] = pull
+        u[cm.one] = 1.0
+        u[cm.na + 3:] = anchors
+        return u
+
+    @property
+    def loads(self) -> np.ndarray:
+        """The jaws' generalised loads now (3 per jaw) [N, N m]."""
+        if self.cm is None:
+            return np.zeros(0)
+        return self.cm.E @ self.lam
+
+    # time ---------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        if self.cm is None:
+            self.sim.step(dt)
+            return
+        cm = self.cm
+        x = self._x_now(cm)
+        u = self._u(cm, self.pull, self.anchors)
+        piece = cm.piece(self.modes, self.holder)
+        free = all(md.normal == "apart" for md in self.modes)
+        if free:
+            resp = piece.response(x, u)
+            if self._clear(piece, resp, dt):
+                self.sim.step(dt)
+                self.x_obj = resp.state(dt)[2 * cm.m:]
+                return
+        peak = self._advance(x, u, dt)
+        self.sim.time += dt
+        self.sim._note_peak(peak)
+
+    @staticmethod
+    def _functionals(piece, resp):
+        """The piece's functionals along the response: (c0, c1, c2, W, lam)."""
+        return (piece.C @ resp.P0 + piece.D @ resp.u, piece.C @ resp.P1,
+                piece.C @ resp.P2, piece.C @ resp.W, resp.lam)
+
+    def _clear(self, piece, resp, T: float) -> bool:
+        """No event of the piece can happen in [0, T] (the bound of every functional)."""
+        return cleared(*self._functionals(piece, resp), T)
+
+    def _advance(self, x, u, dt: float) -> float:
+        """Through the pieces to the end of the step; returns its peak stress ratio."""
+        cm = self.cm
+        t, peak, count = 0.0, 0.0, 0
+        n_inst = self.sim.engine.stress_instants(dt)
+        while True:
+            piece = cm.piece(self.modes, self.holder)
+            resp = piece.response(x, u)
+            hit = self._first_event(piece, resp, dt - t)
+            end = dt - t if hit is None else hit[0]
+            peak = max(peak, self._peaks(piece, resp, end, n_inst, dt))
+            x = resp.state(end)
+            self.lam = piece.Lx @ x + piece.Lu @ u
+            t += end
+            if hit is None:
+                break
+            self.events += 1
+            count += 1
+            if count > MAX_EVENTS:
+                self._chatter(t)
+            u = self._switch(hit[1], x, u, piece)
+        self.sim.z[:2 * cm.m] = x[:2 * cm.m]
+        self.x_obj = x[2 * cm.m:].copy()
+        piece = cm.piece(self.modes, self.holder)
+        self.lam = piece.Lx @ x + piece.Lu @ u
+        self._note_contact(self.lam, x, u)
+        return peak
+
+    def _chatter(self, t: float):
+        raise InputError([f"contact: {MAX_EVENTS} contact events in one step at "
+                          f"t = {self.sim.time + t:.9f} s (chattering): give the object some "
+                          f"damping"])
+
+    def _first_event(self, piece, resp, T: float):
+        """(instant, [event indices at it]) of the earliest event in (0, T], or None."""
+        if not piece.kinds or T <= 0:
+            return None
+        c0, c1, c2, W, lam = self._functionals(piece, resp)
+        start = 0.0
+        at_zero = np.flatnonzero(c0 + (W.sum(axis=1)).real <= 0.0)
+        if at_zero.size:
+            # just switched here: which way do these go?
+            probe = min(_PROBE, T)
+            g = c0 + probe * (c1 + probe * c2) + (W @ np.exp(lam * probe)).real
+            down = [int(i) for i in at_zero if g[i] <= 0.0]
+            if down:
+                return 0.0, down
+            start = probe
+        return earliest_zero(c0, c1, c2, W, lam, T, start)
+
+    def _switch(self, events, x, u, piece):
+        """The new modes after the events at state x; the stick anchors keep the
+        tangential forces continuous. Returns the new u."""
+        cm = self.cm
+        lam = piece.Lx @ x + piece.Lu @ u
+        modes = list(self.modes)
+        mu = cm.obj.friction
+        for i in events:
+            kind, k = piece.kinds[i]
+            md = modes[k]
+            if kind in ("touch", "repress"):
+                modes[k] = PairMode("pressed", md.bin if kind == "repress" else 0,
+                                    "stick" if mu > 0 else "free", 0)
+                self.touches += 1
+                self.impact[k] = 0.0
+            elif kind == "unload":
+                rho = cm.Rx[2 * k] @ x + cm.Ru[2 * k] @ u + cm.Dl[2 * k] @ lam
+                gap = cm.gap0[k] + rho
+                modes[k] = PairMode("apart") if gap >= 0 else PairMode("overlap", md.bin)
+            elif kind == "part":
+                modes[k] = PairMode("apart")
+            elif kind == "bin_up":
+                modes[k] = PairMode("pressed", md.bin + 1, md.tangential, md.sign)
+            elif kind == "bin_down":
+                modes[k] = PairMode("pressed", md.bin - 1, md.tangential, md.sign)
+            elif kind in ("slip_pos", "slip_neg"):
+                modes[k] = PairMode("pressed", md.bin, "slip", 1 if kind == "slip_pos" else -1)
+                self.slips += 1
+            elif kind == "stop":
+                modes[k] = PairMode("pressed", md.bin, "stick", 0)
+        anchors = self.anchors.copy()
+        for k, md in enumerate(modes):
+            if md.normal == "pressed" and md.tangential == "stick":
+                # T = -kt (rho_T - xi_a) - c rho'_T: keep T as it was at the event
+                iT = 2 * k + 1
+                kt = cm.tangential_stiffness(k, md)
+                rho_t = cm.Rx[iT] @ x + cm.Ru[iT] @ u + cm.Dl[iT] @ lam
+                rate = cm.Vx[iT] @ x
+                T_now = lam[iT] if self.modes[k].normal == "pressed" else 0.0
+                anchors[k] = rho_t + (T_now + cm.tangential_damping * rate) / kt
+        self.modes = tuple(modes)
+        self.anchors = anchors
+        return self._u(cm, self.pull, anchors)
+
+    def _peaks(self, piece, resp, T: float, n_inst: int, dt: float) -> float:
+        """The peak stress ratio over (0, T] of a piece (at the instants the engine checks,
+        where the bound could pass the peak so far), and the jaws' peak normal forces."""
+        n = max(1, int(math.ceil(n_inst * T / dt))) if T > 0 else 1
+        X = resp.states(T * np.arange(1, n + 1) / n)
+        lam = piece.Lx @ X + (piece.Lu @ resp.u)[:, None]
+        N = lam[0::2]
+        self.impact = np.maximum(self.impact, N.max(axis=1))
+        bound = float(np.abs(piece.S_x @ resp.P0 + piece.S_u @ resp.u).max()) + float(
+            piece.stress_weight @ np.abs(resp.a))
+        if bound <= self.sim.peak_stress_ratio:
+            return 0.0
+        return float(np.abs(piece.S_x @ X + (piece.S_u @ resp.u)[:, None]).max())
+
+    def _note_contact(self, lam, x, u) -> None:
+        st = self.contact_state()
+        self.peak_pressure = max(self.peak_pressure, max(j.pressure for j in st.jaws))
+        self.peak_compression = max(self.peak_compression, st.compression)
+        self.peak_grip = max(self.peak_grip, st.grip_force)
+        obj = self.cm.obj
+        if obj.crush_pressure is not None and st.pressure_ratio > 1.0:
+            self.crushed = True
+        if obj.crush_strain is not None and st.compression > obj.crush_strain:
+            self.crushed = True
+        used = max((abs(j.tangential) / (obj.friction * j.normal) for j in st.jaws
+                    if j.normal > 0 and obj.friction > 0), default=0.0)
+        if used > 1.0 and self.friction_used <= 1.0:
+            self.slips += 1                # past Coulomb's limit: it slips out
+        self.friction_used = used
+        self.peak_friction = max(self.peak_friction, used)
+
+    # outputs ------------------------------------------------------------------------
+    def penetrations(self) -> np.ndarray:
+        cm = self.cm
+        x = self._x_now(cm)
+        u = self._u(cm, self.pull, self.anchors)
+        rho = cm.Rx[0::2] @ x + cm.Ru[0::2] @ u + cm.Dl[0::2] @ self.lam
+        return -(cm.gap0 + rho)
+
+    def contact_state(self) -> ContactState | None:
+        if self.cm is None:
+            return None
+        cm, obj = self.cm, self.cm.obj
+        pen = self.penetrations()
+        jaws = []
+        for k, (jaw, md) in enumerate(zip(self.jaws, self.modes)):
+            N, T = float(self.lam[2 * k]), float(self.lam[2 * k + 1])
+            state = ("apart" if md.normal != "pressed" else
+                     {"stick": "sticking", "slip": "slipping"}.get(md.tangential, "touching"))
+            jaws.append(JawContact(jaw.name, state, N, T, float(pen[k]),
+                                   cm.laws[k].pressure(N) if N > 0 else 0.0,
+                                   float(self.impact[k]), tuple(cm.points[k]),
+                                   tuple(jaw.normal), tuple(jaw.tangent)))
+        p = max((j.pressure for j in jaws), default=0.0)
+        p = 0.0 if math.isnan(p) else p
+        comp = float(np.clip(pen, 0.0, None).sum()) / obj.size[0]
+        ratio = p / obj.crush_pressure if obj.crush_pressure else 0.0
+        return ContactState(obj.name, tuple(cm.position + self.x_obj[:2]),
+                            tuple(self.x_obj[2:]), self.holder, tuple(jaws), self.touches,
+                            self.slips, self.crushed, comp, ratio,
+                            p / (YIELD_ONSET * self.material.yield_strength), self.events)
+
+    def output_vector(self) -> np.ndarray:
+        """Every row of the engine's output matrix now, the contact loads' static part
+        included."""
+        y = self.sim.engine.output_matrix @ self.sim.z
+        if self.cm is not None and self.lam.any():
+            y = y + self.cm.Y_c @ self.loads
+        return y
+
+    def state(self) -> np.ndarray:
+        """Physical displacements and velocities u, u' (ndof each)."""
+        s = self.sim.state()
+        if self.cm is not None and self.lam.any():
+            R = self.cm.R_c
+            s[:R.shape[0]] += R @ self.loads
+        return s
