@@ -26,7 +26,7 @@ from .nodes.device import DeviceNode
 from .nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, load_param_file, validate
 from .nodes.pose import ControlledAxis
 from .nodes.recorder import RecorderNode, run_metadata
-from .nodes.topics import CONTROLLER_NODE, NAMESPACE, SIM_NODE, TOPICS
+from .nodes.topics import CONTROLLER_NODE, NAMESPACE, SIM_NODE, device_topics
 from .paths import config_path, resolve_mechanism
 
 __all__ = ["Standalone", "RunLog", "sim_parameters", "controller_parameters"]
@@ -138,10 +138,12 @@ class Standalone:
 
     def __init__(self, mechanism=None, params: dict | None = None, record=None,
                  overwrite=False, extra_metadata: dict | None = None,
-                 controller: dict | None = None, plant=None, log: RunLog | None = None):
+                 controller: dict | None = None, plant=None, log: RunLog | None = None,
+                 contact: bool = False):
         """``controller``: controller node parameters (closed loop); ``plant``: its
         transfer function (default: loaded from the parameters' tf_file); ``log``: what
-        to keep of the run (default: everything)."""
+        to keep of the run (default: everything); ``contact``: record the object's and
+        the jaws' contact topics too (a grasp)."""
         self.params = params if params is not None else sim_parameters()
         self.mechanism_path = resolve_mechanism(mechanism or self.params["mechanism"] or
                                                 "gripper")
@@ -166,13 +168,20 @@ class Standalone:
         node.timer(self.params["diagnostics_rate"],
                    lambda now: node.publish_all(self.device.diagnostics(now)))
         node.service("~/reset", lambda *_: self.device.on_reset())
+        grip = self.device.grip
+        if grip is not None:                 # an object between the jaws
+            node.service("~/place_object", lambda *_: grip.on_place())
+            node.service("~/release_object", lambda *_: grip.on_release())
+            node.service("~/remove_object", lambda *_: grip.on_remove())
+            node.subscribe("object_pull", grip.on_pull)
         self.command_node = self.bus.node("command_script", NAMESPACE)
         self.controller = None
         if controller is not None:
             self._add_controller(controller, plant)
         self.recorder = None
         if record is not None:
-            topics = [node.resolve(n) for n in TOPICS if n != "/clock"]
+            topics = [node.resolve(n) for n in device_topics(
+                [j.name for j in self.model.spec.jaws] if contact else None)]
             extra = dict(extra_metadata or {})
             if self.controller is not None:
                 extra["controller_parameters"] = controller

@@ -64,6 +64,14 @@ def add_parser(sub) -> None:
     p.add_argument("--setpoints", nargs="+", default=None, metavar="TIME:VALUE",
                    help="setpoint changes, time [s] : displacement [m] (default: "
                         + " ".join(f"{t:g}:{v:g}" for t, v in DEFAULT_SETPOINTS) + ")")
+    p.add_argument("--scenario", choices=("steps", "grasp"), default="steps",
+                   help="steps: point C through the setpoints (default); grasp: open, place "
+                        "an object, close to a grip force, hold 50 ms, pull on it, release "
+                        "(a 0.2 mm glass bead at 1 mN and a soft cell at 20 uN)")
+    p.add_argument("--object", choices=("bead", "cell"), nargs="+", default=None,
+                   help="grasp: which objects (default both)")
+    p.add_argument("--grip-force", type=float, default=None, metavar="N",
+                   help="grasp: the grip force [N] (default: 1 mN bead, 20 uN cell)")
     p.add_argument("--no-pid", action="store_true", help="skip the PID comparison")
     p.add_argument("--open-loop", action="store_true", help="a force step, no controller")
     p.add_argument("--force-step", type=float, nargs="+", metavar="F", default=None,
@@ -149,9 +157,40 @@ def run(args) -> int:
     check_record(record, args.overwrite)
     overrides = {"publish_rate": args.rate} if args.rate is not None else {}
     params = sim_parameters(args.params, overrides)
+    if args.scenario == "grasp":
+        return _grasp(args, record)
     if args.open_loop:
         return _open_loop(args, params, record)
     return _closed_loop(args, params, record)
+
+
+def _grasp(args, record) -> int:
+    from .grasp import DURATION, print_grasp, run_grasp
+    from .run_plots import plot_grasp
+
+    if args.grip_force is not None and not (math.isfinite(args.grip_force)
+                                            and args.grip_force > 0):
+        raise InputError([f"--grip-force: must be a force > 0 [N], got {args.grip_force:g}"])
+    results = []
+    for name in args.object or ("bead", "cell"):
+        bag = None if record is None else f"{record}_{name}"
+        check_record(bag, args.overwrite)
+        with Progress(f"grasp of the {name}", DURATION) as bar:
+            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar)
+        results.append((r, trace))
+        if args.json:
+            continue
+        print_grasp(r)
+        if r["bag"]:
+            print(f"  recorded to {r['bag']}")
+    if args.json:
+        print(json.dumps([r for r, _ in results], indent=2))
+    plot = args.plot or (f"{record}_grasp.png" if record else None)
+    if plot:
+        plot_grasp(plot, results)
+        if not args.json:
+            print(f"wrote {plot}")
+    return 0
 
 
 # ------------------------------------------------------------------ closed loop

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_closed_loop", "plot_open_loop"]
+__all__ = ["plot_closed_loop", "plot_open_loop", "plot_grasp"]
 
 COLORS = {"designed": "#08519c", "pid": "#cb181d"}
 NAMES = {"designed": "designed", "pid": "plain PID"}
@@ -132,4 +132,48 @@ def plot_open_loop(path, log, target, step_time, title, name):
     a2.grid(True, lw=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=140)
+    plt.close(fig)
+
+
+def plot_grasp(path, results) -> None:
+    """Per object: the true grip force, the controller's estimate and its reference (top),
+    the gap between the jaws and the object's height (bottom), time in ms."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(results), figsize=(5.5 * len(results), 6.5),
+                             squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": [3, 1.6]})
+    for col, (r, tr) in enumerate(results):
+        t = 1e3 * np.asarray(tr.t)
+        unit, scale = ("mN", 1e3) if r["grip_force"] >= 1e-4 else ("uN", 1e6)
+        ax = axes[0, col]
+        ax.plot(t, scale * np.asarray(tr.force), color="#08519c", lw=1.6,
+                label="grip force (device, true)")
+        ax.plot(t, scale * np.asarray(tr.estimate), color="#f16913", lw=1.0, ls="--",
+                label="estimate (controller, no force sensor)")
+        ref = np.asarray(tr.reference)
+        ax.plot(t[ref > 0], scale * ref[ref > 0], color="#636363", lw=0.8, ls=":",
+                label="force reference")
+        ax.set_ylim(-0.1 * scale * r["grip_force"], 1.6 * scale * r["grip_force"])
+        ax.set_ylabel(f"force [{unit}]")
+        ax.set_title(f"{r['object']}: grip {scale * r['grip_force']:.3g} {unit}, overshoot "
+                     f"{100 * r['overshoot']:.1f} %, settling {1e3 * r['settling']:.0f} ms")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax2 = axes[1, col]
+        ax2.plot(t, 1e6 * np.asarray(tr.gap), color="#31a354", label="jaw gap")
+        ax2.set_ylabel("gap [um]")
+        ax2.set_xlabel("time [ms]")
+        ax2.grid(alpha=0.3)
+        ax3 = ax2.twinx()
+        y = np.asarray(tr.object_y)
+        ax3.plot(t, 1e9 * (y - np.nanmin(y)) if np.isfinite(y).any() else y,
+                 color="#756bb1", lw=0.8, label="object y (pull)")
+        ax3.set_ylabel("object y [nm]")
+        ax2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -389,9 +389,12 @@ class Simulator:
         """The controlled output now (point C along its axis) [m or rad]."""
         return float(self.engine.controlled_row @ self.z)
 
-    def outputs(self) -> Outputs:
+    def outputs(self, y: np.ndarray | None = None) -> Outputs:
+        """Every output now; ``y``: the output matrix's rows already evaluated (with the
+        contact loads' static part, :mod:`flexgripper.contact`)."""
         eng = self.engine
-        y = eng.output_matrix @ self.z
+        if y is None:
+            y = eng.output_matrix @ self.z
         ix = eng.output_index
         model = eng.model
         pts = {n: y[ix[("pos", n)]] for n in model.outputs}

@@ -41,7 +41,8 @@ from ._codec import (duration_from_ns, from_cdr, from_decoded, from_dict, time_f
 from ._gen import typestore
 from ._types import (Time, Duration, Header, Float64, String, MultiArrayDimension,
                      MultiArrayLayout, Float64MultiArray, ColorRGBA, Point, Quaternion, Pose,
-                     PoseStamped, Vector3, CompressedImage, JointState, UVCoordinate,
+                     PoseStamped, Vector3, Wrench, WrenchStamped, CompressedImage, JointState,
+                     UVCoordinate,
                      MeshFile, Marker, MarkerArray, KeyValue, DiagnosticStatus,
                      DiagnosticArray, Clock, MESSAGE_TYPES, _class_of, message_class, new,
                      type_hash)
@@ -49,6 +50,7 @@ from ._types import (Time, Duration, Header, Float64, String, MultiArrayDimensio
 __all__ = [
     "Time", "Duration", "Header", "Float64", "String", "MultiArrayDimension", "MultiArrayLayout",
     "Float64MultiArray", "ColorRGBA", "Point", "Quaternion", "Pose", "PoseStamped", "Vector3",
+    "Wrench", "WrenchStamped",
     "CompressedImage", "JointState", "UVCoordinate", "MeshFile", "Marker", "MarkerArray",
     "KeyValue", "DiagnosticStatus", "DiagnosticArray", "Clock",
     "MESSAGE_TYPES", "message_class", "new", "to_cdr", "from_cdr", "from_decoded", "to_dict",

@@ -110,6 +110,9 @@ PoseStamped = _define("geometry_msgs/msg/PoseStamped",
                       "A pose with its time stamp and frame.")
 Vector3 = _define("geometry_msgs/msg/Vector3",
                   "A free vector (units by context; marker scale [m]).")
+Wrench = _define("geometry_msgs/msg/Wrench", "A force [N] and a torque [N m].")
+WrenchStamped = _define("geometry_msgs/msg/WrenchStamped",
+                        "A wrench with its time stamp and frame (a jaw's contact force).")
 
 # --------------------------------------------------------------------------------------------
 # sensor_msgs, visualization_msgs (Jazzy's Marker: texture, uv_coordinates, mesh_file)

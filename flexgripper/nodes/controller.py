@@ -71,6 +71,11 @@ class ControllerNode:
         self.refused = 0
         self.saturations = 0
         self.max_abs_error = 0.0
+        self.grasp = None                 # grip-force control, with jaws (nodes.grasp)
+        if model.spec.jaws:
+            from .grasp import GraspLogic
+
+            self.grasp = GraspLogic(self, plant, params)
 
     @property
     def f_allowed(self) -> tuple[float, float]:
@@ -131,7 +136,9 @@ class ControllerNode:
         or with ``now_ns`` (trigger timer)."""
         if self.y is None:
             return []
-        u = self.law.step(self.setpoint, self.y)
+        u = self.grasp.step(self.y) if self.grasp is not None else None
+        if u is None:
+            u = self.law.step(self.setpoint, self.y)
         stamp = self.sample_ns if self.params["trigger"] == "point_c" else now_ns
         if self._pending:
             self.adopted.append((stamp, self.setpoint))
@@ -151,6 +158,32 @@ class ControllerNode:
             msg = self.msgs.Float64MultiArray()
             _set(msg, "data", array("d", data))      # floats: nothing to check
         return [(self.params["command_topic"], msg)]
+
+    def on_gripper_goal(self, position: float, max_effort: float):
+        """A control_msgs/action/GripperCommand goal: ``position`` the gap between the
+        jaws' faces [m], ``max_effort`` the grip force [N]; a
+        :class:`~flexgripper.nodes.grasp.GraspGoal` whose ``done`` the transport polls."""
+        if self.grasp is None:
+            from .grasp import GraspGoal
+
+            return GraspGoal(position, max_effort, True, message="refused: the mechanism "
+                             "has no jaws (jaws: in its file)")
+        goal = self.grasp.start(position, max_effort)
+        self.log("info" if not goal.done else "warn",
+                 f"gripper goal: gap {position * 1e3:.4g} mm, grip force "
+                 f"{max_effort * 1e3:.4g} mN" + (f": {goal.message}" if goal.done else ""))
+        return goal
+
+    def on_grip_force(self, msg):
+        """std_msgs/Float64 ``grip_force_setpoint`` [N]: > 0 closes on the object and holds
+        that grip force; <= 0 lets go, holding the jaws where they are."""
+        F = float(msg.data)
+        if self.grasp is None or not math.isfinite(F):
+            return None
+        if F > 0:
+            return self.on_gripper_goal(0.0, F)
+        gap = self.grasp.gap(self.y) if self.y is not None else self.grasp.jaws.gap_rest
+        return self.on_gripper_goal(gap + 1e-9, 0.0)
 
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()
@@ -181,6 +214,12 @@ class ControllerNode:
                   ("phase_margin_deg", rep.get("phase_margin_deg", math.nan)),
                   ("closed_loop_bandwidth_hz", rep.get("closed_loop_bandwidth_hz", math.nan)),
                   ("worst_spectral_radius", rep.get("worst_spectral_radius", math.nan))]
+        if self.grasp is not None:
+            g = self.grasp
+            values += [("grasp_phase", g.phase), ("grip_force_estimate", g.estimate),
+                       ("grip_force_reference", g.f_ref),
+                       ("grip_force_goal", g.goal.effort if g.goal else 0.0),
+                       ("object_compliance", g.C_o)]
         st = diag.status(m, f"{CONTROLLER_NODE}: {diag.LOOP}", level, message,
                          f"flexgripper/{self.model.spec.name}", values)
         return [("diagnostics", diag.array(m, now_ns, [st]))]

@@ -90,6 +90,14 @@ class DeviceNode:
         self.engine = Engine.build(model, max_frequency=params["max_frequency"],
                                    full=params["full_model"])
         self.sim = self.engine.new()
+        self.grip = None                  # an object between the jaws (nodes.gripping)
+        if model.spec.jaws:
+            from ..contact import ContactSimulator
+            from .gripping import Gripping
+
+            self.sim = ContactSimulator(self.sim, model.spec.jaws, model.spec.material,
+                                        model.spec.plate_thickness)
+            self.grip = Gripping(self, self.sim)
         self.clock_mode = clock_mode
         self.rtf = float(params["real_time_factor"]) if clock_mode == "simulated" else 1.0
         # (on the in-process bus the ticks are exact already: there it changes nothing)
@@ -297,6 +305,8 @@ class DeviceNode:
             self.gate.published(stamp, self.wall_clock())
         js, pc = self.state_messages(stamp)
         out = [("joint_states", js), ("point_c", pc)]
+        if self.grip is not None and self.sim.placed:
+            out += self.grip.messages(stamp)
         if self.clock_mode == "simulated":
             clk = self.msgs.Clock()
             time_from_ns(stamp, out=clk.clock)
@@ -333,15 +343,30 @@ class DeviceNode:
         return now_ns if self.clock_mode == "external" else self.sim_time_ns()
 
     # ------------------------------------------------------------------ messages
+    def _contact_state_map(self) -> np.ndarray:
+        """The sample's rows (as in _build_state_map) per unit contact load: their static
+        part, the columns of the contact model's output matrix (no force rows)."""
+        cm = self.sim.cm
+        if getattr(self, "_contact_map_of", None) is not cm:
+            Y = cm.Y_c[self._state_rows()]
+            nh, na = 3 * len(self.model.hinges), self.n_act
+            top = 2 * (nh + na) + nh
+            self._contact_map = np.vstack([Y[:top], np.zeros((na, Y.shape[1])), Y[top:]])
+            self._contact_map_of = cm
+        return self._contact_map
+
+    def _state_rows(self) -> np.ndarray:
+        eng, hinges = self.engine, [h.name for h in self.model.hinges]
+        return eng.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
+                               *[("rate", h) for h in hinges], ("actuator", "vel"),
+                               *[("load", h) for h in hinges], ("pos", self.point_name))
+
     def _build_state_map(self) -> np.ndarray:
         """One matrix from the simulator's state to what a sample publishes, in order: the
         joints' positions, velocities and efforts (hinge loads; the actuators' force is the
         state's own), then point C (x, y, theta)."""
-        eng, hinges = self.engine, [h.name for h in self.model.hinges]
-        rows = eng.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
-                               *[("rate", h) for h in hinges], ("actuator", "vel"),
-                               *[("load", h) for h in hinges], ("pos", self.point_name))
-        Y = eng.output_matrix[rows]
+        Y = self.engine.output_matrix[self._state_rows()]
+        hinges = self.model.hinges
         na = self.n_act
         force = np.zeros((na, Y.shape[1]))
         force[:, Y.shape[1] - na:] = np.eye(na)      # the state ends with the held force
@@ -360,7 +385,10 @@ class DeviceNode:
         The values are stored with ``object.__setattr__``: they are of the stored types
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
-        y = array("d", (self._state_map @ self.sim.z).tobytes())
+        v = self._state_map @ self.sim.z
+        if self.grip is not None and self.sim.placed and self.sim.lam.any():
+            v = v + self._contact_state_map() @ self.sim.loads
+        y = array("d", v.tobytes())
         n = len(self.names)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if not 0 <= sec < 2**31:
@@ -446,7 +474,12 @@ class DeviceNode:
                          (diag.CPU_PER_STEP, w.cpu / w.steps if w.steps else math.nan),
                          (diag.SIMULATED_TIME, self.sim.time)])
         self._window = _Window(wall, self.sim.time)
-        return [("diagnostics", diag.array(m, stamp, [stress, act, timing]))]
+        statuses = [stress, act, timing]
+        if self.grip is not None:
+            obj = self.grip.status(lambda part, level, text, values: status(
+                f"{SIM_NODE}: {part}", level, text, values))
+            statuses += [obj] if obj is not None else []
+        return [("diagnostics", diag.array(m, stamp, statuses))]
 
     def _late(self) -> int:
         return self.gate.late if self.gate is not None else 0

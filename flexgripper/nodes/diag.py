@@ -14,13 +14,15 @@ import math
 from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
-           "STRESS", "ACTUATOR", "TIMING", "LOOP", "STRESS_RATIO", "PEAK_SINCE_RESET",
+           "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "STRESS_RATIO",
+           "PEAK_SINCE_RESET",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS"]
 
 # the parts of a status name "<node>: <part>"
 STRESS, ACTUATOR, TIMING, LOOP = "stress", "actuator", "timing", "loop"
+CONTACT, GRASP = "contact", "grasp"
 # keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>_force"/"_saturated"
 STRESS_RATIO = "_stress_ratio"
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"

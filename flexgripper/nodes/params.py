@@ -92,6 +92,11 @@ SIM_PARAMS = (
     Param("full_model", False, "integrate every mode (slower, no static correction needed)",
           read_only=True),
     Param("frame_id", "gripper_base", "frame of point_c and the markers", read_only=True),
+    Param("object", "bead", "the object ~/place_object puts between the jaws: a preset "
+                            "(bead: 0.2 mm glass bead; cell: soft 0.2 mm cell) or its fields "
+                            "as a YAML mapping, e.g. {preset: bead, friction: 0.2}"),
+    Param("object_position", "", "where ~/place_object puts the object's centre, '[x, y]' "
+                                 "[m]; empty: the middle of the jaws' gap"),
 )
 
 CONTROLLER_PARAMS = (
@@ -126,6 +131,10 @@ CONTROLLER_PARAMS = (
     Param("initial_setpoint", 0.0, "setpoint before the first message on setpoint [m]",
           -1e-3, 1e-3, read_only=True),
     Param("diagnostics_rate", 1.0, "rate of the diagnostics [Hz]", 0.1, 10.0),
+    Param("approach_speed", 3e-4, "grasp: how fast the gap closes until contact [m/s]",
+          1e-6, 1.0),
+    Param("force_rise_time", 0.01, "grasp: the grip force's reference rises to the goal's "
+                                    "over this time after contact [s]", 0.0, 1.0),
 )
 
 RECORDER_PARAMS = (
