@@ -69,7 +69,11 @@ def earliest_zero(c0, c1, c2, W, lam, T: float, start: float = 0.0):
         d = a1 + 2.0 * a2 * t + (Wl[active] @ e).real
         M2 = 2.0 * np.abs(a2) + (absW[active] * l2) @ ea + 1e-300
         g = np.maximum(g, 0.0)
-        tau = (d + np.sqrt(d * d + 2.0 * M2 * g)) / M2
+        sq = np.sqrt(d * d + 2.0 * M2 * g)
+        # the positive root of g + d tau - M2 tau^2 / 2, in the form that does not cancel
+        # (an approach nearly on a straight line: 2 M2 g << d^2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = np.where(d < 0.0, 2.0 * g / (sq - d), (d + sq) / M2)
         k = int(np.argmin(tau))
         if tau[k] < XTOL:
             hits = active[tau < max(XTOL, 4.0 * tau[k])]

@@ -30,6 +30,16 @@ __all__ = ["ContactSimulator", "JawContact", "ContactState"]
 #: events allowed in one step before it is refused as chattering
 MAX_EVENTS = 20000
 _PROBE = 1e-12                          # [s] after an event: which way a zero goes
+#: the peak stress and the impact force are resolved to this fraction (a grip at rest
+#: sits on its own peak)
+PEAK_TOLERANCE = 1e-6
+
+
+def _instants(lam, T: float) -> int:
+    """Instants to sample a piece of length T at: 8 per period of its fastest mode, 2 to
+    64."""
+    f = float(np.abs(lam).max()) / (2.0 * math.pi) if lam.size else 0.0
+    return int(min(64, max(2, math.ceil(8.0 * T * f))))
 
 
 @dataclass(frozen=True)
@@ -251,16 +261,55 @@ class ContactSimulator:
         x = self._x_now(cm)
         u = self._u(cm, self.pull, self.anchors)
         piece = cm.piece(self.modes, self.holder)
-        free = all(md.normal == "apart" for md in self.modes)
-        if free:
-            resp = piece.response(x, u)
-            if self._clear(piece, resp, dt):
-                self.sim.step(dt)
-                self.x_obj = resp.state(dt)[2 * cm.m:]
-                return
-        peak = self._advance(x, u, dt)
-        self.sim.time += dt
-        self.sim._note_peak(peak)
+        if not self._fast_step(piece, x, u, dt):
+            peak = self._advance(x, u, dt)
+            self.sim.time += dt
+            self.sim._note_peak(peak)
+        self._off_the_faces()
+
+    def _off_the_faces(self) -> None:
+        """An object pulled past a jaw face's end leaves that jaw (its contact opens; the
+        slip is counted)."""
+        cm = self.cm
+        s = self.x_obj[:2]
+        modes = list(self.modes)
+        for k, md in enumerate(modes):
+            lo, hi = cm.along[k]
+            if md.normal != "apart" and not lo <= float(cm.dirs[2 * k + 1] @ s) <= hi:
+                modes[k] = PairMode("apart")
+                self.lam[2 * k:2 * k + 2] = 0.0
+                self.slips += 1
+        self.modes = tuple(modes)
+
+    def _fast_step(self, piece, x, u, dt: float) -> bool:
+        """The step in one product when the bound clears it of every event, and of any
+        stress or normal force above the peaks so far (else False: the full search)."""
+        fast = piece.fast(dt)
+        if fast is None:
+            return False
+        PG, Ma, Bu, Bamp, L, nf, ns = fast
+        xu = np.concatenate([x, u])
+        amp = np.abs(Ma @ xu)
+        v, w = Bu @ u, Bamp @ amp
+        tol = 1.0 + PEAK_TOLERANCE
+        if nf and not (v[:nf] > w[:nf]).all():
+            return False
+        if np.abs(v[nf:nf + ns]).max() + w[nf] > self.sim.peak_stress_ratio * tol:
+            return False
+        if (v[nf + ns:] + w[nf + 1:] > self.impact * tol).any():
+            return False
+        x_new = PG @ xu
+        m2 = 2 * self.cm.m
+        if all(md.normal == "apart" for md in self.modes):
+            self.sim.step(dt)                 # the engine's own step: bit for bit
+        else:
+            self.sim.z[:m2] = x_new[:m2]
+            self.sim.time += dt
+            xu[:x_new.size] = x_new
+            self.lam = L @ xu
+            self._note_contact(self.lam, x_new, u)
+        self.x_obj = x_new[m2:]
+        return True
 
     @staticmethod
     def _functionals(piece, resp):
@@ -352,28 +401,81 @@ class ContactSimulator:
                 self.slips += 1
             elif kind == "stop":
                 modes[k] = PairMode("pressed", md.bin, "stick", 0)
-        anchors = self.anchors.copy()
-        for k, md in enumerate(modes):
-            if md.normal == "pressed" and md.tangential == "stick":
-                # T = -kt (rho_T - xi_a) - c rho'_T: keep T as it was at the event
-                iT = 2 * k + 1
-                kt = cm.tangential_stiffness(k, md)
-                rho_t = cm.Rx[iT] @ x + cm.Ru[iT] @ u + cm.Dl[iT] @ lam
-                rate = cm.Vx[iT] @ x
-                T_now = lam[iT] if self.modes[k].normal == "pressed" else 0.0
-                anchors[k] = rho_t + (T_now + cm.tangential_damping * rate) / kt
+        anchors = self._anchors_for(tuple(modes), x, u, lam)
         self.modes = tuple(modes)
         self.anchors = anchors
         return self._u(cm, self.pull, anchors)
 
+    def _impact_peak(self, piece, resp, T: float) -> None:
+        """Raise each jaw's peak normal force to its maximum over (0, T] of the piece, where
+        its bound passes the peak so far: 64 instants, then golden-section refinement of the
+        largest (a 36 us impact inside a 0.1 ms step is found)."""
+        if T <= 0:
+            return
+        Nu = piece.Lu[0::2] @ resp.u
+        NW = piece.Lx[0::2] @ resp.W
+        NP = [piece.Lx[0::2] @ P for P in (resp.P0, resp.P1, resp.P2)]
+
+        def N(t):
+            t = np.atleast_1d(t)
+            return (NP[0][:, None] + np.outer(NP[1], t) + np.outer(NP[2], t * t)
+                    + Nu[:, None] + (NW @ np.exp(np.outer(resp.lam, t))).real)
+
+        bound = N(0.0)[:, 0] + np.abs(NW).sum(axis=1) + np.abs(NP[1]) * T + np.abs(NP[2]) * T * T
+        todo = np.flatnonzero(bound > self.impact * (1.0 + PEAK_TOLERANCE))
+        if not todo.size:
+            return
+        n = _instants(resp.lam, T)
+        ts = np.linspace(0.0, T, n + 1)[1:]
+        vals = N(ts)
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        h = T / n
+        for k in todo:
+            i = int(vals[k].argmax())
+            top = float(vals[k, i])
+            self.impact[k] = max(self.impact[k], top)
+            if i == n - 1 or top <= self.impact[k] * 0.99:
+                continue         # rising to the end of the piece, or below the peak so far
+            a, b = max(0.0, ts[i] - h), min(T, ts[i] + h)
+
+            def Nk(t, k=k):
+                return float(N(t)[k, 0])
+
+            for _ in range(30):                    # golden section on the local maximum
+                c, d = b - g * (b - a), a + g * (b - a)
+                if Nk(c) > Nk(d):
+                    b = d
+                else:
+                    a = c
+            self.impact[k] = max(self.impact[k], Nk(0.5 * (a + b)))
+
+    def _anchors_for(self, modes: tuple, x, u, lam) -> np.ndarray:
+        """Stick anchors that keep each sticking jaw's tangential force what it was at the
+        event (zero for a jaw that just touched), solved in the new piece: its forces
+        depend on all anchors at once through the jaws' residual flexibility."""
+        cm = self.cm
+        anchors = self.anchors.copy()
+        stick = [k for k, md in enumerate(modes)
+                 if md.normal == "pressed" and md.tangential == "stick"]
+        if not stick:
+            return anchors
+        piece = cm.piece(modes, self.holder)
+        rows = [2 * k + 1 for k in stick]
+        cols = [cm.anchor(k) for k in stick]
+        target = np.array([lam[r] if self.modes[k].normal == "pressed" else 0.0
+                           for k, r in zip(stick, rows)])
+        u0 = u.copy()
+        u0[cols] = 0.0
+        base = piece.Lx[rows] @ x + piece.Lu[rows] @ u0
+        anchors[stick] = np.linalg.solve(piece.Lu[np.ix_(rows, cols)], target - base)
+        return anchors
+
     def _peaks(self, piece, resp, T: float, n_inst: int, dt: float) -> float:
         """The peak stress ratio over (0, T] of a piece (at the instants the engine checks,
         where the bound could pass the peak so far), and the jaws' peak normal forces."""
-        n = max(1, int(math.ceil(n_inst * T / dt))) if T > 0 else 1
+        n = max(1, min(int(math.ceil(n_inst * T / dt)), _instants(resp.lam, T)))
         X = resp.states(T * np.arange(1, n + 1) / n)
-        lam = piece.Lx @ X + (piece.Lu @ resp.u)[:, None]
-        N = lam[0::2]
-        self.impact = np.maximum(self.impact, N.max(axis=1))
+        self._impact_peak(piece, resp, T)
         bound = float(np.abs(piece.S_x @ resp.P0 + piece.S_u @ resp.u).max()) + float(
             piece.stress_weight @ np.abs(resp.a))
         if bound <= self.sim.peak_stress_ratio:
@@ -381,17 +483,29 @@ class ContactSimulator:
         return float(np.abs(piece.S_x @ X + (piece.S_u @ resp.u)[:, None]).max())
 
     def _note_contact(self, lam, x, u) -> None:
-        st = self.contact_state()
-        self.peak_pressure = max(self.peak_pressure, max(j.pressure for j in st.jaws))
-        self.peak_compression = max(self.peak_compression, st.compression)
-        self.peak_grip = max(self.peak_grip, st.grip_force)
-        obj = self.cm.obj
-        if obj.crush_pressure is not None and st.pressure_ratio > 1.0:
+        """The peaks, crush and slip that the contact forces now mean (in floats: this runs
+        every step of a grip)."""
+        cm, obj = self.cm, self.cm.obj
+        lam_l = lam.tolist()
+        N, T = lam_l[0::2], lam_l[1::2]
+        n_max = max(N)
+        if n_max <= 0.0:
+            self.friction_used = 0.0
+            return
+        p = cm.laws[N.index(n_max)].pressure(n_max)
+        if p == p:                                      # (nan: a flat, no pressure)
+            self.peak_pressure = max(self.peak_pressure, p)
+            if obj.crush_pressure is not None and p > obj.crush_pressure:
+                self.crushed = True
+        self.peak_grip = max(self.peak_grip, sum(N) / len(N))
+        pen = (cm.pen_rows @ np.concatenate([x, u, lam])).tolist()
+        comp = sum(max(0.0, -(g + q)) for g, q in zip(cm.gap0.tolist(), pen)) / obj.size[0]
+        self.peak_compression = max(self.peak_compression, comp)
+        if obj.crush_strain is not None and comp > obj.crush_strain:
             self.crushed = True
-        if obj.crush_strain is not None and st.compression > obj.crush_strain:
-            self.crushed = True
-        used = max((abs(j.tangential) / (obj.friction * j.normal) for j in st.jaws
-                    if j.normal > 0 and obj.friction > 0), default=0.0)
+        mu = obj.friction
+        used = max((abs(t) / (mu * n) for n, t in zip(N, T) if n > 0), default=0.0) \
+            if mu > 0 else 0.0
         if used > 1.0 and self.friction_used <= 1.0:
             self.slips += 1                # past Coulomb's limit: it slips out
         self.friction_used = used

@@ -70,7 +70,7 @@ class ContactModel:
         J = self.J
         E = np.zeros((3 * J, 2 * J))
         Od = np.zeros((2 * J, 2))
-        self.points, self.gap0 = [], np.zeros(J)
+        self.points, self.gap0, self.along = [], np.zeros(J), []
         for k, jaw in enumerate(jaws):
             P, where = jaw.foot(self.position)
             if not 0.0 <= where <= 1.0:
@@ -84,6 +84,8 @@ class ContactModel:
             E[3 * k:3 * k + 3, 2 * k + 1] = -T @ jaw.tangent
             Od[2 * k], Od[2 * k + 1] = jaw.normal, jaw.tangent
             self.points.append(P)
+            ends = sorted(float(jaw.tangent @ (e - P)) for e in (jaw.a, jaw.b))
+            self.along.append(ends)              # the object's slide along t to each end
             self.gap0[k] = float(jaw.normal @ (self.position - P)) - obj.half_extent(jaw.normal)
         self.E, self.dirs = E, Od
         self.Dl = E.T @ D @ E
@@ -94,6 +96,8 @@ class ContactModel:
         self.Rx[:, 2 * m:2 * m + 2] = Od
         self.Ru = np.zeros((2 * J, nu))
         self.Ru[:, :na] = E.T @ Af
+        #: rho_N of each jaw from [x; u; lambda] (the penetration is -(gap0 + rho_N))
+        self.pen_rows = np.hstack([self.Rx, self.Ru, self.Dl])[0::2]
         self.Vx = np.zeros((2 * J, n))                   # rho' (the modal part's rate)
         self.Vx[:, m:2 * m] = E.T @ Aq
         self.Vx[:, 2 * m + 2:] = Od
@@ -211,6 +215,7 @@ class Piece:
         self.S_u[:, :cm.na] += cm.S_z[:, 2 * cm.m:]
         self.stress_weight = np.abs(self.S_x[:, self.cidx] @ self.V).max(axis=0)
         self._steps: dict = {}
+        self._exact: dict = {}
 
     # contact forces ------------------------------------------------------------------
     def _forces(self) -> None:
@@ -384,16 +389,49 @@ class Piece:
             self.C, self.D = np.zeros((0, cm.n)), np.zeros((0, cm.nu))
         self.weight = np.abs(self.C[:, self.cidx] @ self.V) if rows else np.zeros((0, 0))
 
+    def fast(self, dt: float):
+        """The regular step of this piece without an event, for steps of dt [s]: one
+        product [x; u] -> x(dt), and the certificate that no event (and no stress or
+        force above the levels given) can happen in it, from the modal amplitudes
+        a = Ma [x; u]: each functional's static value Gu u less Wabs |a|. None for a piece
+        with a free object coordinate (its response is polynomial)."""
+        st = self._steps.get(dt)
+        if st is None:
+            if self.free:
+                return None
+            Phi, Gam = self.stepper(dt)
+            Tt = self.T.T
+            Ma = np.hstack([self.Vinv @ Tt, self.Vinv @ self.Acc_inv_B])     # a = Ma [x; u]
+            PT = self.T                                                      # x_ss = -PT AiB u
+            xss_u = -PT @ self.Acc_inv_B                                     # (n, nu)
+            grow = np.exp(np.maximum(self.lam.real, 0.0) * dt)
+            Gu = self.C @ xss_u + self.D
+            Wabs = np.abs(self.C @ PT @ self.V) * grow
+            Su = self.S_x @ xss_u + self.S_u
+            Sabs = self.stress_weight * grow
+            Nrows = self.Lx[0::2] @ xss_u + self.Lu[0::2]
+            Nabs = np.abs(self.Lx[0::2] @ PT @ self.V) * grow
+            # one product each: the values at rest under u (events, stress rows, normal
+            # forces) and the amplitudes' share of their bounds
+            Bu = np.vstack([Gu, Su, Nrows])
+            Bamp = np.vstack([Wabs, Sabs[None, :], Nabs])
+            L = np.hstack([self.Lx, self.Lu])
+            st = (np.hstack([Phi, Gam]), Ma, Bu, Bamp, L, len(self.kinds), Su.shape[0])
+            if len(self._steps) > 8:
+                self._steps.clear()
+            self._steps[dt] = st
+        return st
+
     def stepper(self, dt: float):
         """(Phi, Gamma): x(dt) = Phi x + Gamma u, real, for the cached regular step."""
-        st = self._steps.get(dt)
+        st = self._exact.get(dt)
         if st is None:
             n = self.cm.n
             Phi = np.column_stack([self.response(e, np.zeros(self.cm.nu)).state(dt)
                                    for e in np.eye(n)])
             Gam = np.column_stack([self.response(np.zeros(n), e).state(dt)
                                    for e in np.eye(self.cm.nu)])
-            if len(self._steps) > 8:
-                self._steps.clear()
-            st = self._steps[dt] = (Phi, Gam)
+            if len(self._exact) > 8:
+                self._exact.clear()
+            st = self._exact[dt] = (Phi, Gam)
         return st

@@ -227,14 +227,15 @@ class GraspLogic:
         N = (1.0 - w) * N_static + w * sum(self._recent) / len(self._recent)
         self.estimate = N
         goal = self.goal
-        rise = self.params["force_rise_time"]
-        self.t_force += self.Ts
-        s = min(1.0, self.t_force / rise) if rise > 0 else 1.0
-        self.f_ref = self.f_start + (goal.effort - self.f_start) * 0.5 * (1 - math.cos(math.pi * s))
         # the share of the error corrected per period: a stiff grip is quasi-static; on a
         # soft one the jaws ring at the lever's mode (aliased to 112 Hz at 1 kHz, 1 %
-        # damped), which a faster integral would excite
+        # damped), which a faster integral would excite; the reference rises over at least
+        # three of the loop's time constants
         share = STIFF_SHARE * (1.0 - w) + SOFT_SHARE * w
+        rise = max(self.params["force_rise_time"], 3.0 * self.Ts / share)
+        self.t_force += self.Ts
+        s = min(1.0, self.t_force / rise)
+        self.f_ref = self.f_start + (goal.effort - self.f_start) * 0.5 * (1 - math.cos(math.pi * s))
         gain = share * (j.C_cc + self.C_o) / j.K  # newtons of command per newton of error
         lo, hi = self.node.u_limits
         self.u = min(hi, max(lo, self.u + gain * (N - self.f_ref)))
