@@ -14,17 +14,9 @@ the machines are shared and noisy.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
-
-def median_us(fn, n: int) -> float:
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e6
+from sim_tick import median_us
 
 
 def main() -> None:

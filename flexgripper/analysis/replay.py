@@ -47,6 +47,7 @@ from ..nodes import diag as _diag
 from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
+from .grasp import GraspMetrics, is_contact_topic
 from .decoding import Pose, fast_decoders
 from ..recording.timeline import MAX_WAITING, Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
@@ -183,6 +184,7 @@ class Analysis:
     notes: list
     identification: dict | None = None
     resimulation: dict | None = None
+    grasp: dict | None = None      # from contact_<jaw> topics (analysis/grasp.py)
     lost_messages: dict = field(default_factory=dict)   # topic -> messages lost to damage
     damaged: bool = False          # chunks were corrupt: the figures miss what they held
     series: dict = field(default_factory=dict, repr=False)      # for the plots
@@ -191,7 +193,7 @@ class Analysis:
     def to_dict(self) -> dict:
         keys = ("path", "summary", "topics", "axis", "origin", "steps", "tracking", "effort",
                 "device", "controller", "timing", "truncated", "damaged", "lost_messages",
-                "problems", "notes", "identification", "resimulation")
+                "problems", "notes", "identification", "resimulation", "grasp")
         from ..control.identified import plain
 
         out = {k: getattr(self, k) for k in keys}
@@ -336,7 +338,8 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                           f"its topics: {have}"], where=where)
     ours = {n.rsplit("/", 1)[-1] for n in TOPICS}
     other = [t for t in summary.topics if t not in roles.values()]
-    unknown = [t for t in other if t.rsplit("/", 1)[-1] not in ours]
+    unknown = [t for t in other if t.rsplit("/", 1)[-1] not in ours
+               and not is_contact_topic(t, summary.topics[t].type)]
     if unknown:
         notes.append(f"unknown topics, not analysed: {', '.join(unknown)}")
     meta = summary.run_metadata
@@ -366,11 +369,24 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                 "setpoint": p.setpoint, "diagnostics": p.diagnostics}
     wanted = [roles[r] for r in handlers if r in roles]
     role_of = {v: k for k, v in roles.items()}
+    grasp = GraspMetrics()
+    contacts = [t.name for t in summary.topics.values() if is_contact_topic(t.name, t.type)]
+    for name in contacts:
+        role_of[name] = name
+        handlers[name] = lambda m: grasp.add(m.topic, m.msg)
+    pulls = [t.name for t in summary.topics.values()
+             if t.name.rsplit("/", 1)[-1] == "object_pull" and t.type == TOPICS[
+                 "object_pull"][0]] if contacts else []
+    for name in pulls:
+        role_of[name] = name
+        handlers[name] = lambda m: grasp.pull(m.msg)
+    contacts += pulls
     read: dict = {}                # messages read per topic, against the index's counts
-    for m in reader.messages(wanted, fast=fast_decoders()):
+    for m in reader.messages(wanted + contacts, fast=fast_decoders()):
         read[m.topic] = read.get(m.topic, 0) + 1
         handlers[role_of[m.topic]](m)
     result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)
+    result.grasp = grasp.report()
     if identify or resimulate:
         _grid_work(result, path, model, meta, identify, order, frequency_hint, resimulate)
     return result

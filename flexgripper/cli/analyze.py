@@ -132,7 +132,7 @@ def _count(v) -> str:
 def describe(a) -> str:
     """The analysis as the text report of ``flexgripper analyze``."""
     lines = (_recording_lines(a) + _response_lines(a) + _device_lines(a) + _timing_lines(a)
-             + _identification_lines(a) + _resimulation_lines(a))
+             + _identification_lines(a) + _resimulation_lines(a) + _grasp_lines(a))
     lines += [f"note: {n}" for n in a.notes]
     return "\n".join(lines)
 
@@ -267,6 +267,25 @@ def _resimulation_lines(a) -> list[str]:
             f"% of the peak), fit {_g(r['fit_nrmse_percent'], fmt='{:.4f}')} %; "
             f"model's peak stress ratio {r['model_peak_stress_ratio']:.3f} (between "
             "samples included)"]
+
+
+def _grasp_lines(a) -> list[str]:
+    """The grasp, when the recording holds the jaws' contact wrenches."""
+    g = a.grasp
+    if not g:
+        return []
+    if not g["contact"]:
+        return [f"\ngrasp: {len(g['jaws'])} contact topic(s), no contact"]
+    lines = [f"\ngrasp ({', '.join(j.rsplit('/', 1)[-1] for j in g['jaws'])}): first touch "
+             f"at {g['first_touch']:.4f} s; impact peak {g['impact_peak'] * 1e3:.4g} mN; "
+             f"grip force {g['grip_force'] * 1e3:.4g} mN held {g['held_for'] * 1e3:.0f} ms "
+             f"(spread {g['grip_force_spread'] * 1e6:.3g} uN); overshoot "
+             f"{100 * g['overshoot']:.2f} %, 2 % settling {g['settling'] * 1e3:.1f} ms "
+             f"after the touch; contacts made {g['contacts_made']}, lost "
+             f"{g['contacts_lost']}"]
+    if g.get("note"):
+        lines.append(f"note: {g['note']}")
+    return lines
 
 
 def _first(comp: dict, key: str):

@@ -68,9 +68,10 @@ def _schedule(run, obj_name: str, grip: float, trace: GraspTrace, marks: dict):
             state["goal"] = c.on_gripper_goal(0.1e-3, grip)
             state["stage"] = "closing"
         elif stage == "closing":
+            if st is not None and "force" not in marks:      # the impact: every touch's
+                marks["impact"] = max(marks.get("impact", 0.0), float(max(sim.impact)))
             if g.phase == "force" and "force" not in marks:
                 marks["force"] = t
-                marks["impact"] = float(max(sim.impact))
             goal = state["goal"]
             if goal.done:
                 if not goal.stalled:
@@ -80,18 +81,28 @@ def _schedule(run, obj_name: str, grip: float, trace: GraspTrace, marks: dict):
                 state["stage"] = "holding"
         elif stage == "holding" and t >= marks["stalled"] + HOLD:
             limit = 2.0 * sim.cm.obj.friction * grip
-            sim.set_pull([0.0, PULL_FRACTION * limit])
+            _pull(run, PULL_FRACTION * limit)
             marks["pull"], marks["pull_force"] = t, PULL_FRACTION * limit
             marks["y_before_pull"] = st.position[1]
             state["stage"] = "pulling"
         elif stage == "pulling" and t >= marks["pull"] + PULL:
             marks["slip"] = abs(st.position[1] - marks["y_before_pull"])
             marks["friction_used"] = sim.peak_friction
-            sim.set_pull([0.0, 0.0])
+            _pull(run, 0.0)
             c.on_gripper_goal(OPEN_GAP, 0.0)
             marks["release"] = t
             state["stage"] = "releasing"
     return tick
+
+
+def _pull(run, fy: float) -> None:
+    """A pull on the object along +y [N], on the object_pull topic (so it is recorded)."""
+    from .. import msgs
+
+    m = msgs.WrenchStamped()
+    m.header.frame_id = "gripper_base"
+    m.wrench.force.y = float(fy)
+    run.command_node.publish("object_pull", m)
 
 
 def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None):

@@ -478,7 +478,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
             controlled = (ctrl["name"], AXES.index(ctrl.get("axis", "x")))
     if not outputs and not p:
         p.add("outputs", "at least one output point (point C) is needed")
-    jaws = parse_jaws(p, data.get("jaws"), by_name, outputs) if not p else ()
+    jaws = parse_jaws(p, data.get("jaws"), by_name, outputs, _name) if not p else ()
     p.raise_if_any()
     return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),

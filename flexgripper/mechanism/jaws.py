@@ -65,9 +65,10 @@ def _on_edge(outline: np.ndarray, a, b, tol: float):
     return None
 
 
-def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
-    """The ``jaws`` list, checked: a name, an output point, and a face on that point's body's
-    outline (every problem is added to ``p`` with its path)."""
+def parse_jaws(p: Problems, items, bodies: dict, outputs: list, check_name) -> tuple:
+    """The ``jaws`` list, checked: a name (``check_name``: the file's rule for names), an
+    output point, and a face on that point's body's outline (every problem is added to
+    ``p`` with its path)."""
     if items is None:
         return ()
     if not isinstance(items, list):
@@ -82,14 +83,9 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
             continue
         for k in sorted(set(map(str, j)) - {"name", "output", "face"}):
             p.add(f"{path}.{k}", "is not a jaw field (name, output, face)")
-        name = j.get("name")
-        if not (isinstance(name, str) and name and all(c.isalnum() or c == "_" for c in name)):
-            p.add(f"{path}.name", f"must be a name of letters, digits and '_', got {name!r}")
+        name = check_name(p, f"{path}.name", j.get("name"), seen)
+        if name is None:
             continue
-        if name in seen:
-            p.add(f"{path}.name", f"{name!r} is used twice")
-            continue
-        seen.add(name)
         o = by_output.get(j.get("output"))
         if o is None:
             p.add(f"{path}.output", f"no output named {j.get('output')!r} (outputs: "
