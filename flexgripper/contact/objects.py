@@ -176,6 +176,11 @@ def parse_object(value, where: str = "object") -> ObjectSpec:
     mass = _positive_or_none(p, "mass", data.get("mass"))
     law = data.get("law", "hertz")
     E = nu = k = None
+    for key, wrong in (("stiffness", "hertz"), ("youngs_modulus", "linear"),
+                       ("poisson_ratio", "linear")):
+        if key in value and law == wrong:
+            p.add(key, f"is not used by law: {law} (a Hertz law takes youngs_modulus and "
+                       f"poisson_ratio, a linear one stiffness)")
     if law == "hertz":
         if shape == "box":
             p.add("law", "a box's flat faces have no Hertz law: use law: linear with stiffness")

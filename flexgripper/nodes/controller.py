@@ -36,7 +36,10 @@ from .pose import ControlledAxis
 from .samples import _set
 from .topics import CONTROLLER_NODE
 
-__all__ = ["ControllerNode"]
+__all__ = ["ControllerNode", "LET_GO"]
+
+#: grip_force_setpoint <= 0 opens the jaws this far beyond the object [m]
+LET_GO = 5e-6
 
 
 class ControllerNode:
@@ -176,14 +179,18 @@ class ControllerNode:
 
     def on_grip_force(self, msg):
         """std_msgs/Float64 ``grip_force_setpoint`` [N]: > 0 closes on the object and holds
-        that grip force; <= 0 lets go, holding the jaws where they are."""
+        that grip force; <= 0 lets go: the jaws open to ``LET_GO`` beyond where they would
+        be free of the object (the gap they hold plus their deflection under the grip)."""
         F = float(msg.data)
         if self.grasp is None or not math.isfinite(F):
             return None
         if F > 0:
             return self.on_gripper_goal(0.0, F)
-        gap = self.grasp.gap(self.y) if self.y is not None else self.grasp.jaws.gap_rest
-        return self.on_gripper_goal(gap + 1e-9, 0.0)
+        g = self.grasp
+        gap = g.gap(self.y) if self.y is not None else g.jaws.gap_rest
+        # the jaws held open by the grip spring back by its deflection when let go
+        spring = g.jaws.gap_per_c * g.jaws.C_cc * max(g.estimate, 0.0)
+        return self.on_gripper_goal(gap + spring + LET_GO, 0.0)
 
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()

@@ -42,6 +42,8 @@ SETTLE_BAND, SETTLE_TIME = 0.02, 0.005
 LEARN_FROM, CONTACT_AT = 0.25, 0.5
 #: the force loop's share of the error corrected per period, stiff and soft objects
 STIFF_SHARE, SOFT_SHARE = 0.3, 0.03
+#: a goal ends, aborted, after the actuator has been at its limit this long short of it [s]
+STUCK_TIME = 0.02
 #: the goal gap is reached within this [m]
 GAP_TOLERANCE = 1e-6
 
@@ -112,6 +114,8 @@ class GraspLogic:
         self.estimate = 0.0           # grip force per jaw [N]
         self.f_ref = 0.0
         self._reset_fit()
+        self._settled, self._limit_time, self._stuck = 0, 0.0, 0.0
+        self.u = 0.0
 
     def _reset_fit(self):
         self._fit = np.zeros(5)       # sums of 1, N, y, N^2, N y (compliance fit)
@@ -138,33 +142,37 @@ class GraspLogic:
         return None
 
     def start(self, position: float, effort: float) -> GraspGoal:
-        """A new goal (the one before it ends, neither reached nor stalled)."""
-        if self.goal is not None and not self.goal.done:
-            self.goal.done, self.goal.message = True, "preempted by a new goal"
+        """A new goal; the one before it ends (neither reached nor stalled) unless the new
+        one is refused."""
         goal = GraspGoal(float(position), float(effort))
         why = self.refusal(goal.position, goal.effort)
         if why is not None:
             goal.done, goal.message = True, f"refused: {why}"
             return goal
+        if self.goal is not None and not self.goal.done:
+            self.goal.done, self.goal.message = True, "preempted by a new goal"
         self.goal = goal
         y = self.node.y if self.node.y is not None else 0.0
-        law = self.node.law
+        self._settled, self._limit_time, self._stuck = 0, 0.0, 0.0
         if position >= self.gap(y):
-            self.phase = "open"
-            if self.phase_was_force():
-                law.hold(y, self.node.last_u)
-            self.node.setpoint = self.c_of_gap(position)
+            if self.phase in ("force", "release"):
+                # let go under force control first: the force falls to zero, then the
+                # position law takes over with the jaws free (no bump, no wound integral)
+                self.phase, self.t_force = "release", 0.0
+                self.f_start = max(self.estimate, 0.0)
+            else:
+                self._open()
         else:
-            if self.phase_was_force():
-                law.hold(y, self.node.last_u)
+            if self.phase in ("force", "release"):
+                self.node.law.hold(y, self.node.last_u)
             self.phase = "approach"
             self.r = y
             self._reset_fit()
-        self._settled = 0
         return goal
 
-    def phase_was_force(self) -> bool:
-        return getattr(self, "_force_on", False)
+    def _open(self) -> None:
+        self.phase = "open"
+        self.node.setpoint = self.c_of_gap(self.goal.position)
 
     # the control step --------------------------------------------------------------
     def predict(self, u_applied: float) -> float:
@@ -186,8 +194,9 @@ class GraspLogic:
                 if abs(self.gap(y) - self.goal.position) < GAP_TOLERANCE:
                     self._count_settled(True)
             self.estimate = (y - y_free) / self.jaws.C_cc
-            self._force_on = False
             return None
+        if self.phase == "release":
+            return self._release_step(y, u_prev)
         if self.phase == "approach":
             self.estimate = N = (y - y_free) / self.jaws.C_cc
             goal = self.goal
@@ -202,8 +211,29 @@ class GraspLogic:
                 self.node.setpoint = self.r
                 if abs(self.gap(y) - goal.position) < GAP_TOLERANCE:
                     self._count_settled(True, reached=True)
+                elif self.r == target and self.node.law.saturated:
+                    self._stuck += self.Ts
+                    if self._stuck > STUCK_TIME and not goal.done:
+                        goal.done = True
+                        goal.message = (f"aborted: the jaws stopped at a gap of "
+                                        f"{self.gap(y) * 1e3:.4g} mm with the actuator at its "
+                                        f"limit, short of {goal.position * 1e3:.4g} mm and "
+                                        f"touching nothing")
+                        self.phase = "idle"
                 return None
         return self._force_step(y, u_prev)
+
+    def _release_step(self, y: float, u_prev: float) -> float | None:
+        """The grip force down to zero along the raised cosine, then the position law."""
+        N = self._estimate(y, u_prev)
+        s, share = self._ramp()
+        self.f_ref = self.f_start * 0.5 * (1 + math.cos(math.pi * s))
+        if s >= 1.0 and (N <= SETTLE_BAND * max(self.f_start, 1e-300)
+                         or self.t_force > self.rise + STUCK_TIME):
+            self.node.law.hold(y, u_prev)        # free of the object: the statics agree
+            self._open()
+            return None
+        return self._integrate(N, share)
 
     def _begin_force(self, y: float, u: float) -> None:
         from collections import deque
@@ -211,40 +241,54 @@ class GraspLogic:
         n = max(1, round(1.0 / (self._aliased_hz() * self.Ts)))
         self._recent = deque([max(0.0, (y - self.jaws.K * u) / self.jaws.C_cc)] * n, maxlen=n)
         self.phase = "force"
-        self._force_on = True
         self.t_force = 0.0
         self.f_start = max(0.0, (y - self.jaws.K * u) / self.jaws.C_cc)
         self.u = u
 
-    def _force_step(self, y: float, u_prev: float) -> float:
+    def _estimate(self, y: float, u_prev: float) -> float:
+        """The grip force per jaw in contact. The statics hold there, stiff or soft (the
+        free-air prediction does not: the object moves the lever's mode); on a soft object
+        the jaws ring at that mode (aliased to 112 Hz at 1 kHz), which a mean over its
+        aliased period removes."""
         j = self.jaws
-        # the statics hold in contact, stiff or soft (the free-air prediction does not: the
-        # object moves the lever's mode); on a soft object the jaws ring at that mode
-        # (aliased to 112 Hz at 1 kHz), which a mean over its aliased period removes
         w = self.C_o / (self.C_o + j.C_cc)
         N_static = (y - j.K * u_prev) / j.C_cc
         self._recent.append(N_static)
-        N = (1.0 - w) * N_static + w * sum(self._recent) / len(self._recent)
-        self.estimate = N
-        goal = self.goal
-        # the share of the error corrected per period: a stiff grip is quasi-static; on a
-        # soft one the jaws ring at the lever's mode (aliased to 112 Hz at 1 kHz, 1 %
-        # damped), which a faster integral would excite; the reference rises over at least
-        # three of the loop's time constants
+        self.estimate = (1.0 - w) * N_static + w * sum(self._recent) / len(self._recent)
+        return self.estimate
+
+    def _ramp(self) -> tuple[float, float]:
+        """(where along the reference's raised cosine, the loop's share of the error per
+        period). A stiff grip is quasi-static; on a soft one the jaws ring at the lever's
+        mode (1 % damped), which a faster integral would excite; the reference rises over
+        at least three of the loop's time constants."""
+        w = self.C_o / (self.C_o + self.jaws.C_cc)
         share = STIFF_SHARE * (1.0 - w) + SOFT_SHARE * w
         rise = max(self.params["force_rise_time"], 3.0 * self.Ts / share)
         self.t_force += self.Ts
-        s = min(1.0, self.t_force / rise)
-        self.f_ref = self.f_start + (goal.effort - self.f_start) * 0.5 * (1 - math.cos(math.pi * s))
+        self.rise = rise
+        return min(1.0, self.t_force / rise), share
+
+    def _integrate(self, N: float, share: float) -> float:
+        j = self.jaws
         gain = share * (j.C_cc + self.C_o) / j.K  # newtons of command per newton of error
         lo, hi = self.node.u_limits
         self.u = min(hi, max(lo, self.u + gain * (N - self.f_ref)))
+        return self.u
+
+    def _force_step(self, y: float, u_prev: float) -> float:
+        N = self._estimate(y, u_prev)
+        goal = self.goal
+        s, share = self._ramp()
+        self.f_ref = self.f_start + (goal.effort - self.f_start) * 0.5 * (1 - math.cos(math.pi * s))
+        self._integrate(N, share)
+        lo, hi = self.node.u_limits
         if not goal.done:
             ok = s >= 1.0 and abs(N - goal.effort) <= SETTLE_BAND * goal.effort
             self._count_settled(ok, stalled=True)
             if self.u in (lo, hi) and s >= 1.0 and N < (1 - SETTLE_BAND) * goal.effort:
-                self._limit_time = getattr(self, "_limit_time", 0.0) + self.Ts
-                if self._limit_time > 0.02:
+                self._limit_time += self.Ts
+                if self._limit_time > STUCK_TIME:
                     goal.done = True
                     goal.message = (f"aborted: the grip force stays at {N * 1e3:.4g} mN with "
                                     f"the actuator at its limit ({self.u:g} N); "

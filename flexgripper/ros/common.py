@@ -19,13 +19,13 @@ from ..nodes.params import Param, validate
 from ..nodes.topics import topic_qos, topic_type
 
 __all__ = ["ros_msgs", "qos_for", "ros_type", "topic_class", "declare", "on_set_guard", "spin",
-           "main_for"]
+           "main_for", "logic_log"]
 
 
 def ros_msgs() -> SimpleNamespace:
     """The rclpy message classes under the names flexgripper.msgs uses."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from geometry_msgs.msg import Point, PoseStamped
+    from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray, String
@@ -35,7 +35,7 @@ def ros_msgs() -> SimpleNamespace:
                            KeyValue=KeyValue, Point=Point, PoseStamped=PoseStamped, Clock=Clock,
                            JointState=JointState, Float64=Float64, String=String,
                            Float64MultiArray=Float64MultiArray, Marker=Marker,
-                           MarkerArray=MarkerArray)
+                           MarkerArray=MarkerArray, WrenchStamped=WrenchStamped)
 
 
 def ros_type(type_name: str):
@@ -60,6 +60,23 @@ def qos_for(topic: str) -> QoSProfile:
                   else DurabilityPolicy.VOLATILE)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q["depth"], reliability=reliability,
                       durability=durability)
+
+
+def logic_log(node):
+    """``log(level, text)`` for the node logic (level info, warn, error or debug) on the
+    node's rclpy logger. One call site per severity: rclpy remembers the severity of each
+    call site and raises ValueError when one logs at another."""
+    def log(level, text):
+        logger = node.get_logger()
+        if level in ("warn", "warning"):
+            logger.warning(text)
+        elif level == "error":
+            logger.error(text)
+        elif level == "debug":
+            logger.debug(text)
+        else:
+            logger.info(text)
+    return log
 
 
 def _descriptor(p: Param) -> ParameterDescriptor:

@@ -7,7 +7,11 @@ frame ``gripper_base``) at ``publish_rate``, ``markers`` (visualization_msgs/Mar
 ``marker_rate``, ``diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate``,
 ``device_description`` (std_msgs/String, latched) once and, with its own clock
 (``step_mode`` fixed or lockstep, or ``real_time_factor`` != 1), ``/clock``
-(rosgraph_msgs/Clock); serves ``~/reset`` (std_srvs/Trigger).
+(rosgraph_msgs/Clock); serves ``~/reset`` (std_srvs/Trigger). A mechanism with jaws has
+an object to grip: ``~/place_object``, ``~/release_object`` and ``~/remove_object``
+(std_srvs/Trigger), ``object_pull`` (geometry_msgs/WrenchStamped) in and, while an object is
+placed, ``contact_<jaw>`` (geometry_msgs/WrenchStamped, one per jaw) and ``object_pose``
+(geometry_msgs/PoseStamped) with every sample (``flexgripper.nodes.gripping``).
 
 In lockstep a sample follows the command that answers the last one at once, from the
 command's callback; a wall-clock timer publishes the first sample and steps on a timeout;
@@ -30,9 +34,9 @@ from ..errors import InputError
 from ..mechanism import load_model
 from ..nodes.device import DeviceNode
 from ..nodes.params import SIM_PARAMS
-from ..nodes.topics import NAMESPACE, SIM_NODE
+from ..nodes.topics import NAMESPACE, SIM_NODE, contact_topic
 from ..paths import resolve_mechanism
-from .common import declare, main_for, on_set_guard, qos_for, ros_msgs, topic_class
+from .common import declare, logic_log, main_for, on_set_guard, qos_for, ros_msgs, topic_class
 from .ticker import Ticker
 
 __all__ = ["SimNode", "main"]
@@ -43,6 +47,7 @@ _PUBLISHED = ("joint_states", "point_c", "markers", "diagnostics", "device_descr
 class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__(SIM_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
+        self._logic_log = logic_log(self)
         params = declare(self, SIM_PARAMS)
         step_mode = params["step_mode"]
         own_clock = params["real_time_factor"] != 1.0 or step_mode != "elapsed"
@@ -62,13 +67,25 @@ class SimNode(Node):
         self._jobs = []
         # the tick thread gets the interpreter within 0.2 ms of its deadline, not 5 ms
         sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
+        grip = self.logic.grip             # an object between the jaws (None: no jaws)
+        published = _PUBLISHED + (("/clock",) if own_clock else ())
+        if grip is not None:
+            published += tuple(contact_topic(j.name) for j in self.model.spec.jaws) + \
+                ("object_pose",)
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
-                     for name in _PUBLISHED + (("/clock",) if own_clock else ())}
+                     for name in published}
         for topic, handler in (("force_command", self.logic.on_force_command),
                                ("joint_command", self.logic.on_joint_command)):
             self.create_subscription(topic_class(topic), topic, self._command(handler),
                                      qos_for(topic))
         self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+        if grip is not None:
+            for name, handler in (("place_object", grip.on_place),
+                                  ("release_object", grip.on_release),
+                                  ("remove_object", grip.on_remove)):
+                self.create_service(Trigger, f"~/{name}", self._locked(self._trigger(handler)))
+            self.create_subscription(topic_class("object_pull"), "object_pull",
+                                     self._locked(grip.on_pull), qos_for("object_pull"))
         self._publish(self.logic.description(str(path)))
         self.timers_ = []
         self._start_timers(params)
@@ -99,7 +116,7 @@ class SimNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _log(self, level, text):
-        getattr(self.get_logger(), "warning" if level == "warn" else level)(text)
+        self._logic_log(level, text)
 
     def _publish(self, items):
         if not self.context.ok():          # shutting down (SIGINT/SIGTERM)
@@ -180,6 +197,15 @@ class SimNode(Node):
         response.success, response.message = self.logic.on_reset()
         self.get_logger().info(response.message)
         return response
+
+    def _trigger(self, handler):
+        """A std_srvs/Trigger service of ``handler() -> (success, message)`` (under the
+        lock), logged."""
+        def serve(request, response):
+            response.success, response.message = handler()
+            self._log("info" if response.success else "warn", response.message)
+            return response
+        return serve
 
 
 def main(args=None) -> int:
