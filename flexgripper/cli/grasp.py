@@ -164,9 +164,11 @@ def print_grasp(r: dict) -> None:
     print(f"  impact peak {r['impact_peak'] * 1e3:.4g} mN, grip-force overshoot "
           f"{100 * r['overshoot']:.2f} %, settling {1e3 * r['settling']:.1f} ms, steady error "
           f"{100 * r['steady_error']:.3f} %")
-    print(f"  grip-force estimate (no force sensor): within "
-          f"{100 * r['estimate_error_settled']:.2f} % of the true force once settled, "
-          f"{100 * r['estimate_error_max']:.1f} % while it rises")
+    settled = r["estimate_error_settled"]
+    print(f"  grip-force estimate (no force sensor): "
+          + (f"within {100 * settled:.2f} % of the true force once settled, "
+             if math.isfinite(settled) else "(the force did not settle within 2 %) ")
+          + f"{100 * r['estimate_error_max']:.1f} % while it rises")
     print(f"  pull {r['pull'] * 1e3:.4g} mN (half the friction limit): slip "
           f"{r['slip'] * 1e9:.3g} nm, friction used {100 * r['friction_used']:.1f} %")
     print(f"  peak hinge stress {r['peak_stress_ratio']:.3f} of yield, contact pressure "
