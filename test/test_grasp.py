@@ -477,3 +477,37 @@ def test_a_close_that_meets_nothing_ends_aborted(empty_run):
     assert goal.done and not goal.reached_goal and not goal.stalled
     assert "touching nothing" in goal.message
     assert c.grasp.gap(c.y) == pytest.approx(0.15e-3, abs=2e-6)
+
+
+def test_grip_markers_show_the_object_and_its_forces():
+    """While an object is held the markers carry a second MarkerArray (namespace grip):
+    the object at its pose and size, one arrow per jaw from its contact point displaced
+    with the drawing's exaggeration along the force on the object (inward), and the grip
+    force as text."""
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"object": STIFF}),
+                     controller=controller_parameters())
+    c = run.controller
+    c.on_gripper_goal(0.22e-3, 0.0)
+    run.run(0.025)
+    assert run.bus.call(run.sim_node.resolve("~/place_object"))[0]
+    c.on_gripper_goal(GOAL_GAP, GRIP)
+    run.run(0.2)
+    (_, mech), (_, grip) = run.device.markers(run.bus.now_ns)
+    assert isinstance(mech, bytes)                      # the mechanism's CDR template
+    kinds = {mk.type: mk for mk in grip.markers}
+    M = type(grip.markers[0])
+    st = run.device.sim.contact_state()
+    sphere, text = kinds[M.SPHERE], kinds[M.TEXT_VIEW_FACING]
+    assert (sphere.pose.position.x, sphere.pose.position.y) == pytest.approx(st.position)
+    assert sphere.scale.x == pytest.approx(0.2e-3)
+    assert f"{st.grip_force * 1e3:.3g} mN" in text.text
+    arrows = [mk for mk in grip.markers if mk.type == M.ARROW]
+    assert len(arrows) == 2
+    for mk, j in zip(arrows, st.jaws):
+        a, b = mk.points
+        d = np.array([b.x - a.x, b.y - a.y])
+        assert d @ np.asarray(j.normal_dir) > 0.9 * np.linalg.norm(d)   # into the object
+        # the start: the contact point moved 50x its jaw's displacement (tens of um here)
+        assert abs(a.x - j.point[0]) > 1e-6 and abs(a.y - j.point[1]) < 1e-3

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["GRASP_OBJECTS", "run_grasp", "print_grasp"]
+__all__ = ["GRASP_OBJECTS", "run_grasp", "print_grasp", "run_scenario"]
 
 #: object -> grip force of its grasp [N]: the bead's lies in what this normally-closed
 #: gripper can hold (2.2 mN with the actuator released), the cell's well below its crush
@@ -165,7 +165,7 @@ def print_grasp(r: dict) -> None:
           f"{100 * r['overshoot']:.2f} %, settling {1e3 * r['settling']:.1f} ms, steady error "
           f"{100 * r['steady_error']:.3f} %")
     settled = r["estimate_error_settled"]
-    print(f"  grip-force estimate (no force sensor): "
+    print("  grip-force estimate (no force sensor): "
           + (f"within {100 * settled:.2f} % of the true force once settled, "
              if math.isfinite(settled) else "(the force did not settle within 2 %) ")
           + f"{100 * r['estimate_error_max']:.1f} % while it rises")
@@ -174,3 +174,35 @@ def print_grasp(r: dict) -> None:
     print(f"  peak hinge stress {r['peak_stress_ratio']:.3f} of yield, contact pressure "
           f"{r['jaw_yield_ratio']:.3f} of the jaws' yield onset; yield: {yes}; crushed: "
           f"{'yes' if r['crushed'] else 'no'} (compression {100 * r['compression']:.2f} %)")
+
+
+def run_scenario(args, record, check_record) -> int:
+    """``flexgripper run --scenario grasp``: each object's grasp, its report, bag and plot."""
+    import json
+
+    from ..progress import Progress
+    from .run_plots import plot_grasp
+
+    if args.grip_force is not None and not (math.isfinite(args.grip_force)
+                                            and args.grip_force > 0):
+        raise InputError([f"--grip-force: must be a force > 0 [N], got {args.grip_force:g}"])
+    results = []
+    for name in args.object or ("bead", "cell"):
+        bag = None if record is None else f"{record}_{name}"
+        check_record(bag, args.overwrite)
+        with Progress(f"grasp of the {name}", DURATION) as bar:
+            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar)
+        results.append((r, trace))
+        if args.json:
+            continue
+        print_grasp(r)
+        if r["bag"]:
+            print(f"  recorded to {r['bag']}")
+    if args.json:
+        print(json.dumps([r for r, _ in results], indent=2))
+    plot = args.plot or (f"{record}_grasp.png" if record else None)
+    if plot:
+        plot_grasp(plot, results)
+        if not args.json:
+            print(f"wrote {plot}")
+    return 0

@@ -158,39 +158,12 @@ def run(args) -> int:
     overrides = {"publish_rate": args.rate} if args.rate is not None else {}
     params = sim_parameters(args.params, overrides)
     if args.scenario == "grasp":
-        return _grasp(args, record)
+        from .grasp import run_scenario
+
+        return run_scenario(args, record, check_record)
     if args.open_loop:
         return _open_loop(args, params, record)
     return _closed_loop(args, params, record)
-
-
-def _grasp(args, record) -> int:
-    from .grasp import DURATION, print_grasp, run_grasp
-    from .run_plots import plot_grasp
-
-    if args.grip_force is not None and not (math.isfinite(args.grip_force)
-                                            and args.grip_force > 0):
-        raise InputError([f"--grip-force: must be a force > 0 [N], got {args.grip_force:g}"])
-    results = []
-    for name in args.object or ("bead", "cell"):
-        bag = None if record is None else f"{record}_{name}"
-        check_record(bag, args.overwrite)
-        with Progress(f"grasp of the {name}", DURATION) as bar:
-            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar)
-        results.append((r, trace))
-        if args.json:
-            continue
-        print_grasp(r)
-        if r["bag"]:
-            print(f"  recorded to {r['bag']}")
-    if args.json:
-        print(json.dumps([r for r, _ in results], indent=2))
-    plot = args.plot or (f"{record}_grasp.png" if record else None)
-    if plot:
-        plot_grasp(plot, results)
-        if not args.json:
-            print(f"wrote {plot}")
-    return 0
 
 
 # ------------------------------------------------------------------ closed loop

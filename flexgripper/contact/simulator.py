@@ -15,14 +15,13 @@ each touch (the impact); crush of the object and onset of yield at the jaw's sur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import InputError
-from .events import cleared, earliest_zero
-from .law import YIELD_ONSET, normal_law
+from .events import earliest_zero
+from .law import normal_law
 from .objects import ObjectSpec, placed
+from .state import ContactState, JawContact, contact_state, penetrations
 from .system import ContactModel, PairMode
 
 __all__ = ["ContactSimulator", "JawContact", "ContactState"]
@@ -42,41 +41,6 @@ def _instants(lam, T: float) -> int:
     return int(min(64, max(2, math.ceil(8.0 * T * f))))
 
 
-@dataclass(frozen=True)
-class JawContact:
-    name: str
-    state: str                   # apart | touching | sticking | slipping
-    normal: float                # [N] on the object, along the jaw's normal
-    tangential: float            # [N] on the object, along the jaw's tangent
-    penetration: float           # [m] (negative: the gap)
-    pressure: float              # peak contact pressure [Pa]
-    impact_peak: float           # the largest normal force since it last touched [N]
-    point: tuple                 # the contact point at rest [m]
-    normal_dir: tuple
-    tangent_dir: tuple
-
-
-@dataclass(frozen=True)
-class ContactState:
-    object: str
-    position: tuple              # the object's centre [m]
-    velocity: tuple              # [m/s]
-    held: bool                   # the holder still holds it
-    jaws: tuple                  # JawContact
-    touches: int                 # touch events since placement
-    slips: int                   # stick -> slip events since placement
-    crushed: bool
-    compression: float           # (sum of penetrations) / diameter [-]
-    pressure_ratio: float        # peak contact pressure / the object's crush pressure
-    jaw_yield_ratio: float       # peak contact pressure / (1.6 x the jaws' yield)
-    events: int
-
-    @property
-    def grip_force(self) -> float:
-        """The mean normal force of the jaws [N]."""
-        return sum(j.normal for j in self.jaws) / max(1, len(self.jaws))
-
-
 class ContactSimulator:
     """The engine's :class:`Simulator` with an object that can be placed between the jaws
     (``place``), released from its holder, pulled on and removed."""
@@ -88,7 +52,6 @@ class ContactSimulator:
         self.sim, self.jaws = sim, tuple(jaws)
         self.material, self.plate = material, plate_thickness
         self.cm = None
-        self._state_map_c = None
         self.peak_grip = 0.0
 
     # the simulator's own interface, passed through ---------------------------------
@@ -199,12 +162,10 @@ class ContactSimulator:
         self.peak_grip = 0.0
         self.friction_used = self.peak_friction = 0.0
         self.peak_compression = 0.0
-        self._state_map_c = None
 
     def remove(self) -> None:
         """Take the object away (its forces vanish with it)."""
         self.cm = None
-        self._state_map_c = None
 
     def release(self) -> None:
         """The holder lets go: the object is held by the jaws alone (or falls free)."""
@@ -316,10 +277,6 @@ class ContactSimulator:
         """The piece's functionals along the response: (c0, c1, c2, W, lam)."""
         return (piece.C @ resp.P0 + piece.D @ resp.u, piece.C @ resp.P1,
                 piece.C @ resp.P2, piece.C @ resp.W, resp.lam)
-
-    def _clear(self, piece, resp, T: float) -> bool:
-        """No event of the piece can happen in [0, T] (the bound of every functional)."""
-        return cleared(*self._functionals(piece, resp), T)
 
     def _advance(self, x, u, dt: float) -> float:
         """Through the pieces to the end of the step; returns its peak stress ratio."""
@@ -513,34 +470,10 @@ class ContactSimulator:
 
     # outputs ------------------------------------------------------------------------
     def penetrations(self) -> np.ndarray:
-        cm = self.cm
-        x = self._x_now(cm)
-        u = self._u(cm, self.pull, self.anchors)
-        rho = cm.Rx[0::2] @ x + cm.Ru[0::2] @ u + cm.Dl[0::2] @ self.lam
-        return -(cm.gap0 + rho)
+        return penetrations(self)
 
     def contact_state(self) -> ContactState | None:
-        if self.cm is None:
-            return None
-        cm, obj = self.cm, self.cm.obj
-        pen = self.penetrations()
-        jaws = []
-        for k, (jaw, md) in enumerate(zip(self.jaws, self.modes)):
-            N, T = float(self.lam[2 * k]), float(self.lam[2 * k + 1])
-            state = ("apart" if md.normal != "pressed" else
-                     {"stick": "sticking", "slip": "slipping"}.get(md.tangential, "touching"))
-            jaws.append(JawContact(jaw.name, state, N, T, float(pen[k]),
-                                   cm.laws[k].pressure(N) if N > 0 else 0.0,
-                                   float(self.impact[k]), tuple(cm.points[k]),
-                                   tuple(jaw.normal), tuple(jaw.tangent)))
-        p = max((j.pressure for j in jaws), default=0.0)
-        p = 0.0 if math.isnan(p) else p
-        comp = float(np.clip(pen, 0.0, None).sum()) / obj.size[0]
-        ratio = p / obj.crush_pressure if obj.crush_pressure else 0.0
-        return ContactState(obj.name, tuple(cm.position + self.x_obj[:2]),
-                            tuple(self.x_obj[2:]), self.holder, tuple(jaws), self.touches,
-                            self.slips, self.crushed, comp, ratio,
-                            p / (YIELD_ONSET * self.material.yield_strength), self.events)
+        return contact_state(self)
 
     def output_vector(self) -> np.ndarray:
         """Every row of the engine's output matrix now, the contact loads' static part

@@ -419,8 +419,11 @@ class DeviceNode:
         if self._markers is None:
             self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
         u = self.sim.state()[:self.model.ndof]
-        return [("markers", self._markers.render(u, self.params["marker_exaggeration"],
-                                                 self.stamp_ns(now_ns)))]
+        out = [("markers", self._markers.render(u, self.params["marker_exaggeration"],
+                                                self.stamp_ns(now_ns)))]
+        grip = self.grip.markers(self.stamp_ns(now_ns), u, self.params["marker_exaggeration"]) \
+            if self.grip is not None else None
+        return out + ([("markers", grip)] if grip is not None else [])
 
     def diagnostics(self, now_ns: int):
         """diagnostic_msgs/DiagnosticArray: stress, actuator, timing."""

@@ -215,10 +215,14 @@ class GraspLogic:
                     self._stuck += self.Ts
                     if self._stuck > STUCK_TIME and not goal.done:
                         goal.done = True
-                        goal.message = (f"aborted: the jaws stopped at a gap of "
-                                        f"{self.gap(y) * 1e3:.4g} mm with the actuator at its "
-                                        f"limit, short of {goal.position * 1e3:.4g} mm and "
-                                        f"touching nothing")
+                        where = (f"aborted: the jaws stopped at a gap of "
+                                 f"{self.gap(y) * 1e3:.4g} mm with the actuator at its limit")
+                        goal.message = (
+                            f"{where}, gripping with {N * 1e3:.4g} mN, the most it gives: "
+                            f"{goal.effort * 1e3:.4g} mN is beyond this gripper on this "
+                            f"object" if N > LEARN_FROM * CONTACT_AT * goal.effort else
+                            f"{where}, short of {goal.position * 1e3:.4g} mm and touching "
+                            f"nothing")
                         self.phase = "idle"
                 return None
         return self._force_step(y, u_prev)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import yaml
 
 from ..contact import ContactSimulator, parse_object
@@ -114,6 +115,60 @@ class Gripping:
         pose.pose.position.x, pose.pose.position.y = map(float, st.position)
         out.append(("object_pose", pose))
         return out
+
+    def markers(self, stamp_ns: int, u, exaggeration: float):
+        """A MarkerArray (namespace ``grip``) for RViz/Foxglove beside the mechanism's: the
+        object, an arrow per jaw from its contact point (displaced with the drawing's
+        exaggeration) along the force on the object, its length the force over the peak
+        grip so far times 0.4 mm, and the grip force as text [mN]. None with no object."""
+        st = self.sim.contact_state()
+        if st is None:
+            return None
+        m, cm = self.device.msgs, self.sim.cm
+        model = self.device.model
+        items = []
+
+        def marker(ident, kind, rgb):
+            mk = m.Marker()
+            time_from_ns(stamp_ns, out=mk.header.stamp)
+            mk.header.frame_id = self.device.frame
+            mk.ns, mk.id, mk.type, mk.action = "grip", ident, kind, m.Marker.ADD
+            mk.pose.orientation.w = 1.0
+            mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgb[0], rgb[1], rgb[2], 0.9
+            return mk
+
+        obj = marker(0, m.Marker.CUBE if cm.obj.shape == "box" else m.Marker.SPHERE,
+                     (0.3, 0.7, 0.9))
+        obj.pose.position.x, obj.pose.position.y = map(float, st.position)
+        obj.scale.x, obj.scale.y = map(float, cm.obj.size)
+        obj.scale.z = float(cm.obj.size[0])
+        items.append(obj)
+        scale = 0.4e-3 / max(self.sim.peak_grip, 1e-300)
+        for k, (jaw, j) in enumerate(zip(self.sim.jaws, st.jaws)):
+            ux, uy, th = (model.outputs[jaw.output] @ u)
+            o = next(o.point for o in model.spec.outputs if o.name == jaw.output)
+            P = np.asarray(j.point)
+            moved = P + exaggeration * (np.array([ux, uy]) + th * np.array(
+                [-(P - o)[1], (P - o)[0]]))
+            arrow = marker(1 + k, m.Marker.ARROW, (0.85, 0.2, 0.1))
+            a, b = m.Point(), m.Point()
+            a.x, a.y = map(float, moved)
+            f = np.array([j.normal * j.normal_dir[0] + j.tangential * j.tangent_dir[0],
+                          j.normal * j.normal_dir[1] + j.tangential * j.tangent_dir[1]])
+            b.x, b.y = map(float, moved + scale * f)
+            arrow.points = [a, b]
+            arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.03e-3, 0.08e-3, 0.1e-3
+            items.append(arrow)
+        text = marker(1 + len(st.jaws), m.Marker.TEXT_VIEW_FACING, (1.0, 1.0, 1.0))
+        text.pose.position.x = float(st.position[0])
+        text.pose.position.y = float(st.position[1]) + float(cm.obj.size[1])
+        text.scale.z = 0.15e-3
+        text.text = (f"{st.object}: grip {st.grip_force * 1e3:.3g} mN"
+                     + (" CRUSHED" if st.crushed else ""))
+        items.append(text)
+        arr = m.MarkerArray()
+        arr.markers = items
+        return arr
 
     def status(self, status) -> object | None:
         """The object's diagnostics status (None with no object): contact per jaw, grip
