@@ -511,3 +511,24 @@ def test_grip_markers_show_the_object_and_its_forces():
         assert d @ np.asarray(j.normal_dir) > 0.9 * np.linalg.norm(d)   # into the object
         # the start: the contact point moved 50x its jaw's displacement (tens of um here)
         assert abs(a.x - j.point[0]) > 1e-6 and abs(a.y - j.point[1]) < 1e-3
+
+
+def test_a_chattering_contact_removes_the_object_not_the_device(monkeypatch):
+    """A step refused for chattering (more events than MAX_EVENTS) must not stop the
+    device: the object is removed with an error logged, and the step is the free one."""
+    import flexgripper.contact.simulator as S
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    run = Standalone(params=sim_parameters(overrides={"object": STIFF}),
+                     controller=controller_parameters())
+    c = run.controller
+    c.on_gripper_goal(0.22e-3, 0.0)
+    run.run(0.025)
+    assert run.bus.call(run.sim_node.resolve("~/place_object"))[0]
+    monkeypatch.setattr(S, "MAX_EVENTS", 0)          # the first event is one too many
+    c.on_gripper_goal(GOAL_GAP, GRIP)
+    run.run(0.2)
+    assert not run.device.sim.placed
+    assert run.device.sim.time == pytest.approx(0.2, abs=1e-9)
+    errors = [text for _, node, level, text in run.log.logs if level == "error"]
+    assert any("chattering" in t and "removed" in t for t in errors)

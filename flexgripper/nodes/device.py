@@ -43,6 +43,7 @@ import yaml
 from .. import __version__
 from .. import msgs as _our_msgs
 from ..dynamics import CommandError, Engine
+from ..errors import InputError
 from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
@@ -325,7 +326,14 @@ class DeviceNode:
 
     def _step(self, dt: float) -> None:
         c0 = _time.perf_counter()
-        self.sim.step(dt)
+        try:
+            self.sim.step(dt)
+        except InputError as exc:         # a contact that chatters: the object goes
+            if self.grip is None or not self.sim.placed:
+                raise
+            self.sim.remove()
+            self.log("error", f"{exc}; the object was removed, the device goes on")
+            self.sim.step(dt)
         self._window.cpu += _time.perf_counter() - c0
 
     def _advance_to(self, now_ns: int) -> None:
