@@ -518,3 +518,73 @@ def test_a_damped_touch_starts_with_no_tangential_force(device):
     assert jaw.state == "sticking"
     assert 0.3 * 1.0 * THROW < jaw.normal < 1.0 * THROW
     assert abs(jaw.tangential) < 1e-3 * jaw.normal
+
+
+def test_hertz_impact_matches_a_fine_reference_with_the_true_law(device):
+    """The bead's Hertz law (E* of glass on aluminium) on a 1e-5 kg object thrown at jaw_r:
+    against DOP853 on the true law N = 4/3 E* sqrt(R) (delta - D N)^1.5 (solved with the
+    loads' residual flexibility D at every evaluation), the piecewise-linear interpolant
+    gives the contact's duration, its peak force and the exit velocity to 0.1 % (its force
+    is at most 0.023 % off the law)."""
+    cs = opened(device)
+    cs.place(parse_object({"preset": "bead", "mass": 1e-5, "damping": 0.0, "friction": 0.0,
+                           "holder": None}))
+    cs.x_obj[2] = THROW
+    cm, law = cs.cm, cs.cm.laws[0]
+    m = cm.m
+    x0 = np.concatenate([cs.sim.z[:2 * m], cs.x_obj])
+    u = np.zeros(cm.nu)
+    u[:cm.na] = cs.sim.command
+    u[cm.one] = 1.0
+    D = cm.Dl[0, 0]
+    c = 4.0 / 3.0 * law.modulus * np.sqrt(law.radius)
+
+    def gap(x, j=0):
+        return cm.gap0[j] + cm.Rx[2 * j] @ x + cm.Ru[2 * j] @ u
+
+    def normal(x):
+        d0 = -gap(x)
+        if d0 <= 0:
+            return 0.0
+        N = c * d0 ** 1.5
+        for _ in range(60):                      # N = c (d0 - D N)^1.5, Newton
+            d = max(d0 - D * N, 0.0)
+            r = N - c * d ** 1.5
+            N -= r / (1.0 + 1.5 * c * D * np.sqrt(d))
+        return N
+
+    def f(t, x):
+        lam = np.zeros(2 * cm.J)
+        lam[0] = normal(x)
+        return cm.A0 @ x + cm.B0 @ u + cm.Bl @ lam
+
+    def ev(fun, direction):
+        fun.direction, fun.terminal = direction, True
+        return fun
+
+    scale = np.concatenate([np.full(m, 1e-7), np.full(m, 1e-3), [1e-5, 1e-5, 0.05, 0.05]])
+    opts = dict(method="DOP853", rtol=1e-11, atol=1e-12 * scale)
+    fl = solve_ivp(f, (0.0, 1e-3), x0, events=[ev(lambda t, x: gap(x), -1)], **opts)
+    touch, xt = fl.t_events[0][0], fl.y_events[0][0]
+    pr = solve_ivp(f, (touch, touch + 1e-3), xt, events=[ev(lambda t, x: gap(x), +1)],
+                   dense_output=True, **opts)
+    part, xp = pr.t_events[0][0], pr.y_events[0][0]
+    ts = np.linspace(touch, part, 2001)
+    peak = max(normal(pr.sol(t)) for t in ts)
+    # the simulator: fine steps around the impact to read its force and its parting
+    sim = after(cs, touch - 1e-7)
+    forces, t, t_part = [], touch - 1e-7, None
+    while t < part + 5e-6:
+        sim.step(2e-7)
+        t += 2e-7
+        forces.append(normals(sim)[0])
+        if t_part is None and t > touch + 1e-6 and states(sim)[0] == "apart":
+            t_part = t
+    assert t_part is not None
+    lo, hi = t_part - 4e-7, t_part                 # the parting to 1e-11 s: one step each
+    while hi - lo > 1e-11:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if states(after(cs, mid))[0] != "apart" else (lo, mid)
+    np.testing.assert_allclose(max(forces), peak, rtol=1e-3)
+    np.testing.assert_allclose(hi - touch, part - touch, rtol=1e-3)
+    np.testing.assert_allclose(sim.contact_state().velocity[0], xp[2 * m + 2], rtol=1e-3)

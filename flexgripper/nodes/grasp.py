@@ -10,15 +10,19 @@ A goal (control_msgs/action/GripperCommand's: ``position`` = the gap between the
   motion per newton of grip force on each jaw (the mechanism's compliance at the faces'
   mid-height, a direct solve). In free air a model of the identified transfer function,
   driven by the commands, predicts y; the residual over C_cc estimates N;
-- force control (bumpless: it starts from the command in force): an integral law on the
-  static estimate N = (y - K f) / C_cc, whose gain follows the grip's stiffness, learnt
-  from the contact (the object's compliance C_o = -dy/dN, fitted as the force rises), so a
-  glass bead and a soft cell are both reached in a few periods; the force reference rises
-  from the contact's force to the goal's along a raised cosine of ``force_rise_time``;
+- force control (bumpless: it starts from the command in force, at half the goal's force):
+  an integral law on the static estimate N = (y - K f) / C_cc (its mean over the lever
+  mode's aliased period on a soft object), whose gain follows the grip's stiffness: the
+  object's compliance C_o = -dy/dN, fitted while it was being pressed in the approach. The
+  force reference rises from the contact's force to the goal's along a raised cosine over
+  ``force_rise_time`` or three of the loop's time constants, whichever is longer;
 - the goal ends like ros2_controllers' gripper action: reached (``reached_goal``) when the
   gap is within 1 um of the goal; stalled on the object (``stalled``, not reached) once
-  the grip force has settled within 2 % of max_effort for 5 ms. The grip is then held
-  until the next goal; a goal that opens the jaws releases it.
+  the grip force has settled within 2 % of max_effort for 5 ms; aborted, saying why, when
+  the actuator sits at its limit for STUCK_TIME short of the goal (a close that meets
+  nothing, or a grip force beyond what the jaws give). The grip is then held until the
+  next goal; a goal that opens the jaws lets go under force control first (the force down
+  to zero), then opens in position control.
 
 The estimate is exact at rest (the statics are the model's); while the jaws move it lags by
 the free-air prediction's error. ``flexgripper run --scenario grasp`` prints how far it is
