@@ -479,11 +479,8 @@ def test_a_close_that_meets_nothing_ends_aborted(empty_run):
     assert c.grasp.gap(c.y) == pytest.approx(0.15e-3, abs=2e-6)
 
 
-def test_grip_markers_show_the_object_and_its_forces():
-    """While an object is held the markers carry a second MarkerArray (namespace grip):
-    the object at its pose and size, one arrow per jaw from its contact point displaced
-    with the drawing's exaggeration along the force on the object (inward), and the grip
-    force as text."""
+def _placed_stiff_object():
+    """The closed loop, opened to 0.22 mm, the stiff object placed between the jaws."""
     from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
     run = Standalone(params=sim_parameters(overrides={"object": STIFF}),
@@ -492,6 +489,16 @@ def test_grip_markers_show_the_object_and_its_forces():
     c.on_gripper_goal(0.22e-3, 0.0)
     run.run(0.025)
     assert run.bus.call(run.sim_node.resolve("~/place_object"))[0]
+    return run
+
+
+def test_grip_markers_show_the_object_and_its_forces():
+    """While an object is held the markers carry a second MarkerArray (namespace grip):
+    the object at its pose and size, one arrow per jaw from its contact point displaced
+    with the drawing's exaggeration along the force on the object (inward), and the grip
+    force as text."""
+    run = _placed_stiff_object()
+    c = run.controller
     c.on_gripper_goal(GOAL_GAP, GRIP)
     run.run(0.2)
     (_, mech), (_, grip) = run.device.markers(run.bus.now_ns)
@@ -517,14 +524,9 @@ def test_a_chattering_contact_removes_the_object_not_the_device(monkeypatch):
     """A step refused for chattering (more events than MAX_EVENTS) must not stop the
     device: the object is removed with an error logged, and the step is the free one."""
     import flexgripper.contact.simulator as S
-    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
-    run = Standalone(params=sim_parameters(overrides={"object": STIFF}),
-                     controller=controller_parameters())
+    run = _placed_stiff_object()
     c = run.controller
-    c.on_gripper_goal(0.22e-3, 0.0)
-    run.run(0.025)
-    assert run.bus.call(run.sim_node.resolve("~/place_object"))[0]
     monkeypatch.setattr(S, "MAX_EVENTS", 0)          # the first event is one too many
     c.on_gripper_goal(GOAL_GAP, GRIP)
     run.run(0.2)

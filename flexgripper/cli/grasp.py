@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..contact.law import YIELD_ONSET
 from ..errors import InputError
 
 __all__ = ["GRASP_OBJECTS", "run_grasp", "print_grasp", "run_scenario"]
@@ -148,7 +149,7 @@ def _metrics(obj_name, grip, trace: GraspTrace, marks: dict, run) -> dict:
         "pull": marks["pull_force"], "slip": marks["slip"],
         "friction_used": marks["friction_used"],
         "peak_stress_ratio": float(sim.peak_stress_ratio),
-        "jaw_yield_ratio": float(sim.peak_pressure / (1.6 * sim.material.yield_strength)),
+        "jaw_yield_ratio": float(sim.peak_pressure / (YIELD_ONSET * sim.material.yield_strength)),
         "crushed": bool(st.crushed if st else sim.crushed),
         "compression": float(sim.peak_compression),
         "events": int(st.events if st else 0),

@@ -21,7 +21,7 @@ from ..errors import InputError
 from .events import earliest_zero
 from .law import normal_law
 from .objects import ObjectSpec, placed
-from .state import ContactState, JawContact, contact_state, penetrations
+from .state import ContactState, JawContact, contact_state, friction_share, penetrations
 from .system import ContactModel, PairMode
 
 __all__ = ["ContactSimulator", "JawContact", "ContactState"]
@@ -223,10 +223,9 @@ class ContactSimulator:
         u = self._u(cm, self.pull, self.anchors)
         piece = cm.piece(self.modes, self.holder)
         if not self._fast_step(piece, x, u, dt):
-            peak = self._advance(x, u, dt)
-            self.sim.time += dt
-            self.sim._note_peak(peak)
-        self._off_the_faces()
+            self._advance(x, u, dt)
+        if any(md.normal != "apart" for md in self.modes):
+            self._off_the_faces()
 
     def _off_the_faces(self) -> None:
         """An object pulled past a jaw face's end leaves that jaw (its contact opens; the
@@ -259,16 +258,16 @@ class ContactSimulator:
             return False
         if (v[nf + ns:] + w[nf + 1:] > self.impact * tol).any():
             return False
-        x_new = PG @ xu
         m2 = 2 * self.cm.m
         if all(md.normal == "apart" for md in self.modes):
             self.sim.step(dt)                 # the engine's own step: bit for bit
-        else:
-            self.sim.z[:m2] = x_new[:m2]
-            self.sim.time += dt
-            xu[:x_new.size] = x_new
-            self.lam = L @ xu
-            self._note_contact(self.lam, x_new, u)
+            self.x_obj = PG[m2:] @ xu         # ... and the object's alone
+            return True
+        x_new = PG @ xu
+        self.sim.take(x_new[:m2], dt, 0.0)    # (the bound cleared the stress above)
+        xu[:x_new.size] = x_new
+        self.lam = L @ xu
+        self._note_contact(self.lam, x_new, u)
         self.x_obj = x_new[m2:]
         return True
 
@@ -278,8 +277,8 @@ class ContactSimulator:
         return (piece.C @ resp.P0 + piece.D @ resp.u, piece.C @ resp.P1,
                 piece.C @ resp.P2, piece.C @ resp.W, resp.lam)
 
-    def _advance(self, x, u, dt: float) -> float:
-        """Through the pieces to the end of the step; returns its peak stress ratio."""
+    def _advance(self, x, u, dt: float) -> None:
+        """Through the pieces to the end of the step, its peak stress ratio noted."""
         cm = self.cm
         t, peak, count = 0.0, 0.0, 0
         n_inst = self.sim.engine.stress_instants(dt)
@@ -299,12 +298,11 @@ class ContactSimulator:
             if count > MAX_EVENTS:
                 self._chatter(t)
             u = self._switch(hit[1], x, u, piece)
-        self.sim.z[:2 * cm.m] = x[:2 * cm.m]
+        self.sim.take(x[:2 * cm.m], dt, peak)
         self.x_obj = x[2 * cm.m:].copy()
         piece = cm.piece(self.modes, self.holder)
         self.lam = piece.Lx @ x + piece.Lu @ u
         self._note_contact(self.lam, x, u)
-        return peak
 
     def _chatter(self, t: float):
         raise InputError([f"contact: {MAX_EVENTS} contact events in one step at "
@@ -460,9 +458,7 @@ class ContactSimulator:
         self.peak_compression = max(self.peak_compression, comp)
         if obj.crush_strain is not None and comp > obj.crush_strain:
             self.crushed = True
-        mu = obj.friction
-        used = max((abs(t) / (mu * n) for n, t in zip(N, T) if n > 0), default=0.0) \
-            if mu > 0 else 0.0
+        used = friction_share(N, T, obj.friction)
         if used > 1.0 and self.friction_used <= 1.0:
             self.slips += 1                # past Coulomb's limit: it slips out
         self.friction_used = used

@@ -9,7 +9,16 @@ import numpy as np
 
 from .law import YIELD_ONSET
 
-__all__ = ["JawContact", "ContactState", "contact_state", "penetrations"]
+__all__ = ["JawContact", "ContactState", "contact_state", "penetrations", "friction_share"]
+
+
+def friction_share(normals, tangentials, mu: float) -> float:
+    """The largest |T| / (mu N) over the jaws pressing (0 without friction or contact):
+    above 1 the grip is past Coulomb's limit."""
+    if mu <= 0:
+        return 0.0
+    return max((abs(t) / (mu * n) for n, t in zip(normals, tangentials) if n > 0),
+               default=0.0)
 
 
 @dataclass(frozen=True)
@@ -24,6 +33,12 @@ class JawContact:
     point: tuple                 # the contact point at rest [m]
     normal_dir: tuple
     tangent_dir: tuple
+
+    @property
+    def force(self) -> tuple:
+        """The force on the object from this jaw, (fx, fy) in the frame [N]."""
+        return (self.normal * self.normal_dir[0] + self.tangential * self.tangent_dir[0],
+                self.normal * self.normal_dir[1] + self.tangential * self.tangent_dir[1])
 
 
 @dataclass(frozen=True)
@@ -40,6 +55,7 @@ class ContactState:
     pressure_ratio: float        # peak contact pressure / the object's crush pressure
     jaw_yield_ratio: float       # peak contact pressure / (1.6 x the jaws' yield)
     events: int
+    friction_used: float         # the largest |T| / (mu N) over the jaws [-]
 
     @property
     def grip_force(self) -> float:
@@ -78,4 +94,6 @@ def contact_state(cs) -> ContactState | None:
     return ContactState(obj.name, tuple(cm.position + cs.x_obj[:2]),
                         tuple(cs.x_obj[2:]), cs.holder, tuple(jaws), cs.touches,
                         cs.slips, cs.crushed, comp, ratio,
-                        p / (YIELD_ONSET * cs.material.yield_strength), cs.events)
+                        p / (YIELD_ONSET * cs.material.yield_strength), cs.events,
+                        friction_share([j.normal for j in jaws], [j.tangential for j in jaws],
+                                       obj.friction))

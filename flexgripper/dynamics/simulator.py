@@ -217,6 +217,14 @@ class Simulator:
         self.time += dt
         self._note_peak(peak)
 
+    def take(self, qv, dt: float, peak: float) -> None:
+        """Continue from modal state ``qv`` = [q; v] reached over a step of dt [s] by a
+        stepper of its own (the contact's, with loads this simulator does not hold), with
+        that step's peak stress ratio."""
+        self.z[:self._m2] = qv
+        self.time += dt
+        self._note_peak(peak)
+
     def _note_peak(self, peak: float) -> None:
         if peak > self.peak_stress_ratio:
             self.peak_stress_ratio = peak

@@ -48,7 +48,7 @@ from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
 from . import diag
 from .lockstep import Gate
-from .samples import JOINT_AXES, _set, joint_names, plain_state_messages
+from .samples import JOINT_AXES, _set, joint_names, plain_state_messages, sample_map
 from .markers import MarkerTemplate
 from .topics import SIM_NODE
 
@@ -124,7 +124,8 @@ class DeviceNode:
         self.saturation_events = 0
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
-        self._state_map = self._build_state_map()
+        self._state_map = sample_map(self.engine, ctrl)
+        self._contact_map = self._contact_map_of = None
         self._markers = None              # the drawing's template, built before the loop
         if params.get("marker_rate", 0) > 0:  # starts: 10 ms once, an overrun inside it
             self._markers = MarkerTemplate(model, self.point_name, self.frame)
@@ -352,34 +353,13 @@ class DeviceNode:
 
     # ------------------------------------------------------------------ messages
     def _contact_state_map(self) -> np.ndarray:
-        """The sample's rows (as in _build_state_map) per unit contact load: their static
-        part, the columns of the contact model's output matrix (no force rows)."""
+        """The sample's rows per unit contact load (sample_map of the contact model's
+        columns), made once per placed object."""
         cm = self.sim.cm
-        if getattr(self, "_contact_map_of", None) is not cm:
-            Y = cm.Y_c[self._state_rows()]
-            nh, na = 3 * len(self.model.hinges), self.n_act
-            top = 2 * (nh + na) + nh
-            self._contact_map = np.vstack([Y[:top], np.zeros((na, Y.shape[1])), Y[top:]])
+        if self._contact_map_of is not cm:
+            self._contact_map = sample_map(self.engine, self.point_name, cm.Y_c)
             self._contact_map_of = cm
         return self._contact_map
-
-    def _state_rows(self) -> np.ndarray:
-        eng, hinges = self.engine, [h.name for h in self.model.hinges]
-        return eng.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
-                               *[("rate", h) for h in hinges], ("actuator", "vel"),
-                               *[("load", h) for h in hinges], ("pos", self.point_name))
-
-    def _build_state_map(self) -> np.ndarray:
-        """One matrix from the simulator's state to what a sample publishes, in order: the
-        joints' positions, velocities and efforts (hinge loads; the actuators' force is the
-        state's own), then point C (x, y, theta)."""
-        Y = self.engine.output_matrix[self._state_rows()]
-        hinges = self.model.hinges
-        na = self.n_act
-        force = np.zeros((na, Y.shape[1]))
-        force[:, Y.shape[1] - na:] = np.eye(na)      # the state ends with the held force
-        nh = 3 * len(hinges)
-        return np.vstack([Y[:2 * (nh + na) + nh], force, Y[2 * (nh + na) + nh:]])
 
     def _new_state_messages(self):
         js, pc = self.msgs.JointState(), self.msgs.PoseStamped()

@@ -113,7 +113,7 @@ class GraspLogic:
         dc = float(self.C @ np.linalg.solve(np.eye(self.A.shape[0]) - self.A, self.B) + self.D)
         self.C, self.D = self.C * self.jaws.K / dc, self.D * self.jaws.K / dc
         self.xp = None
-        self.phase = "idle"           # idle | approach | force | open
+        self.phase = "idle"           # idle | approach | force | release | open
         self.goal: GraspGoal | None = None
         self.estimate = 0.0           # grip force per jaw [N]
         self.f_ref = 0.0
@@ -193,43 +193,46 @@ class GraspLogic:
         """The command for this sample while a grasp phase runs; None: the node's law."""
         u_prev = self.node.last_u
         y_free = self.predict(u_prev)
-        if self.phase in ("idle", "open"):
-            if self.phase == "open" and self.goal and not self.goal.done:
-                if abs(self.gap(y) - self.goal.position) < GAP_TOLERANCE:
-                    self._count_settled(True)
-            self.estimate = (y - y_free) / self.jaws.C_cc
-            return None
         if self.phase == "release":
             return self._release_step(y, u_prev)
+        if self.phase == "force":
+            return self._force_step(y, u_prev)
+        self.estimate = (y - y_free) / self.jaws.C_cc     # the free-air model's residual
         if self.phase == "approach":
-            self.estimate = N = (y - y_free) / self.jaws.C_cc
-            goal = self.goal
-            if N > LEARN_FROM * goal.effort:
-                self._learn(N, y)           # the contact's compliance, as it is pressed
-            if N > CONTACT_AT * goal.effort:
-                self._begin_force(y, u_prev)
-            else:
-                target = self.c_of_gap(goal.position)
-                step = self.params["approach_speed"] * self.Ts / abs(self.jaws.gap_per_c)
-                self.r = max(target, self.r - step)
-                self.node.setpoint = self.r
-                if abs(self.gap(y) - goal.position) < GAP_TOLERANCE:
-                    self._count_settled(True, reached=True)
-                elif self.r == target and self.node.law.saturated:
-                    self._stuck += self.Ts
-                    if self._stuck > STUCK_TIME and not goal.done:
-                        goal.done = True
-                        where = (f"aborted: the jaws stopped at a gap of "
-                                 f"{self.gap(y) * 1e3:.4g} mm with the actuator at its limit")
-                        goal.message = (
-                            f"{where}, gripping with {N * 1e3:.4g} mN, the most it gives: "
-                            f"{goal.effort * 1e3:.4g} mN is beyond this gripper on this "
-                            f"object" if N > LEARN_FROM * CONTACT_AT * goal.effort else
-                            f"{where}, short of {goal.position * 1e3:.4g} mm and touching "
-                            f"nothing")
-                        self.phase = "idle"
-                return None
-        return self._force_step(y, u_prev)
+            return self._approach_step(y, u_prev)
+        if self.phase == "open" and self.goal and not self.goal.done and \
+                abs(self.gap(y) - self.goal.position) < GAP_TOLERANCE:
+            self._count_settled(True)
+        return None
+
+    def _approach_step(self, y: float, u_prev: float) -> float | None:
+        """Close at approach_speed in position control (None: the node's law) until the
+        estimate says contact; then the force loop's first step."""
+        N, goal = self.estimate, self.goal
+        if N > LEARN_FROM * goal.effort:
+            self._learn(N, y)           # the contact's compliance, as it is pressed
+        if N > CONTACT_AT * goal.effort:
+            self._begin_force(y, u_prev)
+            return self._force_step(y, u_prev)
+        target = self.c_of_gap(goal.position)
+        step = self.params["approach_speed"] * self.Ts / abs(self.jaws.gap_per_c)
+        self.r = max(target, self.r - step)
+        self.node.setpoint = self.r
+        if abs(self.gap(y) - goal.position) < GAP_TOLERANCE:
+            self._count_settled(True, reached=True)
+        elif self.r == target and self.node.law.saturated:
+            self._stuck += self.Ts
+            if self._stuck > STUCK_TIME and not goal.done:
+                goal.done = True
+                where = (f"aborted: the jaws stopped at a gap of {self.gap(y) * 1e3:.4g} mm "
+                         f"with the actuator at its limit")
+                goal.message = (
+                    f"{where}, gripping with {N * 1e3:.4g} mN, the most it gives: "
+                    f"{goal.effort * 1e3:.4g} mN is beyond this gripper on this object"
+                    if N > LEARN_FROM * CONTACT_AT * goal.effort else
+                    f"{where}, short of {goal.position * 1e3:.4g} mm and touching nothing")
+                self.phase = "idle"
+        return None
 
     def _release_step(self, y: float, u_prev: float) -> float | None:
         """The grip force down to zero along the raised cosine, then the position law."""

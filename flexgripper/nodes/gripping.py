@@ -104,8 +104,7 @@ class Gripping:
             w = m.WrenchStamped()
             time_from_ns(stamp_ns, out=w.header.stamp)
             w.header.frame_id = self.device.frame
-            fx = j.normal * j.normal_dir[0] + j.tangential * j.tangent_dir[0]
-            fy = j.normal * j.normal_dir[1] + j.tangential * j.tangent_dir[1]
+            fx, fy = j.force
             w.wrench.force.x, w.wrench.force.y = float(fx), float(fy)
             w.wrench.torque.z = float(j.point[0] * fy - j.point[1] * fx)
             out.append((topic, w))
@@ -153,9 +152,7 @@ class Gripping:
             arrow = marker(1 + k, m.Marker.ARROW, (0.85, 0.2, 0.1))
             a, b = m.Point(), m.Point()
             a.x, a.y = map(float, moved)
-            f = np.array([j.normal * j.normal_dir[0] + j.tangential * j.tangent_dir[0],
-                          j.normal * j.normal_dir[1] + j.tangential * j.tangent_dir[1]])
-            b.x, b.y = map(float, moved + scale * f)
+            b.x, b.y = map(float, moved + scale * np.asarray(j.force))
             arrow.points = [a, b]
             arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.03e-3, 0.08e-3, 0.1e-3
             items.append(arrow)
@@ -177,9 +174,7 @@ class Gripping:
         if st is None:
             return None
         S = self.device.msgs.DiagnosticStatus
-        used = [abs(j.tangential) / (self.sim.cm.obj.friction * j.normal)
-                if j.normal > 0 and self.sim.cm.obj.friction > 0 else 0.0 for j in st.jaws]
-        friction = max(used, default=0.0)
+        friction = st.friction_used
         if st.crushed:
             level, text = S.ERROR, f"{st.object} crushed"
         elif st.jaw_yield_ratio > 1.0:

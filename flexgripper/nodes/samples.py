@@ -6,12 +6,14 @@ from __future__ import annotations
 import math
 from array import array
 
+import numpy as np
+
 from .. import msgs as M
 from ..dynamics import CommandError
 from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 
-__all__ = ["JOINT_AXES", "joint_names", "plain_state_messages"]
+__all__ = ["JOINT_AXES", "joint_names", "plain_state_messages", "sample_map"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
@@ -64,3 +66,24 @@ def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
     _set(pose, "orientation", q)
     _set(pc, "pose", pose)
     return js, pc
+
+
+def sample_map(engine, point: str, columns=None) -> np.ndarray:
+    """One matrix to what a sample publishes, in order: the joints' positions, velocities
+    and efforts (hinge loads, then the actuators' force), then ``point`` (x, y, theta).
+
+    ``columns``: None maps the engine simulator's state z = [q; v; f] (the actuators' force
+    is the state's own); else these output-matrix columns (rows, k) of other loads, the
+    contact's (``contact.ContactModel.Y_c``), whose static part adds to the same rows and
+    to no force."""
+    hinges = [h.name for h in engine.model.hinges]
+    rows = engine.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
+                              *[("rate", h) for h in hinges], ("actuator", "vel"),
+                              *[("load", h) for h in hinges], ("pos", point))
+    Y = (engine.output_matrix if columns is None else columns)[rows]
+    na = engine.modal_input.shape[1]
+    force = np.zeros((na, Y.shape[1]))
+    if columns is None:
+        force[:, Y.shape[1] - na:] = np.eye(na)   # the state ends with the held force
+    top = 2 * (3 * len(hinges) + na) + 3 * len(hinges)
+    return np.vstack([Y[:top], force, Y[top:]])
