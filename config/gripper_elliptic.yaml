@@ -63,3 +63,12 @@ jaws:
   - {name: jaw_l, output: jaw_l, face: [[-0.075e-3, 8.9e-3], [-0.075e-3, 9.71e-3]]}
 
 damping: {model: rayleigh, ratios: [0.01, 0.01], modes: [1, 2]}
+
+# what the device's sensors read (flexgripper/sensing/spec.py gives each default and its
+# source; sim parameter sensors: ideal reads the truth): a capacitive sensor at C along x,
+# and half-bridge strain gauges at the necks of the right pivot and link
+sensors:
+  displacement: {range: 500e-6, noise_density: 0.16e-9, bandwidth: 5000.0, adc_bits: 16}
+  strain_gauges:
+    - {hinge: pivot_r, bridge: half}
+    - {hinge: link_r, bridge: half}

@@ -40,7 +40,7 @@ provenance:
   source: simulation
   mechanism: paper_gripper
   mechanism_file: gripper.yaml
-  mechanism_sha256: 742af5ed26fc55cb70469ac3d32d4cc8ae2d4a7fe1bbe5fe0d9fe2033fd72296
+  mechanism_sha256: 925e777303099aeb101452d0d51c09bfe00b4adb13545a62766c713e58dbcee1
   experiment:
     kind: prbs
     duration: 2.0
@@ -55,7 +55,7 @@ provenance:
   sampling_period: 0.0001
   simulator: flexgripper.dynamics.Engine (2 of 70 modes integrated, static correction for the rest)
   identification:
-    date: '2026-12-15T12:25:48+00:00'
+    date: '2026-12-15T16:32:57+00:00'
     order: 2
     feedthrough: false
     markov_length: 500
@@ -67,7 +67,7 @@ provenance:
     source: simulation
     mechanism: paper_gripper
     mechanism_file: gripper.yaml
-    mechanism_sha256: 742af5ed26fc55cb70469ac3d32d4cc8ae2d4a7fe1bbe5fe0d9fe2033fd72296
+    mechanism_sha256: 925e777303099aeb101452d0d51c09bfe00b4adb13545a62766c713e58dbcee1
     experiment:
       kind: prbs
       duration: 2.0

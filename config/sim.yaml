@@ -15,3 +15,5 @@
     max_frequency: 20000.0        # modes above enter through the static correction [Hz]
     full_model: false             # integrate every mode
     frame_id: gripper_base
+    sensors: modelled             # point_c_measured, strain through the mechanism's sensors; ideal: the truth
+    noise_seed: 0                 # the sensors' noise: one seed, one run

@@ -66,6 +66,8 @@ class RunLog:
     segments: list = field(default_factory=list)
     t: array = _doubles()            # point_c stamps [s]
     y: array = _doubles()            # controlled axis displacement [m]
+    tm: array = _doubles()           # point_c_measured stamps [s]
+    ym: array = _doubles()           # what the sensor reads of it [m]
     cmd_t: array = _doubles()        # force_command arrival [s]
     cmd: array = _doubles()          # force_command data [N], flat: n_act per command
     sp_t: array = _doubles()         # setpoint arrival [s]
@@ -99,6 +101,11 @@ class RunLog:
         if self.kept(t):
             self.t.append(t)
             self.y.append(y)
+
+    def measured(self, t: float, y: float) -> None:
+        if self.kept(t):
+            self.tm.append(t)
+            self.ym.append(y)
 
     def command(self, t: float, values) -> None:
         self.force_picture.add(t, values[0])
@@ -220,7 +227,8 @@ class Standalone:
         node = self.bus.node(CONTROLLER_NODE, NAMESPACE)
         self.controller_node = node
         node.subscribe("setpoint", c.on_setpoint)
-        node.subscribe("point_c", lambda m: node.publish_all(c.on_point_c(m, self.bus.now_ns)))
+        node.subscribe(params["feedback"],
+                       lambda m: node.publish_all(c.on_point_c(m, self.bus.now_ns)))
         if params["trigger"] == "timer":
             node.timer(params["control_rate"], lambda now: node.publish_all(c.on_timer(now)))
         node.timer(params["diagnostics_rate"], lambda now: node.publish_all(c.diagnostics(now)))
@@ -232,6 +240,8 @@ class Standalone:
         """What the run's log takes from each topic: topic -> f(topic, msg, now_ns)."""
         name = self.sim_node.resolve
         return {name("point_c"): self._on_point_c,
+                name("point_c_measured"): lambda _, m, now: self.log.measured(
+                    msgs.to_ns(m.header.stamp) * 1e-9, self.controlled.displacement(m.pose)),
                 name("force_command"): lambda _, m, now: self._on_command(m.data, now),
                 name("joint_command"): lambda _, m, now: self._on_command(m.effort, now),
                 name("setpoint"): self._on_setpoint, name("diagnostics"): self._on_diagnostics}

@@ -138,6 +138,12 @@ def test_the_default_closed_loop_run(tmp_path, capsys):
         # to hold the setpoint the actuator pushes at least its static force
         assert s["peak_force"] >= abs(s["to"]) / gain[0] * (1 - 1e-3)
     assert d["peak_force"] == max(s["peak_force"] for s in d["steps"])
+    # the default sensor and estimator: the resolution at rest, beside the sensor's noise
+    res, est = d["resolution"], d["estimator"]
+    assert res["samples"] >= 60 and est["kind"] == "kalman"
+    assert res["measured_rms"] == pytest.approx(est["measurement_rms"], rel=0.3)
+    assert 0 < res["rms_about_mean"] < 0.25 * res["measured_rms"]     # filtered, not read
+    assert res["rms_error"] < 1e-3 * 2e-5                  # < 0.1 % of the steps (20 um)
     assert 0 < d["peak_stress_ratio_continuous"] < 1 and not d["yielded"]
     assert max(s["sampled"]["overshoot"] for s in pid["steps"]) > \
         20 * max(s["sampled"]["overshoot"] for s in d["steps"])
@@ -188,7 +194,8 @@ def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):
     import struct
 
     png = tmp_path / "long.png"
-    argv = ["run", "--setpoints", "0.01:2e-5", "--no-pid", "--no-record", "--json"]
+    argv = ["run", "--setpoints", "0.01:2e-5", "--no-pid", "--no-record", "--json",
+            "--ideal"]   # the exact device: the same step whatever follows it
     code, out, _ = run(capsys, *argv, "--duration", "0.6", "--plot", png)
     assert code == 0
     long = json.loads(out)["designed"]["steps"][0]

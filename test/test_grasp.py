@@ -18,6 +18,7 @@ from flexgripper import msgs
 from flexgripper.cli.grasp import OPEN_GAP, PULL, run_grasp
 from flexgripper.contact import PRESETS
 from flexgripper.nodes.grasp import GAP_TOLERANCE
+from flexgripper.nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
 from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
 GRIP = 1e-3                  # [N] the grip force goal on the stiff object
@@ -45,8 +46,10 @@ class Script:
     """A closed-loop standalone run with a 1 kHz probe, stepped from the test."""
 
     def __init__(self, bag):
-        sp = sim_parameters(overrides={"marker_rate": 0.0})      # object: bead (default)
-        self.run = run = Standalone(params=sp, controller=controller_parameters(),
+        # the exact device (object: bead, the default)
+        sp = sim_parameters(overrides={"marker_rate": 0.0, **IDEAL_SIM})
+        self.run = run = Standalone(params=sp, controller=controller_parameters(
+            overrides=IDEAL_CONTROLLER),
                                     record=bag, contact=True)
         self.c, self.g, self.sim = run.controller, run.controller.grasp, run.device.sim
         self.trace = []          # (t, true grip force, estimate, phase, gap) per ms
@@ -446,8 +449,8 @@ def empty_run():
     """The closed loop with no object: open to 0.22 mm first."""
     from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
-    run = Standalone(params=sim_parameters(overrides={"marker_rate": 0.0}),
-                     controller=controller_parameters())
+    run = Standalone(params=sim_parameters(overrides={"marker_rate": 0.0, **IDEAL_SIM}),
+                     controller=controller_parameters(overrides=IDEAL_CONTROLLER))
     run.controller.on_gripper_goal(0.22e-3, 0.0)
     run.run(0.03)
     return run

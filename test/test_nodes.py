@@ -366,8 +366,12 @@ def test_diagnostics_read_back_exactly():
     s.run(0.02)
     (_, msg), = s.device.diagnostics(s.bus.now_ns)
     parts = {diag.part(name): (kv, level) for name, kv, level in diag.read(msg)}
-    assert set(parts) == {diag.STRESS, diag.ACTUATOR, diag.TIMING}
+    assert set(parts) == {diag.STRESS, diag.ACTUATOR, diag.TIMING, diag.SENSORS}
     stress, timing = parts[diag.STRESS][0], parts[diag.TIMING][0]
+    sensors = parts[diag.SENSORS][0]
+    chain = s.device.measured.instruments.displacement
+    assert diag.number(sensors, "displacement" + diag.RESOLUTION) == chain.resolution[0] > 0
+    assert sensors["displacement" + diag.OUT_OF_RANGE] == "0"
     assert diag.number(stress, diag.PEAK_SINCE_RESET) == s.device.sim.peak_stress_ratio > 0
     assert diag.number(timing, diag.SIMULATED_TIME) == s.device.sim.time
     assert stress[diag.YIELDED] == "false" and timing[diag.OVERRUNS] == "0"

@@ -106,13 +106,17 @@ def _pull(run, fy: float) -> None:
     run.command_node.publish("object_pull", m)
 
 
-def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None):
-    """One grasp of a preset object; returns (metrics dict, trace, the standalone run)."""
+def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None,
+              ideal: bool = False):
+    """One grasp of a preset object; returns (metrics dict, trace, the standalone run).
+    ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER)."""
+    from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
     from ..standalone import Standalone, controller_parameters, sim_parameters
 
     grip = GRASP_OBJECTS[obj_name] if grip is None else float(grip)
-    sp = sim_parameters(overrides={"object": obj_name, "marker_rate": 0.0})
-    cp = controller_parameters()
+    sp = sim_parameters(overrides={"object": obj_name, "marker_rate": 0.0,
+                                   **(IDEAL_SIM if ideal else {})})
+    cp = controller_parameters(overrides=IDEAL_CONTROLLER if ideal else None)
     run = Standalone(params=sp, controller=cp, record=record, contact=True)
     trace, marks = GraspTrace(), {}
     run.bus.timer(int(1e6), _schedule(run, obj_name, grip, trace, marks))
@@ -192,7 +196,8 @@ def run_scenario(args, record, check_record) -> int:
         bag = None if record is None else f"{record}_{name}"
         check_record(bag, args.overwrite)
         with Progress(f"grasp of the {name}", DURATION) as bar:
-            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar)
+            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar,
+                                    ideal=args.ideal)
         results.append((r, trace))
         if args.json:
             continue

@@ -8,18 +8,17 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from .. import interrupts
-from ..analysis.metrics import step_metrics
 from ..analysis.resim import BetweenSamples
 from ..dynamics import Engine
 from ..errors import InputError
-from ..mechanism import unit_gains
+from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
 from ..progress import Progress
 from ..standalone import RunLog, Standalone, controller_parameters, sim_parameters
 from .paths import output_file, output_folder
-from .run_plots import plot_closed_loop, plot_open_loop
+from .run_plots import plot_closed_loop
+from .run_report import closed_loop_report, print_closed_loop
 
 DESCRIPTION = """\
 Runs the simulated gripper on an in-process bus in simulated time — the same node logic,
@@ -73,6 +72,9 @@ def add_parser(sub) -> None:
     p.add_argument("--grip-force", type=float, default=None, metavar="N",
                    help="grasp: the grip force [N] (default: 1 mN bead, 20 uN cell)")
     p.add_argument("--no-pid", action="store_true", help="skip the PID comparison")
+    p.add_argument("--ideal", action="store_true",
+                   help="the exact device: the sensors read the truth (sensors: ideal) and "
+                        "the controller takes the measurement as it is (estimator: none)")
     p.add_argument("--open-loop", action="store_true", help="a force step, no controller")
     p.add_argument("--force-step", type=float, nargs="+", metavar="F", default=None,
                    help="open loop: force after the step [N], one per actuator (default 0.05)")
@@ -156,13 +158,17 @@ def run(args) -> int:
         record = None if args.open_loop else f"runs/{default_bag_name()}"
     check_record(record, args.overwrite)
     overrides = {"publish_rate": args.rate} if args.rate is not None else {}
+    if args.ideal:
+        overrides.update(IDEAL_SIM)
     params = sim_parameters(args.params, overrides)
     if args.scenario == "grasp":
         from .grasp import run_scenario
 
         return run_scenario(args, record, check_record)
     if args.open_loop:
-        return _open_loop(args, params, record)
+        from .run_open import open_loop
+
+        return open_loop(args, params, record)
     return _closed_loop(args, params, record)
 
 
@@ -171,6 +177,8 @@ def _closed_loop(args, params, record) -> int:
     cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
+    if args.ideal:
+        cov.update(IDEAL_CONTROLLER)
     cparams = controller_parameters(args.controller_params, cov)
     if params["publish_rate"] < cparams["control_rate"]:
         params = dict(params, publish_rate=cparams["control_rate"])
@@ -188,7 +196,8 @@ def _closed_loop(args, params, record) -> int:
     runs, fines = {}, {}
     designs = [("designed", cparams)]
     if not args.no_pid:
-        designs.append(("pid", dict(cparams, design="pid")))
+        # the plain baseline: on the measurement as it is
+        designs.append(("pid", dict(cparams, design="pid", estimator="none")))
     windows = _windows(setpoints, duration)
     interrupted = None
     for label, cp in designs:
@@ -239,7 +248,7 @@ def _closed_loop(args, params, record) -> int:
 def _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams, record,
                         interrupted) -> None:
     """The closed loop's report (text or JSON) and plot."""
-    report = _closed_loop_report(runs, fines, setpoints, duration, params, cparams)
+    report = closed_loop_report(runs, fines, setpoints, duration, params, cparams)
     plot = args.plot or (f"{record}.png" if record else None)
     if plot and setpoints:
         plot_closed_loop(plot, runs, report, fines)
@@ -252,7 +261,7 @@ def _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams,
     if args.json:
         print(json.dumps(report, indent=2, default=float))
     else:
-        _print_closed_loop(report)
+        print_closed_loop(report)
 
 
 #: the motion between the samples is re-simulated at this step [s], and kept for at most
@@ -273,226 +282,3 @@ def _between(s, windows, duration) -> BetweenSamples:
                          max_window=FINE_WINDOW)
     s.command_listeners.append(acc.add)
     return acc
-
-
-def _closed_loop_report(runs, fines, setpoints, duration, params, cparams) -> dict:
-    out = {"mode": "closed_loop", "duration": duration, "setpoints": setpoints,
-           "control_rate": cparams["control_rate"], "publish_rate": params["publish_rate"]}
-    for label, s in runs.items():
-        a = s.log.arrays()
-        c = s.controller
-        fine = fines[label]
-        steps = []
-        prev = cparams["initial_setpoint"]
-        for i, (t, v) in enumerate(setpoints):
-            if c.refusal(float(v)) is not None:
-                steps.append({"time": t, "from": prev, "to": v, "refused": True})
-                continue
-            start, stop = s.log.keep[i]                # the window, as between samples
-            i0, i1 = np.searchsorted(a["t"], [start, stop + 1e-12])
-            ms = step_metrics(a["t"][i0:i1], a["y"][i0:i1], t, v, start=prev,
-                              end_time=stop)
-            tf_, yf = fine.windows[i]
-            mf = step_metrics(tf_, yf, t, v, start=prev)
-            peak = s.log.segment_peak[i]
-            steps.append({"time": t, "from": prev, "to": v, "refused": False,
-                          "sampled": ms.as_dict(), "continuous": mf.as_dict(),
-                          "peak_force": peak[c.actuator] if peak else math.nan})
-            prev = v
-        rep = c.design.report
-        out[label] = {
-            "design": c.design.kind,
-            "predicted": {k: rep.get(k) for k in
-                          ("gain_margin_db", "phase_margin_deg", "gain_crossover_hz",
-                           "stability_margin", "closed_loop_bandwidth_hz",
-                           "nominal_spectral_radius", "worst_spectral_radius",
-                           "predicted_overshoot_percent", "predicted_settling_time")},
-            "steps": steps,
-            "peak_force": max(s.log.peak_force) if s.log.peak_force else math.nan,
-            "peak_stress_ratio": float(s.device.sim.peak_stress_ratio),
-            "peak_stress_ratio_continuous": fine.peak_stress_ratio,
-            "yielded": bool(s.device.sim.yielded),
-            "saturation_events": c.saturations,
-            "refused_setpoints": c.refused,
-            "real_time_factor": _real_time_factor(duration, s.wall_time),
-            "bag": str(s.bag_path) if s.bag_path else None,
-            "messages": dict(s.bus.published),
-            "logs": [list(x) for x in s.log.logs],
-        }
-    model = next(iter(runs.values())).model
-    out["first_mode_hz"] = float(model.frequencies[0])
-    out["first_mode_period"] = float(1.0 / model.frequencies[0])
-    out["mechanism"] = model.spec.name
-    return out
-
-
-def _fmt_ms(v):
-    return "   --   " if v is None else f"{v * 1e3:7.2f} "
-
-
-def _print_closed_loop(r) -> None:
-    d = r["designed"]
-    p = d["predicted"]
-    print(f"{r['mechanism']}: closed loop at {r['control_rate']:g} Hz (device publishing at "
-          f"{r['publish_rate']:g} Hz); first mode {r['first_mode_hz']:.1f} Hz, period "
-          f"{r['first_mode_period'] * 1e3:.3f} ms; control period "
-          f"{1e3 / r['control_rate']:.3f} ms")
-    print(f"controller (designed from the identified transfer function): predicted gain "
-          f"margin {p['gain_margin_db']:.1f} dB, phase margin {p['phase_margin_deg']:.1f} deg, "
-          f"closed-loop bandwidth {p['closed_loop_bandwidth_hz']:.1f} Hz, nominal settling "
-          f"{p['predicted_settling_time'] * 1e3:.1f} ms; stable over the uncertainty set "
-          f"(worst spectral radius {p['worst_spectral_radius']:.3f})")
-    for label in ("designed", "pid"):
-        if label not in r:
-            continue
-        x = r[label]
-        title = ("designed controller" if label == "designed" else
-                 "plain PID (same TF, no shaping or feedforward)")
-        print(f"\n{title}: {x['real_time_factor']:.1f} x real time")
-        print(f"  {'step [um]':>14s} | {'published samples':^44s} | "
-              f"{'between samples (re-simulated)':^30s}")
-        print(f"  {'':14s} | {'rise ms':>8s} {'overshoot':>9s} {'settle ms':>9s} "
-              f"{'ss error':>9s} {'F max N':>7s} | {'overshoot':>9s} {'settle ms':>9s}")
-        for s in x["steps"]:
-            head = f"{s['from'] * 1e6:6.1f} -> {s['to'] * 1e6:5.1f}"
-            if s["refused"]:
-                print(f"  {head:>14s} | refused by the controller (force or yield limit)")
-                continue
-            m, c = s["sampled"], s["continuous"]
-            print(f"  {head:>14s} | {_fmt_ms(m['rise_time'])} {m['overshoot']:8.2f}% "
-                  f"{_fmt_ms(m['settling_time'])} {m['steady_state_error']:8.4f}% "
-                  f"{s['peak_force']:7.4f} | {c['overshoot']:8.2f}% {_fmt_ms(c['settling_time'])}")
-        print(f"  peak force {x['peak_force']:.4f} N, peak stress ratio "
-              f"{x['peak_stress_ratio_continuous']:.3f} of yield"
-              + (" (past yield!)" if x["yielded"] else "")
-              + f", saturated {x['saturation_events']} times, refused setpoints "
-                f"{x['refused_setpoints']}")
-        _print_logs(x["logs"])
-    if d["bag"]:
-        print(f"\nrecorded {sum(d['messages'].values())} messages to {d['bag']}")
-    if r.get("plot"):
-        print(f"wrote {r['plot']}")
-
-
-# ------------------------------------------------------------------ open loop
-def _open_loop(args, params, record) -> int:
-    """A force step at --step-time and no controller: simulated, recorded and reported."""
-    duration = 0.1 if args.duration is None else args.duration
-    if not (math.isfinite(args.step_time) and 0 <= args.step_time < duration):
-        raise InputError([f"--step-time: must be in [0, duration = {duration:g}) s, got "
-                          f"{args.step_time}"])
-    s = _open_loop_standalone(args, params, record, duration)
-    f = _step_forces(args, s)
-    log = _simulate_step(s, f, args.step_time, duration, record)
-    if log is None:
-        return 130
-    report = _open_loop_report(s, log, f, args.step_time, duration)
-    name, axis = s.model.spec.controlled_output
-    if args.plot:
-        plot_open_loop(args.plot, log, report["static_target"], args.step_time,
-                       s.model.spec.name, name)
-        report["plot"] = args.plot
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        _print_open_loop(report, args.step_time, s.wall_time, name, "m" if axis < 2 else "rad")
-    return 0
-
-
-def _open_loop_standalone(args, params, record, duration) -> Standalone:
-    """The device and the recorder without a controller, keeping point C for the metrics'
-    window: FINE_WINDOW after the step (an open-loop step settles in ms)."""
-    keep = [(0.0, min(duration, args.step_time + FINE_WINDOW))]
-    return Standalone(args.mechanism, params, record=record, overwrite=args.overwrite,
-                      extra_metadata={"experiment": {"kind": "open_loop_step",
-                                                     "force": args.force_step,
-                                                     "step_time": args.step_time}},
-                      log=RunLog(keep=keep))
-
-
-def _step_forces(args, s) -> np.ndarray:
-    """The forces after the step [N], one per actuator (default 0.05 N); the run is closed
-    when their number does not match the mechanism's."""
-    f = np.asarray(args.force_step if args.force_step is not None else [0.05], dtype=float)
-    n = len(s.model.actuator_names)
-    if f.size != n:
-        s.close()
-        raise InputError([f"--force-step: the mechanism has {n} actuator(s), got {f.size} "
-                          f"value(s)"])
-    return f
-
-
-def _simulate_step(s, f, step_time, duration, record) -> RunLog | None:
-    """Run the step from zero force to ``f`` at ``step_time``; the run's log, or None when
-    interrupted (Ctrl-C or SIGTERM: the bag is finished up to there, and it says so)."""
-    s.command_at(0.0, np.zeros_like(f))
-    s.command_at(step_time, f)
-    try:
-        with Progress("simulating", duration) as bar:
-            return s.run(duration, progress=bar)
-    except KeyboardInterrupt:
-        print(f"flexgripper run: interrupted at simulated t = {s.bus.now_ns * 1e-9:.4g} s"
-              + (f"; the bag {record} is complete up to there" if record else ""),
-              file=sys.stderr)
-        return None
-    finally:
-        s.close()
-
-
-def _open_loop_report(s, log, f, step_time, duration) -> dict:
-    """The step's report: the forces requested and applied (within the actuator limits),
-    point C's static target, its step metrics, the peak stress and the run's figures."""
-    model = s.model
-    a = log.arrays()
-    name, axis = model.spec.controlled_output
-    limits = model.force_limits
-    applied = np.clip(f, limits[:, 0], limits[:, 1])
-    target = float(unit_gains(model)[name][axis] @ applied)
-    m = step_metrics(a["t"], a["y"], step_time, target, start=0.0)
-    return {
-        "mode": "open_loop", "mechanism": model.spec.name, "duration": duration,
-        "force_step": f.tolist(), "applied": applied.tolist(),
-        "static_target": target, "metrics": m.as_dict(),
-        "peak_stress_ratio": s.device.sim.peak_stress_ratio, "yielded": s.device.sim.yielded,
-        "real_time_factor": _real_time_factor(duration, s.wall_time),
-        "messages": dict(s.bus.published),
-        "bag": str(s.bag_path) if s.bag_path else None,
-        "logs": [list(x) for x in log.logs],
-    }
-
-
-def _print_open_loop(r, step_time, wall_time, point, unit) -> None:
-    """The open-loop report as text; point C's figures in ``unit``."""
-    m = r["metrics"]
-    print(f"{r['mechanism']}: open-loop force step to {r['applied']} N at "
-          f"{step_time:g} s, {r['duration']:g} s simulated in {wall_time:.3f} s "
-          f"({r['real_time_factor']:.1f} x real time)")
-    if r["applied"] != r["force_step"]:
-        print(f"  requested {r['force_step']} N: saturated to the actuator limits")
-    print(f"  point {point}: static target {r['static_target']:.4e} {unit}, final "
-          f"{m['final']:.4e} {unit}, peak {m['peak']:.4e} {unit}")
-    print(f"  rise time {_fmt_s(m['rise_time'])}, overshoot {m['overshoot']:.1f} %, 2 % "
-          f"settling {_fmt_s(m['settling_time'])}, steady-state error "
-          f"{m['steady_state_error']:.2f} %")
-    print(f"  peak stress ratio {r['peak_stress_ratio']:.3f}"
-          + ("  ** past yield: outside the linear model **" if r["yielded"] else ""))
-    _print_logs(r["logs"])
-    if r["bag"]:
-        print(f"  recorded {sum(r['messages'].values())} messages to {r['bag']}")
-    if r.get("plot"):
-        print(f"  wrote {r['plot']}")
-
-
-def _real_time_factor(duration, wall_time) -> float:
-    """Simulated time over the wall time it took (inf when too fast to measure)."""
-    return duration / wall_time if wall_time > 0 else math.inf
-
-
-def _print_logs(logs) -> None:
-    """The nodes' log messages of a run, one a line with their simulated time [s]."""
-    for t, node, level, text in logs:
-        print(f"  [{t:.4f} s] {node} {level}: {text}")
-
-
-def _fmt_s(v):
-    return "not within the run" if v is None else f"{v * 1e3:.3f} ms"

@@ -40,6 +40,9 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
     body_modes_below: 80e3             # fixed-interface body modes kept [Hz]
     jaws:                              # optional: faces an object can touch (jaws.py)
       - {name: jaw_r, output: C, face: [[x0, y0], [x1, y1]]}
+    sensors:                           # optional: flexgripper.sensing.spec (defaults there)
+      displacement: {noise_density: 0.16e-9, bandwidth: 5000.0, adc_bits: 16}
+      strain_gauges: [{hinge: pivot_r, bridge: half}]
       # a grounded elastic body is clamped along its longest free edge, or
       # bodies[i].clamp: [[x0, y0], [x1, y1]] (a piece of one of its edges)
       # damping: or {model: rayleigh, ratios: [...], frequencies: [f1, f2]} [Hz]
@@ -58,6 +61,7 @@ from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .faces import check_faces
+from ..sensing.spec import parse_sensors
 from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
 from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec,
@@ -69,7 +73,8 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
 
 _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hinge_method",
              "segments", "mass_model", "bodies", "hinges", "actuators", "outputs",
-             "controlled_output", "damping", "body_model", "body_modes_below", "jaws"}
+             "controlled_output", "damping", "body_model", "body_modes_below", "jaws",
+             "sensors"}
 
 
 _num = number
@@ -479,11 +484,12 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     if not outputs and not p:
         p.add("outputs", "at least one output point (point C) is needed")
     jaws = parse_jaws(p, data.get("jaws"), by_name, outputs, _name) if not p else ()
+    sensors = parse_sensors(p, data.get("sensors"), [h.name for h in hinges]) if not p else None
     p.raise_if_any()
     return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),
                          tuple(outputs), damping, controlled, source_text, source_path,
-                         body_model, modes_below, jaws)
+                         body_model, modes_below, jaws, sensors)
 
 
 def load_mechanism(path) -> MechanismSpec:

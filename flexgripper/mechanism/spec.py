@@ -96,6 +96,7 @@ class MechanismSpec:
     body_model: str = "rigid"    # rigid | elastic (the file's default is elastic)
     body_modes_below: float = BODY_MODES_BELOW   # fixed-interface body modes kept [Hz]
     jaws: tuple = ()             # JawSpec: faces an object can touch (mechanism/jaws.py)
+    sensors: object = None       # sensing.SensorsSpec (None: the default sensors)
 
     def body(self, name: str) -> BodySpec:
         return next(b for b in self.bodies if b.name == name)

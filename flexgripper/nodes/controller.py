@@ -74,6 +74,8 @@ class ControllerNode:
         self.refused = 0
         self.saturations = 0
         self.max_abs_error = 0.0
+        self.estimator, self.estimator_report = _estimator(model, plant, self.design, params)
+        self.y_measured = None
         self.grasp = None                 # grip-force control, with jaws (nodes.grasp)
         if model.spec.jaws:
             from .grasp import GraspLogic
@@ -126,7 +128,10 @@ class ControllerNode:
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
         self.sample_ns = to_ns(msg.header.stamp)
-        self.y = self.controlled.displacement(msg.pose)
+        self.y_measured = y = self.controlled.displacement(msg.pose)
+        if self.estimator is not None:     # the force that acted since the last sample
+            y = self.estimator.update(y, self.last_u)
+        self.y = y
         if self.params["trigger"] == "point_c":
             return self.on_timer(now_ns)
         return []
@@ -139,7 +144,7 @@ class ControllerNode:
         or with ``now_ns`` (trigger timer)."""
         if self.y is None:
             return []
-        u = self.grasp.step(self.y) if self.grasp is not None else None
+        u = self.grasp.step(self.y_measured) if self.grasp is not None else None
         if u is None:
             u = self.law.step(self.setpoint, self.y)
         stamp = self.sample_ns if self.params["trigger"] == "point_c" else now_ns
@@ -194,7 +199,9 @@ class ControllerNode:
 
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()
-        self.y = None
+        if self.estimator is not None:
+            self.estimator.reset()
+        self.y = self.y_measured = None
         return True, "controller state reset"
 
     def diagnostics(self, now_ns: int):
@@ -209,7 +216,11 @@ class ControllerNode:
             level, message = S.OK, "tracking"
         rep = self.design.report
         values = [("setpoint", self.setpoint), ("reference", self.law.y_ref),
-                  ("measurement", self.y if self.y is not None else math.nan),
+                  ("measurement", self.y_measured if self.y is not None else math.nan),
+                  ("estimate", self.y if self.y is not None else math.nan),
+                  ("estimator", self.params["estimator"]),
+                  ("estimated_disturbance", self.estimator.disturbance
+                   if self.estimator is not None else 0.0),
                   ("error", err), ("command", self.last_u),
                   ("saturated", diag.flag(self.law.saturated)),
                   (diag.SATURATION_EVENTS, float(self.saturations)),
@@ -230,3 +241,36 @@ class ControllerNode:
         st = diag.status(m, f"{CONTROLLER_NODE}: {diag.LOOP}", level, message,
                          f"flexgripper/{self.model.spec.name}", values)
         return [("diagnostics", diag.array(m, now_ns, [st]))]
+
+
+def _estimator(model, plant, design, params: dict):
+    """The running Kalman filter of ``estimator: kalman`` (None for ``none``), for the noise
+    of ``measurement_noise`` or of the mechanism's displacement sensor, checked to keep the
+    loop stable over the design's uncertainty set (refused, naming the parameter, if not).
+    Returns (running filter or None, report dict)."""
+    if params["estimator"] == "none":
+        return None, {}
+    from ..control.controller import _dense_family
+    from ..control.estimator import design_estimator, loop_radius
+    from ..control.plants import UncertaintySet
+    from ..errors import InputError
+    from ..sensing import SensorsSpec, reading_rms
+
+    rms = params["measurement_noise"]
+    if rms == 0.0:
+        d = (model.spec.sensors or SensorsSpec()).displacement
+        rms = float(reading_rms(d.noise_density, d.bandwidth, d.range, d.adc_bits))
+    dist = params["estimator_disturbance"]
+    est = design_estimator(plant, design.Ts, rms, dist)
+    unc = UncertaintySet(**design.report["uncertainty"]) if "uncertainty" in design.report \
+        else UncertaintySet()
+    worst = float(loop_radius(est, design.feedback_tf,
+                              _dense_family(plant, design.Ts, unc)[1]).max())
+    if worst >= 0.999:
+        raise InputError([f"estimator_disturbance: {dist:g} N/sqrt(s) leaves the loop "
+                          f"{'unstable' if worst >= 1 else 'barely stable'} for part of the "
+                          f"design's uncertainty set (worst closed-loop spectral radius "
+                          f"{worst:.4f}): take a smaller value (the default is 1e-05), or "
+                          f"estimator: none"])
+    return est.new(), {"measurement_rms": rms, "estimate_rms": est.error_variance(est.R) ** 0.5,
+                       "predicted_reduction": est.reduction, "worst_spectral_radius": worst}

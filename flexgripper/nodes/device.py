@@ -50,6 +50,7 @@ from . import diag
 from .lockstep import Gate
 from .samples import JOINT_AXES, _set, joint_names, plain_state_messages, sample_map
 from .markers import MarkerTemplate
+from .measured import Measurements
 from .topics import SIM_NODE
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
@@ -116,6 +117,7 @@ class DeviceNode:
         self.point_name = ctrl
         self.rest = {o.name: tuple(map(float, o.point)) for o in model.spec.outputs}
         self._rest_xy = self.rest[ctrl][:2]
+        self.measured = Measurements(model, params, msgs, self.frame, self._rest_xy)
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0
@@ -225,6 +227,7 @@ class DeviceNode:
         """std_srvs/Trigger ``~/reset``: back to the undeformed state."""
         t = self.sim.time
         self.sim.reset()
+        self.measured.reset()
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
         self._k, self._base_ns = 0, 0
@@ -238,7 +241,8 @@ class DeviceNode:
         msg = self.msgs.String()
         msg.data = yaml.dump({
             "mechanism": self.model.spec.source_text, "mechanism_path": str(mechanism_path),
-            "parameters": dict(self.params), "package_version": __version__},
+            "parameters": dict(self.params), "sensors": self.measured.instruments.describe(),
+            "package_version": __version__},
             Dumper=_BlockDumper, sort_keys=False, allow_unicode=True)
         return [("device_description", msg)]
 
@@ -307,6 +311,7 @@ class DeviceNode:
             self.gate.published(stamp, self.wall_clock())
         js, pc = self.state_messages(stamp)
         out = [("joint_states", js), ("point_c", pc)]
+        out += self.measured.messages(self.sim.time, self._values, *self._stamp)
         if self.grip is not None and self.sim.placed:
             out += self.grip.messages(stamp)
         if self.clock_mode == "simulated":
@@ -381,6 +386,7 @@ class DeviceNode:
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if not 0 <= sec < 2**31:
             time_from_ns(stamp_ns)                  # says what is wrong with the stamp
+        self._values, self._stamp = y, (sec, nanosec)
         if self._plain:
             return plain_state_messages(self.names, self.frame, self._rest_xy, y, sec, nanosec)
         js, pc = self._reuse or self._new_state_messages()
@@ -465,7 +471,9 @@ class DeviceNode:
                          (diag.CPU_PER_STEP, w.cpu / w.steps if w.steps else math.nan),
                          (diag.SIMULATED_TIME, self.sim.time)])
         self._window = _Window(wall, self.sim.time)
-        statuses = [stress, act, timing]
+        statuses = [stress, act, timing, self.measured.status(
+            lambda level, text, values: status(f"{SIM_NODE}: {diag.SENSORS}", level, text,
+                                               values))]
         if self.grip is not None:
             obj = self.grip.status(lambda part, level, text, values: status(
                 f"{SIM_NODE}: {part}", level, text, values))

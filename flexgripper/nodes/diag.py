@@ -14,7 +14,7 @@ import math
 from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
-           "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "STRESS_RATIO",
+           "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "SENSORS", "STRESS_RATIO",
            "PEAK_SINCE_RESET",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
@@ -22,7 +22,7 @@ __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
 
 # the parts of a status name "<node>: <part>"
 STRESS, ACTUATOR, TIMING, LOOP = "stress", "actuator", "timing", "loop"
-CONTACT, GRASP = "contact", "grasp"
+CONTACT, GRASP, SENSORS = "contact", "grasp", "sensors"
 # keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>_force"/"_saturated"
 STRESS_RATIO = "_stress_ratio"
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
@@ -31,6 +31,8 @@ REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mo
 LATE_COMMANDS, STALE_COMMANDS, STEPS = "late_commands", "stale_commands", "steps"
 MEAN_PERIOD, MAX_PERIOD, CPU_PER_STEP = "mean_period", "max_period", "cpu_per_step"
 SIMULATED_TIME, REFUSED_SETPOINTS = "simulated_time", "refused_setpoints"
+# sensors: per channel "<channel>" + RESOLUTION (RMS at rest), + OUT_OF_RANGE (samples)
+RESOLUTION, OUT_OF_RANGE, NOISE_SEED = "_resolution", "_out_of_range", "noise_seed"
 
 
 def flag(value: bool) -> str:

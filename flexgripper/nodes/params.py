@@ -16,7 +16,12 @@ from ..errors import InputError, Problems
 from ..validate import read_yaml
 
 __all__ = ["Param", "SIM_PARAMS", "CONTROLLER_PARAMS", "RECORDER_PARAMS", "validate", "defaults",
-           "load_param_file"]
+           "load_param_file", "IDEAL_SIM", "IDEAL_CONTROLLER"]
+
+#: the overrides that make every model of the device ideal, and the controller take the
+#: measurement as it is: the exact device (flexgripper run --ideal)
+IDEAL_SIM = {"sensors": "ideal"}
+IDEAL_CONTROLLER = {"estimator": "none"}
 
 
 @dataclass(frozen=True)
@@ -92,6 +97,13 @@ SIM_PARAMS = (
     Param("full_model", False, "integrate every mode (slower, no static correction needed)",
           read_only=True),
     Param("frame_id", "gripper_base", "frame of point_c and the markers", read_only=True),
+    Param("sensors", "modelled", "modelled: point_c_measured and strain read through the "
+                                 "sensor models of the mechanism file (sensors:, or the "
+                                 "defaults: a capacitive sensor at C, 0.16 nm/sqrt(Hz), "
+                                 "5 kHz, 16 bits); ideal: they read the truth, to the bit",
+          choices=("modelled", "ideal"), read_only=True),
+    Param("noise_seed", 0, "seed of the sensors' noise (a recording stores it: the same seed "
+                           "gives the same noise) [-]", 0, 2**31 - 1, read_only=True),
     Param("object", "bead", "the object ~/place_object puts between the jaws: a preset "
                             "(bead: 0.2 mm glass bead; cell: soft 0.2 mm cell) or its fields "
                             "as a YAML mapping, e.g. {preset: bead, friction: 0.2}"),
@@ -117,6 +129,22 @@ CONTROLLER_PARAMS = (
                                 "must publish at control_rate) or timer (the node's own timer "
                                 "at control_rate, sampling the latest point_c)",
           choices=("point_c", "timer"), read_only=True),
+    Param("feedback", "point_c_measured", "the topic the loop is closed on: "
+                                          "point_c_measured (what the device's sensor "
+                                          "reads) or point_c (the ground truth)",
+          choices=("point_c_measured", "point_c"), read_only=True),
+    Param("estimator", "kalman", "kalman: the law takes a steady-state Kalman filter's "
+                                 "estimate of point C (the identified model with a force "
+                                 "disturbance, and the sensor's noise); none: the "
+                                 "measurement itself", choices=("kalman", "none"),
+          read_only=True),
+    Param("measurement_noise", 0.0, "estimator: RMS of a reading at rest [m]; 0: the "
+                                    "mechanism file's displacement sensor's (noise over its "
+                                    "bandwidth, and the ADC)", 0.0, 1e-3, read_only=True),
+    Param("estimator_disturbance", 1e-5, "estimator: intensity of the force disturbance it "
+                                         "allows for [N/sqrt(s)]: larger follows a device "
+                                         "unlike the model sooner, smaller filters more",
+          1e-9, 10.0, read_only=True),
     Param("settling_time", 0.01, "2 % settling time the nominal step response is designed "
                                  "for [s]", 0.001, 1.0, read_only=True),
     Param("reference_time", 0.0, "duration of the shaped setpoint move [s]; 0: 80 % of "
@@ -140,8 +168,9 @@ CONTROLLER_PARAMS = (
 RECORDER_PARAMS = (
     Param("bag", "", "bag folder to write; empty: flexgripper_YYYYmmdd_HHMMSS in the "
                      "working directory", read_only=True),
-    Param("topics", ["force_command", "joint_command", "joint_states", "point_c", "markers",
-                     "diagnostics", "setpoint", "device_description"],
+    Param("topics", ["force_command", "joint_command", "joint_states", "point_c",
+                     "point_c_measured", "strain", "markers", "diagnostics", "setpoint",
+                     "device_description"],
           "topics to record, relative to the node's namespace (absolute names allowed)",
           read_only=True),
     Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none"),

@@ -13,7 +13,8 @@ from ..dynamics import CommandError
 from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 
-__all__ = ["JOINT_AXES", "joint_names", "plain_state_messages", "sample_map"]
+__all__ = ["JOINT_AXES", "joint_names", "plain_pose_stamped", "plain_state_messages",
+           "sample_map"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
@@ -33,6 +34,36 @@ def joint_names(model: Model) -> list[str]:
     return names
 
 
+def _plain_header(msg, frame: str, sec: int, nanosec: int) -> None:
+    new = object.__new__
+    stamp, header = new(M.Time), new(M.Header)
+    _set(stamp, "sec", sec)
+    _set(stamp, "nanosec", nanosec)
+    _set(header, "stamp", stamp)
+    _set(header, "frame_id", frame)
+    _set(msg, "header", header)
+
+
+def plain_pose_stamped(frame: str, x: float, y: float, qz: float, qw: float, sec: int,
+                       nanosec: int):
+    """A planar PoseStamped in flexgripper.msgs, made slot by slot (see
+    :func:`plain_state_messages`)."""
+    new = object.__new__
+    pc, pose, p, q = new(M.PoseStamped), new(M.Pose), new(M.Point), new(M.Quaternion)
+    _plain_header(pc, frame, sec, nanosec)
+    _set(p, "x", x)
+    _set(p, "y", y)
+    _set(p, "z", 0.0)
+    _set(q, "x", 0.0)
+    _set(q, "y", 0.0)
+    _set(q, "z", qz)
+    _set(q, "w", qw)
+    _set(pose, "position", p)
+    _set(pose, "orientation", q)
+    _set(pc, "pose", pose)
+    return pc
+
+
 def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
                          nanosec: int):
     """joint_states and point_c of one sample in flexgripper.msgs, made by object.__new__
@@ -40,32 +71,15 @@ def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
     (test_nodes). ``y``: positions, velocities, efforts of the joints, then point C's
     displacement (x, y, theta) from ``rest_xy``."""
     n = len(names)
-    new = object.__new__
-    js, pc = new(M.JointState), new(M.PoseStamped)
-    for msg in (js, pc):
-        stamp, header = new(M.Time), new(M.Header)
-        _set(stamp, "sec", sec)
-        _set(stamp, "nanosec", nanosec)
-        _set(header, "stamp", stamp)
-        _set(header, "frame_id", frame)
-        _set(msg, "header", header)
+    js = object.__new__(M.JointState)
+    _plain_header(js, frame, sec, nanosec)
     _set(js, "name", names)
     _set(js, "position", y[:n])
     _set(js, "velocity", y[n:2 * n])
     _set(js, "effort", y[2 * n:3 * n])
     (x0, y0), (dx, dy, th) = rest_xy, y[3 * n:]
-    pose, p, q = new(M.Pose), new(M.Point), new(M.Quaternion)
-    _set(p, "x", x0 + dx)
-    _set(p, "y", y0 + dy)
-    _set(p, "z", 0.0)
-    _set(q, "x", 0.0)
-    _set(q, "y", 0.0)
-    _set(q, "z", math.sin(0.5 * th))
-    _set(q, "w", math.cos(0.5 * th))
-    _set(pose, "position", p)
-    _set(pose, "orientation", q)
-    _set(pc, "pose", pose)
-    return js, pc
+    return js, plain_pose_stamped(frame, x0 + dx, y0 + dy, math.sin(0.5 * th),
+                                  math.cos(0.5 * th), sec, nanosec)
 
 
 def sample_map(engine, point: str, columns=None) -> np.ndarray:

@@ -7,9 +7,10 @@ QoS, and why:
   too);
 - ``joint_states``: reliable, keep last 10 — the ROS convention (joint_state_broadcaster),
   so that robot_state_publisher and ros2_control's topic-based interfaces connect;
-- ``point_c``: sensor data (best effort, keep last 5) — the 1 kHz feedback of the
-  controller, where the newest sample matters and a late one is worthless; a reliable
-  subscriber does not match it (``ros2 bag record`` adapts to what is offered);
+- ``point_c``, ``point_c_measured``, ``strain``: sensor data (best effort, keep last 5) —
+  the 1 kHz state and feedback of the controller, where the newest sample matters and a
+  late one is worthless; a reliable subscriber does not match them (``ros2 bag record``
+  adapts to what is offered);
 - ``markers``, ``diagnostics``: reliable, keep last 10 — low rate, and RViz and the
   diagnostic aggregator subscribe reliably;
 - ``device_description``: reliable, transient local, keep last 1 — latched like
@@ -38,6 +39,10 @@ TOPICS = {
     "joint_command": ("sensor_msgs/msg/JointState", "reliable", 10),
     "joint_states": ("sensor_msgs/msg/JointState", "reliable", 10),
     "point_c": ("geometry_msgs/msg/PoseStamped", "sensor_data", 5),
+    # what the device's sensors read (flexgripper.sensing): point C along the controlled
+    # axis, the other axes at rest; one strain [-] per gauged hinge, named in layout.dim[0]
+    "point_c_measured": ("geometry_msgs/msg/PoseStamped", "sensor_data", 5),
+    "strain": ("std_msgs/msg/Float64MultiArray", "sensor_data", 5),
     "markers": ("visualization_msgs/msg/MarkerArray", "reliable", 10),
     "diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable", 10),
     "setpoint": ("std_msgs/msg/Float64", "reliable", 10),

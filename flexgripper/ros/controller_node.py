@@ -82,8 +82,8 @@ class ControllerRosNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics",
                                               qos_for("diagnostics"))
         self.create_subscription(Float64, "setpoint", self._on_setpoint, qos_for("setpoint"))
-        self.create_subscription(PoseStamped, "point_c", self._on_point_c,
-                                 qos_for("point_c"))
+        fb = params["feedback"]           # point_c_measured (the sensor) or point_c
+        self.create_subscription(PoseStamped, fb, self._on_point_c, qos_for(fb))
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.action = None
         if self.logic.grasp is not None:

@@ -68,7 +68,7 @@ class SimNode(Node):
         # the tick thread gets the interpreter within 0.2 ms of its deadline, not 5 ms
         sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
         grip = self.logic.grip             # an object between the jaws (None: no jaws)
-        published = _PUBLISHED + (("/clock",) if own_clock else ())
+        published = _PUBLISHED + self.logic.measured.topics + (("/clock",) if own_clock else ())
         if grip is not None:
             published += tuple(contact_topic(j.name) for j in self.model.spec.jaws) + \
                 ("object_pose",)
