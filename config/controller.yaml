@@ -6,7 +6,7 @@
     mechanism: ""                 # empty: the installed config/gripper.yaml
     control_rate: 1000.0          # [Hz]; the design's sampling rate
     feedback: point_c_measured    # what the loop closes on: the sensor (point_c_measured) or the truth (point_c)
-    estimator: kalman             # kalman: a Kalman filter of point C from the identified model; none
+    estimator: none               # none: the measurement as it is; kalman: a Kalman filter of point C from the identified model
     measurement_noise: 0.0        # estimator: RMS of a reading [m]; 0: the mechanism's displacement sensor's
     estimator_disturbance: 1.0e-5 # estimator: force disturbance it allows for [N/sqrt(s)]
     trigger: point_c              # point_c: a step per device sample (publish_rate = control_rate); timer

@@ -138,11 +138,16 @@ def test_the_default_closed_loop_run(tmp_path, capsys):
         # to hold the setpoint the actuator pushes at least its static force
         assert s["peak_force"] >= abs(s["to"]) / gain[0] * (1 - 1e-3)
     assert d["peak_force"] == max(s["peak_force"] for s in d["steps"])
-    # the default sensor and estimator: the resolution at rest, beside the sensor's noise
-    res, est = d["resolution"], d["estimator"]
-    assert res["samples"] >= 60 and est["kind"] == "kalman"
-    assert res["measured_rms"] == pytest.approx(est["measurement_rms"], rel=0.3)
-    assert 0 < res["rms_about_mean"] < 0.25 * res["measured_rms"]     # filtered, not read
+    # the default sensor, closed on as it is: the resolution at rest, beside the sensor's
+    # own noise (its resolution: the noise over its bandwidth and its ADC's counts)
+    from flexgripper.sensing import reading_rms
+
+    res = d["resolution"]
+    sensor = model.spec.sensors.displacement
+    rms = reading_rms(sensor.noise_density, sensor.bandwidth, sensor.range, sensor.adc_bits)
+    assert res["samples"] >= 60 and d["estimator"]["kind"] == "none"
+    assert res["measured_rms"] == pytest.approx(rms, rel=0.3)
+    assert 0 < res["rms_about_mean"] < res["measured_rms"]
     assert res["rms_error"] < 1e-3 * 2e-5                  # < 0.1 % of the steps (20 um)
     assert 0 < d["peak_stress_ratio_continuous"] < 1 and not d["yielded"]
     assert max(s["sampled"]["overshoot"] for s in pid["steps"]) > \
@@ -185,6 +190,23 @@ def test_simulate_a_step_rings_at_the_first_mode_and_settles_on_the_statics(tmp_
     cross = t[first][1:][np.diff(np.sign(e)) != 0]
     period = 2 * np.median(np.diff(cross))
     assert 1 / period == pytest.approx(f * math.sqrt(1 - z * z), rel=0.02)
+
+
+def test_the_kalman_estimator_makes_the_main_job_finer_at_rest(capsys):
+    """--estimator kalman: the same steps within the spec, and point C at rest several
+    times steadier than the sensor reads it (the filter's predicted error beside it)."""
+    code, out, _ = run(capsys, "run", "--no-record", "--no-pid", "--json", "--estimator",
+                       "kalman")
+    assert code == 0
+    d = json.loads(out)["designed"]
+    for s in d["steps"]:
+        m = s["sampled"]
+        assert m["overshoot"] < 2 and m["settling_time"] < 0.01
+        assert abs(m["steady_state_error"]) < 0.1
+    res, est = d["resolution"], d["estimator"]
+    assert est["kind"] == "kalman" and est["worst_spectral_radius"] < 0.999
+    assert res["rms_about_mean"] < 0.15 * res["measured_rms"]
+    assert est["estimate_rms"] < 0.15 * est["measurement_rms"]
 
 
 def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):

@@ -14,6 +14,7 @@ from flexgripper.paths import config_path
 from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
 TS, NOISE = 1e-3, 14.35e-9
+KALMAN = {"estimator": "kalman"}
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +49,7 @@ def test_in_the_loop_at_rest_the_error_has_the_lyapunov_variance(plant):
     error at rest has the variance of the filter's error dynamics driven by the sensor's
     noise alone (error_variance), and is several times below the sensor's."""
     sp = sim_parameters(overrides={"marker_rate": 0.0, "noise_seed": 5})
-    s = Standalone(params=sp, controller=controller_parameters())
+    s = Standalone(params=sp, controller=controller_parameters(overrides=KALMAN))
     truth, est = {}, {}
     s.bus.listen(lambda t, m, now: truth.__setitem__(now, m.pose.position.x),
                  topics=["/gripper/point_c"])
@@ -69,7 +70,7 @@ def test_no_bias_when_the_device_is_stiffer_than_the_model(plant):
     up the difference, and at rest the estimate agrees with the truth (the loop holds the
     setpoint on the device, not on the model)."""
     sp = sim_parameters(overrides={"marker_rate": 0.0, "sensors": "ideal"})
-    s = Standalone(params=sp, controller=controller_parameters(),
+    s = Standalone(params=sp, controller=controller_parameters(overrides=KALMAN),
                    plant=scaled_plant(plant, gain=1.1))
     s.setpoint_at(0.0, 2e-5)
     log = s.run(1.5)
@@ -100,6 +101,6 @@ def test_a_filter_that_destabilises_is_refused_naming_the_parameter():
     with pytest.raises(InputError, match="estimator_disturbance: 0.0001 N/sqrt"):
         Standalone(params=sim_parameters(overrides={"marker_rate": 0.0}),
                    controller=controller_parameters(overrides={
-                       "estimator_disturbance": 1e-4}))
+                       **KALMAN, "estimator_disturbance": 1e-4}))
     with pytest.raises(InputError, match="must be > 0"):
         design_estimator(load_identified(config_path("identified_tf.yaml")).tf, TS, 0.0, 1e-5)

@@ -37,7 +37,10 @@ def grasps():
     each preset: name -> (metrics, trace)."""
     out = {}
     for name in ("bead", "cell"):
-        metrics, trace, _ = run_grasp(name)
+        metrics, trace, run = run_grasp(name)
+        # the noise of a gap read by the default sensor (the job's): its RMS at the jaws
+        trace.gap_noise = run.controller.grasp.jaws.gap_per_c * \
+            run.device.measured.instruments.displacement.resolution[0]
         out[name] = (metrics, trace)
     return out
 
@@ -218,7 +221,8 @@ def test_grasp_goal_stalls_on_the_object(grasps, name):
     gap = np.array(tr.gap)[np.array(tr.phase) == "force"]
     d = PRESETS[name]["diameter"]
     assert gap.min() > GOAL_GAP + 10 * GAP_TOLERANCE
-    assert 0.5 * d < gap.min() and gap.max() <= d + 1e-9      # on the object, pressing
+    # on the object, pressing (as far as the sensor's noise tells)
+    assert 0.5 * d < gap.min() and gap.max() <= d + 5 * tr.gap_noise
 
 
 def test_closing_goal_ends_stalled_holding_the_object(session):

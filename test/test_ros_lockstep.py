@@ -335,10 +335,10 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
     for s in a["steps"]:
         assert s.get("overshoot") is not None and s["overshoot"] <= 2.0, s      # [%]
         t_step = s["time"] + t0
-        # (at rest the integral action moves the force by ~1e-12 N a sample; the shaped
-        # feedforward of a 20 um step by ~1e-4 N)
+        # (at rest the loop on the sensor's noise moves the force by ~1e-6 N a sample; the
+        # shaped feedforward of a 20 um step by ~2e-3 N)
         moved = next(t for (t, f), (_, g) in zip(cmds[1:], cmds)
-                     if t > t_step and abs(f - g) > 1e-7)
+                     if t > t_step and abs(f - g) > 1e-4)
         lag = moved - t_step
         assert s["settling_time"] is not None, (s, lag, a["timing"], a["notes"])
         assert 0 <= lag < 0.02 and s["settling_time"] - lag <= 0.010 + 1e-9, (s, lag)

@@ -187,7 +187,7 @@ def test_strain_gauges_at_rest_equal_the_static_solve():
     s.run(1.0)                                     # the 1 % damped modes: at rest
     u = np.linalg.solve(model.K, model.input_matrix @ [0.05])
     ins = s.device.measured.instruments
-    got = ins.true_strain(s.device._values)
+    got = np.array(ins.true_strain(s.device._values))
     hinges = {h.name: h for h in model.hinges}
     for j, name in enumerate(ins.gauge_names):
         h = hinges[name]
@@ -247,3 +247,14 @@ def test_a_reading_beyond_the_range_warns_in_diagnostics():
     assert st.level == msg.status[0].WARN and "displacement" in st.message
     vals = {kv.key: kv.value for kv in st.values}
     assert int(vals["displacement" + diag.OUT_OF_RANGE]) > 10
+
+
+def test_resimulate_replays_the_recorded_seed_and_models(tmp_path):
+    """flexgripper analyze --resimulate: the model under the recorded commands, read by the
+    recorded sensor with the recorded seed, gives point_c_measured again to the bit."""
+    from flexgripper.analysis.replay import analyze
+
+    s, _ = _record_run(tmp_path, {"noise_seed": 11}, {}, T=0.12)
+    r = analyze(s.bag_path, resimulate=True).resimulation["sensor"]
+    assert r["seed"] == 11 and r["model"] == "modelled"
+    assert r["samples"] == 121 and r["equal"] == r["samples"]

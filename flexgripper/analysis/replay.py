@@ -57,7 +57,8 @@ __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_
 
 #: role -> the ROS type our nodes publish it with (joint_command: stamped force commands)
 ROLES = {name: TOPICS[name][0] for name in ("point_c", "force_command", "joint_command",
-                                            "setpoint", "diagnostics", "joint_states")}
+                                            "setpoint", "diagnostics", "joint_states",
+                                            "point_c_measured")}
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -445,3 +446,42 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
             "recorded_peak": scale}
         result.extras["resim"] = (data.t, data.y, y_model)
         result.extras["resim_stress"] = traj.stress[:data.n]
+        if "point_c_measured" in topics:
+            result.resimulation["sensor"] = _replayed_sensor(path, topics, model, meta, data,
+                                                             y_model, result.axis)
+
+
+def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
+    """The displacement sensor run again on the re-simulated samples with the recording's
+    seed and models (its run metadata: noise_seed, sensors; the mechanism's sensors:),
+    against what it read (point_c_measured): equal to the bit but for an ADC count that
+    round-off can flip, when the run is reproduced."""
+    from ..nodes.params import SIM_PARAMS
+    from ..nodes.pose import ControlledAxis, pose_axis
+    from ..recording import BagReader
+    from ..sensing import Instruments, SensorsSpec
+
+    params = {p.name: p.default for p in SIM_PARAMS}
+    try:
+        params.update(json.loads((meta or {}).get("parameters") or "{}"))
+    except (TypeError, ValueError):
+        pass
+    ins = Instruments(model, model.spec.sensors or SensorsSpec(), int(params["noise_seed"]),
+                      ideal=params["sensors"] == "ideal")
+    ctrl = ControlledAxis.of(model.spec)
+    origin = data.provenance["grid"]["origin"] - ctrl.rest       # the model's y: from rest
+    k_axis = AXES.index(axis.split(".")[1])
+    read = np.array([pose_axis(m.msg.pose, k_axis) for m in
+                     BagReader(path).messages(topics["point_c_measured"])])
+    n = min(read.size, y_model.size)
+    # as the device made them: the rest coordinate plus the reading
+    replay = np.array([ctrl.rest + ins.displacement.read(k * data.dt, (y_model[k] + origin,))[0]
+                       for k in range(n)])
+    diff = np.abs(read[:n] - replay)
+    ok = np.isfinite(diff)
+    diff = diff[ok]
+    q = ins.displacement.q[0]
+    return {"seed": int(params["noise_seed"]), "model": params["sensors"],
+            "samples": int(ok.sum()), "equal": int(np.count_nonzero(diff == 0)),
+            "max_difference": float(diff.max()) if diff.size else None,
+            "adc_count": q, "within_a_count": bool(diff.size and diff.max() <= q * 1.0001)}

@@ -266,7 +266,19 @@ def _resimulation_lines(a) -> list[str]:
             f"{_g(r['max_difference'], 1e6)} um ({_g(r['max_difference_of_peak'], 100)} "
             f"% of the peak), fit {_g(r['fit_nrmse_percent'], fmt='{:.4f}')} %; "
             f"model's peak stress ratio {r['model_peak_stress_ratio']:.3f} (between "
-            "samples included)"]
+            "samples included)"] + _sensor_lines(r.get("sensor"))
+
+
+def _sensor_lines(s) -> list[str]:
+    """The displacement sensor replayed with the recorded seed and models."""
+    if not s:
+        return []
+    head = f"  the sensor replayed ({s['model']}, noise seed {s['seed']}): "
+    if s["equal"] == s["samples"]:
+        return [head + f"all {s['samples']} readings of point_c_measured equal to the bit"]
+    return [head + f"{s['equal']} of {s['samples']} readings equal to the bit, the others "
+            f"within {_g(s['max_difference'], 1e9)} nm (an ADC count is "
+            f"{_g(s['adc_count'], 1e9)} nm)"]
 
 
 def _grasp_lines(a) -> list[str]:

@@ -78,8 +78,10 @@ def add_parser(sub) -> None:
                    help="for a recording (default /gripper/force_command, or the one "
                         ".../force_command topic in another namespace; a recording without "
                         "force_command messages uses .../joint_command)")
-    p.add_argument("--point-topic", default="/gripper/point_c",
-                   help="for a recording (default /gripper/point_c, likewise)")
+    p.add_argument("--point-topic", default=None,
+                   help="for a recording (default /gripper/point_c_measured, what the "
+                        "device's sensor read -- its response then part of the model -- "
+                        "when recorded, else /gripper/point_c, the ground truth; likewise)")
     p.add_argument("-o", "--output", metavar="TF.yaml", help="identified model to write")
     p.add_argument("--plot", metavar="BODE.png",
                    help="Bode plot of the identified model against the model's own response")
@@ -193,6 +195,16 @@ def _check_options(args) -> None:
     output_file("--plot", args.plot, (".png",))
 
 
+def _point_topic(source) -> str:
+    """The measurement when the recording has one, else the ground truth."""
+    from ..recording import BagReader
+
+    topics = BagReader(source).summary().topics
+    measured = [t for t in topics if t.endswith("/point_c_measured") and topics[t].count]
+    return "/gripper/point_c_measured" if "/gripper/point_c_measured" in measured else \
+        (measured[0] if len(measured) == 1 else "/gripper/point_c")
+
+
 def _from_recording(args) -> _Inputs:
     """A recording's force and point C on a uniform grid, validated on its last
     --validation fraction, compared with --mechanism or the mechanism recorded with it."""
@@ -203,7 +215,7 @@ def _from_recording(args) -> _Inputs:
     if args.noise:
         raise InputError(["--noise: is for simulated experiments; a recording has its own"])
     data = load_recording(args.source, dt=args.dt, force_topic=args.force_topic,
-                          point_topic=args.point_topic)
+                          point_topic=args.point_topic or _point_topic(args.source))
     damage = data.provenance.get("damage")
     if damage and not args.allow_damaged:
         raise InputError([f"the recording is damaged: {'; '.join(damage)}. The "

@@ -17,7 +17,7 @@ from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
 from ..progress import Progress
 from ..standalone import RunLog, Standalone, controller_parameters, sim_parameters
 from .paths import output_file, output_folder
-from .run_plots import plot_closed_loop
+from .run_plots import plot_closed_loop, plot_measured
 from .run_report import closed_loop_report, print_closed_loop
 
 DESCRIPTION = """\
@@ -72,6 +72,11 @@ def add_parser(sub) -> None:
     p.add_argument("--grip-force", type=float, default=None, metavar="N",
                    help="grasp: the grip force [N] (default: 1 mN bead, 20 uN cell)")
     p.add_argument("--no-pid", action="store_true", help="skip the PID comparison")
+    p.add_argument("--estimator", choices=("none", "kalman"), default=None,
+                   help="what the controller's law takes: the measurement as it is (none, "
+                        "the parameters' default) or a Kalman filter's estimate of point C "
+                        "(kalman: finer at rest on the identified device, slower on one "
+                        "unlike the model)")
     p.add_argument("--ideal", action="store_true",
                    help="the exact device: the sensors read the truth (sensors: ideal) and "
                         "the controller takes the measurement as it is (estimator: none)")
@@ -177,6 +182,8 @@ def _closed_loop(args, params, record) -> int:
     cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
+    if args.estimator:
+        cov["estimator"] = args.estimator
     if args.ideal:
         cov.update(IDEAL_CONTROLLER)
     cparams = controller_parameters(args.controller_params, cov)
@@ -253,6 +260,11 @@ def _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams,
     if plot and setpoints:
         plot_closed_loop(plot, runs, report, fines)
         report["plot"] = plot
+        if runs["designed"].params["sensors"] == "modelled" and \
+                len(runs["designed"].log.tm):
+            sensor_plot = str(Path(plot).with_suffix("")) + "_sensor.png"
+            plot_measured(sensor_plot, runs["designed"], report)
+            report["sensor_plot"] = sensor_plot
     if interrupted is not None:
         report["interrupted_at"] = interrupted
         print(f"flexgripper run: interrupted at simulated t = {interrupted:.4g} s; the report "

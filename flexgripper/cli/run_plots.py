@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_closed_loop", "plot_open_loop", "plot_grasp"]
+__all__ = ["plot_closed_loop", "plot_open_loop", "plot_grasp", "plot_measured"]
 
 COLORS = {"designed": "#08519c", "pid": "#cb181d"}
 NAMES = {"designed": "designed", "pid": "plain PID"}
@@ -176,4 +176,43 @@ def plot_grasp(path, results) -> None:
         ax2.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_measured(path, run, report) -> None:
+    """What the sensor read against the truth, for the designed controller's run: the first
+    step (um, top) and the hold after it (nm from the setpoint, bottom), with the
+    resolution at rest and the sensor's own RMS."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    a = run.log.arrays()
+    (t0, v), t1 = report["setpoints"][0], run.log.keep[0][1]
+    res = report["designed"]["resolution"]
+    fig, (top, low) = plt.subplots(2, 1, figsize=(8, 6.5),
+                                   gridspec_kw={"height_ratios": [1.4, 2]})
+    for ax, (lo, hi), scale, sub in ((top, (t0 - 0.002, t0 + 0.02), 1e6, 0.0),
+                                     (low, (t0 + 0.02, t1), 1e9, v)):
+        w, wm = (a["t"] >= lo) & (a["t"] <= hi), (a["tm"] >= lo) & (a["tm"] <= hi)
+        ax.plot(a["tm"][wm] * 1e3, (a["ym"][wm] - sub) * scale, ".", color="#f16913",
+                ms=3.5, label="point_c_measured (the sensor: what the loop is closed on)")
+        ax.plot(a["t"][w] * 1e3, (a["y"][w] - sub) * scale, ".-", color="#08519c", ms=3,
+                lw=0.8, label="point_c (the truth)")
+        ax.set_xlim(lo * 1e3, hi * 1e3)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=7, loc="lower right" if ax is top else "upper right")
+    top.set_ylabel("point C [um]")
+    top.set_title(f"{report['mechanism']}: the {v * 1e6:g} um step as the sensor reads it "
+                  f"and as it is", fontsize=9)
+    low.set_ylabel("from the setpoint [nm]")
+    low.set_xlabel("time [ms]")
+    est = "Kalman filter on" if report["designed"]["estimator"]["kind"] == "kalman" else \
+        "closed on the measurement"
+    low.set_title(f"at rest: point C {res['rms_about_mean'] * 1e9:.2f} nm RMS about its mean "
+                  f"(the resolution, {est}), the sensor {res['measured_rms'] * 1e9:.1f} nm "
+                  f"RMS", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
     plt.close(fig)

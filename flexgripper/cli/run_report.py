@@ -129,6 +129,8 @@ def print_closed_loop(r) -> None:
         print(f"  at rest ({res['samples']} samples, the second half of each hold): point C "
               f"{res['rms_about_mean'] * 1e9:.2f} nm RMS about its mean (the resolution), "
               f"{res['rms_error'] * 1e9:.2f} nm RMS from the setpoint; the sensor reads "
+              f"{res['measured_rms'] * 1e9:.2f} nm RMS, closed on as it is"
+              if est["kind"] == "none" else
               f"{res['measured_rms'] * 1e9:.2f} nm RMS"
               + (f"; Kalman estimator: predicted {est['estimate_rms'] * 1e9:.2f} nm of "
                  f"{est['measurement_rms'] * 1e9:.2f} nm, worst spectral radius "
@@ -143,7 +145,8 @@ def print_closed_loop(r) -> None:
     if d["bag"]:
         print(f"\nrecorded {sum(d['messages'].values())} messages to {d['bag']}")
     if r.get("plot"):
-        print(f"wrote {r['plot']}")
+        print(f"wrote {r['plot']}" + (f" and {r['sensor_plot']}" if r.get("sensor_plot")
+                                      else ""))
 
 
 def real_time_factor(duration, wall_time) -> float:

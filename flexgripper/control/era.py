@@ -52,12 +52,13 @@ import numpy as np
 from ..errors import InputError, Problems
 from .aliasing import (_continuous_poles, _frequency, alias_frequency, damped_frequency,
                        frequency_hints)
-from .experiments import ExperimentData
+from .experiments import ExperimentData, seen_input
 from .identified import (Fit, IdentificationResult, Pole, _by_frequency, _describe_source,
                          _software, plain)
 from .markov import _era_poles, _hankel_rows, markov_parameters
 from .modal_tf import _Modal
 from .refinement import _best, _Estimation, _modal, _Start
+from .uncertainty import LEVEL, parameter_intervals
 
 __all__ = ["identify", "markov_parameters", "frequency_hints", "nrmse", "METHOD"]
 
@@ -120,7 +121,7 @@ def _hint_values(p: Problems, frequency_hint) -> list:
 def _estimation(data: ExperimentData, frac: float, order, feedthrough: bool) -> _Estimation:
     """The first 1 - frac of the record, checked to hold enough varying samples to fit."""
     n_est = data.n - int(round(frac * data.n))
-    u = data.u - data.rest_force
+    u = seen_input(data, data.u - data.rest_force)
     ue, ye = u[:n_est], data.y[:n_est]
     valid = np.isfinite(ye)
     if valid.sum() < 10 * order + 20:
@@ -224,7 +225,8 @@ def _score(modal: _Modal, data: ExperimentData, est: _Estimation, val_data, frac
     est_fit = nrmse(est.ye, ysim[:est.n_est])
     n_est, y = est.n_est, data.y
     if val_data is not None:
-        yv = modal.simulate(val_data.u - val_data.rest_force, val_data.dt)
+        yv = modal.simulate(seen_input(val_data, val_data.u - val_data.rest_force),
+                            val_data.dt)
         v_fit = nrmse(val_data.y, yv)
         vdesc = ("a second experiment: " + _describe_source(val_data.provenance))
         n_val = int(np.count_nonzero(np.isfinite(val_data.y)))
@@ -361,7 +363,9 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     pairs, reals, sol, era_order = _best(est, _starts(est, h, order), hints, refine)
     modal = _modal(est, pairs, reals)
     fit = _score(modal, data, est, val_data, frac)
-    notes = (_refinement_notes(sol) + _alias_notes(modal, data.dt)
+    intervals, iv_notes = (parameter_intervals(est, pairs, reals, data.origin_samples)
+                           if refine else ({}, ()))
+    notes = (_refinement_notes(sol) + list(iv_notes) + _alias_notes(modal, data.dt)
              + _validation_notes(fit, data, est, val_data) + _coincidence_notes(modal.pairs))
     num, den = modal.polynomials()
     poles = _by_frequency(Pole.of(s) for s in modal.poles() if s.imag >= 0)
@@ -369,4 +373,4 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     return IdentificationResult(
         control.tf(num, den), int(order), modal.dc_gain, poles, fit,
         _method(hints, feedthrough, refine), data.dt, *_signals(data), prov,
-        tuple(dict.fromkeys(notes)), data, val_data, modal)
+        tuple(dict.fromkeys(notes)), data, val_data, modal, intervals, LEVEL)

@@ -78,11 +78,16 @@ class KalmanEstimator:
 
 
 class RunningEstimate:
-    """The filter's state: :meth:`update` once per sample, with the force that acted."""
+    """The filter's state: :meth:`update` once per sample, with the force that acted.
+
+    Plain floats: three states at the control rate cost a microsecond this way, several
+    through numpy's per-call overhead."""
 
     def __init__(self, design: KalmanEstimator):
         self.d = design
-        self._A, self._B, self._C, self._K = design.A, design.B, design.C, design.K
+        self._A = [list(map(float, row)) for row in design.A]
+        self._B, self._C, self._K = (list(map(float, v)) for v in (design.B, design.C,
+                                                                    design.K))
         self._noise = float(np.sqrt(design.R))
         self.reset()
 
@@ -92,19 +97,21 @@ class RunningEstimate:
     def update(self, y: float, u_before: float) -> float:
         """The estimate of the output at this sample [m], from its measurement y [m] and the
         force u_before [N] that acted since the last sample."""
+        C = self._C
         if self.x is None:                 # the first sample: at rest where it reads
-            x = np.zeros(self._A.shape[0])
-            x[:-1] = _rest_state(self.d, y / self._noise, u_before)
+            x = list(map(float, _rest_state(self.d, y / self._noise, u_before))) + [0.0]
         else:
-            x = self._A @ self.x + self._B * u_before
-        x = x + self._K * (y / self._noise - float(self._C @ x))
+            x = [sum(a * v for a, v in zip(row, self.x)) + b * u_before
+                 for row, b in zip(self._A, self._B)]
+        innovation = y / self._noise - sum(c * v for c, v in zip(C, x))
+        x = [v + k * innovation for v, k in zip(x, self._K)]
         self.x = x
-        return float(self._C @ x) * self._noise
+        return sum(c * v for c, v in zip(C, x)) * self._noise
 
     @property
     def disturbance(self) -> float:
         """The force the filter adds to the command to explain the measurements [N]."""
-        return float(self.x[-1]) * self.d.step_d if self.x is not None else 0.0
+        return self.x[-1] * self.d.step_d if self.x is not None else 0.0
 
 
 def _rest_state(d: KalmanEstimator, y: float, u: float) -> np.ndarray:

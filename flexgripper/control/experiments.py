@@ -55,6 +55,12 @@ class ExperimentData:
     output_name: str = "C.x"
     output_unit: str = "m"
     provenance: dict = field(default_factory=dict)
+    #: the sensor y was read through (a device's point_c_measured): its first-order
+    #: bandwidth [Hz] and latency [samples]; None: y is the output itself
+    sensor: tuple | None = None
+    #: the rest position y is measured from is the mean of this many noisy samples (a
+    #: recording); 0: it is exact (an experiment from rest)
+    origin_samples: int = 0
 
     def __post_init__(self):
         p = Problems("data")
@@ -228,3 +234,23 @@ def _provenance(model, eng, params: dict, dt: float) -> dict:
             "experiment": params, "sampling_period": dt,
             "simulator": f"flexgripper.dynamics.Engine ({eng.size} of {model.ndof} modes "
                          "integrated, static correction for the rest)"}
+
+
+def seen_input(data: ExperimentData, u: np.ndarray) -> np.ndarray:
+    """The force deviation ``u`` as the sensor of ``data`` sees its effect: filtered by the
+    sensor's response and delayed by its latency. Each regressor of the identification is a
+    discrete linear filter of u, and so is the sensor of their sum: the two commute, and a
+    model fitted to the filtered input is the plant's own (flexgripper.sensing.channel's
+    first-order hold, from rest)."""
+    if data.sensor is None:
+        return u
+    from scipy.signal import lfilter
+
+    from ..sensing.channel import _hold_weights
+
+    bandwidth, latency = data.sensor
+    a, b, c = _hold_weights(2 * np.pi * bandwidth * data.dt)
+    out = lfilter([c, b], [1.0, -a], u)
+    if latency:
+        out = np.concatenate([np.zeros(latency), out[:-latency]])
+    return out

@@ -91,6 +91,9 @@ class IdentificationResult:
     data: ExperimentData | None = None
     validation_data: ExperimentData | None = None
     modal: _Modal | None = field(default=None, repr=False)
+    #: name -> control.uncertainty.Interval (f1, zeta1, ..., dc_gain), at ``level``
+    intervals: dict = field(default_factory=dict)
+    level: float = 0.95
 
     @property
     def numerator(self) -> np.ndarray:
@@ -120,6 +123,12 @@ class IdentificationResult:
             kind = "pair" if p.is_pair else "real"
             lines.append(f"  pole {kind}: {p.frequency:12.6f} Hz  damping ratio "
                          f"{p.damping_ratio:.6f}")
+        if self.intervals:
+            lines.append(f"  {self.level:.0%} confidence intervals (from the fit's "
+                         f"residuals):")
+            for name, iv in self.intervals.items():
+                lines.append(f"    {name:9s} {iv.value:.8g}  +- {iv.std:.3g} (1 sigma)  "
+                             f"[{iv.low:.8g}, {iv.high:.8g}]")
         f = self.fit
         val = f"{f.validation_nrmse:.3f} %" if f.validation_nrmse is not None else "n/a"
         lines.append(f"  fit (NRMSE): validation {val} ({f.validation}), estimation "
@@ -152,6 +161,9 @@ class IdentificationResult:
             "sampling_period": float(self.sampling_period),
             "provenance": plain(self.provenance),
             "notes": list(self.notes),
+            **({"confidence": {"level": float(self.level), "from": "the fit's residuals",
+                               **{k: plain(v.to_dict()) for k, v in self.intervals.items()}}}
+               if self.intervals else {}),
         }
 
 
@@ -230,7 +242,8 @@ def save_identified(result: IdentificationResult, path, header: str | None = Non
 
 
 _TOP = ("format", "version", "input", "output", "units", "order", "numerator", "denominator",
-        "dc_gain", "poles", "fit", "method", "sampling_period", "provenance", "notes")
+        "dc_gain", "poles", "fit", "method", "sampling_period", "provenance", "notes",
+        "confidence")
 
 
 def _numbers(p: Problems, key: str, value, nonempty=True):
@@ -281,7 +294,35 @@ def load_identified(path) -> IdentificationResult:
                                 _by_frequency(poles), _fit_of(fit, vn, en), method,
                                 float(dtv), dict(inp), dict(out), dict(prov),
                                 tuple(str(n) for n in (doc.get("notes") or [])), None, None,
-                                modal)
+                                modal, *_read_confidence(doc.get("confidence"), where))
+
+
+def _read_confidence(conf, where: str):
+    """(intervals, level) of the optional ``confidence`` block."""
+    from .uncertainty import Interval
+
+    if conf is None:
+        return {}, 0.95
+    p = Problems(where)
+    if not isinstance(conf, dict):
+        p.add("confidence", f"must be a mapping, got {conf!r}")
+        p.raise_if_any()
+    level = _number(p, "confidence.level", conf.get("level"), positive=True)
+    out = {}
+    for k, v in conf.items():
+        if k in ("level", "from"):
+            continue
+        keys = ("value", "std", "low", "high")
+        if not isinstance(v, dict) or set(v) != set(keys):
+            p.add(f"confidence.{k}", f"must be a mapping of {', '.join(keys)}, got {v!r}")
+            continue
+        vals = [_number(p, f"confidence.{k}.{f}", v[f]) for f in keys]
+        if None not in vals:
+            if not vals[2] <= vals[0] <= vals[3]:
+                p.add(f"confidence.{k}", f"value {vals[0]:g} is not inside [low, high]")
+            out[k] = Interval(*vals)
+    p.raise_if_any()
+    return out, level
 
 
 def _check_header(p: Problems, doc: dict):

@@ -114,8 +114,31 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                          actuator=actuator, axis=axis, where=str(path))
     g = on_grid(rec, dt, rest_force)
     prov = _provenance(rec, g, reader)
+    sensor = _sensor(rec, reader.summary().run_metadata)
+    if sensor is not None:
+        prov["sensor"] = {"bandwidth": sensor[0], "latency": sensor[1], "note":
+                          "the displacement sensor's response is part of the fit's model"}
     return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
-                          _AXIS_UNIT[rec.axis], prov)
+                          _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples)
+
+
+def _sensor(rec: Recorded, meta: dict | None):
+    """(bandwidth [Hz], latency [samples]) of the displacement sensor when point C was read
+    from ``point_c_measured`` of a device whose sensors were modelled (run metadata)."""
+    import json
+
+    if not rec.topics["point"].endswith("point_c_measured") or rec.spec is None:
+        return None
+    try:
+        params = json.loads((meta or {}).get("parameters", "{}"))
+    except ValueError:
+        params = {}
+    if params.get("sensors", "modelled") == "ideal":
+        return None
+    from ..sensing import SensorsSpec
+
+    d = (rec.spec.sensors or SensorsSpec()).displacement
+    return float(d.bandwidth), int(d.latency)
 
 
 @dataclass(frozen=True)
@@ -262,6 +285,7 @@ class OnGrid:
     u: np.ndarray                # [N]
     rest: float                  # [N] force before the first command
     origin: float                # point C's rest position
+    origin_samples: int          # how many samples its mean is over
     command_slot: np.ndarray     # first slot each command (file order) acts over
     clock: str
     notes: list
@@ -292,7 +316,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
     rest = 0.0 if rest_force is None else float(rest_force)
     u, clock = _held_force(rec, grid, op, oc, slots, rest)
-    origin = _origin(rec, op)
+    origin, n_origin = _origin(rec, op)
     notes = []
     if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
         notes.append("the first force command precedes every point-C sample: the first "
@@ -300,7 +324,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     if rec.refused:
         notes.append(f"{rec.refused} non-finite force command(s) ignored (the device keeps "
                      "the last)")
-    return OnGrid(grid, grid.t, y - origin, u, rest, origin, slots, clock, notes)
+    return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes)
 
 
 def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple[np.ndarray, str]:
@@ -324,13 +348,15 @@ def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple[np.ndar
     return held(slots[oc], rec.force[oc], grid.n, rest), clock
 
 
-def _origin(rec: Recorded, op) -> float:
-    """Point C's rest position: its mean over the samples logged before the first command
-    (the first sample if there are none)."""
+def _origin(rec: Recorded, op) -> tuple[float, int]:
+    """(point C's rest position, the samples it is the mean of): the samples logged before
+    the first command (the first sample if there are none)."""
     tl = rec.timeline
     logs, y = tl.sample_log_ns[op], rec.y[op]
     before = logs < tl.command_log_ns.min()
-    return float(np.mean(y[before])) if np.any(before) else float(y[0])
+    if np.any(before):
+        return float(np.mean(y[before])), int(np.count_nonzero(before))
+    return float(y[0]), 1
 
 
 def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:

@@ -129,8 +129,13 @@ class ControllerNode:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
         self.sample_ns = to_ns(msg.header.stamp)
         self.y_measured = y = self.controlled.displacement(msg.pose)
-        if self.estimator is not None:     # the force that acted since the last sample
-            y = self.estimator.update(y, self.last_u)
+        if self.estimator is not None:
+            if self.grasp is not None and self.grasp.phase in ("force", "release"):
+                # pressed on an object the free-air model does not hold: the filter starts
+                # afresh once the jaws are free, and meanwhile the loop takes y as it is
+                self.estimator.reset()
+            else:                          # (with the force that acted since the last sample)
+                y = self.estimator.update(y, self.last_u)
         self.y = y
         if self.params["trigger"] == "point_c":
             return self.on_timer(now_ns)

@@ -69,7 +69,7 @@ class Measurements:
         if strain is not None:
             msg = self.msgs.Float64MultiArray()
             msg.layout = self._layout
-            _set(msg, "data", array("d", strain.tobytes()))
+            _set(msg, "data", array("d", strain))
             out.append(("strain", msg))
         return out
 

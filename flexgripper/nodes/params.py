@@ -133,11 +133,12 @@ CONTROLLER_PARAMS = (
                                           "point_c_measured (what the device's sensor "
                                           "reads) or point_c (the ground truth)",
           choices=("point_c_measured", "point_c"), read_only=True),
-    Param("estimator", "kalman", "kalman: the law takes a steady-state Kalman filter's "
-                                 "estimate of point C (the identified model with a force "
-                                 "disturbance, and the sensor's noise); none: the "
-                                 "measurement itself", choices=("kalman", "none"),
-          read_only=True),
+    Param("estimator", "none", "none: the law takes the measurement itself; kalman: a "
+                               "steady-state Kalman filter's estimate of point C (the "
+                               "identified model with a force disturbance, and the sensor's "
+                               "noise): ten times finer at rest on the identified device, "
+                               "slower and less damped on one unlike the model",
+          choices=("none", "kalman"), read_only=True),
     Param("measurement_noise", 0.0, "estimator: RMS of a reading at rest [m]; 0: the "
                                     "mechanism file's displacement sensor's (noise over its "
                                     "bandwidth, and the ADC)", 0.0, 1e-3, read_only=True),

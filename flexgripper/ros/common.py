@@ -28,13 +28,16 @@ def ros_msgs() -> SimpleNamespace:
     from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, Float64MultiArray, String
+    from std_msgs.msg import (Float64, Float64MultiArray, MultiArrayDimension,
+                              MultiArrayLayout, String)
     from visualization_msgs.msg import Marker, MarkerArray
 
     return SimpleNamespace(DiagnosticArray=DiagnosticArray, DiagnosticStatus=DiagnosticStatus,
                            KeyValue=KeyValue, Point=Point, PoseStamped=PoseStamped, Clock=Clock,
                            JointState=JointState, Float64=Float64, String=String,
-                           Float64MultiArray=Float64MultiArray, Marker=Marker,
+                           Float64MultiArray=Float64MultiArray,
+                           MultiArrayDimension=MultiArrayDimension,
+                           MultiArrayLayout=MultiArrayLayout, Marker=Marker,
                            MarkerArray=MarkerArray, WrenchStamped=WrenchStamped)
 
 

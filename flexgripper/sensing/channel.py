@@ -33,88 +33,106 @@ __all__ = ["Chain", "ou_spectrum", "reading_rms"]
 _BLOCK = 1024                 # normals drawn at once (a draw per sample costs a microsecond)
 
 
-def _hold_weights(u: np.ndarray):
+def _hold_weights(u: float) -> tuple:
     """(a, b, c) of y_k = a y_{k-1} + b x_{k-1} + c x_k: a first-order lag w_c over a step
     u = w_c dt with x linear between the samples."""
-    a = np.exp(-u)
-    one_minus_a = -np.expm1(-u)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        b = np.where(u > 1e-6, (one_minus_a - u * a) / np.where(u > 0, u, 1.0), 0.5 * u)
+    a = math.exp(-u)
+    one_minus_a = -math.expm1(-u)
+    b = (one_minus_a - u * a) / u if u > 1e-6 else 0.5 * u
     return a, b, one_minus_a - b
 
 
 class Chain:
-    """k channels of one kind of sensor (arrays of length k for each parameter)."""
+    """k channels of one kind of sensor (a value per channel for each parameter).
+
+    Plain floats channel by channel: a sample of one to three channels costs a few
+    microseconds this way, and ten times that through numpy's per-call overhead."""
 
     def __init__(self, name: str, seed: int, density, bandwidth, span, bits, latency,
                  bias, drift, ideal: bool = False):
-        def arr(v):
-            return np.asarray(v, dtype=float).reshape(-1)
+        def floats(v):
+            return [float(x) for x in np.asarray(v, dtype=float).reshape(-1)]
 
-        self.density, self.bandwidth, self.span = arr(density), arr(bandwidth), arr(span)
-        self.k = self.density.size
-        self.bits = np.asarray(bits, dtype=int).reshape(-1)
-        self.latency = int(np.max(latency)) if self.k else 0
-        self.bias, self.drift = arr(bias), arr(drift)
-        self.ideal = ideal
-        self.w = 2 * math.pi * self.bandwidth
-        self.sigma = self.density * np.sqrt(math.pi * self.bandwidth / 2.0)   # stationary
-        with np.errstate(over="ignore"):
-            self.q = np.where(self.bits > 0, self.span / np.exp2(self.bits), 0.0)
-            self.top = np.where(self.bits > 0, np.exp2(self.bits - 1) - 1, 0.0)
-        self.seed = (int(seed), zlib.crc32(name.encode()))
-        self.out_of_range = np.zeros(self.k, dtype=int)
+        self.density, self.bandwidth, self.span = floats(density), floats(bandwidth), \
+            floats(span)
+        self.k = len(self.density)
+        self.bits = [int(b) for b in np.asarray(bits, dtype=int).reshape(-1)]
         self._lat = [int(v) for v in np.broadcast_to(latency, (self.k,))]
+        self.latency = max(self._lat, default=0)
+        self.bias, self.drift = floats(bias), floats(drift)
+        self.ideal = ideal
+        self.w = [2 * math.pi * f for f in self.bandwidth]
+        self.sigma = [n * math.sqrt(math.pi * f / 2.0)                  # stationary
+                      for n, f in zip(self.density, self.bandwidth)]
+        self.q = [s / 2.0 ** b if b > 0 else 0.0 for s, b in zip(self.span, self.bits)]
+        self.top = [2.0 ** (b - 1) - 1 if b > 0 else 0.0 for b in self.bits]
+        self.seed = (int(seed), zlib.crc32(name.encode()))
+        self._out = [0] * self.k
+        self._weights = {}                # step length -> per channel (a, b, c, noise gain)
+        self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
+        self._normals, self._next = [], 0
         self.reset()
+
+    @property
+    def out_of_range(self) -> np.ndarray:
+        """Readings clipped at the range, per channel."""
+        return np.array(self._out, dtype=int)
 
     def reset(self) -> None:
         """Back to the first sample (the noise stream goes on)."""
-        if not hasattr(self, "rng"):
-            self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
-            self._normals, self._next = np.empty((0, self.k)), 0
         self.t = None
         self.s = self.x = self.e = None
         self.history = deque(maxlen=self.latency + 1)
 
-    def _normal(self) -> np.ndarray:
+    def _normal(self) -> list:
         if self._next == len(self._normals):
-            self._normals, self._next = self.rng.standard_normal((_BLOCK, self.k)), 0
+            self._normals, self._next = self.rng.standard_normal((_BLOCK, self.k)).tolist(), 0
         self._next += 1
         return self._normals[self._next - 1]
 
-    def read(self, t: float, truth) -> np.ndarray:
+    def _step_weights(self, dt: float) -> list:
+        got = self._weights.get(dt)
+        if got is None:
+            got = [_hold_weights(w * dt) + (math.sqrt(-math.expm1(-2 * w * dt)),)
+                   for w in self.w]
+            if len(self._weights) > 64:   # a jittering clock: keep the cache small
+                self._weights.clear()
+            self._weights[dt] = got
+        return got
+
+    def read(self, t: float, truth) -> list:
         """The channels' readings at time t [s] of the quantities ``truth`` (k values)."""
-        truth = np.asarray(truth, dtype=float)
         if self.ideal:
-            return truth
-        x = truth + self.bias + self.drift * t
+            return [float(v) for v in truth]
+        x = [float(v) + b + d * t for v, b, d in zip(truth, self.bias, self.drift)]
+        xi = self._normal()
         if self.t is None:                # a sensor settled on the first value
-            self.s, self.e = x, self.sigma * self._normal()
+            self.s = x
+            self.e = [g * n for g, n in zip(self.sigma, xi)]
         elif t > self.t:
-            a, b, c = _hold_weights(self.w * (t - self.t))
-            self.s = a * self.s + b * self.x + c * x
-            self.e = a * self.e + self.sigma * np.sqrt(-np.expm1(-2 * self.w * (t - self.t))) \
-                * self._normal()
+            W = self._step_weights(t - self.t)
+            self.s = [a * s + b * xp + c * xn for (a, b, c, _), s, xp, xn in
+                      zip(W, self.s, self.x, x)]
+            self.e = [a * e + g * m * n for (a, _, _, m), e, g, n in
+                      zip(W, self.e, self.sigma, xi)]
         self.t, self.x = t, x
-        value = self._convert(self.s + self.e)
+        value = [self._convert(i, s + e) for i, (s, e) in enumerate(zip(self.s, self.e))]
         self.history.append(value)
         if self.latency == 0:
             return value
-        return np.array([self.history[max(0, len(self.history) - 1 - L)][i]
-                         for i, L in enumerate(self._lat)])
+        h = self.history
+        return [h[max(0, len(h) - 1 - L)][i] for i, L in enumerate(self._lat)]
 
-    def _convert(self, y: np.ndarray) -> np.ndarray:
-        """Clip to the range and round to the ADC's counts."""
-        half = 0.5 * self.span
-        over = np.abs(y) > half
-        if over.any():
-            self.out_of_range += over
-            y = np.clip(y, -half, half)
-        quantised = self.bits > 0
-        if quantised.any():
-            code = np.clip(np.round(y / np.where(quantised, self.q, 1.0)), -self.top - 1,
-                           self.top)
-            y = np.where(quantised, code * self.q, y)
+    def _convert(self, i: int, y: float) -> float:
+        """Clip to the range and round to the ADC's counts (channel i)."""
+        half = 0.5 * self.span[i]
+        if y > half or y < -half:
+            self._out[i] += 1
+            y = half if y > 0 else -half
+        q = self.q[i]
+        if q:
+            top = self.top[i]
+            y = min(max(round(y / q), -top - 1), top) * q
         return y
 
     @property

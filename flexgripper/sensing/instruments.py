@@ -59,13 +59,13 @@ class Instruments:
         self.gauge_names = [g.hinge for g in gauges]
         order = {h.name: i for i, h in enumerate(model.hinges)}
         hinges = {h.name: h for h in model.hinges}
-        # strain per sample values: the rows of each gauge's reading in the hinge's efforts
-        self._strain_rows = np.zeros((len(gauges), 3))
-        self._strain_cols = []
-        for j, g in enumerate(gauges):
+        # per gauge: its reading per unit hinge load (Fx, Fy, Mz), and where the hinge's
+        # efforts are in a sample's values
+        self._strain = []
+        for g in gauges:
             top, bottom = _neck_rows(hinges[g.hinge].model)
-            self._strain_rows[j] = top if g.arms == 1 else 0.5 * (top - bottom)
-            self._strain_cols.append(2 * n + 3 * order[g.hinge])
+            row = top if g.arms == 1 else 0.5 * (top - bottom)
+            self._strain.append((tuple(map(float, row)), 2 * n + 3 * order[g.hinge]))
 
         def field(key):
             return [getattr(g, key) for g in gauges]
@@ -80,14 +80,14 @@ class Instruments:
         if self.strain is not None:
             self.strain.reset()
 
-    def true_strain(self, values) -> np.ndarray:
+    def true_strain(self, values) -> list:
         """The gauges' strains [-] of a sample's values (sample_map's order)."""
-        v = np.asarray(values, float)
-        return np.array([r @ v[c:c + 3] for r, c in zip(self._strain_rows, self._strain_cols)])
+        return [r0 * values[c] + r1 * values[c + 1] + r2 * values[c + 2]
+                for (r0, r1, r2), c in self._strain]
 
     def read(self, t: float, values) -> tuple:
         """(displacement reading [m or rad], strain readings or None) of a sample."""
-        d = float(self.displacement.read(t, [values[self.index]])[0])
+        d = self.displacement.read(t, (values[self.index],))[0]
         s = self.strain.read(t, self.true_strain(values)) if self.strain is not None else None
         return d, s
 
