@@ -415,9 +415,12 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
     data = load_recording(path, force_topic=topics["force_command"],
                           point_topic=topics["point_c"], axis=result.axis.split(".")[1])
     result.extras["data"] = data
-    if identify:
+    if identify:                 # from what the sensor read when it was recorded (as a bench)
+        seen = data if "point_c_measured" not in topics else load_recording(
+            path, force_topic=topics["force_command"], point_topic=topics["point_c_measured"],
+            axis=result.axis.split(".")[1])
         hints, hint_text = frequency_hints(hint, model, data.dt)
-        res = identify_tf(data, order, frequency_hint=hints)
+        res = identify_tf(seen, order, frequency_hint=hints)
         comp = compare_with_model(res, model) if model is not None else None
         result.identification = {"frequency_hint": hint_text, "result": res.to_dict(),
                                  "comparison": comp.to_dict() if comp is not None else None}

@@ -253,6 +253,17 @@ def _identification_lines(a) -> list[str]:
         lines.append(f"  against the model: first mode {frequency} % in frequency, "
                      f"{damping} % in damping; "
                      f"DC gain {_g(comp.get('dc_gain_error'), 100, '{:+.4f}')} %")
+    conf = r.get("confidence")
+    if conf:
+        def iv(name, unit, scale=1.0):
+            c = conf[name]
+            return (f"{name} {c['value'] * scale:.6g}{' ' + unit if unit else ''} +- "
+                    f"{c['std'] * scale:.2g} "
+                    f"[{c['low'] * scale:.6g}, {c['high'] * scale:.6g}]")
+        parts = [iv(k, "Hz") for k in conf if k[0] == "f" and k[1:].isdigit()] + \
+            [iv(k, "") for k in conf if k.startswith("zeta")] + [iv("dc_gain", "m/N")]
+        lines.append(f"  {conf['level']:.0%} intervals (1 sigma after +-): " + "; ".join(parts))
+    lines += [f"  note: {n}" for n in r.get("notes", []) if "residuals" in n]
     return lines
 
 
