@@ -210,7 +210,9 @@ def _gripper_with(sensors):
 
 
 @pytest.mark.parametrize("sensors, words", [
-    ({"displacement": {"range": -1e-6}}, "sensors.displacement.range: must be a span > 0"),
+    ({"displacement": {"range": -1e-6}}, "sensors.displacement.range: must be a finite span"),
+    ({"displacement": {"range": math.inf}}, "sensors.displacement.range: must be a finite"),
+    ({"displacement": {"noise_density": math.nan}}, "sensors.displacement.noise_density"),
     ({"displacement": {"adc_bits": 40}}, "sensors.displacement.adc_bits"),
     ({"displacement": {"latency": 1.5}}, "sensors.displacement.latency"),
     ({"displacement": {"bandwidth": math.inf}}, "sensors.displacement.bandwidth"),
@@ -258,3 +260,37 @@ def test_resimulate_replays_the_recorded_seed_and_models(tmp_path):
     r = analyze(s.bag_path, resimulate=True).resimulation["sensor"]
     assert r["seed"] == 11 and r["model"] == "modelled"
     assert r["samples"] == 121 and r["equal"] == r["samples"]
+
+
+def test_any_sensor_the_file_accepts_reads_finite_values_or_is_refused_by_name():
+    """Fuzzed displacement-sensor fields: each is refused naming its field, or the sensor it
+    makes reads finite values within its range for any finite truth."""
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from flexgripper.errors import Problems
+    from flexgripper.sensing.spec import parse_sensors
+
+    wild = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 40),
+                     st.sampled_from([math.inf, -math.inf, math.nan, 0.0, 1e300, 5e-324]),
+                     st.text(max_size=4), st.none(), st.booleans())
+    fields = ("range", "noise_density", "bandwidth", "adc_bits", "latency", "bias", "drift")
+
+    @settings(max_examples=300, deadline=None, derandomize=True)
+    @given(values=st.dictionaries(st.sampled_from(fields), wild, max_size=4),
+           truth=st.lists(st.floats(-1e-3, 1e-3), min_size=5, max_size=20))
+    def case(values, truth):
+        p = Problems()
+        spec = parse_sensors(p, {"displacement": values}, ["pivot_r"])
+        if p:
+            assert all(item.startswith("sensors.displacement.") for item in p.items)
+            return
+        d = spec.displacement
+        c = chain(d.noise_density, d.bandwidth, d.range, d.adc_bits, d.latency, d.bias,
+                  d.drift)
+        y = readings(c, np.arange(len(truth)) * 1e-3, truth)
+        assert np.all(np.isfinite(y)) and np.all(np.abs(y) <= d.range / 2)
+
+    del hypothesis
+    case()

@@ -46,12 +46,10 @@ from ..dynamics import CommandError, Engine
 from ..errors import InputError
 from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
-from . import diag
 from .lockstep import Gate
 from .samples import JOINT_AXES, _set, joint_names, plain_state_messages, sample_map
 from .markers import MarkerTemplate
 from .measured import Measurements
-from .topics import SIM_NODE
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
@@ -420,73 +418,11 @@ class DeviceNode:
         return out + ([("markers", grip)] if grip is not None else [])
 
     def diagnostics(self, now_ns: int):
-        """diagnostic_msgs/DiagnosticArray: stress, actuator, timing."""
-        m = self.msgs
-        S = m.DiagnosticStatus
-        stamp = self.stamp_ns(now_ns)
-        o = self.sim.outputs()
-        w = self._window
-        wall = self.wall_clock()
-        sim_dt = self.sim.time - w.sim0
-        rtf = sim_dt / (wall - w.wall0) if wall > w.wall0 else math.nan
-        self.last_rtf = rtf
-        peak = o.max_stress_ratio
-        hw = f"flexgripper/{self.model.spec.name}"
+        """diagnostic_msgs/DiagnosticArray: stress, actuator, timing, sensors (and the
+        contact's): :func:`flexgripper.nodes.device_status.diagnostics`."""
+        from .device_status import diagnostics
 
-        def status(name, level, message, values):
-            return diag.status(m, name, level, message, hw, values)
-
-        if self.sim.yielded:
-            lvl, msg = S.ERROR, (f"a hinge went past its yield strength (peak "
-                                 f"{self.sim.peak_stress_ratio:.3f} of yield since reset): "
-                                 f"outside the linear model's validity")
-        elif peak > 0.8:
-            lvl, msg = S.WARN, f"stress at {peak:.3f} of yield"
-        else:
-            lvl, msg = S.OK, f"stress at {peak:.3f} of yield"
-        stress = status(f"{SIM_NODE}: {diag.STRESS}", lvl, msg,
-                        [(h + diag.STRESS_RATIO, r) for h, r in o.stress_ratio.items()]
-                        + [(diag.PEAK_SINCE_RESET, self.sim.peak_stress_ratio),
-                           (diag.YIELDED, diag.flag(self.sim.yielded))])
-        sat = bool(o.saturated.any())
-        act = status(f"{SIM_NODE}: {diag.ACTUATOR}", S.WARN if sat or self._bad_burst else S.OK,
-                     "saturated at the force limits" if sat else
-                     ("refusing malformed commands" if self._bad_burst else "ok"),
-                     [(f"{a}_force", float(f)) for a, f in zip(self.model.actuator_names,
-                                                               o.force)]
-                     + [(f"{a}_saturated", diag.flag(s))
-                        for a, s in zip(self.model.actuator_names, o.saturated)]
-                     + [(diag.REFUSED_COMMANDS, float(self.refused)),
-                        (diag.SATURATION_EVENTS, float(self.saturation_events))])
-        timing = status(f"{SIM_NODE}: {diag.TIMING}",
-                        S.WARN if self.overruns or self._late() else S.OK,
-                        self._timing_message(rtf),
-                        [(diag.REAL_TIME_FACTOR, rtf), (diag.OVERRUNS, float(self.overruns)),
-                         (diag.STEP_MODE, self.params["step_mode"]),
-                         (diag.LATE_COMMANDS, float(self._late())),
-                         (diag.STALE_COMMANDS, float(self.gate.stale if self.gate else 0)),
-                         (diag.STEPS, float(w.steps)),
-                         (diag.MEAN_PERIOD, w.dt_sum / w.steps if w.steps else math.nan),
-                         (diag.MAX_PERIOD, w.dt_max),
-                         (diag.CPU_PER_STEP, w.cpu / w.steps if w.steps else math.nan),
-                         (diag.SIMULATED_TIME, self.sim.time)])
-        self._window = _Window(wall, self.sim.time)
-        statuses = [stress, act, timing, self.measured.status(
-            lambda level, text, values: status(f"{SIM_NODE}: {diag.SENSORS}", level, text,
-                                               values))]
-        if self.grip is not None:
-            obj = self.grip.status(lambda part, level, text, values: status(
-                f"{SIM_NODE}: {part}", level, text, values))
-            statuses += [obj] if obj is not None else []
-        return [("diagnostics", diag.array(m, stamp, statuses))]
+        return diagnostics(self, now_ns)
 
     def _late(self) -> int:
         return self.gate.late if self.gate is not None else 0
-
-    def _timing_message(self, rtf: float) -> str:
-        text = f"real-time factor {rtf:.3g}"
-        if self.gate is None:
-            return text
-        if not self.gate.started:
-            return text + "; lockstep: waiting for a first command"
-        return text + f"; lockstep, {self.gate.late} late command(s)"

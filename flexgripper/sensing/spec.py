@@ -97,9 +97,10 @@ class SensorsSpec:
 
 
 _RULES = {   # field -> (type, test, what it must be)
-    "range": (float, lambda v: v > 0, "a span > 0"),
-    "noise_density": (float, lambda v: v >= 0, "a density >= 0"),
-    "amplifier_noise": (float, lambda v: v >= 0, "a density >= 0 [V/sqrt(Hz)]"),
+    "range": (float, lambda v: 0 < v < math.inf, "a finite span > 0"),
+    "noise_density": (float, lambda v: 0 <= v < math.inf, "a finite density >= 0"),
+    "amplifier_noise": (float, lambda v: 0 <= v < math.inf, "a finite density >= 0 "
+                                                             "[V/sqrt(Hz)]"),
     "bandwidth": (float, lambda v: 0 < v < math.inf, "a finite frequency > 0 [Hz]"),
     "adc_bits": (int, lambda v: 0 <= v <= 32, "a whole number of bits in [0, 32] (0: none)"),
     "latency": (int, lambda v: 0 <= v <= 1000, "a whole number of samples in [0, 1000]"),

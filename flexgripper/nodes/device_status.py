@@ -1,0 +1,85 @@
+"""The simulated device's diagnostics (see :class:`flexgripper.nodes.device.DeviceNode`)."""
+
+from __future__ import annotations
+
+import math
+
+from . import diag
+from .topics import SIM_NODE
+
+__all__ = ["diagnostics"]
+
+
+def diagnostics(node, now_ns: int):
+    """The device's diagnostic_msgs/DiagnosticArray: stress, actuator, timing, sensors, and
+    the contact's while an object is placed (the values are the node's; its timing window
+    restarts)."""
+    from .device import _Window
+
+    m = node.msgs
+    S = m.DiagnosticStatus
+    stamp = node.stamp_ns(now_ns)
+    o = node.sim.outputs()
+    w = node._window
+    wall = node.wall_clock()
+    sim_dt = node.sim.time - w.sim0
+    rtf = sim_dt / (wall - w.wall0) if wall > w.wall0 else math.nan
+    node.last_rtf = rtf
+    peak = o.max_stress_ratio
+    hw = f"flexgripper/{node.model.spec.name}"
+
+    def status(name, level, message, values):
+        return diag.status(m, name, level, message, hw, values)
+
+    if node.sim.yielded:
+        lvl, msg = S.ERROR, (f"a hinge went past its yield strength (peak "
+                             f"{node.sim.peak_stress_ratio:.3f} of yield since reset): "
+                             f"outside the linear model's validity")
+    elif peak > 0.8:
+        lvl, msg = S.WARN, f"stress at {peak:.3f} of yield"
+    else:
+        lvl, msg = S.OK, f"stress at {peak:.3f} of yield"
+    stress = status(f"{SIM_NODE}: {diag.STRESS}", lvl, msg,
+                    [(h + diag.STRESS_RATIO, r) for h, r in o.stress_ratio.items()]
+                    + [(diag.PEAK_SINCE_RESET, node.sim.peak_stress_ratio),
+                       (diag.YIELDED, diag.flag(node.sim.yielded))])
+    sat = bool(o.saturated.any())
+    act = status(f"{SIM_NODE}: {diag.ACTUATOR}", S.WARN if sat or node._bad_burst else S.OK,
+                 "saturated at the force limits" if sat else
+                 ("refusing malformed commands" if node._bad_burst else "ok"),
+                 [(f"{a}_force", float(f)) for a, f in zip(node.model.actuator_names,
+                                                           o.force)]
+                 + [(f"{a}_saturated", diag.flag(s))
+                    for a, s in zip(node.model.actuator_names, o.saturated)]
+                 + [(diag.REFUSED_COMMANDS, float(node.refused)),
+                    (diag.SATURATION_EVENTS, float(node.saturation_events))])
+    timing = status(f"{SIM_NODE}: {diag.TIMING}",
+                    S.WARN if node.overruns or node._late() else S.OK,
+                    _timing_message(node, rtf),
+                    [(diag.REAL_TIME_FACTOR, rtf), (diag.OVERRUNS, float(node.overruns)),
+                     (diag.STEP_MODE, node.params["step_mode"]),
+                     (diag.LATE_COMMANDS, float(node._late())),
+                     (diag.STALE_COMMANDS, float(node.gate.stale if node.gate else 0)),
+                     (diag.STEPS, float(w.steps)),
+                     (diag.MEAN_PERIOD, w.dt_sum / w.steps if w.steps else math.nan),
+                     (diag.MAX_PERIOD, w.dt_max),
+                     (diag.CPU_PER_STEP, w.cpu / w.steps if w.steps else math.nan),
+                     (diag.SIMULATED_TIME, node.sim.time)])
+    node._window = _Window(wall, node.sim.time)
+    statuses = [stress, act, timing, node.measured.status(
+        lambda level, text, values: status(f"{SIM_NODE}: {diag.SENSORS}", level, text,
+                                           values))]
+    if node.grip is not None:
+        obj = node.grip.status(lambda part, level, text, values: status(
+            f"{SIM_NODE}: {part}", level, text, values))
+        statuses += [obj] if obj is not None else []
+    return [("diagnostics", diag.array(m, stamp, statuses))]
+
+
+def _timing_message(node, rtf: float) -> str:
+    text = f"real-time factor {rtf:.3g}"
+    if node.gate is None:
+        return text
+    if not node.gate.started:
+        return text + "; lockstep: waiting for a first command"
+    return text + f"; lockstep, {node.gate.late} late command(s)"
