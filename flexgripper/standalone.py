@@ -157,12 +157,14 @@ class Standalone:
         self.model = load_model(self.mechanism_path)
         self.bus = Bus()
         self.log = RunLog() if log is None else log
-        self.command_listeners = []        # f(time [s], forces): every command applied
+        self.command_listeners = []        # f(time [s], forces): every force applied
         self.device = DeviceNode(self.model, self.params, msgs,
                                  log=lambda lvl, txt: self._log(SIM_NODE, lvl, txt),
                                  clock_mode="external")
         node = self.bus.node(SIM_NODE, NAMESPACE)
         self.sim_node = node
+        if self.device.driver is not None:  # the forces as the driver holds them, when
+            self.device.on_applied.append(self._on_applied)   # it holds them
         node.subscribe("force_command",
                        lambda m: self.device.on_force_command(m, self.bus.now_ns))
         node.subscribe("joint_command",
@@ -254,8 +256,13 @@ class Standalone:
         if len(vals) == self._n_act and all(map(math.isfinite, vals)):  # (others: refused)
             t = now_ns * 1e-9
             self.log.command(t, vals)
-            for f in self.command_listeners:
-                f(t, vals)
+            if self.device.driver is None:  # (else: _on_applied)
+                for f in self.command_listeners:
+                    f(t, vals)
+
+    def _on_applied(self, t: float, forces) -> None:
+        for f in self.command_listeners:
+            f(t, forces)
 
     def _on_setpoint(self, topic, msg, now_ns) -> None:
         self.log.sp_t.append(now_ns * 1e-9)

@@ -16,7 +16,7 @@ from flexgripper.analysis.replay import Envelope, analyze
 from flexgripper.cli import main
 from flexgripper.errors import InputError
 from flexgripper.recording import BagWriter
-from flexgripper.standalone import Standalone, controller_parameters
+from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
 T0 = 1_700_000_000_000_000_000
 
@@ -513,8 +513,9 @@ def test_a_windowed_run_log_keeps_what_the_metrics_need_and_pictures_the_rest():
 
     windows = [(0.01, 0.03), (0.05, 0.07), (0.09, 0.11)]
 
-    def one(log):
-        s = Standalone(controller=controller_parameters(), log=log)
+    def one(log):       # (the driver ideal: the log's commands are the forces held)
+        s = Standalone(params=sim_parameters(overrides={"actuators": "ideal"}),
+                       controller=controller_parameters(), log=log)
         for t, v in SETPOINTS:
             s.setpoint_at(t, v)
         live = BetweenSamples(Engine.build(s.model), END, windows, 1e-5, bins=300)

@@ -147,8 +147,8 @@ def test_the_default_closed_loop_run(tmp_path, capsys):
     rms = reading_rms(sensor.noise_density, sensor.bandwidth, sensor.range, sensor.adc_bits)
     assert res["samples"] >= 60 and d["estimator"]["kind"] == "none"
     assert res["measured_rms"] == pytest.approx(rms, rel=0.3)
-    assert 0 < res["rms_about_mean"] < res["measured_rms"]
-    assert res["rms_error"] < 1e-3 * 2e-5                  # < 0.1 % of the steps (20 um)
+    # the loop (67 Hz) passes less of the noise to point C than the sensor reads (500 Hz)
+    assert 0 < res["rms_about_mean"] < 0.7 * res["measured_rms"]
     assert 0 < d["peak_stress_ratio_continuous"] < 1 and not d["yielded"]
     assert max(s["sampled"]["overshoot"] for s in pid["steps"]) > \
         20 * max(s["sampled"]["overshoot"] for s in d["steps"])

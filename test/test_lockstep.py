@@ -35,7 +35,8 @@ class Wall:
 
 def lockstep_device(model, **over):
     wall, logs = Wall(), []
-    node = DeviceNode(model, validate({"step_mode": "lockstep", **over}, SIM_PARAMS), msgs,
+    node = DeviceNode(model, validate({"step_mode": "lockstep", "actuators": "ideal", **over},
+                                      SIM_PARAMS), msgs,
                       log=lambda lvl, txt: logs.append((lvl, txt)), clock_mode="simulated",
                       wall_clock=wall)
     return node, wall, logs
@@ -272,7 +273,8 @@ def test_stamped_commands_are_placed_by_their_stamps_not_their_arrival(tmp_path)
     from flexgripper.recording import BagWriter
     from flexgripper.standalone import controller_parameters, sim_parameters
 
-    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}),
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep",
+                                                      "actuators": "ideal"}),
                      controller=controller_parameters(overrides={"command_topic":
                                                                  "joint_command"}))
     seen = []

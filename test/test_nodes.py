@@ -21,8 +21,9 @@ def model():
 
 
 def device(model, **over):
+    """The exact device (its force driver ideal: commands held as they come)."""
     logs = []
-    params = validate(over, SIM_PARAMS)
+    params = validate({"actuators": "ideal", **over}, SIM_PARAMS)
     node = DeviceNode(model, params, msgs, log=lambda lvl, txt: logs.append((lvl, txt)))
     return node, logs
 
@@ -313,7 +314,7 @@ def test_standalone_is_deterministic():
 def test_fixed_steps_make_an_exact_sampled_loop_whatever_the_timer_does(model):
     """step_mode fixed: one period per tick however late it comes, and a command acts from
     the tick before it arrived -- what the same loop gives on exact ticks."""
-    params = validate({"step_mode": "fixed"}, SIM_PARAMS)
+    params = validate({"step_mode": "fixed", "actuators": "ideal"}, SIM_PARAMS)
     late = DeviceNode(model, params, msgs, log=lambda *a: None, clock_mode="simulated")
     exact, _ = device(model)
     rng = np.random.default_rng(4)

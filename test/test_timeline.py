@@ -58,9 +58,15 @@ def test_a_standalone_run_has_one_timeline(closed_loop):
     # zero-order hold: the force the device held from t_k to t_k+1 is the command it had
     # at t_k (the controller's reply to sample k), which is what identification holds there
     held = log["cmd"][np.searchsorted(log["cmd_t"], log["t"] + 1e-9, side="right") - 1, 0]
-    np.testing.assert_array_equal(data.u, held)
     g = on_grid(rec)
-    np.testing.assert_array_equal(g.u, data.u)
+    np.testing.assert_array_equal(g.u, held)
+    # load_recording holds it as the device's driver did: on the 16-bit DAC's levels
+    from flexgripper.actuation import Driver, DriverSpec
+
+    levels = Driver([(0.0, 0.5)], DriverSpec()).level
+    np.testing.assert_array_equal(data.u, [levels([f])[0] for f in held])
+    assert data.provenance["driver"]["dac_bits"] == 16
+    assert np.max(np.abs(data.u - held)) <= 0.5 * 0.5 / (2 ** 16 - 1) * (1 + 1e-9)
     np.testing.assert_array_equal(g.command_slot, np.arange(tl.command_t.size))
 
 

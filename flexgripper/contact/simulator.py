@@ -93,6 +93,12 @@ class ContactSimulator:
     def set_force(self, force):
         return self.sim.set_force(force)
 
+    def check_force(self, force):
+        return self.sim.check_force(force)
+
+    def hold(self, applied, saturated) -> None:
+        self.sim.hold(applied, saturated)
+
     def reset(self) -> None:
         self.sim.reset()
         if self.cm is not None:

@@ -114,6 +114,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                          actuator=actuator, axis=axis, where=str(path))
     g = on_grid(rec, dt, rest_force)
     prov = _provenance(rec, g, reader)
+    g = _driven(rec, g, reader.summary().run_metadata, prov)
     sensor = _sensor(rec, reader.summary().run_metadata)
     if sensor is not None:
         prov["sensor"] = {"bandwidth": sensor[0], "latency": sensor[1], "note":
@@ -122,18 +123,48 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                           _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples)
 
 
+def _params(meta: dict | None) -> dict:
+    import json
+
+    try:
+        return json.loads((meta or {}).get("parameters", "{}"))
+    except ValueError:
+        return {}
+
+
+def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
+    """The force as the device's driver held it, when the run metadata say its actuators
+    were modelled: each command within the actuator's limits and on its DAC's levels, and
+    acting its latency later (by whole samples; a fraction of one is noted)."""
+    import dataclasses
+
+    from ..actuation import Driver, DriverSpec
+
+    if rec.spec is None or _params(meta).get("actuators", "ideal") == "ideal":
+        return g
+    spec = rec.spec.driver or DriverSpec()
+    act = [a.name for a in rec.spec.actuators].index(rec.act_name) \
+        if rec.act_name in [a.name for a in rec.spec.actuators] else 0
+    lo, hi = rec.spec.actuators[act].force_min, rec.spec.actuators[act].force_max
+    driver = Driver([(lo, hi)], spec)
+    u = np.array([driver.level([min(max(f, lo), hi)])[0] for f in g.u])
+    shift = spec.latency / g.grid.dt
+    n = int(round(shift))
+    if n:
+        u = np.concatenate([np.full(n, u[0]), u[:-n]])
+    prov["driver"] = {**spec.to_dict(), "note": "the force as the driver held it"}
+    if abs(shift - n) > 1e-6:
+        prov["notes"].append(f"the driver's latency ({spec.latency:g} s) is not a whole "
+                             f"number of samples: the force is placed {n} sample(s) late")
+    return dataclasses.replace(g, u=u)
+
+
 def _sensor(rec: Recorded, meta: dict | None):
     """(bandwidth [Hz], latency [samples]) of the displacement sensor when point C was read
     from ``point_c_measured`` of a device whose sensors were modelled (run metadata)."""
-    import json
-
     if not rec.topics["point"].endswith("point_c_measured") or rec.spec is None:
         return None
-    try:
-        params = json.loads((meta or {}).get("parameters", "{}"))
-    except ValueError:
-        params = {}
-    if params.get("sensors", "modelled") == "ideal":
+    if _params(meta).get("sensors", "modelled") == "ideal":
         return None
     from ..sensing import SensorsSpec
 

@@ -128,6 +128,20 @@ class Simulator:
             status = self._set_listed(force)
             if status is not None:
                 return status
+        status = self.check_force(force)
+        self.hold(status.applied, status.saturated)
+        return CommandStatus(status.requested, status.applied.copy(), status.saturated.copy())
+
+    def check_force(self, force) -> CommandStatus:
+        """What :meth:`set_force` would hold, without holding it (a refusal counts)."""
+        if type(force) in (list, tuple, array.array) and len(force) == self.command.size:
+            try:
+                f = [float(x) for x in force]
+            except (TypeError, ValueError):
+                f = None
+            if f is not None and all(map(math.isfinite, f)):     # (no array work)
+                applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
+                return CommandStatus(f, applied, [a != x for a, x in zip(applied, f)])
         names = self.engine.model.actuator_names
         try:
             f = np.asarray(force, dtype=float).reshape(-1)
@@ -143,10 +157,14 @@ class Simulator:
             raise CommandError([f"force: must be finite, got {f.tolist()}; keeping "
                                 f"{self.command.tolist()} N"])
         applied = np.clip(f, self._limits[:, 0], self._limits[:, 1])
-        self.saturated = applied != f
-        self.command = applied
-        self.z[2 * self._m:] = applied
-        return CommandStatus(f, applied.copy(), self.saturated.copy())
+        return CommandStatus(f, applied, applied != f)
+
+    def hold(self, applied, saturated) -> None:
+        """Hold forces already within the limits (a checked command, or what a driver made
+        of it) [N], with the saturation the command had."""
+        self.command = np.array(applied, dtype=float)
+        self.saturated = np.array(saturated, dtype=bool)
+        self.z[self._m2:] = self.command
 
     def _set_listed(self, force) -> CommandStatus | None:
         """set_force of a list of finite numbers of the right length; None for anything

@@ -40,6 +40,7 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
     body_modes_below: 80e3             # fixed-interface body modes kept [Hz]
     jaws:                              # optional: faces an object can touch (jaws.py)
       - {name: jaw_r, output: C, face: [[x0, y0], [x1, y1]]}
+    driver: {dac_bits: 16, latency: 0.0}  # optional: flexgripper.actuation
     sensors:                           # optional: flexgripper.sensing.spec (defaults there)
       displacement: {noise_density: 0.16e-9, bandwidth: 5000.0, adc_bits: 16}
       strain_gauges: [{hinge: pivot_r, bridge: half}]
@@ -61,6 +62,7 @@ from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
 from .faces import check_faces
+from ..actuation import parse_driver
 from ..sensing.spec import parse_sensors
 from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
@@ -74,7 +76,7 @@ __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
 _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hinge_method",
              "segments", "mass_model", "bodies", "hinges", "actuators", "outputs",
              "controlled_output", "damping", "body_model", "body_modes_below", "jaws",
-             "sensors"}
+             "sensors", "driver"}
 
 
 _num = number
@@ -485,11 +487,12 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
         p.add("outputs", "at least one output point (point C) is needed")
     jaws = parse_jaws(p, data.get("jaws"), by_name, outputs, _name) if not p else ()
     sensors = parse_sensors(p, data.get("sensors"), [h.name for h in hinges]) if not p else None
+    driver = parse_driver(p, data.get("driver"))
     p.raise_if_any()
     return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),
                          tuple(outputs), damping, controlled, source_text, source_path,
-                         body_model, modes_below, jaws, sensors)
+                         body_model, modes_below, jaws, sensors, driver)
 
 
 def load_mechanism(path) -> MechanismSpec:

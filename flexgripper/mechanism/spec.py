@@ -97,6 +97,7 @@ class MechanismSpec:
     body_modes_below: float = BODY_MODES_BELOW   # fixed-interface body modes kept [Hz]
     jaws: tuple = ()             # JawSpec: faces an object can touch (mechanism/jaws.py)
     sensors: object = None       # sensing.SensorsSpec (None: the default sensors)
+    driver: object = None        # actuation.DriverSpec (None: the default force driver)
 
     def body(self, name: str) -> BodySpec:
         return next(b for b in self.bodies if b.name == name)

@@ -75,6 +75,12 @@ class ControllerNode:
         self.saturations = 0
         self.max_abs_error = 0.0
         self.estimator, self.estimator_report = _estimator(model, plant, self.design, params)
+        self._levels = None               # the DAC of the device's driver, for the estimator
+        if self.estimator is not None:
+            from ..actuation import Driver, DriverSpec
+
+            self._levels = Driver([self.u_limits], model.spec.driver or DriverSpec())
+        self._held = 0.0
         self.y_measured = None
         self.grasp = None                 # grip-force control, with jaws (nodes.grasp)
         if model.spec.jaws:
@@ -135,7 +141,7 @@ class ControllerNode:
                 # afresh once the jaws are free, and meanwhile the loop takes y as it is
                 self.estimator.reset()
             else:                          # (with the force that acted since the last sample)
-                y = self.estimator.update(y, self.last_u)
+                y = self.estimator.update(y, self._held)
         self.y = y
         if self.params["trigger"] == "point_c":
             return self.on_timer(now_ns)
@@ -160,6 +166,8 @@ class ControllerNode:
             self.saturations += 1
         self.max_abs_error = max(self.max_abs_error, abs(self.law.y_ref - self.y))
         self.last_u = u
+        # the force the device's driver will hold for it: on its DAC's levels (the file's)
+        self._held = self._levels.level([u])[0] if self._levels is not None else u
         data = [0.0] * self.n_act
         data[self.actuator] = float(u)
         if self.params["command_topic"] == "joint_command":

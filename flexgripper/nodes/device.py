@@ -42,6 +42,7 @@ import yaml
 
 from .. import __version__
 from .. import msgs as _our_msgs
+from ..actuation import Driver, DriverSpec
 from ..dynamics import CommandError, Engine
 from ..errors import InputError
 from ..mechanism.assembly import Model
@@ -116,6 +117,9 @@ class DeviceNode:
         self.rest = {o.name: tuple(map(float, o.point)) for o in model.spec.outputs}
         self._rest_xy = self.rest[ctrl][:2]
         self.measured = Measurements(model, params, msgs, self.frame, self._rest_xy)
+        self.driver = None if params["actuators"] == "ideal" else \
+            Driver(model.force_limits, model.spec.driver or DriverSpec())
+        self.on_applied = []              # f(time [s], forces [N]): each force the driver holds
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0
@@ -202,7 +206,15 @@ class DeviceNode:
 
     def _apply(self, forces) -> bool:
         try:
-            status = self.sim.set_force(forces)
+            if self.driver is None:
+                status = self.sim.set_force(forces)
+            else:                          # through the driver: its levels, when it is due
+                status = self.sim.check_force(forces)
+                levels = self.driver.level(status.applied)
+                if self.driver.latency == 0.0:
+                    self._hold(levels, status.saturated)
+                else:
+                    self.driver.send(self.sim.time, levels, status.saturated)
         except CommandError as exc:
             self._refuse(exc)
             return False
@@ -210,9 +222,21 @@ class DeviceNode:
             self.log("info", f"good command again after {self._bad_burst} malformed force "
                              f"commands in a row")
         self._bad_burst = 0
-        if True in status.saturated.tolist():
+        if True in list(status.saturated):
             self.saturation_events += 1
         return True
+
+    def _drive(self, end: float) -> None:
+        """Step to each change of the driver's force due before ``end`` and hold it there."""
+        for t, forces, saturated in self.driver.due(end):
+            if t > self.sim.time:
+                self._integrate(t - self.sim.time)
+            self._hold(forces, saturated)
+
+    def _hold(self, forces: list, saturated) -> None:
+        self.sim.hold(forces, saturated)
+        for f in self.on_applied:
+            f(self.sim.time, forces)
 
     def _refuse(self, exc: CommandError) -> None:
         self.refused += 1
@@ -226,6 +250,8 @@ class DeviceNode:
         t = self.sim.time
         self.sim.reset()
         self.measured.reset()
+        if self.driver is not None:
+            self.driver.reset()
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
         self._k, self._base_ns = 0, 0
@@ -240,6 +266,7 @@ class DeviceNode:
         msg.data = yaml.dump({
             "mechanism": self.model.spec.source_text, "mechanism_path": str(mechanism_path),
             "parameters": dict(self.params), "sensors": self.measured.instruments.describe(),
+            "driver": (self.model.spec.driver or DriverSpec()).to_dict(),
             "package_version": __version__},
             Dumper=_BlockDumper, sort_keys=False, allow_unicode=True)
         return [("device_description", msg)]
@@ -329,6 +356,15 @@ class DeviceNode:
                 self.overruns += 1
 
     def _step(self, dt: float) -> None:
+        if self.driver is not None and self.driver.pending:
+            end = self.sim.time + dt
+            self._drive(end)
+            dt = end - self.sim.time
+            if dt <= 0.0:
+                return
+        self._integrate(dt)
+
+    def _integrate(self, dt: float) -> None:
         c0 = _time.perf_counter()
         try:
             self.sim.step(dt)

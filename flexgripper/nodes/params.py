@@ -20,7 +20,7 @@ __all__ = ["Param", "SIM_PARAMS", "CONTROLLER_PARAMS", "RECORDER_PARAMS", "valid
 
 #: the overrides that make every model of the device ideal, and the controller take the
 #: measurement as it is: the exact device (flexgripper run --ideal)
-IDEAL_SIM = {"sensors": "ideal"}
+IDEAL_SIM = {"sensors": "ideal", "actuators": "ideal"}
 IDEAL_CONTROLLER = {"estimator": "none"}
 
 
@@ -101,6 +101,10 @@ SIM_PARAMS = (
                                  "sensor models of the mechanism file (sensors:, or the "
                                  "defaults: a capacitive sensor at C, 0.16 nm/sqrt(Hz), "
                                  "5 kHz, 16 bits); ideal: they read the truth, to the bit",
+          choices=("modelled", "ideal"), read_only=True),
+    Param("actuators", "modelled", "modelled: each command goes through the force driver "
+                                   "of the mechanism file (driver:, or the default 16-bit "
+                                   "DAC with no latency); ideal: held as it comes, to the bit",
           choices=("modelled", "ideal"), read_only=True),
     Param("noise_seed", 0, "seed of the sensors' noise (a recording stores it: the same seed "
                            "gives the same noise) [-]", 0, 2**31 - 1, read_only=True),

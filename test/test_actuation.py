@@ -1,0 +1,98 @@
+"""The force driver: the DAC's levels, the latency against a command sent that much later,
+the recording replayed through the driver, and bad fields refused by name."""
+
+import numpy as np
+import pytest
+import yaml
+
+from flexgripper.actuation import Driver, DriverSpec
+from flexgripper.errors import InputError
+from flexgripper.mechanism.description import parse_mechanism
+from flexgripper.paths import config_path
+from flexgripper.standalone import Standalone, sim_parameters
+
+COUNT = 0.5 / (2 ** 16 - 1)           # the default 16-bit DAC over the piezo's [0, 0.5] N
+
+
+def gripper_with(tmp_path, driver) -> str:
+    doc = yaml.safe_load(config_path("gripper.yaml").read_text())
+    doc["driver"] = driver
+    path = tmp_path / "driven.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+def efforts(mechanism, over, commands, T):
+    """The piezo's effort in joint_states and point C's x at each sample."""
+    s = Standalone(mechanism, params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                               "sensors": "ideal", **over}))
+    got = []
+    s.bus.listen(lambda topic, m, now: got.append((topic, m)),
+                 topics=["/gripper/joint_states", "/gripper/point_c"])
+    for t, f in commands:
+        s.command_at(t, [f])
+    s.run(T)
+    js = [m.effort[-1] for topic, m in got if topic.endswith("joint_states")]
+    pc = [m.pose.position.x for topic, m in got if topic.endswith("point_c")]
+    return np.array(js), np.array(pc)
+
+
+def test_the_dac_holds_each_force_on_its_levels():
+    """Every force the device holds is a whole number of counts, the nearest to the
+    command; the commands' own values come back with actuators: ideal."""
+    rng = np.random.default_rng(3)
+    commands = [(k * 1e-3, float(f)) for k, f in enumerate(rng.uniform(0, 0.05, 30))]
+    held, _ = efforts(None, {}, commands, 0.0305)
+    exact, _ = efforts(None, {"actuators": "ideal"}, commands, 0.0305)
+    counts = held / COUNT
+    assert np.max(np.abs(counts - np.round(counts))) < 1e-6
+    assert np.max(np.abs(held - exact)) <= 0.5 * COUNT * (1 + 1e-9)
+    assert np.count_nonzero(held != exact) > 25
+    assert Driver([(0.0, 0.5)], DriverSpec()).counts == [pytest.approx(7.63e-6, rel=1e-3)]
+
+
+def test_a_latency_is_the_command_sent_that_much_later(tmp_path):
+    """A 0.3 ms driver latency: point C moves exactly as the exact device's does when each
+    command is sent 0.3 ms later (no DAC here, so the forces are the same)."""
+    mech = gripper_with(tmp_path, {"dac_bits": 0, "latency": 3e-4})
+    commands = [(0.002, 0.03), (0.0105, 0.01), (0.0123, 0.04)]
+    _, late = efforts(mech, {}, commands, 0.03)
+    _, sent_later = efforts(mech, {"actuators": "ideal"},
+                            [(t + 3e-4, f) for t, f in commands], 0.03)
+    _, on_time = efforts(mech, {"actuators": "ideal"}, commands, 0.03)
+    assert np.max(np.abs(late - sent_later)) < 1e-12 * np.max(np.abs(late - late[0]))
+    assert np.max(np.abs(late - on_time)) > 1e-7        # (it does move the response)
+
+
+def test_a_recording_is_replayed_through_its_driver(tmp_path):
+    """analyze --resimulate and identification take the force as the driver held it: on
+    its DAC's levels and a whole sample late, the recording re-simulates to round-off."""
+    from flexgripper.analysis.replay import analyze
+    from flexgripper.standalone import controller_parameters
+
+    mech = gripper_with(tmp_path, {"dac_bits": 12, "latency": 1e-3})
+    s = Standalone(mech, params=sim_parameters(overrides={"marker_rate": 0.0}),
+                   controller=controller_parameters(), record=tmp_path / "bag")
+    s.setpoint_at(0.01, 2e-5)
+    s.run(0.06)
+    s.close()
+    r = analyze(tmp_path / "bag", resimulate=True)
+    assert r.resimulation["max_difference_of_peak"] < 1e-9
+    assert r.extras["data"].provenance["driver"] == {
+        "dac_bits": 12, "latency": 1e-3, "note": "the force as the driver held it"}
+
+
+@pytest.mark.parametrize("driver, words", [
+    ({"dac_bits": 40}, "driver.dac_bits: must be a whole number of bits in [0, 32]"),
+    ({"dac_bits": 12.5}, "driver.dac_bits"),
+    ({"latency": -1e-3}, "driver.latency: must be a delay in [0, 1] s"),
+    ({"latency": "soon"}, "driver.latency"),
+    ({"bandwidth": 1e3}, "driver.bandwidth: is not a field"),
+    ([16], "driver: must be a mapping"),
+])
+def test_bad_driver_fields_are_refused_by_name(driver, words):
+    doc = yaml.safe_load(config_path("gripper.yaml").read_text())
+    doc["driver"] = driver
+    with pytest.raises(InputError) as e:
+        parse_mechanism(doc)
+    assert words in str(e.value)
