@@ -207,6 +207,10 @@ def test_the_kalman_estimator_makes_the_main_job_finer_at_rest(capsys):
     assert est["kind"] == "kalman" and est["worst_spectral_radius"] < 0.999
     assert res["rms_about_mean"] < 0.15 * res["measured_rms"]
     assert est["estimate_rms"] < 0.15 * est["measurement_rms"]
+    code, out, _ = run(capsys, "run", "--no-record", "--no-pid", "--estimator", "kalman")
+    line = next(x for x in out.splitlines() if "at rest (" in x)
+    assert f"point C {res['rms_about_mean'] * 1e9:.2f} nm RMS about its mean" in line
+    assert f"Kalman estimator: predicted {est['estimate_rms'] * 1e9:.2f} nm" in line
 
 
 def test_a_long_run_plots_its_steps_and_the_whole_run(tmp_path, capsys):

@@ -103,7 +103,8 @@ def bus_lockstep_samples(forces):
     sends force k stamped with sample k: [(stamp, x)] of samples 0..N."""
     from flexgripper.standalone import Standalone, sim_parameters
 
-    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}))
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep",
+                                                      "actuators": "ideal"}))
     client = run.bus.node("client", "gripper")
     got = []
 
@@ -138,15 +139,16 @@ def stop(proc):
 
 
 def test_lockstep_sim_node_equals_the_exported_model_for_an_independent_client(ros, tmp_path):
-    """``sim_node -p step_mode:=lockstep`` as its own process, and a plain rclpy client
-    answering every sample: the exact ZOH of the exported model, stamps 1 ms apart."""
+    """``sim_node -p step_mode:=lockstep`` as its own process (its force driver ideal), and
+    a plain rclpy client answering every sample: the exact ZOH of the exported model,
+    stamps 1 ms apart."""
     from flexgripper.mechanism import load_model
     from flexgripper.paths import config_path
 
     context, add = ros
     forces = np.random.default_rng(11).uniform(0.0, 0.06, 400)
     client = Client(context, add, forces)
-    proc = sim_process("step_mode:=lockstep")
+    proc = sim_process("step_mode:=lockstep", "actuators:=ideal")   # forces held as sent
     try:
         assert wait_for(lambda: len(client.samples) > len(forces), 60.0), \
             f"{len(client.samples)} samples"
@@ -176,7 +178,8 @@ def test_unstamped_commands_answer_and_timeouts_step_with_the_held_force(ros):
 
     context, add = ros
     sim = add(SimNode(context=context, parameter_overrides=[
-        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=0.2)]))
+        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=0.2),
+        Parameter("actuators", value="ideal")]))          # the exact device: forces as sent
     client = Client(context, add, [0.03] * 20, topic="force_command")
     assert wait_for(lambda: len(client.samples) >= 21, 20.0)
     assert sim.logic.gate.late == 0
@@ -197,7 +200,8 @@ def test_stale_and_malformed_stamped_commands_under_rclpy(ros):
 
     context, add = ros
     sim = add(SimNode(context=context, parameter_overrides=[
-        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=5.0)]))
+        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=5.0),
+        Parameter("actuators", value="ideal")]))
     client = Client(context, add, [0.02] * 3)
     assert wait_for(lambda: len(client.samples) == 4, 20.0)
     time.sleep(0.2)

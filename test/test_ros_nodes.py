@@ -47,7 +47,8 @@ def test_sim_node_command_in_state_out_reset_and_bad_commands(ros):
     from flexgripper.ros.sim_node import SimNode
 
     context, add = ros
-    sim = add(SimNode(context=context))
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("actuators", value="ideal")]))             # the forces held as sent
     node, got, pub = probe(context, add)
     assert wait_for(lambda: len(got["pc"]) > 10)
     js = got["js"][-1]

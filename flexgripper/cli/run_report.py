@@ -126,16 +126,14 @@ def print_closed_loop(r) -> None:
                   f"{_fmt_ms(m['settling_time'])} {m['steady_state_error']:8.4f}% "
                   f"{s['peak_force']:7.4f} | {c['overshoot']:8.2f}% {_fmt_ms(c['settling_time'])}")
         res, est = x["resolution"], x["estimator"]
+        tail = (", closed on as it is" if est["kind"] == "none" else
+                f"; Kalman estimator: predicted {est['estimate_rms'] * 1e9:.2f} nm of "
+                f"{est['measurement_rms'] * 1e9:.2f} nm, worst spectral radius "
+                f"{est['worst_spectral_radius']:.3f} over the uncertainty set")
         print(f"  at rest ({res['samples']} samples, the second half of each hold): point C "
               f"{res['rms_about_mean'] * 1e9:.2f} nm RMS about its mean (the resolution), "
               f"{res['rms_error'] * 1e9:.2f} nm RMS from the setpoint; the sensor reads "
-              f"{res['measured_rms'] * 1e9:.2f} nm RMS, closed on as it is"
-              if est["kind"] == "none" else
-              f"{res['measured_rms'] * 1e9:.2f} nm RMS"
-              + (f"; Kalman estimator: predicted {est['estimate_rms'] * 1e9:.2f} nm of "
-                 f"{est['measurement_rms'] * 1e9:.2f} nm, worst spectral radius "
-                 f"{est['worst_spectral_radius']:.3f} over the uncertainty set"
-                 if est["kind"] == "kalman" else ""))
+              f"{res['measured_rms'] * 1e9:.2f} nm RMS" + tail)
         print(f"  peak force {x['peak_force']:.4f} N, peak stress ratio "
               f"{x['peak_stress_ratio_continuous']:.3f} of yield"
               + (" (past yield!)" if x["yielded"] else "")
