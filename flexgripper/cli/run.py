@@ -78,8 +78,9 @@ def add_parser(sub) -> None:
                         "(kalman: finer at rest on the identified device, slower on one "
                         "unlike the model)")
     p.add_argument("--ideal", action="store_true",
-                   help="the exact device: the sensors read the truth (sensors: ideal) and "
-                        "the controller takes the measurement as it is (estimator: none)")
+                   help="the exact device: the sensors read the truth and the driver holds "
+                        "each command as it comes (sensors, actuators: ideal), and the "
+                        "controller takes the measurement as it is (estimator: none)")
     p.add_argument("--open-loop", action="store_true", help="a force step, no controller")
     p.add_argument("--force-step", type=float, nargs="+", metavar="F", default=None,
                    help="open loop: force after the step [N], one per actuator (default 0.05)")
