@@ -222,7 +222,7 @@ class ControllerNode:
         S = m.DiagnosticStatus
         err = (self.law.y_ref - self.y) if self.y is not None else math.nan
         if self.y is None:
-            level, message = S.WARN, "no point_c measurement yet"
+            level, message = S.WARN, f"no sample on {self.params['feedback']} yet"
         elif self.law.saturated:
             level, message = S.WARN, "force command saturated"
         else:
