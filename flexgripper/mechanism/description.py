@@ -56,14 +56,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..actuation import parse_driver
 from ..errors import InputError, Problems
 from ..hinge.model import METHODS
 from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
-from ..validate import LENGTH_RANGE, MAX_SEGMENTS, number, read_yaml
-from .faces import check_faces
-from ..actuation import parse_driver
 from ..sensing.spec import parse_sensors
+from ..validate import MAX_SEGMENTS, number, read_yaml
+from .faces import check_faces
+from .fields import entries, listed, vec, within_reach
 from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
 from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec,
@@ -80,70 +81,6 @@ _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hin
 
 
 _num = number
-
-
-def _vec(p: Problems, path: str, value, unit=False):
-    if value is None:
-        p.add(path, "is required")
-        return None
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        p.add(path, f"must be a pair [x, y] of numbers, got {value!r}")
-        return None
-    if v.shape != (2,):
-        p.add(path, f"must be a pair [x, y], got {value!r}")
-        return None
-    if not np.all(np.isfinite(v)):
-        p.add(path, f"must be finite, got {value!r}")
-        return None
-    if unit:
-        n = float(np.hypot(*v))
-        if n == 0.0:
-            p.add(path, "must not be the zero vector")
-            return None
-        v = v / n
-    elif not _within_reach(p, path, v):
-        return None
-    return v
-
-
-def _within_reach(p: Problems, path: str, points) -> bool:
-    """Coordinates [m] of a flexure mechanism lie within LENGTH_RANGE's 1 m of the origin
-    (beyond it a slip of units, and the geometry's products overflow)."""
-    reach = LENGTH_RANGE[1]
-    far = float(np.abs(points).max())
-    if far > reach:
-        p.add(path, f"coordinates must lie within {reach:g} m of the origin (SI: metres), "
-                    f"got {far:g}")
-        return False
-    return True
-
-
-def _name(p: Problems, path: str, value, seen: set) -> str | None:
-    if not isinstance(value, str) or not value.strip():
-        p.add(path, f"must be a non-empty name, got {value!r}")
-        return None
-    if not all(c.isalnum() or c == "_" for c in value):
-        p.add(path, f"{value!r}: use letters, digits and '_' only (it becomes a ROS joint name)")
-        return None
-    if value in seen:
-        p.add(path, f"{value!r} is used twice")
-        return None
-    seen.add(value)
-    return value
-
-
-def _list(p: Problems, data: dict, key: str, required=True) -> list:
-    v = data.get(key)
-    if v is None:
-        if required:
-            p.add(key, "is required (a list)")
-        return []
-    if not isinstance(v, list):
-        p.add(key, f"must be a list, got {type(v).__name__}")
-        return []
-    return v
 
 
 def _material(p: Problems, value) -> Material | None:
@@ -168,16 +105,10 @@ def _material(p: Problems, value) -> Material | None:
 
 
 def _bodies(p: Problems, items: list, density: float | None, width: float | None):
-    out, seen = [], set()
-    for i, b in enumerate(items):
-        path = f"bodies[{i}]"
-        if not isinstance(b, dict):
-            p.add(path, "must be a mapping")
-            continue
-        for k in sorted(set(map(str, b)) - {"name", "grounded", "outline", "mass", "centroid",
-                                            "inertia", "clamp"}):
-            p.add(f"{path}.{k}", "is not a body field")
-        name = _name(p, f"{path}.name", b.get("name"), seen)
+    out = []
+    for path, b, name in entries(p, "bodies", items, ("name", "grounded", "outline", "mass",
+                                                      "centroid", "inertia", "clamp"),
+                                 unknown="is not a body field"):
         grounded = b.get("grounded", False)
         if not isinstance(grounded, bool):
             p.add(f"{path}.grounded", f"must be true or false, got {grounded!r}")
@@ -194,7 +125,7 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
             elif not np.all(np.isfinite(outline)):
                 p.add(f"{path}.outline", "must be finite")
                 outline = None
-            elif not _within_reach(p, f"{path}.outline", outline):
+            elif not within_reach(p, f"{path}.outline", outline):
                 outline = None
         area, centroid, J = (0.0, np.zeros(2), 0.0)
         if outline is not None:
@@ -203,7 +134,7 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
                 p.add(f"{path}.outline", "encloses no area (points collinear or repeated)")
         mass = _num(p, f"{path}.mass", b.get("mass"), positive=True, required=False)
         inertia = _num(p, f"{path}.inertia", b.get("inertia"), positive=True, required=False)
-        cen = _vec(p, f"{path}.centroid", b["centroid"]) if "centroid" in b else None
+        cen = vec(p, f"{path}.centroid", b["centroid"]) if "centroid" in b else None
         clamp = _clamp(p, f"{path}.clamp", b.get("clamp"), grounded)
         if name is None or outline is None:
             continue
@@ -225,7 +156,7 @@ def _clamp(p: Problems, path: str, value, grounded: bool):
     if not (isinstance(value, list) and len(value) == 2):
         p.add(path, f"must be two points [[x0, y0], [x1, y1]] [m], got {value!r}")
         return None
-    ends = [_vec(p, f"{path}[{k}]", v) for k, v in enumerate(value)]
+    ends = [vec(p, f"{path}[{k}]", v) for k, v in enumerate(value)]
     if any(e is None for e in ends):
         return None
     if np.array_equal(ends[0], ends[1]):
@@ -247,13 +178,8 @@ def _body_model(p: Problems, data: dict):
 
 
 def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
-    out, seen = [], set()
-    for i, h in enumerate(items):
-        path = f"hinges[{i}]"
-        if not isinstance(h, dict):
-            p.add(path, "must be a mapping")
-            continue
-        name = _name(p, f"{path}.name", h.get("name"), seen)
+    out = []
+    for path, h, name in entries(p, "hinges", items):
         kind = h.get("type")
         if not isinstance(kind, str) or (kind not in PROFILE_PARAMETERS
                                          and kind != "tabulated"):
@@ -287,8 +213,8 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
                     p.add(path, item)
         except (TypeError, ValueError) as exc:
             p.add(path, f"bad geometry: {exc}")
-        position = _vec(p, f"{path}.position", h.get("position"))
-        direction = _vec(p, f"{path}.direction", h.get("direction"), unit=True)
+        position = vec(p, f"{path}.position", h.get("position"))
+        direction = vec(p, f"{path}.direction", h.get("direction"), unit=True)
         pair = h.get("bodies")
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(b, str) for b in pair)):
             p.add(f"{path}.bodies", f"must name two bodies [first, second], got {pair!r}")
@@ -322,18 +248,13 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
 
 
 def _points(p: Problems, items: list, bodies: dict, kind: str):
-    out, seen = [], set()
-    for i, a in enumerate(items):
-        path = f"{kind}[{i}]"
-        if not isinstance(a, dict):
-            p.add(path, "must be a mapping")
-            continue
-        name = _name(p, f"{path}.name", a.get("name"), seen)
+    out = []
+    for path, a, name in entries(p, kind, items):
         body = a.get("body")
         if not (isinstance(body, str) and body in bodies):
             p.add(f"{path}.body", f"no body named {body!r}")
             body = None
-        point = _vec(p, f"{path}.point", a.get("point"))
+        point = vec(p, f"{path}.point", a.get("point"))
         if any(v is None for v in (name, body, point)):
             continue
         if kind == "outputs":
@@ -344,7 +265,7 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
         for k in sorted(set(map(str, a)) - {"name", "body", "point", "direction", "force_limits",
                                   "reaction_body"}):
             p.add(f"{path}.{k}", "is not an actuator field")
-        direction = _vec(p, f"{path}.direction", a.get("direction"), unit=True)
+        direction = vec(p, f"{path}.direction", a.get("direction"), unit=True)
         lim = a.get("force_limits")
         fmin = fmax = None
         if not (isinstance(lim, list) and len(lim) == 2):
@@ -451,18 +372,18 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
         p.add("segments", f"must be a whole number from 1 to {MAX_SEGMENTS} (the dynamics "
                           f"converge by 4-8), got {segments!r}")
         segments = 4
-    bodies = _bodies(p, _list(p, data, "bodies"), mat.density if mat else None, width)
+    bodies = _bodies(p, listed(p, data, "bodies"), mat.density if mat else None, width)
     by_name = {b.name: b for b in bodies}
-    hinges = _hinges(p, _list(p, data, "hinges"), by_name, segments)
-    actuators = _points(p, _list(p, data, "actuators"), by_name, "actuators")
-    outputs = _points(p, _list(p, data, "outputs"), by_name, "outputs")
+    hinges = _hinges(p, listed(p, data, "hinges"), by_name, segments)
+    actuators = _points(p, listed(p, data, "actuators"), by_name, "actuators")
+    outputs = _points(p, listed(p, data, "outputs"), by_name, "outputs")
     damping = _damping(p, data.get("damping"))
     body_model, modes_below = _body_model(p, data)
     if body_model == "elastic" and not p:
         check_faces(p, bodies, hinges, actuators)
     if bodies and not any(b.grounded for b in bodies):
         p.add("bodies", "no body is grounded (set grounded: true on the frame)")
-    elif bodies and len(hinges) == len(_list(Problems(), data, "hinges", False)):
+    elif bodies and len(hinges) == len(listed(Problems(), data, "hinges", False)):
         for b in _connected_to_ground(bodies, hinges):
             p.add("bodies", f"{b!r} is not connected to a grounded body by hinges")
     if not actuators and not p:
@@ -475,7 +396,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     elif not isinstance(ctrl, dict):
         p.add("controlled_output", "must be {name: OUTPUT, axis: x|y|theta}")
     else:
-        given = {o.get("name") for o in _list(Problems(), data, "outputs", False)
+        given = {o.get("name") for o in listed(Problems(), data, "outputs", False)
                  if isinstance(o, dict) and isinstance(o.get("name"), str)}
         if not (isinstance(ctrl.get("name"), str) and ctrl.get("name") in given):
             p.add("controlled_output.name", f"no output named {ctrl.get('name')!r}")
@@ -485,7 +406,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
             controlled = (ctrl["name"], AXES.index(ctrl.get("axis", "x")))
     if not outputs and not p:
         p.add("outputs", "at least one output point (point C) is needed")
-    jaws = parse_jaws(p, data.get("jaws"), by_name, outputs, _name) if not p else ()
+    jaws = parse_jaws(p, data.get("jaws"), by_name, outputs) if not p else ()
     sensors = parse_sensors(p, data.get("sensors"), [h.name for h in hinges]) if not p else None
     driver = parse_driver(p, data.get("driver"))
     p.raise_if_any()

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problems
+from .fields import entries
 
 __all__ = ["JawSpec", "parse_jaws"]
 
@@ -65,9 +66,8 @@ def _on_edge(outline: np.ndarray, a, b, tol: float):
     return None
 
 
-def parse_jaws(p: Problems, items, bodies: dict, outputs: list, check_name) -> tuple:
-    """The ``jaws`` list, checked: a name (``check_name``: the file's rule for names), an
-    output point, and a face on that point's body's outline (every problem is added to
+def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
+    """The ``jaws`` list, checked: a name, an output point, and a face on that point's body's outline (every problem is added to
     ``p`` with its path)."""
     if items is None:
         return ()
@@ -75,15 +75,10 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list, check_name) -> t
         p.add("jaws", f"must be a list, got {type(items).__name__}")
         return ()
     by_output = {o.name: o for o in outputs}
-    out, seen = [], set()
-    for i, j in enumerate(items):
-        path = f"jaws[{i}]"
-        if not isinstance(j, dict):
-            p.add(path, "must be a mapping {name, output, face}")
-            continue
-        for k in sorted(set(map(str, j)) - {"name", "output", "face"}):
-            p.add(f"{path}.{k}", "is not a jaw field (name, output, face)")
-        name = check_name(p, f"{path}.name", j.get("name"), seen)
+    out = []
+    for path, j, name in entries(p, "jaws", items, ("name", "output", "face"),
+                                 mapping="must be a mapping {name, output, face}",
+                                 unknown="is not a jaw field (name, output, face)"):
         if name is None:
             continue
         o = by_output.get(j.get("output"))
