@@ -49,6 +49,7 @@ from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .grasp import GraspMetrics, is_contact_topic
 from .decoding import Pose, fast_decoders
+from ..recording.description import recorded_parameters
 from ..recording.timeline import MAX_WAITING, Clock
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
@@ -118,11 +119,7 @@ def recorded_engine(model, meta: dict | None):
     from ..nodes.params import SIM_PARAMS
 
     defaults = {p.name: p.default for p in SIM_PARAMS}
-    params = {}
-    try:
-        params = json.loads((meta or {}).get("parameters") or "{}")
-    except (TypeError, ValueError):
-        pass
+    params = recorded_parameters(meta)
     full = bool(params.get("full_model", defaults["full_model"]))
     fmax = float(params.get("max_frequency", defaults["max_frequency"]))
     eng = Engine.build(model, full=True) if full else Engine.build(model, max_frequency=fmax)
@@ -460,15 +457,11 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     against what it read (point_c_measured): equal to the bit but for an ADC count that
     round-off can flip, when the run is reproduced."""
     from ..nodes.params import SIM_PARAMS
-    from ..nodes.pose import ControlledAxis, pose_axis
+    from ..nodes.pose import pose_axis
     from ..recording import BagReader
     from ..sensing import Instruments, SensorsSpec
 
-    params = {p.name: p.default for p in SIM_PARAMS}
-    try:
-        params.update(json.loads((meta or {}).get("parameters") or "{}"))
-    except (TypeError, ValueError):
-        pass
+    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
     ins = Instruments(model, model.spec.sensors or SensorsSpec(), int(params["noise_seed"]),
                       ideal=params["sensors"] == "ideal")
     ctrl = ControlledAxis.of(model.spec)

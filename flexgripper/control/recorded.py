@@ -17,6 +17,7 @@ from ..errors import InputError
 from ..validate import time_step
 from ..mechanism.description import AXES
 from ..nodes.pose import pose_axis
+from ..recording.description import recorded_parameters
 from ..recording.timeline import (Grid, Timeline, build_timeline, command_slots, fit_grid,
                                   held, stamped_slots)
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
@@ -123,15 +124,6 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                           _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples)
 
 
-def _params(meta: dict | None) -> dict:
-    import json
-
-    try:
-        return json.loads((meta or {}).get("parameters", "{}"))
-    except ValueError:
-        return {}
-
-
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     """The force as the device's driver held it, when the run metadata say its actuators
     were modelled: each command within the actuator's limits and on its DAC's levels, and
@@ -140,7 +132,7 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
 
     from ..actuation import Driver, DriverSpec
 
-    if rec.spec is None or _params(meta).get("actuators", "ideal") == "ideal":
+    if rec.spec is None or recorded_parameters(meta).get("actuators", "ideal") == "ideal":
         return g
     spec = rec.spec.driver or DriverSpec()
     act = [a.name for a in rec.spec.actuators].index(rec.act_name) \
@@ -164,7 +156,7 @@ def _sensor(rec: Recorded, meta: dict | None):
     from ``point_c_measured`` of a device whose sensors were modelled (run metadata)."""
     if not rec.topics["point"].endswith("point_c_measured") or rec.spec is None:
         return None
-    if _params(meta).get("sensors", "modelled") == "ideal":
+    if recorded_parameters(meta).get("sensors", "modelled") == "ideal":
         return None
     from ..sensing import SensorsSpec
 

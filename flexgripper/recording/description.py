@@ -5,10 +5,20 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["device_metadata", "DEVICE_TOPIC"]
+__all__ = ["device_metadata", "recorded_parameters", "DEVICE_TOPIC"]
 
 #: last name component of the topic the sim node publishes its description on
 DEVICE_TOPIC = "device_description"
+
+
+def recorded_parameters(meta: dict | None) -> dict:
+    """The sim node's parameters in a recording's run metadata (``parameters``, JSON): only
+    those it holds ({} for none, or for a value that does not parse)."""
+    try:
+        params = json.loads((meta or {}).get("parameters") or "{}")
+    except (TypeError, ValueError):
+        return {}
+    return params if isinstance(params, dict) else {}
 
 
 def device_metadata(text: str) -> dict:
