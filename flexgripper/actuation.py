@@ -18,7 +18,6 @@ parameter ``actuators: ideal`` holds each command as it comes, to the bit.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import asdict, dataclass
 
@@ -38,31 +37,13 @@ class DriverSpec:
 
 def parse_driver(p: Problems, raw) -> DriverSpec:
     """The ``driver:`` section (None: the defaults), each problem named by its field."""
+    from .sensing.spec import BITS_RULE, read_fields
+
     if raw is None:
         return DriverSpec()
-    if not isinstance(raw, dict):
-        p.add("driver", f"must be a mapping (dac_bits, latency), got {raw!r}")
-        return DriverSpec()
-    values = {}
-    for key, v in raw.items():
-        if key == "dac_bits":
-            if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 32):
-                p.add("driver.dac_bits", f"must be a whole number of bits in [0, 32] (0: "
-                                         f"none), got {v!r}")
-                continue
-        elif key == "latency":
-            try:
-                v = float(v) if not isinstance(v, bool) else math.nan
-            except (TypeError, ValueError):
-                v = math.nan
-            if not 0.0 <= v <= 1.0:
-                p.add("driver.latency", f"must be a delay in [0, 1] s, got {raw[key]!r}")
-                continue
-        else:
-            p.add(f"driver.{key}", "is not a field (fields: dac_bits, latency)")
-            continue
-        values[key] = v
-    return DriverSpec(**values)
+    rules = {"dac_bits": BITS_RULE,
+             "latency": (float, lambda v: 0.0 <= v <= 1.0, "a delay in [0, 1] s")}
+    return read_fields(p, "driver", raw, DriverSpec, {}, rules) or DriverSpec()
 
 
 class Driver:

@@ -6,8 +6,8 @@ stamp. The grip's level is the median of the second half of the longest contact 
 less the last twentieth: the release; or up to the first ``object_pull``), so no goal
 needs to be recorded. Reported: the first touch, the impact peak (the largest
 force before the grip first reaches 90 % of its level), the overshoot past the level after
-that, the 2 % settling time from the first touch, the level and its spread, contacts made
-and lost, and the largest tangential share of each jaw's force.
+that, the 2 % settling time from the first touch, the level and its spread, and the
+contacts made and lost.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ class GraspMetrics:
     """Takes each contact wrench (``add``); ``report`` gives the grasp figures."""
 
     def __init__(self):
-        self._latest: dict = {}          # jaw topic -> (stamp ns, |F|, tangential share)
+        self._latest: dict = {}          # jaw topic -> (stamp ns, |F|)
         self._t, self._f = [], []
         self.jaws: set = set()
         self.touches = self.partings = 0

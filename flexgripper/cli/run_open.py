@@ -13,13 +13,11 @@ from ..errors import InputError
 from ..mechanism import unit_gains
 from ..progress import Progress
 from ..standalone import RunLog, Standalone
+from .run import FINE_WINDOW as WINDOW    # point C kept after the step for the metrics [s]
 from .run_plots import plot_open_loop
 from .run_report import print_logs, real_time_factor
 
 __all__ = ["open_loop"]
-
-#: point C is kept this long after the step for the metrics [s]
-WINDOW = 10.0
 
 
 def open_loop(args, params, record) -> int:

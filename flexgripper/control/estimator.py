@@ -99,7 +99,7 @@ class RunningEstimate:
         force u_before [N] that acted since the last sample."""
         C = self._C
         if self.x is None:                 # the first sample: at rest where it reads
-            x = list(map(float, _rest_state(self.d, y / self._noise, u_before))) + [0.0]
+            x = list(map(float, _rest_state(self.d, y / self._noise))) + [0.0]
         else:
             x = [sum(a * v for a, v in zip(row, self.x)) + b * u_before
                  for row, b in zip(self._A, self._B)]
@@ -114,14 +114,12 @@ class RunningEstimate:
         return self.x[-1] * self.d.step_d if self.x is not None else 0.0
 
 
-def _rest_state(d: KalmanEstimator, y: float, u: float) -> np.ndarray:
-    """The model's state at rest under the force u, shifted so that its output reads y
-    (in units of the noise)."""
+def _rest_state(d: KalmanEstimator, y: float) -> np.ndarray:
+    """The model's state at rest reading y (in units of the noise): the static state per
+    newton g = (I - A)^-1 B, scaled to read y, whatever force holds it there."""
     n = d.A.shape[0] - 1
-    A, B, C = d.A[:n, :n], d.B[:n], d.C[:n]
-    x = np.linalg.solve(np.eye(n) - A, B * u)        # (the disturbance starts at 0)
-    g = np.linalg.solve(np.eye(n) - A, B)                 # the static state per newton
-    return x + g * (y - float(C @ x)) / float(C @ g)
+    g = np.linalg.solve(np.eye(n) - d.A[:n, :n], d.B[:n])
+    return g * y / float(d.C[:n] @ g)
 
 
 def design_estimator(plant, Ts: float, measurement_rms: float,

@@ -115,8 +115,9 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                          actuator=actuator, axis=axis, where=str(path))
     g = on_grid(rec, dt, rest_force)
     prov = _provenance(rec, g, reader)
-    g = _driven(rec, g, reader.summary().run_metadata, prov)
-    sensor = _sensor(rec, reader.summary().run_metadata)
+    meta = rec.run_metadata
+    g = _driven(rec, g, meta, prov)
+    sensor = _sensor(rec, meta)
     if sensor is not None:
         prov["sensor"] = {"bandwidth": sensor[0], "latency": sensor[1], "note":
                           "the displacement sensor's response is part of the fit's model"}
@@ -135,11 +136,13 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     if rec.spec is None or recorded_parameters(meta).get("actuators", "ideal") == "ideal":
         return g
     spec = rec.spec.driver or DriverSpec()
-    act = [a.name for a in rec.spec.actuators].index(rec.act_name) \
-        if rec.act_name in [a.name for a in rec.spec.actuators] else 0
-    lo, hi = rec.spec.actuators[act].force_min, rec.spec.actuators[act].force_max
-    driver = Driver([(lo, hi)], spec)
-    u = np.array([driver.level([min(max(f, lo), hi)])[0] for f in g.u])
+    a = next((a for a in rec.spec.actuators if a.name == rec.act_name),
+             rec.spec.actuators[0])
+    lo, hi = a.force_min, a.force_max
+    q = Driver([(lo, hi)], spec).counts[0]
+    u = np.clip(g.u, lo, hi)              # (Driver.level, on the whole record at once)
+    if q:
+        u = lo + np.round((u - lo) / q) * q
     shift = spec.latency / g.grid.dt
     n = int(round(shift))
     if n:
@@ -178,6 +181,7 @@ class Recorded:
     act_name: str
     out_name: str
     spec: object                 # MechanismSpec or None
+    run_metadata: dict | None    # the recording's (its summary's), read once
     refused: int                 # non-finite commands (the device keeps the last)
     damage: list
     lost: dict
@@ -211,7 +215,8 @@ def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
     out_name = f"{controlled[0] if controlled else 'C'}.{axis}"
     return Recorded(where, timeline, np.asarray(read.force, float), stamps,
                     np.asarray(read.y, float), {"force": ft, "point": pt, "axis": axis},
-                    act_name, out_name, spec, read.refused, damage, lost)
+                    act_name, out_name, spec, summary.run_metadata, read.refused, damage,
+                    lost)
 
 
 def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[str, str]:

@@ -132,11 +132,12 @@ def _whiteness(r: np.ndarray, u: np.ndarray, level: float, lags: int = 25) -> tu
         return ()
     rn = (r - r.mean()) / (r.std() * n)
     un = (u - u.mean()) / (u.std() or 1.0)
-    auto = np.array([np.dot(rn[k:], (r - r.mean())[:-k] / r.std()) for k in range(1, lags)])
-    cross = np.array([np.dot(rn[k:], un[:n - k]) for k in range(lags)])
+    auto = np.array([np.dot(rn[k:], (r - r.mean())[:-k] / r.std())
+                     for k in range(1, lags + 1)])
+    cross = np.array([np.dot(rn[k:], un[:n - k]) for k in range(lags + 1)])
     bound = 2.58 / np.sqrt(n)
     worst = max(np.abs(auto).max(), np.abs(cross).max())
-    if worst <= 1.5 * bound:          # (a margin: 50 lags, one of them may pass the bound)
+    if worst <= 1.5 * bound:          # (a margin: 51 lags, one of them may pass the bound)
         return ()
     what = "with the input" if np.abs(cross).max() >= np.abs(auto).max() else "in time"
     return (f"the fit's residuals are correlated {what} ({worst:.3f}, against "

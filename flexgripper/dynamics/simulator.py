@@ -134,14 +134,9 @@ class Simulator:
 
     def check_force(self, force) -> CommandStatus:
         """What :meth:`set_force` would hold, without holding it (a refusal counts)."""
-        if type(force) in (list, tuple, array.array) and len(force) == self.command.size:
-            try:
-                f = [float(x) for x in force]
-            except (TypeError, ValueError):
-                f = None
-            if f is not None and all(map(math.isfinite, f)):     # (no array work)
-                applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
-                return CommandStatus(f, applied, [a != x for a, x in zip(applied, f)])
+        listed = self._checked_list(force)
+        if listed is not None:
+            return CommandStatus(*listed)
         names = self.engine.model.actuator_names
         try:
             f = np.asarray(force, dtype=float).reshape(-1)
@@ -166,10 +161,11 @@ class Simulator:
         self.saturated = np.array(saturated, dtype=bool)
         self.z[self._m2:] = self.command
 
-    def _set_listed(self, force) -> CommandStatus | None:
-        """set_force of a list of finite numbers of the right length; None for anything
-        else (the general path then refuses it with its message)."""
-        if len(force) != self.command.size:
+    def _checked_list(self, force):
+        """(requested, applied) lists of a list of finite numbers of the right length, the
+        applied within the limits, and None for anything else (the general path then refuses
+        it with its message): no array work."""
+        if type(force) not in (list, tuple, array.array) or len(force) != self.command.size:
             return None
         try:
             f = [float(x) for x in force]
@@ -178,6 +174,15 @@ class Simulator:
         if not all(map(math.isfinite, f)):
             return None
         applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
+        return f, applied, [a != x for a, x in zip(applied, f)]
+
+    def _set_listed(self, force) -> CommandStatus | None:
+        """set_force of a list of finite numbers of the right length (:meth:`_checked_list`);
+        None for anything else."""
+        listed = self._checked_list(force)
+        if listed is None:
+            return None
+        f, applied, _ = listed
         # new arrays each call, never changed in place: the status may share them; the
         # usual command, within the limits, needs no comparison value by value
         self.saturated = (np.zeros(len(f), dtype=bool) if applied == f else

@@ -156,15 +156,15 @@ class ControllerNode:
         if self.y is None:
             return []
         u = self.grasp.step(self.y_measured) if self.grasp is not None else None
-        if u is None:
+        if u is None:                      # the position law's step (not a grip's)
             u = self.law.step(self.setpoint, self.y)
+            if self.law.saturated:
+                self.saturations += 1
+            self.max_abs_error = max(self.max_abs_error, abs(self.law.y_ref - self.y))
         stamp = self.sample_ns if self.params["trigger"] == "point_c" else now_ns
         if self._pending:
             self.adopted.append((stamp, self.setpoint))
             self._pending = False
-        if self.law.saturated:
-            self.saturations += 1
-        self.max_abs_error = max(self.max_abs_error, abs(self.law.y_ref - self.y))
         self.last_u = u
         # the force the device's driver will hold for it: on its DAC's levels (the file's)
         self._held = self._levels.level([u])[0] if self._levels is not None else u

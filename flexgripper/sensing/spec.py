@@ -34,7 +34,8 @@ from dataclasses import asdict, dataclass, field
 
 from ..errors import Problems
 
-__all__ = ["DisplacementSpec", "GaugeSpec", "SensorsSpec", "parse_sensors", "BRIDGE_ARMS"]
+__all__ = ["DisplacementSpec", "GaugeSpec", "SensorsSpec", "parse_sensors", "read_fields",
+           "BRIDGE_ARMS", "BITS_RULE"]
 
 #: active arms of each bridge: V_out / V_exc = gauge_factor * strain * arms / 4
 BRIDGE_ARMS = {"quarter": 1, "half": 2, "full": 4}
@@ -96,13 +97,16 @@ class SensorsSpec:
                 "strain_gauges": [asdict(g) for g in self.strain_gauges]}
 
 
+#: a converter's bits: (type, test, what it must be)
+BITS_RULE = (int, lambda v: 0 <= v <= 32, "a whole number of bits in [0, 32] (0: none)")
+
 _RULES = {   # field -> (type, test, what it must be)
     "range": (float, lambda v: 0 < v < math.inf, "a finite span > 0"),
     "noise_density": (float, lambda v: 0 <= v < math.inf, "a finite density >= 0"),
     "amplifier_noise": (float, lambda v: 0 <= v < math.inf, "a finite density >= 0 "
                                                              "[V/sqrt(Hz)]"),
     "bandwidth": (float, lambda v: 0 < v < math.inf, "a finite frequency > 0 [Hz]"),
-    "adc_bits": (int, lambda v: 0 <= v <= 32, "a whole number of bits in [0, 32] (0: none)"),
+    "adc_bits": BITS_RULE,
     "latency": (int, lambda v: 0 <= v <= 1000, "a whole number of samples in [0, 1000]"),
     "bias": (float, math.isfinite, "finite"),
     "drift": (float, math.isfinite, "finite"),
@@ -111,8 +115,11 @@ _RULES = {   # field -> (type, test, what it must be)
 }
 
 
-def _fields(p: Problems, path: str, raw, cls, fixed: dict):
-    """An instance of ``cls`` from the mapping ``raw`` (its defaults for what is missing)."""
+def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | None = None):
+    """An instance of the dataclass ``cls`` from the mapping ``raw`` (its defaults for what
+    is missing; ``fixed`` values given), each field checked by ``rules`` (field -> (type,
+    test, what it must be); default the sensors'), each problem named by its path."""
+    rules = _RULES if rules is None else rules
     if not isinstance(raw, dict):
         p.add(path, f"must be a mapping of fields, got {raw!r}")
         return None
@@ -129,7 +136,7 @@ def _fields(p: Problems, path: str, raw, cls, fixed: dict):
             else:
                 values[key] = v
             continue
-        kind, ok, what = _RULES[key]
+        kind, ok, what = rules[key]
         if kind is float and not isinstance(v, bool):
             try:                    # (YAML 1.1 reads 500e-6 as a string, as number() does)
                 v = float(v)
@@ -155,7 +162,7 @@ def parse_sensors(p: Problems, raw, hinges) -> SensorsSpec:
             p.add(f"sensors.{key}", "is not a field (fields: displacement, strain_gauges)")
     disp = raw.get("displacement")
     disp = DisplacementSpec() if disp is None else \
-        _fields(p, "sensors.displacement", disp, DisplacementSpec, {})
+        read_fields(p, "sensors.displacement", disp, DisplacementSpec, {})
     items = raw.get("strain_gauges") or []
     if not isinstance(items, list):
         p.add("sensors.strain_gauges", f"must be a list of gauges, got {items!r}")
@@ -170,7 +177,7 @@ def parse_sensors(p: Problems, raw, hinges) -> SensorsSpec:
         if h in seen:
             p.add(f"{path}.hinge", f"{h!r} has gauges already")
             continue
-        spec = _fields(p, path, g, GaugeSpec, {"hinge": h})
+        spec = read_fields(p, path, g, GaugeSpec, {"hinge": h})
         if spec is not None:
             seen.add(h)
             gauges.append(spec)
