@@ -9,6 +9,7 @@
     estimator: none               # none: the measurement as it is; kalman: a Kalman filter of point C from the identified model
     measurement_noise: 0.0        # estimator: RMS of a reading [m]; 0: the mechanism's displacement sensor's
     estimator_disturbance: 1.0e-5 # estimator: force disturbance it allows for [N/sqrt(s)]
+    hysteresis_compensation: inverse  # a piezo stack (voltage_command): the inverse of its PI model from the mechanism file, or none
     trigger: point_c              # point_c: a step per device sample (publish_rate = control_rate); timer
     settling_time: 0.01           # 2 % settling the nominal step is designed for [s]
     reference_time: 0.0           # shaped setpoint move [s]; 0: 80 % of settling_time

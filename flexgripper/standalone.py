@@ -169,6 +169,8 @@ class Standalone:
                        lambda m: self.device.on_force_command(m, self.bus.now_ns))
         node.subscribe("joint_command",
                        lambda m: self.device.on_joint_command(m, self.bus.now_ns))
+        node.subscribe("voltage_command",
+                       lambda m: self.device.on_voltage_command(m, self.bus.now_ns))
         node.timer(self.params["publish_rate"], lambda now: node.publish_all(
             self.device.on_timer(now)))
         if self.params["marker_rate"] > 0:
@@ -209,11 +211,12 @@ class Standalone:
 
     def _add_controller(self, params: dict, plant) -> None:
         from .control.identified import load_identified
-        from .nodes.controller import ControllerNode
+        from .nodes.controller import ControllerNode, check_transfer_function
 
         if plant is None:
             tf_path = params["tf_file"] or config_path("identified_tf.yaml")
             ident = load_identified(tf_path)
+            check_transfer_function(self.model, ident, tf_path)
             of = (ident.provenance or {}).get("mechanism")
             if of and of != self.model.spec.name:     # a robustness experiment, or a slip
                 self._log(CONTROLLER_NODE, "warn",
@@ -222,6 +225,8 @@ class Standalone:
                           f"{of!r} (identify this mechanism, flexgripper identify MECH -o "
                           f"TF.yaml, and pass --tf TF.yaml for its own design)")
             plant = ident.tf
+        if self.model.stacks and params["command_topic"] == "force_command":
+            params = dict(params, command_topic="voltage_command")   # (the default's)
         self.controller = ControllerNode(self.model, plant, params, msgs,
                                          log=lambda lvl, txt: self._log(CONTROLLER_NODE, lvl,
                                                                         txt))
@@ -246,6 +251,7 @@ class Standalone:
                     msgs.to_ns(m.header.stamp) * 1e-9, self.controlled.displacement(m.pose)),
                 name("force_command"): lambda _, m, now: self._on_command(m.data, now),
                 name("joint_command"): lambda _, m, now: self._on_command(m.effort, now),
+                name("voltage_command"): lambda _, m, now: self._on_command(m.data, now),
                 name("setpoint"): self._on_setpoint, name("diagnostics"): self._on_diagnostics}
 
     def _on_point_c(self, topic, msg, now_ns) -> None:
@@ -276,13 +282,15 @@ class Standalone:
 
     # -- inputs ---------------------------------------------------------------------
     def command_at(self, time_s: float, forces) -> None:
-        """Publish a force command on /gripper/force_command at ``time_s``."""
+        """Publish a force command on /gripper/force_command at ``time_s`` (a device of
+        piezo stacks: voltages on /gripper/voltage_command)."""
         f = [float(v) for v in np.atleast_1d(forces)]
+        topic = "voltage_command" if self.model.stacks else "force_command"
 
         def send(now):
             m = msgs.Float64MultiArray()
             m.data = f
-            self.command_node.publish("force_command", m)
+            self.command_node.publish(topic, m)
         self.bus.at(int(round(time_s * 1e9)), send)
 
     def setpoint_at(self, time_s: float, value: float) -> None:

@@ -307,7 +307,7 @@ def test_stamped_commands_are_placed_by_their_stamps_not_their_arrival(tmp_path)
 def test_device_description_round_trips_the_mechanism_and_parameters(model):
     import yaml
 
-    from flexgripper.nodes.device import _BlockDumper
+    from flexgripper.nodes.device_status import _BlockDumper
     from flexgripper.nodes.recorder import device_metadata
 
     node, _, _ = lockstep_device(model, lockstep_timeout=0.25)

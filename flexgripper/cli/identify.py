@@ -134,10 +134,11 @@ def _describe_experiment(data) -> str:
                 f"({data.n * data.dt:g} s), {g['missing']} missing, {g['force_commands']} "
                 f"force commands, timing jitter rms {g['jitter_rms']:.3g} s"
                 + ("  ** truncated **" if prov.get("truncated") else ""))
-    e = prov["experiment"]
+    e, u = prov["experiment"], data.input_unit
+    what = "voltage" if u == "V" else "force"
     text = (f"{prov['mechanism']}: {e['kind']} experiment, {data.n} samples of {data.dt:g} s "
-            f"({data.n * data.dt:g} s), force {data.u.min():.4g} .. {data.u.max():.4g} N "
-            f"(offset {e['offset']:.4g} N, amplitude {e['amplitude']:.4g} N), peak stress "
+            f"({data.n * data.dt:g} s), {what} {data.u.min():.4g} .. {data.u.max():.4g} {u} "
+            f"(offset {e['offset']:.4g} {u}, amplitude {e['amplitude']:.4g} {u}), peak stress "
             f"{e['peak_stress_ratio']:.3f} of yield")
     if "noise" in prov:
         text += f", sensor noise {prov['noise']['std']:g} m"
@@ -260,7 +261,8 @@ def _write_files(args, result, inputs) -> dict:
 
     files = {}
     if args.output:
-        header = (f"Identified transfer function: {result.input['name']} force [N] -> "
+        header = (f"Identified transfer function: {result.input['name']} "
+                  f"{result.input['quantity']} [{result.input['unit']}] -> "
                   f"{result.output['name']} [{result.output['unit']}], {result.order} poles, "
                   f"continuous time\n"
                   f"from: {_describe_experiment(inputs.data)}\n"

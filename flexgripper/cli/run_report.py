@@ -59,10 +59,23 @@ def closed_loop_report(runs, fines, setpoints, duration, params, cparams) -> dic
             "logs": [list(x) for x in s.log.logs],
         }
     model = next(iter(runs.values())).model
-    out["first_mode_hz"] = float(model.frequencies[0])
-    out["first_mode_period"] = float(1.0 / model.frequencies[0])
+    f1 = _first_driven_mode(model)
+    out["first_mode_hz"] = f1
+    out["first_mode_period"] = 1.0 / f1
     out["mechanism"] = model.spec.name
+    out["command_unit"] = model.units[0]
     return out
+
+
+def _first_driven_mode(model) -> float:
+    """The lowest mode that carries 0.1 % of the static gain to point C [Hz] (with a stiff
+    stack the lowest mode may be an antisymmetric one the actuator cannot drive)."""
+    from ..mechanism import modal_table
+
+    for row in modal_table(model, count=min(20, model.ndof)):
+        if abs(row.participation) >= 1e-3:
+            return float(row.frequency)
+    return float(model.frequencies[0])
 
 
 def rest_noise(a, windows, setpoints, controller) -> dict:
@@ -96,6 +109,8 @@ def _fmt_ms(v):
 def print_closed_loop(r) -> None:
     d = r["designed"]
     p = d["predicted"]
+    unit = r.get("command_unit", "N")
+    what = "voltage" if unit == "V" else "force"
     print(f"{r['mechanism']}: closed loop at {r['control_rate']:g} Hz (device publishing at "
           f"{r['publish_rate']:g} Hz); first mode {r['first_mode_hz']:.1f} Hz, period "
           f"{r['first_mode_period'] * 1e3:.3f} ms; control period "
@@ -115,11 +130,12 @@ def print_closed_loop(r) -> None:
         print(f"  {'step [um]':>14s} | {'published samples':^44s} | "
               f"{'between samples (re-simulated)':^30s}")
         print(f"  {'':14s} | {'rise ms':>8s} {'overshoot':>9s} {'settle ms':>9s} "
-              f"{'ss error':>9s} {'F max N':>7s} | {'overshoot':>9s} {'settle ms':>9s}")
+              f"{'ss error':>9s} {('F max N' if unit == 'N' else 'V max'):>7s} | "
+              f"{'overshoot':>9s} {'settle ms':>9s}")
         for s in x["steps"]:
             head = f"{s['from'] * 1e6:6.1f} -> {s['to'] * 1e6:5.1f}"
             if s["refused"]:
-                print(f"  {head:>14s} | refused by the controller (force or yield limit)")
+                print(f"  {head:>14s} | refused by the controller ({what} or yield limit)")
                 continue
             m, c = s["sampled"], s["continuous"]
             print(f"  {head:>14s} | {_fmt_ms(m['rise_time'])} {m['overshoot']:8.2f}% "
@@ -134,7 +150,7 @@ def print_closed_loop(r) -> None:
               f"{res['rms_about_mean'] * 1e9:.2f} nm RMS about its mean (the resolution), "
               f"{res['rms_error'] * 1e9:.2f} nm RMS from the setpoint; the sensor reads "
               f"{res['measured_rms'] * 1e9:.2f} nm RMS" + tail)
-        print(f"  peak force {x['peak_force']:.4f} N, peak stress ratio "
+        print(f"  peak {what} {x['peak_force']:.4f} {unit}, peak stress ratio "
               f"{x['peak_stress_ratio_continuous']:.3f} of yield"
               + (" (past yield!)" if x["yielded"] else "")
               + f", saturated {x['saturation_events']} times, refused setpoints "

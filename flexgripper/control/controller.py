@@ -43,6 +43,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -333,7 +334,9 @@ def _report(d: ControllerDesign, nominal) -> dict:
     L = d.feedback_tf * Gd
     # all crossings; the integrator's pole at z = 1 makes python-control report a phase
     # crossing at 0 Hz, which is not a margin: keep the crossings above 0.1 % of Nyquist
-    gms, pms, sms, wpcs, wgcs, wmss = control.stability_margins(L, returnall=True)
+    with warnings.catch_warnings():       # (its fallback to the frequency response is fine)
+        warnings.filterwarnings("ignore", "stability_margins: Falling back")
+        gms, pms, sms, wpcs, wgcs, wmss = control.stability_margins(L, returnall=True)
     w_low = 1e-3 * math.pi / d.Ts
     keep_g = [(g, w) for g, w in zip(np.atleast_1d(gms), np.atleast_1d(wpcs)) if w > w_low]
     keep_p = [(p, w) for p, w in zip(np.atleast_1d(pms), np.atleast_1d(wgcs)) if w > w_low]

@@ -334,7 +334,9 @@ def _provenance(data: ExperimentData, val_data, order, feedthrough, m: int, hint
 
 def _signals(data: ExperimentData):
     """(input, output) of the result: name, quantity and unit of the force and the output."""
-    return ({"name": data.input_name, "quantity": "force", "unit": "N"},
+    volts = data.input_unit == "V"
+    return ({"name": data.input_name, "quantity": "voltage" if volts else "force",
+             "unit": data.input_unit},
             {"name": data.output_name, "quantity": "displacement" if data.output_unit == "m"
              else "rotation", "unit": data.output_unit})
 

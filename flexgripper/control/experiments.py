@@ -61,6 +61,8 @@ class ExperimentData:
     #: the rest position y is measured from is the mean of this many noisy samples (a
     #: recording); 0: it is exact (an experiment from rest)
     origin_samples: int = 0
+    #: the input's unit: N (a force), or V (a piezo stack's voltage; u is then in V)
+    input_unit: str = "N"
 
     def __post_init__(self):
         p = Problems("data")
@@ -154,7 +156,8 @@ def run_experiment(model, kind: str = "prbs", *, dt: float = 1e-4, duration: flo
     axis_name = AXES[axis]
     data = ExperimentData(tr.time[:-1], applied, tr.outputs[0, :-1],   # k: before force k acts
                           dt, 0.0, model.actuator_names[actuator], f"{name}.{axis_name}",
-                          _AXIS_UNIT[axis_name], _provenance(model, eng, params, dt))
+                          _AXIS_UNIT[axis_name], _provenance(model, eng, params, dt),
+                          input_unit=model.units[actuator])
     return data.with_noise(noise, seed) if noise else data
 
 

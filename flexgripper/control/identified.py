@@ -114,11 +114,11 @@ class IdentificationResult:
         return self.modal.simulate(np.asarray(u, dtype=float), h)
 
     def describe(self) -> str:
-        unit = self.output.get("unit", "m")
-        lines = [f"identified: {self.order} pole(s), {self.input.get('name', 'force')} [N] -> "
-                 f"{self.output.get('name', 'output')} [{unit}], sampled every "
+        unit, iu = self.output.get("unit", "m"), self.input.get("unit", "N")
+        lines = [f"identified: {self.order} pole(s), {self.input.get('name', 'force')} [{iu}] "
+                 f"-> {self.output.get('name', 'output')} [{unit}], sampled every "
                  f"{self.sampling_period:g} s (Nyquist {self.nyquist:g} Hz)",
-                 f"  DC gain {self.dc_gain:.6e} {unit}/N"]
+                 f"  DC gain {self.dc_gain:.6e} {unit}/{iu}"]
         for p in self.poles:
             kind = "pair" if p.is_pair else "real"
             lines.append(f"  pole {kind}: {p.frequency:12.6f} Hz  damping ratio "
@@ -143,8 +143,9 @@ class IdentificationResult:
             "format": FORMAT, "version": VERSION,
             "input": dict(self.input), "output": dict(self.output),
             "units": {"numerator_denominator": "descending powers of s [1/s]; "
-                      f"G(s) in {self.output.get('unit', 'm')}/N",
-                      "frequency": "Hz", "dc_gain": f"{self.output.get('unit', 'm')}/N",
+                      f"G(s) in {self.output.get('unit', 'm')}/{self.input.get('unit', 'N')}",
+                      "frequency": "Hz",
+                      "dc_gain": f"{self.output.get('unit', 'm')}/{self.input.get('unit', 'N')}",
                       "sampling_period": "s"},
             "order": int(self.order),
             "numerator": [float(v) for v in self.numerator],
@@ -335,8 +336,8 @@ def _check_header(p: Problems, doc: dict):
     if doc.get("version") != VERSION:
         p.add("version", f"must be {VERSION}, got {doc.get('version')!r}")
     inp, out = doc.get("input"), doc.get("output")
-    if not isinstance(inp, dict) or inp.get("unit") != "N":
-        p.add("input.unit", f"must be N (force), got "
+    if not isinstance(inp, dict) or inp.get("unit") not in ("N", "V"):
+        p.add("input.unit", f"must be N (a force) or V (a piezo stack's voltage), got "
                             f"{inp.get('unit') if isinstance(inp, dict) else inp!r}")
     if not isinstance(out, dict) or out.get("unit") not in ("m", "rad"):
         p.add("output.unit", f"must be m or rad, got "

@@ -127,9 +127,11 @@ class Engine:
         for name, rows in model.outputs.items():
             add(("pos", name), disp(rows), rows)
             add(("vel", name), rate(rows))
-        # each actuator's point along its direction: the work-conjugate of its force, B_u^T u
-        add(("actuator", "pos"), disp(model.input_matrix.T), model.input_matrix.T)
-        add(("actuator", "vel"), rate(model.input_matrix.T))
+        # each actuator's point along its direction: the work-conjugate of its force, b^T u
+        # (b: a unit force's column; a stack's input column is b times its k d per volt)
+        Bt = model.actuator_matrix.T
+        add(("actuator", "pos"), disp(Bt), Bt)
+        add(("actuator", "vel"), rate(Bt))
         for h in model.hinges:
             add(("defl", h.name), disp(h.deflection), h.deflection)
             add(("rate", h.name), rate(h.deflection))

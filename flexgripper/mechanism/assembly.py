@@ -75,9 +75,9 @@ class Model:
     M: np.ndarray
     K: np.ndarray
     B: np.ndarray                    # damping
-    input_matrix: np.ndarray         # (ndof, nact): generalised force per unit actuator force
+    input_matrix: np.ndarray         # (ndof, nact): generalised force per unit command
     actuator_names: tuple
-    force_limits: np.ndarray         # (nact, 2) [N]
+    force_limits: np.ndarray         # (nact, 2): the commands' limits [N], or [V] for a stack
     outputs: dict                    # name -> (3, ndof): (ux, uy, theta) of the point
     hinges: tuple                    # HingeInfo
     body_dofs: dict                  # name -> (3, ndof): motion of the body at its centroid
@@ -87,6 +87,26 @@ class Model:
     damping_info: dict = field(default_factory=dict)
     #: body name -> (ElasticBody, its DOF indices); empty with body_model rigid
     elastic: dict = field(default_factory=dict)
+    #: (ndof, nact): generalised force of a unit force along each actuator (its travel is
+    #: the transpose times u); the input matrix with a stack's k d per volt taken out
+    actuator_matrix: np.ndarray | None = None
+    #: (nact,): each stack's stiffness in series [N/m], 0 for a force actuator
+    series_stiffness: np.ndarray | None = None
+
+    @property
+    def units(self) -> tuple:
+        """Each actuator's command unit: N (a force) or V (a piezo stack)."""
+        return tuple(a.unit for a in self.spec.actuators)
+
+    @property
+    def gains(self) -> np.ndarray:
+        """(nact,): each actuator's force per unit command: 1 N/N, a stack's k d [N/V]."""
+        return np.array([1.0 if a.stack is None else a.stack.gain for a in self.spec.actuators])
+
+    @property
+    def stacks(self) -> bool:
+        """Whether the actuators are piezo stacks (driven in volts)."""
+        return any(a.stack is not None for a in self.spec.actuators)
 
     @property
     def ndof(self) -> int:
@@ -320,6 +340,8 @@ def assemble(spec: MechanismSpec, progress=None) -> Model:
         Bu[:, a] += layout.force(n, act, act.body, "actuator")
         if act.reaction_body is not None:
             Bu[:, a] -= layout.force(n, act, act.reaction_body, "reaction")
+    Ku, Bv = _stacks(spec, Bu)
+    K = K + Ku
     body_dofs = {b.name: _readonly(layout.point(n, b.name, "centroid", b.centroid))
                  for b in spec.bodies}
     outputs = {o.name: _readonly(layout.point(n, o.body, o.name, o.point))
@@ -332,11 +354,27 @@ def assemble(spec: MechanismSpec, progress=None) -> Model:
     omegas = np.sqrt(lam)
     B, ratios, info = _damping(spec, omegas, M, K, modes)
     return Model(spec, tuple(names), _readonly(M), _readonly(K), _readonly(0.5 * (B + B.T)),
-                 _readonly(Bu), tuple(a.name for a in spec.actuators),
+                 _readonly(Bv), tuple(a.name for a in spec.actuators),
                  _readonly(np.array([[a.force_min, a.force_max] for a in spec.actuators])),
                  outputs, tuple(hinges), body_dofs, _readonly(omegas / (2.0 * math.pi)),
                  _readonly(modes), _readonly(ratios), info,
-                 {k: (eb, _readonly(slots)) for k, (eb, slots) in layout.elastic.items()})
+                 {k: (eb, _readonly(slots)) for k, (eb, slots) in layout.elastic.items()},
+                 _readonly(Bu), _readonly(np.array([0.0 if a.stack is None else a.stack.stiffness
+                                                   for a in spec.actuators])))
+
+
+def _stacks(spec: MechanismSpec, Bu: np.ndarray):
+    """What the piezo stacks add: the stiffness k b b^T of each between its point and its
+    reaction body (b its unit-force column), and the input matrix in volts, each stack's
+    column k d b (its blocked force per effective volt; flexgripper.piezo.stack)."""
+    Ku = np.zeros((Bu.shape[0], Bu.shape[0]))
+    Bv = Bu.copy()
+    for a, act in enumerate(spec.actuators):
+        if act.stack is not None:
+            b = Bu[:, a]
+            Ku += act.stack.stiffness * np.outer(b, b)
+            Bv[:, a] = act.stack.gain * b
+    return Ku, Bv
 
 
 def _check_stiff(K: np.ndarray, names) -> None:

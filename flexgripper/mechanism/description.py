@@ -32,6 +32,8 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
         direction: [0, 1]
         reaction_body: base            # optional: where the reaction goes
         force_limits: [0.0, 1.0]       # [N]
+        # or a piezo stack in series, driven in volts (flexgripper.piezo.stack):
+        # stack: {stiffness: 50e6, stroke_per_volt: 65e-9, voltage_limits: [0, 100]}
     outputs:
       - {name: C, body: lever_r, point: [x, y]}
     controlled_output: {name: C, axis: x}
@@ -263,12 +265,17 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
             out.append(OutputSpec(name, body, point))
             continue
         for k in sorted(set(map(str, a)) - {"name", "body", "point", "direction", "force_limits",
-                                  "reaction_body"}):
+                                  "reaction_body", "stack"}):
             p.add(f"{path}.{k}", "is not an actuator field")
         direction = vec(p, f"{path}.direction", a.get("direction"), unit=True)
         lim = a.get("force_limits")
         fmin = fmax = None
-        if not (isinstance(lim, list) and len(lim) == 2):
+        stack = _stack(p, path, a)
+        if stack is not None:
+            fmin, fmax = stack.voltage_min, stack.voltage_max
+        elif "stack" in a:
+            continue
+        elif not (isinstance(lim, list) and len(lim) == 2):
             p.add(f"{path}.force_limits", f"must be [min, max] in N, got {lim!r}")
         else:
             fmin = _num(p, f"{path}.force_limits[0]", lim[0])
@@ -284,8 +291,23 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
             p.add(f"{path}.body", f"{body!r} is grounded: a force on it moves nothing")
         if any(v is None for v in (direction, fmin, fmax)):
             continue
-        out.append(ActuatorSpec(name, body, point, direction, fmin, fmax, reaction))
+        out.append(ActuatorSpec(name, body, point, direction, fmin, fmax, reaction, stack))
+    if kind == "actuators" and len({a.stack is None for a in out}) > 1:
+        p.add("actuators", "either every actuator is a piezo stack (driven in volts on "
+                           "voltage_command) or none is (forces on force_command)")
     return out
+
+
+def _stack(p: Problems, path: str, a: dict):
+    """A stack actuator's ``stack:`` (its limits are voltages: force_limits is refused)."""
+    from ..piezo import parse_stack
+
+    if "stack" not in a:
+        return None
+    if "force_limits" in a:
+        p.add(f"{path}.force_limits", "a piezo stack is driven in volts: give "
+                                      "stack.voltage_limits instead")
+    return parse_stack(p, f"{path}.stack", a["stack"])
 
 
 def _damping(p: Problems, d) -> DampingSpec | None:

@@ -56,9 +56,15 @@ class ActuatorSpec:
     body: str
     point: np.ndarray
     direction: np.ndarray
-    force_min: float
+    force_min: float             # the command's limits: [N], or [V] for a stack
     force_max: float
     reaction_body: str | None = None
+    stack: "StackSpec | None" = None     # a piezo stack in series (flexgripper.piezo)
+
+    @property
+    def unit(self) -> str:
+        """The command's unit: N for a force, V for a stack."""
+        return "N" if self.stack is None else "V"
 
 
 @dataclass(frozen=True)

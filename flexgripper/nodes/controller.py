@@ -51,6 +51,8 @@ class ControllerNode:
         self.actuator = actuator
         self.n_act = len(model.actuator_names)
         Ts = 1.0 / params["control_rate"]
+        self.unit = model.units[actuator]
+        _check_command(model, params)
         u_min, u_max = (float(v) for v in model.force_limits[actuator])
         if params["design"] == "pid":
             self.design = design_pid(plant, Ts, u_min, u_max, params["settling_time"])
@@ -81,6 +83,9 @@ class ControllerNode:
 
             self._levels = Driver([self.u_limits], model.spec.driver or DriverSpec())
         self._held = 0.0
+        # a stack's hysteresis compensated: the law's command is the effective voltage,
+        # the stack gets the inverse PI model's voltage for it
+        self.compensator = _compensator(model, params, actuator)
         self.y_measured = None
         self.grasp = None                 # grip-force control, with jaws (nodes.grasp)
         if model.spec.jaws:
@@ -113,12 +118,13 @@ class ControllerNode:
             return None
         act_lo, act_hi = self.model.force_limits[self.actuator]
         bound = hi if f > hi else lo
-        why = (f"the actuator's {'maximum' if f > hi else 'minimum'} force"
+        u, what = self.unit, "voltage" if self.unit == "V" else "force"
+        why = (f"the actuator's {'maximum' if f > hi else 'minimum'} {what}"
                if bound in (act_lo, act_hi) else
-               f"{self.params['yield_fraction']:g} of the yield force "
-               f"({self.f_yield:.4g} N, first at hinge {self.yield_hinge})")
-        return (f"{r:.6g} m needs {f:.4g} N at rest, beyond {why}: allowed "
-                f"[{lo:.4g}, {hi:.4g}] N")
+               f"{self.params['yield_fraction']:g} of the yield {what} "
+               f"({self.f_yield:.4g} {u}, first at hinge {self.yield_hinge})")
+        return (f"{r:.6g} m needs {f:.4g} {u} at rest, beyond {why}: allowed "
+                f"[{lo:.4g}, {hi:.4g}] {u}")
 
     def on_setpoint(self, msg) -> bool:
         r = msg.data
@@ -168,6 +174,10 @@ class ControllerNode:
         self.last_u = u
         # the force the device's driver will hold for it: on its DAC's levels (the file's)
         self._held = self._levels.level([u])[0] if self._levels is not None else u
+        if self.compensator is not None:   # (the effective voltage is u, near enough)
+            self._held = u
+            lo, hi = self.u_limits
+            u = min(max(self.compensator(u), lo), hi)
         data = [0.0] * self.n_act
         data[self.actuator] = float(u)
         if self.params["command_topic"] == "joint_command":
@@ -212,6 +222,8 @@ class ControllerNode:
 
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()
+        if self.compensator is not None:
+            self.compensator.reset()
         if self.estimator is not None:
             self.estimator.reset()
         self.y = self.y_measured = None
@@ -254,6 +266,40 @@ class ControllerNode:
         st = diag.status(m, f"{CONTROLLER_NODE}: {diag.LOOP}", level, message,
                          f"flexgripper/{self.model.spec.name}", values)
         return [("diagnostics", diag.array(m, now_ns, [st]))]
+
+
+def _check_command(model, params: dict) -> None:
+    """Refuse, naming the parameter, a command topic that does not fit the device's
+    actuators (forces or piezo stacks' voltages)."""
+    from ..errors import InputError
+
+    topic = params["command_topic"]
+    if model.stacks != (topic == "voltage_command"):
+        raise InputError([f"command_topic: {topic!r}, but the mechanism's actuators are "
+                          + ("piezo stacks driven in volts: use voltage_command"
+                             if model.stacks else "force-driven: use force_command or "
+                             "joint_command")])
+
+
+def check_transfer_function(model, ident, path) -> None:
+    """Refuse a transfer function whose input is not in the actuator's unit (a force's
+    TF for a stack's voltage), naming the file."""
+    from ..errors import InputError
+
+    unit = (ident.input or {}).get("unit", "N")
+    if unit != model.units[0]:
+        raise InputError([f"tf_file: {path} is a transfer function from {unit}, but the "
+                          f"mechanism's actuator takes {model.units[0]}: identify this "
+                          f"mechanism (flexgripper identify MECH -o TF.yaml) and pass that"])
+
+
+def _compensator(model, params: dict, actuator: int):
+    """The inverse of the stack's PI model (None: a force actuator, or no compensation)."""
+    stack = model.spec.actuators[actuator].stack
+    if stack is None or params["hysteresis_compensation"] == "none":
+        return None
+    pi = stack.hysteresis_model()
+    return None if pi is None else pi.inverse()
 
 
 def _estimator(model, plant, design, params: dict):

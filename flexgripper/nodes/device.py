@@ -1,9 +1,11 @@
 """The simulated device's node logic, the same over rclpy and over the in-process bus.
 
 The transport (``flexgripper.ros.sim_node`` or ``flexgripper.standalone``) subscribes
-``force_command`` to :meth:`DeviceNode.on_force_command` and ``joint_command`` to
-:meth:`DeviceNode.on_joint_command`, calls :meth:`DeviceNode.on_timer` at ``publish_rate``
-(and :meth:`markers`, :meth:`diagnostics` at theirs), serves ``~/reset`` with
+``force_command`` to :meth:`DeviceNode.on_force_command`, ``joint_command`` to
+:meth:`DeviceNode.on_joint_command` and ``voltage_command`` to
+:meth:`DeviceNode.on_voltage_command` (a device of piezo stacks takes only that), calls
+:meth:`DeviceNode.on_timer` at ``publish_rate`` (and :meth:`markers`, :meth:`diagnostics` at
+theirs), serves ``~/reset`` with
 :meth:`on_reset`, and publishes what they return (and :meth:`description` once, latched).
 Messages are built with the classes of the ``msgs`` namespace it is given: flexgripper.msgs
 (standalone) or the rclpy message modules (ROS); both have the same fields, so this code
@@ -38,9 +40,7 @@ from array import array
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
-from .. import __version__
 from .. import msgs as _our_msgs
 from ..actuation import Driver, DriverSpec
 from ..dynamics import CommandError, Engine
@@ -53,15 +53,6 @@ from .markers import MarkerTemplate
 from .measured import Measurements
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
-
-
-class _BlockDumper(yaml.SafeDumper):
-    """Multi-line strings (the mechanism file) as YAML literal blocks: readable as they are
-    in ``ros2 topic echo``."""
-
-
-_BlockDumper.add_representer(str, lambda d, v: d.represent_scalar(
-    "tag:yaml.org,2002:str", v, style="|" if "\n" in v else None))
 
 
 @dataclass
@@ -119,6 +110,12 @@ class DeviceNode:
         self.measured = Measurements(model, params, msgs, self.frame, self._rest_xy)
         self.driver = None if params["actuators"] == "ideal" else \
             Driver(model.force_limits, model.spec.driver or DriverSpec())
+        self.stacks = None                # piezo stacks: their hysteresis and creep
+        if model.stacks:
+            from .stacks import StackDrive
+
+            self.stacks = StackDrive(model, params["actuators"] == "ideal", self.log)
+        self._creeping = self.stacks is not None and self.stacks.creeping
         self.on_applied = []              # f(time [s], forces [N]): each force the driver holds
         self._last_now = None
         self._last_tick = None
@@ -146,15 +143,32 @@ class DeviceNode:
         the force takes effect exactly then (not at the next tick). In lockstep it answers
         the newest sample, if nothing has yet.
         """
+        self._command(msg, now_ns, "force_command")
+
+    def on_voltage_command(self, msg, now_ns: int | None = None) -> None:
+        """A std_msgs/Float64MultiArray of the piezo stacks' voltages [V], one per actuator
+        (a device of stacks; timing as :meth:`on_force_command`)."""
+        self._command(msg, now_ns, "voltage_command")
+
+    def _command(self, msg, now_ns, topic: str) -> None:
         self._arrived(now_ns)
+        wanted = "voltage_command" if self.stacks else "force_command"
+        if topic != wanted:
+            return self._refuse(CommandError([
+                f"{topic}: this device's actuators are "
+                f"{'piezo stacks driven in volts' if self.stacks else 'driven by force'}: "
+                f"publish {wanted}"]))
         data = list(msg.data)
         if len(data) != self.n_act:
             return self._refuse(CommandError([
-                f"force_command: {len(data)} value(s), the device has {self.n_act} "
+                f"{topic}: {len(data)} value(s), the device has {self.n_act} "
                 f"actuator(s) ({', '.join(self.model.actuator_names)}); keeping "
-                f"{self.sim.command.tolist()} N"]))
+                f"{self._held_command()}"]))
         if self._apply(data) and self.gate is not None:
             self._offer(None)
+
+    def _held_command(self) -> str:
+        return f"{self.stacks.voltages} V" if self.stacks else f"{self.sim.command.tolist()} N"
 
     def on_joint_command(self, msg, now_ns: int | None = None) -> None:
         """A sensor_msgs/JointState: ``name`` = actuators, ``effort`` = their forces [N],
@@ -162,6 +176,10 @@ class DeviceNode:
         interface). Actuators not named keep their force; position and velocity are
         ignored (the actuators are force-driven)."""
         self._arrived(now_ns)
+        if self.stacks:
+            return self._refuse(CommandError([
+                "joint_command: this device's actuators are piezo stacks driven in volts: "
+                "publish voltage_command"]))
         forces = self._joint_forces(list(msg.name), list(msg.effort))
         if isinstance(forces, CommandError):
             return self._refuse(forces)
@@ -234,7 +252,19 @@ class DeviceNode:
             self._hold(forces, saturated)
 
     def _hold(self, forces: list, saturated) -> None:
+        """Hold the driver's output: forces, or the stacks' voltages, whose effective
+        voltages (through the hysteresis and the creep) are the engine's input."""
+        if self.stacks:
+            forces = self.stacks.apply(forces)
         self.sim.hold(forces, saturated)
+        for f in self.on_applied:
+            f(self.sim.time, forces)
+
+    def _creep(self, dt: float) -> None:
+        """After a step of dt: the stacks' creep moves on, and the effective voltages it
+        gives are held over the next step (flexgripper.piezo.creep)."""
+        forces = self.stacks.creep(dt)
+        self.sim.hold(forces, self.sim.saturated)
         for f in self.on_applied:
             f(self.sim.time, forces)
 
@@ -252,6 +282,8 @@ class DeviceNode:
         self.measured.reset()
         if self.driver is not None:
             self.driver.reset()
+        if self.stacks:
+            self.stacks.reset()
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
         self._k, self._base_ns = 0, 0
@@ -262,14 +294,9 @@ class DeviceNode:
     def description(self, mechanism_path: str = "") -> list:
         """``device_description`` (std_msgs/String, latched): the mechanism file and the
         node's parameters as YAML, what a recording needs to re-simulate the device."""
-        msg = self.msgs.String()
-        msg.data = yaml.dump({
-            "mechanism": self.model.spec.source_text, "mechanism_path": str(mechanism_path),
-            "parameters": dict(self.params), "sensors": self.measured.instruments.describe(),
-            "driver": (self.model.spec.driver or DriverSpec()).to_dict(),
-            "package_version": __version__},
-            Dumper=_BlockDumper, sort_keys=False, allow_unicode=True)
-        return [("device_description", msg)]
+        from .device_status import description
+
+        return description(self, mechanism_path)
 
     def reconfigure(self, params: dict) -> None:
         """Parameters changed at run time: take the new values and what derives from them
@@ -335,6 +362,8 @@ class DeviceNode:
             stamp = self._lockstep_stamp()
             self.gate.published(stamp, self.wall_clock())
         js, pc = self.state_messages(stamp)
+        if self.stacks:
+            self.stacks.check(self.stack_forces())
         out = [("joint_states", js), ("point_c", pc)]
         out += self.measured.messages(self.sim.time, self._values, *self._stamp)
         if self.grip is not None and self.sim.placed:
@@ -344,6 +373,11 @@ class DeviceNode:
             time_from_ns(stamp, out=clk.clock)
             out.append(("/clock", clk))
         return out
+
+    def stack_forces(self) -> list:
+        """Each stack's force on the mechanism now [N] (> 0 pushing): the sample's efforts."""
+        n = len(self.names)
+        return list(self._values[3 * n - self.n_act:3 * n])
 
     def _tick_stats(self, now_ns: int) -> None:
         if self._last_tick is not None:
@@ -374,6 +408,8 @@ class DeviceNode:
             self.sim.remove()
             self.log("error", f"{exc}; the object was removed, the device goes on")
             self.sim.step(dt)
+        if self._creeping:
+            self._creep(dt)
         self._window.cpu += _time.perf_counter() - c0
 
     def _advance_to(self, now_ns: int) -> None:

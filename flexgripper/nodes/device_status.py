@@ -1,13 +1,40 @@
-"""The simulated device's diagnostics (see :class:`flexgripper.nodes.device.DeviceNode`)."""
+"""The simulated device's diagnostics and description (see
+:class:`flexgripper.nodes.device.DeviceNode`)."""
 
 from __future__ import annotations
 
 import math
 
+import yaml
+
+from .. import __version__
+from ..actuation import DriverSpec
 from . import diag
 from .topics import SIM_NODE
 
-__all__ = ["diagnostics"]
+__all__ = ["diagnostics", "description"]
+
+
+class _BlockDumper(yaml.SafeDumper):
+    """Multi-line strings (the mechanism file) as YAML literal blocks: readable as they are
+    in ``ros2 topic echo``."""
+
+
+_BlockDumper.add_representer(str, lambda d, v: d.represent_scalar(
+    "tag:yaml.org,2002:str", v, style="|" if "\n" in v else None))
+
+
+def description(node, mechanism_path: str = "") -> list:
+    """``device_description``: the mechanism file, the node's parameters, the sensors' and
+    the driver's models, as YAML."""
+    msg = node.msgs.String()
+    msg.data = yaml.dump({
+        "mechanism": node.model.spec.source_text, "mechanism_path": str(mechanism_path),
+        "parameters": dict(node.params), "sensors": node.measured.instruments.describe(),
+        "driver": (node.model.spec.driver or DriverSpec()).to_dict(),
+        "package_version": __version__},
+        Dumper=_BlockDumper, sort_keys=False, allow_unicode=True)
+    return [("device_description", msg)]
 
 
 def diagnostics(node, now_ns: int):
@@ -43,16 +70,7 @@ def diagnostics(node, now_ns: int):
                     [(h + diag.STRESS_RATIO, r) for h, r in o.stress_ratio.items()]
                     + [(diag.PEAK_SINCE_RESET, node.sim.peak_stress_ratio),
                        (diag.YIELDED, diag.flag(node.sim.yielded))])
-    sat = bool(o.saturated.any())
-    act = status(f"{SIM_NODE}: {diag.ACTUATOR}", S.WARN if sat or node._bad_burst else S.OK,
-                 "saturated at the force limits" if sat else
-                 ("refusing malformed commands" if node._bad_burst else "ok"),
-                 [(f"{a}_force", float(f)) for a, f in zip(node.model.actuator_names,
-                                                           o.force)]
-                 + [(f"{a}_saturated", diag.flag(s))
-                    for a, s in zip(node.model.actuator_names, o.saturated)]
-                 + [(diag.REFUSED_COMMANDS, float(node.refused)),
-                    (diag.SATURATION_EVENTS, float(node.saturation_events))])
+    act = status(f"{SIM_NODE}: {diag.ACTUATOR}", *_actuator(node, o, S))
     timing = status(f"{SIM_NODE}: {diag.TIMING}",
                     S.WARN if node.overruns or node._late() else S.OK,
                     _timing_message(node, rtf),
@@ -74,6 +92,31 @@ def diagnostics(node, now_ns: int):
             f"{SIM_NODE}: {part}", level, text, values))
         statuses += [obj] if obj is not None else []
     return [("diagnostics", diag.array(m, stamp, statuses))]
+
+
+def _actuator(node, o, S):
+    """(level, message, values) of the actuators: force (a stack's on the mechanism), and a
+    stack's voltage, effective voltage and overloads."""
+    names = node.model.actuator_names
+    sat = bool(o.saturated.any())
+    limits = "voltage limits" if node.stacks else "force limits"
+    over = node.stacks.overloads if node.stacks else 0
+    level = S.WARN if sat or node._bad_burst or over else S.OK
+    message = (f"saturated at the {limits}" if sat else
+               "refusing malformed commands" if node._bad_burst else
+               "a piezo stack's force went beyond its limits" if over else "ok")
+    forces = o.force
+    values = []
+    if node.stacks:
+        forces = node.stack_forces() if hasattr(node, "_values") else [0.0] * len(names)
+        for a, s in zip(names, node.stacks):
+            values += [(a + diag.VOLTAGE, s.voltage), (a + diag.EFFECTIVE_VOLTAGE, s.effective)]
+        values.append((diag.STACK_OVERLOADS, float(over)))
+    values = [(a + diag.FORCE, float(f)) for a, f in zip(names, forces)] + values
+    values += [(a + diag.SATURATED, diag.flag(s)) for a, s in zip(names, o.saturated)]
+    values += [(diag.REFUSED_COMMANDS, float(node.refused)),
+               (diag.SATURATION_EVENTS, float(node.saturation_events))]
+    return level, message, values
 
 
 def _timing_message(node, rtf: float) -> str:

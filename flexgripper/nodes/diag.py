@@ -18,13 +18,17 @@ __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "PEAK_SINCE_RESET",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
-           "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS"]
+           "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
+           "SATURATED", "VOLTAGE", "EFFECTIVE_VOLTAGE", "STACK_OVERLOADS"]
 
 # the parts of a status name "<node>: <part>"
 STRESS, ACTUATOR, TIMING, LOOP = "stress", "actuator", "timing", "loop"
 CONTACT, GRASP, SENSORS = "contact", "grasp", "sensors"
-# keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>_force"/"_saturated"
+# keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>" + FORCE, SATURATED
+# (and a piezo stack's + VOLTAGE, EFFECTIVE_VOLTAGE; the device's STACK_OVERLOADS)
 STRESS_RATIO = "_stress_ratio"
+FORCE, SATURATED = "_force", "_saturated"
+VOLTAGE, EFFECTIVE_VOLTAGE, STACK_OVERLOADS = "_voltage", "_effective_voltage", "stack_overloads"
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
 REFUSED_COMMANDS, SATURATION_EVENTS = "refused_commands", "saturation_events"
 REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mode"

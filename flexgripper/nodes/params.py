@@ -126,8 +126,15 @@ CONTROLLER_PARAMS = (
                                             "(std_msgs/Float64MultiArray) or joint_command "
                                             "(sensor_msgs/JointState, stamped with the point_c "
                                             "sample it answers: the lockstep device's and "
-                                            "ros2_control's topic convention)",
-          choices=("force_command", "joint_command"), read_only=True),
+                                            "ros2_control's topic convention); a device of "
+                                            "piezo stacks takes voltage_command [V]",
+          choices=("force_command", "joint_command", "voltage_command"), read_only=True),
+    Param("hysteresis_compensation", "inverse", "a piezo stack's hysteresis: inverse (the "
+                                                "command passes the inverse of the stack's "
+                                                "Prandtl-Ishlinskii model from the "
+                                                "mechanism file) or none (the loop's "
+                                                "feedback alone)",
+          choices=("inverse", "none"), read_only=True),
     Param("trigger", "point_c", "what runs a control step: point_c (each sample the device "
                                 "publishes, so the loop runs in step with the device, which "
                                 "must publish at control_rate) or timer (the node's own timer "
@@ -173,7 +180,8 @@ CONTROLLER_PARAMS = (
 RECORDER_PARAMS = (
     Param("bag", "", "bag folder to write; empty: flexgripper_YYYYmmdd_HHMMSS in the "
                      "working directory", read_only=True),
-    Param("topics", ["force_command", "joint_command", "joint_states", "point_c",
+    Param("topics", ["force_command", "joint_command", "voltage_command", "joint_states",
+                     "point_c",
                      "point_c_measured", "strain", "markers", "diagnostics", "setpoint",
                      "device_description"],
           "topics to record, relative to the node's namespace (absolute names allowed)",

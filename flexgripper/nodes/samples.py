@@ -84,7 +84,8 @@ def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
 
 def sample_map(engine, point: str, columns=None) -> np.ndarray:
     """One matrix to what a sample publishes, in order: the joints' positions, velocities
-    and efforts (hinge loads, then the actuators' force), then ``point`` (x, y, theta).
+    and efforts (hinge loads, then the actuators' force on the mechanism), then ``point``
+    (x, y, theta).
 
     ``columns``: None maps the engine simulator's state z = [q; v; f] (the actuators' force
     is the state's own); else these output-matrix columns (rows, k) of other loads, the
@@ -96,8 +97,13 @@ def sample_map(engine, point: str, columns=None) -> np.ndarray:
                               *[("load", h) for h in hinges], ("pos", point))
     Y = (engine.output_matrix if columns is None else columns)[rows]
     na = engine.modal_input.shape[1]
-    force = np.zeros((na, Y.shape[1]))
-    if columns is None:
-        force[:, Y.shape[1] - na:] = np.eye(na)   # the state ends with the held force
-    top = 2 * (3 * len(hinges) + na) + 3 * len(hinges)
+    model = engine.model
+    # an actuator's effort is its force on the mechanism: the held force, or a stack's
+    # k (d e - delta), e the effective voltage held and delta its travel (row nh of Y)
+    nh = len(hinges)
+    k = model.series_stiffness
+    force = -k[:, None] * Y[3 * nh:3 * nh + na]
+    if columns is None:                           # the state ends with the held command
+        force[:, Y.shape[1] - na:] += np.diag(model.gains)
+    top = 2 * (3 * nh + na) + 3 * nh
     return np.vstack([Y[:top], force, Y[top:]])

@@ -2,7 +2,8 @@
 
 QoS, and why:
 
-- ``force_command``, ``joint_command``, ``setpoint``: reliable, keep last 10 — commands
+- ``force_command``, ``joint_command``, ``voltage_command``, ``setpoint``: reliable, keep
+  last 10 — commands
   must not be dropped (ros2_control's forward-command controllers subscribe reliably
   too);
 - ``joint_states``: reliable, keep last 10 — the ROS convention (joint_state_broadcaster),
@@ -37,6 +38,8 @@ RECORDER_NODE = "gripper_recorder"
 TOPICS = {
     "force_command": ("std_msgs/msg/Float64MultiArray", "reliable", 10),
     "joint_command": ("sensor_msgs/msg/JointState", "reliable", 10),
+    # a device of piezo stacks (flexgripper.piezo): one voltage [V] per actuator
+    "voltage_command": ("std_msgs/msg/Float64MultiArray", "reliable", 10),
     "joint_states": ("sensor_msgs/msg/JointState", "reliable", 10),
     "point_c": ("geometry_msgs/msg/PoseStamped", "sensor_data", 5),
     # what the device's sensors read (flexgripper.sensing): point C along the controlled

@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger
 
 from ..control.identification import load_identified
 from ..mechanism import load_model
-from ..nodes.controller import ControllerNode
+from ..nodes.controller import ControllerNode, check_transfer_function
 from ..nodes.params import CONTROLLER_PARAMS
 from ..nodes.topics import CONTROLLER_NODE, NAMESPACE
 from ..paths import config_path, resolve_mechanism
@@ -69,7 +69,9 @@ class ControllerRosNode(Node):
         params = declare(self, CONTROLLER_PARAMS)
         model = load_model(resolve_mechanism(params["mechanism"] or "gripper"))
         tf_path = params["tf_file"] or str(config_path("identified_tf.yaml"))
-        plant = load_identified(tf_path).tf
+        ident = load_identified(tf_path)
+        check_transfer_function(model, ident, tf_path)
+        plant = ident.tf
         self.logic = ControllerNode(model, plant, params, ros_msgs(), log=self._log)
         # the action's coroutine runs outside the node's callback group (an executor
         # task): with a multi-threaded executor it could meet a point_c callback

@@ -1,7 +1,8 @@
 """``ros2 run flexgripper sim_node``: the virtual gripper on ROS 2 (a thin rclpy adapter).
 
 Subscribes ``force_command`` (std_msgs/Float64MultiArray [N]) and ``joint_command``
-(sensor_msgs/JointState: actuator names, effort [N], stamped with the sample answered);
+(sensor_msgs/JointState: actuator names, effort [N], stamped with the sample answered), or
+for a mechanism of piezo stacks ``voltage_command`` (std_msgs/Float64MultiArray [V]);
 publishes ``joint_states`` (sensor_msgs/JointState), ``point_c`` (geometry_msgs/PoseStamped,
 frame ``gripper_base``) at ``publish_rate``, ``markers`` (visualization_msgs/MarkerArray) at
 ``marker_rate``, ``diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate``,
@@ -75,7 +76,8 @@ class SimNode(Node):
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
                      for name in published}
         for topic, handler in (("force_command", self.logic.on_force_command),
-                               ("joint_command", self.logic.on_joint_command)):
+                               ("joint_command", self.logic.on_joint_command),
+                               ("voltage_command", self.logic.on_voltage_command)):
             self.create_subscription(topic_class(topic), topic, self._command(handler),
                                      qos_for(topic))
         self.create_service(Trigger, "~/reset", self._locked(self._on_reset))

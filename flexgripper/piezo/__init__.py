@@ -1,0 +1,8 @@
+"""Piezo stacks: the stack's spec and state (:mod:`.stack`), its Prandtl-Ishlinskii
+hysteresis (:mod:`.hysteresis`) and logarithmic creep (:mod:`.creep`)."""
+
+from .creep import Creep, creep_weights
+from .hysteresis import PIModel
+from .stack import Stack, StackSpec, parse_stack
+
+__all__ = ["Creep", "creep_weights", "PIModel", "Stack", "StackSpec", "parse_stack"]

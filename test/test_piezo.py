@@ -1,0 +1,224 @@
+"""The piezo stack: its Prandtl-Ishlinskii loop against the analytic major loop, the exact
+inverse, the creep against the log law, the series stiffness against a direct static solve,
+the device driven in volts, the compensating controller, and bad fields refused by name."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings, strategies as st
+
+from flexgripper.dynamics import Engine
+from flexgripper.errors import InputError
+from flexgripper.mechanism import load_model
+from flexgripper.mechanism.description import parse_mechanism
+from flexgripper.paths import config_path
+from flexgripper.piezo import Creep, PIModel, StackSpec, creep_weights
+from flexgripper.standalone import Standalone, sim_parameters
+
+SPEC = StackSpec()
+
+
+@pytest.fixture(scope="module")
+def models():
+    return load_model(config_path("gripper.yaml")), load_model(config_path("gripper_piezo.yaml"))
+
+
+def test_the_loop_is_the_pi_models_analytic_major_loop():
+    """Two triangle cycles over 0..100 V: every point lies on the closed-form branches
+    (ascending sum w max(v - r, r), descending sum w min(v + r, 100 - r)), the loop rises by
+    exactly the range, and its width at mid-range is the 12 % asked for."""
+    pi = SPEC.hysteresis_model()
+    up, down = np.linspace(0.0, 100.0, 201), np.linspace(100.0, 0.0, 201)[1:]
+    for cycle in range(2):
+        for v in up[1:] if cycle else up:
+            assert pi(v) == pytest.approx(pi.major_loop(v, 0.0, 100.0, True), abs=1e-12)
+        for v in down:
+            assert pi(v) == pytest.approx(pi.major_loop(v, 0.0, 100.0, False), abs=1e-12)
+    top = pi.major_loop(100.0, 0.0, 100.0, True)
+    bottom = pi.major_loop(0.0, 0.0, 100.0, True)
+    assert top - bottom == pytest.approx(100.0, rel=1e-12)
+    width = pi.major_loop(50.0, 0.0, 100.0, False) - pi.major_loop(50.0, 0.0, 100.0, True)
+    assert width == pytest.approx(12.0, rel=1e-12)
+    assert bottom == pytest.approx(0.0, abs=1e-12)           # at rest at 0 V: no extension
+    # a minor loop inside it: rate independent, it closes on itself (return-point memory)
+    pi.reset()
+    trace = [pi(v) for v in (60.0, 30.0, 60.0)]
+    assert trace[2] == pytest.approx(trace[0], abs=1e-12) and trace[1] < trace[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 100.0), min_size=1, max_size=60),
+       st.floats(0.02, 0.3), st.integers(2, 12))
+def test_the_inverse_undoes_the_model_exactly(volts, width, operators):
+    """H^-1[H[v]] = v and H[H^-1[h]] = h along any voltage history, for any width."""
+    pi = PIModel.from_width(width, 0.0, 100.0, operators)
+    inv = pi.inverse()
+    for v in volts:
+        assert inv(pi(v)) == pytest.approx(v, abs=1e-9)
+    pi.reset()
+    inv = pi.inverse()
+    for v in volts:
+        h = 0.9 * v
+        assert pi(inv(h)) == pytest.approx(h, abs=1e-9)
+
+
+def test_creep_follows_the_log_law_and_steps_exactly():
+    """1 % a decade from 0.1 s to 1e4 s: the step response is 1 + 0.01 log10(t / 0.1 s)
+    within 1e-4 there; one step of 2 s equals 2000 of 1 ms to round-off."""
+    g0, elements = creep_weights(0.01, 0.1, 1e4)
+    assert g0 > 0 and all(c > 0 for _, c in elements)
+    for t in np.logspace(-1, 4, 41):
+        y = g0 + sum(c * (1 - math.exp(-t / tau)) for tau, c in elements)
+        assert y == pytest.approx(1 + 0.01 * math.log10(t / 0.1), abs=1e-4)
+    a, b = Creep(0.01, 0.1, 1e4), Creep(0.01, 0.1, 1e4)
+    a.advance(1.0, 2.0)
+    for _ in range(2000):
+        b.advance(1.0, 1e-3)
+    assert a.output(1.0) == pytest.approx(b.output(1.0), abs=1e-12)
+
+
+def test_the_stacks_stiffness_in_series_is_the_direct_static_solve(models):
+    """The stack in the assembly against the force-driven gripper solved by hand: with the
+    mechanism's stiffness k_m = 1 / (b^T K0^-1 b) at the stack, the travel under V volts is
+    k d V / (k + k_m) and point C moves that travel times its ratio; the published effort is
+    the stack's force k_m times the travel; the first driven mode moves up."""
+    force, piezo = models
+    b = force.actuator_matrix[:, 0]
+    x0 = np.linalg.solve(force.K, b)
+    k_m = 1.0 / (b @ x0)
+    k, d, V = SPEC.stiffness, SPEC.stroke_per_volt, 50.0
+    travel = k * d * V / (k + k_m)
+    u = np.linalg.solve(force.K + k * np.outer(b, b), k * d * V * b)     # the direct solve
+    assert b @ u == pytest.approx(travel, rel=1e-9)
+    eng = Engine.build(piezo)
+    out = eng.static_outputs([V])
+    row = eng.output_rows(("actuator", "pos"))[0]
+    assert out[row] == pytest.approx(travel, rel=1e-8)
+    assert out[eng.controlled_index] == pytest.approx(force.controlled @ u, rel=1e-8)
+    assert out[eng.controlled_index] == pytest.approx(travel * (force.controlled @ x0) /
+                                                      (b @ x0), rel=1e-8)
+    s = Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
+        "marker_rate": 0.0, "sensors": "ideal", "actuators": "ideal"}))
+    got = []
+    s.bus.listen(lambda topic, m, now: got.append(m), topics=["/gripper/joint_states"])
+    s.command_at(0.0, [V])
+    s.run(0.2)                          # 0.2 s: the 1 % damped 7.9 kHz mode has settled
+    assert got[-1].effort[-1] == pytest.approx(k_m * travel, rel=1e-6)
+    assert got[-1].position[-1] == pytest.approx(travel, rel=1e-6)
+    assert piezo.frequencies[1] > 5 * force.frequencies[0]
+
+
+def test_the_device_traces_the_hysteresis_at_point_c():
+    """Driven in volts by a slow triangle (quasi-static: 4 s against a 7.9 kHz mode), point
+    C follows the stack's PI loop through the linear gain, to the model's precision; the
+    ascending and descending branches differ by 12 % of the stroke at mid-range."""
+    s = Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
+        "marker_rate": 0.0, "sensors": "ideal", "noise_seed": 0}))
+    model = s.model
+    gain = float(model.controlled @ np.linalg.solve(model.K, model.input_matrix[:, 0]))
+    got = []
+    s.bus.listen(lambda topic, m, now: got.append(m.pose.position.x), topics=[
+        "/gripper/point_c"])
+    s.device.stacks.stacks[0].creep = None     # the hysteresis alone
+    volts = np.concatenate([np.linspace(0, 100, 2000), np.linspace(100, 0, 2000)[1:]])
+    for k, v in enumerate(volts):
+        s.command_at(k * 1e-3, [float(v)])
+    s.run(len(volts) * 1e-3)
+    x0 = model.spec.outputs[0].point[0]
+    c = (np.array(got[1:len(volts) + 1]) - x0) / gain
+    pi = SPEC.hysteresis_model()
+    levels = [s.device.driver.level([v])[0] for v in volts]
+    want = np.array([pi(v) for v in levels])
+    assert np.max(np.abs(c - want)) < 0.05          # [V]: the 7.9 kHz mode's ringing
+    assert c[2999] - c[999] == pytest.approx(12.0, abs=0.1)
+
+
+def test_a_device_of_stacks_takes_volts_only():
+    """force_command and joint_command are refused by a device of stacks, naming the
+    topic it takes; a controller set to force_command is refused at start-up; a force
+    TF for a stack's device is refused, naming the file."""
+    from flexgripper import msgs
+    from flexgripper.control.identified import load_identified
+    from flexgripper.nodes.controller import ControllerNode, check_transfer_function
+    from flexgripper.standalone import controller_parameters
+
+    s = Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
+        "marker_rate": 0.0}))
+    logs = []
+    s.device.log = lambda level, text: logs.append(text)
+    m = msgs.Float64MultiArray()
+    m.data = [1.0]
+    s.device.on_force_command(m)
+    assert s.device.refused == 1 and "publish voltage_command" in logs[0]
+    s.device.on_voltage_command(m)
+    assert s.device.refused == 1 and s.device.stacks.stacks[0].voltage == pytest.approx(1.0, abs=2e-3)
+    ident = load_identified(config_path("identified_tf_piezo.yaml"))
+    with pytest.raises(InputError, match="command_topic: 'force_command'.*voltage_command"):
+        ControllerNode(s.model, ident.tf, controller_parameters(), msgs)
+    with pytest.raises(InputError, match="tf_file: .*identified_tf.yaml is a transfer "
+                                         "function from N.*takes V"):
+        check_transfer_function(s.model, load_identified(config_path("identified_tf.yaml")),
+                                config_path("identified_tf.yaml"))
+
+
+def test_the_inverse_model_makes_the_hysteresis_harmless():
+    """The closed loop on the piezo gripper, 20 um steps: with the inverse PI model point C
+    is on its setpoint 8-20 ms after each step five times closer than on feedback alone."""
+    from flexgripper.control.identified import load_identified
+    from flexgripper.standalone import RunLog, controller_parameters
+
+    plant = load_identified(config_path("identified_tf_piezo.yaml")).tf
+    out = {}
+    for comp in ("inverse", "none"):
+        s = Standalone(config_path("gripper_piezo.yaml"),
+                       params=sim_parameters(overrides={"marker_rate": 0.0, "noise_seed": 0}),
+                       controller=controller_parameters(overrides={
+                           "hysteresis_compensation": comp}), plant=plant, log=RunLog())
+        for t, v in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
+            s.setpoint_at(t, v)
+        log = s.run(0.16)
+        t, y = np.array(log.t), np.array(log.y)
+        errs = []
+        for t0, v in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
+            w = (t > t0 + 0.008) & (t < t0 + 0.02)
+            errs.append(abs(np.mean(y[w]) - v))
+        out[comp] = max(errs)
+    # the hysteresis left to the feedback: a 1.3 um lag 8-20 ms after a step; inverted: 0.2
+    assert out["inverse"] < 0.2 * out["none"]
+    assert out["inverse"] < 0.3e-6
+
+
+def _mechanism(tmp_path, actuator):
+    doc = yaml.safe_load(config_path("gripper.yaml").read_text())
+    doc["actuators"] = [dict(doc["actuators"][0], **actuator)]
+    if actuator.get("force_limits") is None:
+        doc["actuators"][0].pop("force_limits", None)
+    return doc
+
+
+@pytest.mark.parametrize("stack, message", [
+    ({"stiffness": -1.0}, r"actuators\[0\].stack.stiffness: must be a stiffness > 0"),
+    ({"voltage_limits": [10, 100]}, r"stack.voltage_limits: must be \[min, max\] in V, "
+                                    r"min <= 0 <= max"),
+    ({"hysteresis": 0.7}, r"stack.hysteresis: must be a width over the stroke in \[0, 0.5\)"),
+    ({"creep_from": 10.0, "creep_to": 1.0}, r"stack.creep_to: must be after creep_from"),
+    ({"colour": 1}, r"stack.colour: is not a field"),
+])
+def test_bad_stack_fields_are_refused_by_name(tmp_path, stack, message):
+    doc = _mechanism(tmp_path, {"stack": stack, "force_limits": None})
+    with pytest.raises(InputError, match=message):
+        parse_mechanism(doc)
+
+
+def test_a_stack_with_force_limits_or_beside_a_force_actuator_is_refused(tmp_path):
+    doc = _mechanism(tmp_path, {"stack": {}, "force_limits": [0.0, 0.5]})
+    with pytest.raises(InputError, match="force_limits: a piezo stack is driven in volts"):
+        parse_mechanism(doc)
+    doc = yaml.safe_load(config_path("gripper.yaml").read_text())
+    second = dict(doc["actuators"][0], name="stack2", stack={})
+    second.pop("force_limits")
+    doc["actuators"].append(second)
+    with pytest.raises(InputError, match="either every actuator is a piezo stack"):
+        parse_mechanism(doc)
