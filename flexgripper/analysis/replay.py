@@ -58,8 +58,8 @@ __all__ = ["ROLES", "Analysis", "Envelope", "analyze", "find_topics", "recorded_
 
 #: role -> the ROS type our nodes publish it with (joint_command: stamped force commands)
 ROLES = {name: TOPICS[name][0] for name in ("point_c", "force_command", "joint_command",
-                                            "setpoint", "diagnostics", "joint_states",
-                                            "point_c_measured")}
+                                            "voltage_command", "setpoint", "diagnostics",
+                                            "joint_states", "point_c_measured")}
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -90,10 +90,11 @@ def find_topics(summary, namespace: str | None = None) -> tuple[dict, list]:
             typed = pick
         if typed:
             roles[role] = typed[0].name
-    stamped = roles.pop("joint_command", None)
-    if stamped is not None and summary.topics[stamped].count and not (
-            "force_command" in roles and summary.topics[roles["force_command"]].count):
-        roles["force_command"] = stamped      # the force commands came stamped
+    for other in ("joint_command", "voltage_command"):
+        topic = roles.pop(other, None)        # the commands came stamped, or in volts
+        if topic is not None and summary.topics[topic].count and not (
+                "force_command" in roles and summary.topics[roles["force_command"]].count):
+            roles["force_command"] = topic
     return roles, notes
 
 
@@ -430,6 +431,12 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
         eng, eng_note = recorded_engine(model, meta)
         F = np.zeros((data.n, eng.modal_input.shape[1]))
         F[:, 0] = data.u - data.rest_force     # the recorded actuator (the first)
+        stack = model.spec.actuators[0].stack
+        if stack is not None:                  # its volts through its hysteresis and creep
+            from ..piezo import effective_voltages
+
+            ideal = recorded_parameters(meta).get("actuators", "modelled") == "ideal"
+            F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
         traj = eng.new().run(F, data.dt)
         y_model = traj.outputs[0][:data.n]
         ok = np.isfinite(data.y)

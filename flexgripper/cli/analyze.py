@@ -170,13 +170,15 @@ def _response_lines(a) -> list[str]:
         lines.append(f"  tracking error (setpoint - point C) over {t['samples']} samples: "
                      f"RMS {_g(t['rms_error'], 1e6)} um, peak {_g(t['max_error'], 1e6)} um")
     e = a.effort
+    volts = a.topics.get("force_command", "").endswith("/voltage_command")
+    what, u = ("voltage", "V") if volts else ("force", "N")
     for act in e["actuators"]:
-        lines.append(f"  force {act['name']}: {e['commands']} commands, RMS "
-                     f"{act['rms']:.4g} N, peak {act['peak']:.4g} N, range "
-                     f"[{act['min']:.4g}, {act['max']:.4g}] N, variation "
-                     f"{_g(act['variation_per_second'])} N/s")
+        lines.append(f"  {what} {act['name']}: {e['commands']} commands, RMS "
+                     f"{act['rms']:.4g} {u}, peak {act['peak']:.4g} {u}, range "
+                     f"[{act['min']:.4g}, {act['max']:.4g}] {u}, variation "
+                     f"{_g(act['variation_per_second'])} {u}/s")
     if e["non_finite_commands"]:
-        lines.append(f"  {e['non_finite_commands']} non-finite force command(s) in the "
+        lines.append(f"  {e['non_finite_commands']} non-finite {what} command(s) in the "
                      "recording (the device refuses them)")
     return lines
 
@@ -242,7 +244,8 @@ def _identification_lines(a) -> list[str]:
         return []
     r = a.identification["result"]
     lines = [f"\nidentified ({r['order']} poles, frequency hint: "
-             f"{a.identification['frequency_hint']}): DC gain {r['dc_gain']:.6g} m/N, "
+             f"{a.identification['frequency_hint']}): DC gain {r['dc_gain']:.6g} "
+             f"{r['output'].get('unit', 'm')}/{r['input'].get('unit', 'N')}, "
              "poles " + ", ".join(f"{p['frequency']:.6g} Hz zeta {p['damping_ratio']:.4g}"
                                   for p in r["poles"])
              + f"; validation NRMSE {r['fit']['validation_nrmse_percent']:.3f} %"]
@@ -261,7 +264,8 @@ def _identification_lines(a) -> list[str]:
                     f"{c['std'] * scale:.2g} "
                     f"[{c['low'] * scale:.6g}, {c['high'] * scale:.6g}]")
         parts = [iv(k, "Hz") for k in conf if k[0] == "f" and k[1:].isdigit()] + \
-            [iv(k, "") for k in conf if k.startswith("zeta")] + [iv("dc_gain", "m/N")]
+            [iv(k, "") for k in conf if k.startswith("zeta")] + \
+            [iv("dc_gain", f"{r['output'].get('unit', 'm')}/{r['input'].get('unit', 'N')}")]
         lines.append(f"  {conf['level']:.0%} intervals (1 sigma after +-): " + "; ".join(parts))
     lines += [f"  note: {n}" for n in r.get("notes", []) if "residuals" in n]
     return lines

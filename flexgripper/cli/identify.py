@@ -132,7 +132,8 @@ def _describe_experiment(data) -> str:
         g = prov["grid"]
         return (f"recording {prov['recording']}: {data.n} samples of {data.dt:g} s "
                 f"({data.n * data.dt:g} s), {g['missing']} missing, {g['force_commands']} "
-                f"force commands, timing jitter rms {g['jitter_rms']:.3g} s"
+                f"{'voltage' if data.input_unit == 'V' else 'force'} commands, timing jitter "
+                f"rms {g['jitter_rms']:.3g} s"
                 + ("  ** truncated **" if prov.get("truncated") else ""))
     e, u = prov["experiment"], data.input_unit
     what = "voltage" if u == "V" else "force"

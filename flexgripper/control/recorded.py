@@ -52,6 +52,7 @@ def _file_sha256(paths) -> str:
 
 _FORCE_TOPIC, _POINT_TOPIC = "/gripper/force_command", "/gripper/point_c"
 _STAMPED_TOPIC = "/gripper/joint_command"
+_VOLTAGE_TOPIC = "/gripper/voltage_command"      # a device of piezo stacks
 
 
 def recorded_spec(meta: dict | None, where: str = "recording"):
@@ -122,7 +123,8 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
         prov["sensor"] = {"bandwidth": sensor[0], "latency": sensor[1], "note":
                           "the displacement sensor's response is part of the fit's model"}
     return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
-                          _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples)
+                          _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples,
+                          "V" if rec.topics["force"].endswith("/voltage_command") else "N")
 
 
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
@@ -223,10 +225,13 @@ def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[st
     """(force topic, point topic); the stamped commands when the plain ones are absent."""
     if force_topic == _FORCE_TOPIC and not any(
             t.endswith("/force_command") and summary.topics[t].count for t in summary.topics):
-        try:                        # the force commands came stamped (lockstep, ros2_control)
-            force_topic = _pick_topic(summary.topics, _STAMPED_TOPIC, _STAMPED_TOPIC, where)
-        except InputError:
-            pass
+        for other in (_STAMPED_TOPIC, _VOLTAGE_TOPIC):
+            try:                    # stamped (lockstep, ros2_control), or a stack's volts
+                force_topic = _pick_topic(summary.topics, other, other, where)
+                if summary.topics[force_topic].count:
+                    break
+            except InputError:
+                pass
     return (_pick_topic(summary.topics, force_topic, _FORCE_TOPIC, where),
             _pick_topic(summary.topics, point_topic, _POINT_TOPIC, where))
 

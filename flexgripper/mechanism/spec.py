@@ -5,11 +5,15 @@ output points and damping (frozen dataclasses, SI units), and the planar axes of
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..hinge.profiles import Profile
 from ..materials import Material
+
+if TYPE_CHECKING:
+    from ..piezo import StackSpec
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
            "MechanismSpec", "AXES", "BODY_MODES_BELOW"]
@@ -59,7 +63,7 @@ class ActuatorSpec:
     force_min: float             # the command's limits: [N], or [V] for a stack
     force_max: float
     reaction_body: str | None = None
-    stack: "StackSpec | None" = None     # a piezo stack in series (flexgripper.piezo)
+    stack: StackSpec | None = None     # a piezo stack in series (flexgripper.piezo)
 
     @property
     def unit(self) -> str:

@@ -31,7 +31,7 @@ from ..errors import Problems
 from .creep import Creep
 from .hysteresis import PIModel
 
-__all__ = ["StackSpec", "Stack", "parse_stack"]
+__all__ = ["StackSpec", "Stack", "parse_stack", "effective_voltages"]
 
 
 @dataclass(frozen=True)
@@ -152,3 +152,17 @@ class Stack:
             self.pi.reset()
         if self.creep is not None:
             self.creep.reset()
+
+
+def effective_voltages(spec: StackSpec, volts, dt: float, ideal: bool = False):
+    """The effective voltage over each step of ``volts`` held for ``dt`` [s] each from rest,
+    as a device of this stack makes them (the voltage through the hysteresis at each step's
+    start, the creep advanced over the step): a recording's re-simulation."""
+    import numpy as np
+
+    s = Stack(spec, ideal)
+    out = np.empty(len(volts))
+    for k, v in enumerate(volts):
+        out[k] = s.apply(float(v))
+        s.advance(dt)
+    return out
