@@ -5,6 +5,10 @@
     ros2 launch flexgripper gripper.launch.py mechanism:=/path/to/my_gripper.yaml \\
         bag:=runs/today controller:=true
     ros2 launch flexgripper gripper.launch.py step_mode:=elapsed   # real time, wall clock
+    ros2 launch flexgripper gripper.launch.py controller:=true \
+        mechanism:=$(ros2 pkg prefix flexgripper)/share/flexgripper/config/gripper_piezo.yaml \
+        tf_file:=$(ros2 pkg prefix flexgripper)/share/flexgripper/config/identified_tf_piezo.yaml \
+        command_topic:=voltage_command                              # the piezo stack, in volts
 
 By default the device runs in lockstep: it publishes /clock, every node follows it
 (use_sim_time), and a sample follows the command that answers the last one, so the loop
@@ -52,6 +56,14 @@ def generate_launch_description():
         DeclareLaunchArgument("controller_params",
                               default_value=os.path.join(config, "controller.yaml"),
                               description="parameters of the controller node"),
+        DeclareLaunchArgument("tf_file", default_value="",
+                              description="the controller's identified transfer function "
+                                          "(default: the installed identified_tf.yaml)"),
+        DeclareLaunchArgument("command_topic", default_value="joint_command",
+                              choices=["joint_command", "force_command", "voltage_command"],
+                              description="where the controller commands: joint_command "
+                                          "(stamped forces), force_command, or "
+                                          "voltage_command for a mechanism of piezo stacks"),
     ]
     sim = Node(package="flexgripper", executable="sim_node", name="gripper_sim",
                namespace=namespace, output="screen",
@@ -65,7 +77,9 @@ def generate_launch_description():
     controller = Node(package="flexgripper", executable="controller_node",
                       name="gripper_controller", namespace=namespace, output="screen",
                       parameters=[LaunchConfiguration("controller_params"),
-                                  {"mechanism": mechanism, "command_topic": "joint_command",
+                                  {"mechanism": mechanism,
+                                   "command_topic": LaunchConfiguration("command_topic"),
+                                   "tf_file": LaunchConfiguration("tf_file"),
                                    "use_sim_time": sim_time}],
                       condition=IfCondition(LaunchConfiguration("controller")))
     return LaunchDescription(args + [sim, recorder, controller])

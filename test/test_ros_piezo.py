@@ -1,0 +1,117 @@
+"""The piezo gripper over rclpy: the sim node takes volts on voltage_command and refuses
+forces, publishes the stack's force as the actuator's effort, and the compensated closed
+loop in lockstep is the in-process run's to round-off.
+
+Needs ROS 2 Jazzy (rclpy and the message packages); skipped where rclpy is not installed.
+"""
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip(
+    "rclpy", reason="rclpy (ROS 2 Jazzy) is not installed here; these tests run on a ROS "
+                    "machine (README: 'Testing the ROS nodes')")
+
+from rclpy.parameter import Parameter  # noqa: E402
+
+from flexgripper.mechanism import load_model  # noqa: E402
+from flexgripper.paths import config_path  # noqa: E402
+
+from conftest import wait_for  # noqa: E402
+
+ROS_DOMAIN = 81
+MS = 1_000_000
+PIEZO = str(config_path("gripper_piezo.yaml"))
+TF = str(config_path("identified_tf_piezo.yaml"))
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_sim_node_takes_volts_and_publishes_the_stacks_force(ros):
+    """50 V on voltage_command: at rest the effort is the mechanism's stiffness at the stack
+    times its travel (force balance), the stack's state the hysteresis' ascending branch at
+    the voltage held, creeping by under 2 %; a force_command is refused."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from flexgripper.ros.common import qos_for
+    from flexgripper.ros.sim_node import SimNode
+
+    context, add = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("mechanism", value=PIEZO), Parameter("sensors", value="ideal")]))
+    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
+    got = []
+    probe.create_subscription(JointState, "joint_states", got.append, qos_for("joint_states"))
+    volts = probe.create_publisher(Float64MultiArray, "voltage_command",
+                                   qos_for("voltage_command"))
+    forces = probe.create_publisher(Float64MultiArray, "force_command",
+                                    qos_for("force_command"))
+    assert wait_for(lambda: len(got) > 10)
+    volts.publish(Float64MultiArray(data=[50.0]))
+    assert wait_for(lambda: sim.logic.stacks.voltages[0] != 0.0, 5.0)
+    n = len(got)
+    assert wait_for(lambda: len(got) > n + 300, 10.0)     # 0.3 s: the 7.9 kHz mode rests
+    force = load_model(config_path("gripper.yaml"))
+    b = force.actuator_matrix[:, 0]
+    k_m = 1.0 / (b @ np.linalg.solve(force.K, b))
+    js = got[-1]                 # (the stack 4000 times stiffer: a residue of 1e-6 of its
+    assert js.effort[-1] == pytest.approx(k_m * js.position[-1], rel=5e-3)   # travel, 0.4 %)
+    stack = sim.logic.stacks.stacks[0]
+    pi = stack.spec.hysteresis_model()
+    assert stack.h == pytest.approx(pi(sim.logic.stacks.voltages[0]), rel=1e-12)
+    assert 1.0 < stack.effective / stack.h < 1.02          # a few decades of creep at most
+    forces.publish(Float64MultiArray(data=[0.01]))
+    assert wait_for(lambda: sim.logic.refused == 1, 5.0)
+
+
+def test_the_compensated_piezo_loop_in_lockstep_is_the_in_process_run(ros):
+    """The controller node on voltage_command with the inverse PI model and the sim node
+    in lockstep, sensors, DAC, hysteresis and creep modelled: every sample equals the
+    in-process run's with the same setpoint instants, and each step settles."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import Float64
+
+    from flexgripper.ros.controller_node import ControllerRosNode
+    from flexgripper.ros.sim_node import SimNode
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    context, add = ros
+    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
+    got = []
+    probe.create_subscription(PoseStamped, "point_c",
+                              lambda m: got.append((stamp_ns(m), m.pose.position.x)),
+                              qos_profile_sensor_data)
+    pub = probe.create_publisher(Float64, "setpoint", 10)
+    ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("mechanism", value=PIEZO),
+        Parameter("tf_file", value=TF), Parameter("command_topic", value="voltage_command")]))
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep"), Parameter("mechanism", value=PIEZO)]))
+    for t, r in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
+        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
+        pub.publish(Float64(data=r))
+    assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
+    ros_y = dict(got)
+    stamps = sorted(s for s in ros_y if s <= 0.16e9)
+    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]
+    assert sim.logic.gate.late == 0 and sim.logic.refused == 0
+    adopted = list(ctrl.logic.adopted)[1:]
+    assert [v for _, v in adopted] == [20e-6, 40e-6, 20e-6]
+
+    run = Standalone(PIEZO, params=sim_parameters(), controller=controller_parameters(
+        overrides={"tf_file": TF}))
+    for stamp, value in adopted:
+        run.setpoint_at((stamp - MS // 2) * 1e-9, value)
+    log = run.run(0.1605)
+    ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
+    a = np.array([ros_y[s] for s in stamps])
+    b = np.array([ref[s] for s in stamps])
+    rest = run.controlled.rest
+    assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b - rest))
+    for (stamp, value), end in zip(adopted, [s for s, _ in adopted[1:]] + [0.16e9]):
+        held = [ros_y[s] - rest for s in stamps if stamp + 20 * MS <= s < end]
+        assert abs(np.mean(held) - value) < 0.01 * 20e-6
