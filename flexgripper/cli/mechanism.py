@@ -26,8 +26,9 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mechanism", help=MECH_HELP)
     p.add_argument("--force", type=float, nargs="+", metavar="F",
-                   help="actuator force(s) [N], one per actuator (default: 1 N each, and the "
-                        "figures are per newton)")
+                   help="actuator force(s) [N], one per actuator, or a piezo stack's "
+                        "voltage [V] (default: 1 each, and the figures are per newton or "
+                        "volt)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=run_static)
 
@@ -132,9 +133,11 @@ def run_static(args) -> int:
         print(json.dumps(s, indent=2))
         return 0
     print(f"{model.spec.name}: {model.ndof} degrees of freedom, {len(model.hinges)} hinges")
-    what = "per newton of" if per_newton else "at"
+    volts = model.stacks
+    what = ("per volt of" if volts else "per newton of") if per_newton else "at"
     print(f"static response {what} "
-          + ", ".join(f"{a} = {v:g} N" for a, v in zip(model.actuator_names, f)) + ":")
+          + ", ".join(f"{a} = {v:g} {u}" for a, v, u in zip(model.actuator_names, f,
+                                                              model.units)) + ":")
     print(f"  {'point':10s} {'ux [m]':>13s} {'uy [m]':>13s} {'theta [rad]':>13s}")
     for k, v in s["outputs"].items():
         print(f"  {k:10s} {v['ux']:13.4e} {v['uy']:13.4e} {v['theta']:13.4e}")

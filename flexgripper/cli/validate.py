@@ -85,12 +85,22 @@ def check_modes(count: int) -> int:
 
 def load_spec(name):
     """The mechanism, checked for the FEM: with ``body_model: rigid`` a file's faces are
-    not checked when it is read, but the elastic model and the FEM push on them."""
+    not checked when it is read, but the elastic model and the FEM push on them. Piezo
+    stacks are taken out (the FEM is the plate's, and a stack is a lumped spring in series
+    whose static solve has its own test): the plate is compared per newton of each."""
+    from dataclasses import replace
+
     from ..mechanism import load_mechanism
     from ..mechanism.faces import check_faces
 
     path = resolve_mechanism(name)
     spec = load_mechanism(path)
+    if any(a.stack is not None for a in spec.actuators):
+        print(f"{spec.name}: its piezo stacks are taken out: the plate is compared with the "
+              f"FEM per newton of force where each stack pushes", file=sys.stderr)
+        spec = replace(spec, actuators=tuple(
+            replace(a, stack=None, force_min=-a.stack.blocking_force,
+                    force_max=a.stack.blocking_force) for a in spec.actuators))
     if spec.body_model != "elastic":
         p = Problems(path)
         check_faces(p, spec.bodies, spec.hinges, spec.actuators)

@@ -114,7 +114,7 @@ def modal_table(model: Model, count: int = 10, actuator: int = 0) -> list:
     if count < 1:
         raise InputError([f"count: must be >= 1, got {count}"])
     c = model.controlled
-    b = model.input_matrix[:, actuator]
+    b = model.actuator_matrix[:, actuator]      # (a stack's force: its effective mass too)
     static = c @ np.linalg.solve(model.K, b)
     name, _ = model.spec.controlled_output
     drives = (model.modes.T @ b) ** 2
