@@ -16,4 +16,7 @@
     full_model: false             # integrate every mode
     frame_id: gripper_base
     sensors: modelled             # point_c_measured, strain through the mechanism's sensors; ideal: the truth
-    noise_seed: 0                 # the sensors' noise: one seed, one run
+    noise_seed: 0                 # the sensors' noise and the floor's: one seed, one run
+    floor: none                   # the base's vibration: none | VC-A .. VC-E | office | workshop | a CSV of t, ax, ay [m/s^2]
+    temperature_step: 0.0         # [K] a thermal drift toward a new temperature (0: none)
+    temperature_time_constant: 600.0  # [s] how fast

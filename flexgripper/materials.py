@@ -23,7 +23,8 @@ _UNITS = {"youngs_modulus": "Pa", "density": "kg/m^3", "yield_strength": "Pa",
 class Material:
     """Isotropic linear-elastic material.
 
-    youngs_modulus [Pa], poisson_ratio [-], density [kg/m^3], yield_strength [Pa].
+    youngs_modulus [Pa], poisson_ratio [-], density [kg/m^3], yield_strength [Pa];
+    thermal_expansion [1/K] (None: not known; a thermal drift then needs it).
     """
 
     name: str
@@ -31,6 +32,7 @@ class Material:
     poisson_ratio: float
     density: float
     yield_strength: float
+    thermal_expansion: float | None = None
 
     def __post_init__(self):
         problems = []
@@ -53,6 +55,14 @@ class Material:
                                 f"[{_UNITS[field]}], got {value:g}")
             else:
                 object.__setattr__(self, field, value)
+        alpha = self.thermal_expansion
+        if alpha is not None:
+            if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or \
+                    not 0.0 <= alpha < 1e-3:
+                problems.append(f"thermal_expansion: must be a number in [0, 1e-3) [1/K], got "
+                                f"{alpha!r}")
+            else:
+                object.__setattr__(self, "thermal_expansion", float(alpha))
         if problems:
             raise InputError(problems, where=f"material {self.name!r}")
 
@@ -65,14 +75,15 @@ class Material:
 MATERIALS = {
     m.name: m
     for m in (
-        # The paper's aluminium; yield strength of 6061-T6 (ASM handbook: 276 MPa).
-        Material("aluminium", 70e9, 0.35, 2700.0, 276e6),
+        # The paper's aluminium; yield strength of 6061-T6 (ASM handbook: 276 MPa);
+        # thermal expansion (20-100 C) from the same handbooks, for each below.
+        Material("aluminium", 70e9, 0.35, 2700.0, 276e6, 23.6e-6),
         # High-strength aluminium often chosen for flexures (ASM: 7075-T6).
-        Material("aluminium_7075", 71.7e9, 0.33, 2810.0, 503e6),
+        Material("aluminium_7075", 71.7e9, 0.33, 2810.0, 503e6, 23.4e-6),
         # Ti-6Al-4V, annealed (ASM).
-        Material("titanium", 113.8e9, 0.342, 4430.0, 880e6),
+        Material("titanium", 113.8e9, 0.342, 4430.0, 880e6, 8.6e-6),
         # Hardened and tempered spring steel (e.g. 50CrV4 / AISI 6150).
-        Material("spring_steel", 206e9, 0.29, 7850.0, 1180e6),
+        Material("spring_steel", 206e9, 0.29, 7850.0, 1180e6, 11.5e-6),
     )
 }
 

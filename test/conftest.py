@@ -17,12 +17,14 @@ def _private_fem_cache(tmp_path_factory):
         os.environ["FLEXGRIPPER_CACHE"] = old
 
 
-def closed_loop_run(bag, setpoints, duration):
+def closed_loop_run(bag, setpoints, duration, sim=None):
     """A closed-loop run of the standalone device recorded to ``bag``, setpoints (time [s],
-    value [m]); returns the runner (its own log is the known answer)."""
-    from flexgripper.standalone import Standalone, controller_parameters
+    value [m]), ``sim``: sim parameters over the defaults; returns the runner (its own log
+    is the known answer)."""
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
 
-    with Standalone(record=bag, controller=controller_parameters()) as s:
+    with Standalone(record=bag, controller=controller_parameters(),
+                    params=sim_parameters(overrides=sim) if sim else None) as s:
         for t, v in setpoints:
             s.setpoint_at(t, v)
         s.run(duration)

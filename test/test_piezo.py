@@ -153,7 +153,8 @@ def test_a_device_of_stacks_takes_volts_only():
     s.device.on_force_command(m)
     assert s.device.refused == 1 and "publish voltage_command" in logs[0]
     s.device.on_voltage_command(m)
-    assert s.device.refused == 1 and s.device.stacks.stacks[0].voltage == pytest.approx(1.0, abs=2e-3)
+    assert s.device.refused == 1
+    assert s.device.stacks.stacks[0].voltage == pytest.approx(1.0, abs=2e-3)   # (a DAC count)
     ident = load_identified(config_path("identified_tf_piezo.yaml"))
     with pytest.raises(InputError, match="command_topic: 'force_command'.*voltage_command"):
         ControllerNode(s.model, ident.tf, controller_parameters(), msgs)

@@ -439,6 +439,9 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
             F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
         traj = eng.new().run(F, data.dt)
         y_model = traj.outputs[0][:data.n]
+        extra = _disturbed(model, meta, data, result.axis)
+        if extra is not None:                  # the floor and the drift, seeded, replayed
+            y_model = y_model + extra
         ok = np.isfinite(data.y)
         diff = data.y[ok] - y_model[ok]
         scale = float(np.max(np.abs(data.y[ok]))) if ok.any() else math.nan
@@ -456,6 +459,17 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
         if "point_c_measured" in topics:
             result.resimulation["sensor"] = _replayed_sensor(path, topics, model, meta, data,
                                                              y_model, result.axis)
+
+
+def _disturbed(model, meta, data, axis: str):
+    """The recording's floor vibration and thermal drift on its grid (its run metadata's sim
+    parameters), or None."""
+    from ..disturbance import disturbed_output
+    from ..nodes.params import SIM_PARAMS
+
+    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+    k = AXES.index(axis.split(".")[1])
+    return None if k > 1 else disturbed_output(model, params, data.t, k)
 
 
 def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:

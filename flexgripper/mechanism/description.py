@@ -94,7 +94,8 @@ def _material(p: Problems, value) -> Material | None:
         if isinstance(value, dict):
             v = dict(value)
             name = v.pop("name", "custom")
-            props = {"youngs_modulus", "poisson_ratio", "density", "yield_strength"}
+            props = {"youngs_modulus", "poisson_ratio", "density", "yield_strength",
+                     "thermal_expansion"}
             unknown = {k for k in v if not (isinstance(k, str) and k in props)}
             for k in sorted(map(str, unknown)):
                 p.add(f"material.{k}", "is not a material property")

@@ -116,6 +116,7 @@ class DeviceNode:
 
             self.stacks = StackDrive(model, params["actuators"] == "ideal", self.log)
         self._creeping = self.stacks is not None and self.stacks.creeping
+        self.floor, self.thermal = _disturbances(model, params, ctrl)
         self.on_applied = []              # f(time [s], forces [N]): each force the driver holds
         self._last_now = None
         self._last_tick = None
@@ -280,6 +281,8 @@ class DeviceNode:
         t = self.sim.time
         self.sim.reset()
         self.measured.reset()
+        if self.floor is not None:
+            self.floor.reset()
         if self.driver is not None:
             self.driver.reset()
         if self.stacks:
@@ -410,6 +413,8 @@ class DeviceNode:
             self.sim.step(dt)
         if self._creeping:
             self._creep(dt)
+        if self.floor is not None:
+            self.floor.step(self.sim.time - dt, dt)
         self._window.cpu += _time.perf_counter() - c0
 
     def _advance_to(self, now_ns: int) -> None:
@@ -449,6 +454,8 @@ class DeviceNode:
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
         v = self._state_map @ self.sim.z
+        if self.floor is not None or self.thermal is not None:
+            v = v + self._disturbed()
         if self.grip is not None and self.sim.placed and self.sim.lam.any():
             v = v + self._contact_state_map() @ self.sim.loads
         y = array("d", v.tobytes())
@@ -498,3 +505,28 @@ class DeviceNode:
 
     def _late(self) -> int:
         return self.gate.late if self.gate is not None else 0
+
+    def _disturbed(self) -> np.ndarray:
+        """What the floor's vibration and the thermal drift add to the sample now."""
+        d = self.floor.values() if self.floor is not None else np.zeros(self._state_map.shape[0])
+        if self.thermal is not None:
+            d[-3:-1] += self.thermal.offset(self.point_name, self.sim.time)
+        return d
+
+
+def _disturbances(model, params: dict, point: str):
+    """(floor response or None, thermal drift or None) of the sim parameters, each refused
+    by name before the run when wrong."""
+    floor = thermal = None
+    if params["floor"] != "none":
+        from ..disturbance import Floor, FloorResponse
+
+        source = Floor(params["floor"], params["noise_seed"], 1.0 / params["publish_rate"])
+        floor = FloorResponse(model, source, point, params["max_frequency"],
+                              params["full_model"])
+    if params["temperature_step"] != 0.0:
+        from ..disturbance import ThermalDrift
+
+        thermal = ThermalDrift(model, params["temperature_step"],
+                               params["temperature_time_constant"])
+    return floor, thermal

@@ -87,6 +87,8 @@ def diagnostics(node, now_ns: int):
     statuses = [stress, act, timing, node.measured.status(
         lambda level, text, values: status(f"{SIM_NODE}: {diag.SENSORS}", level, text,
                                            values))]
+    if node.floor is not None or node.thermal is not None:
+        statuses.append(status(f"{SIM_NODE}: {diag.DISTURBANCES}", *_disturbances(node, S)))
     if node.grip is not None:
         obj = node.grip.status(lambda part, level, text, values: status(
             f"{SIM_NODE}: {part}", level, text, values))
@@ -117,6 +119,28 @@ def _actuator(node, o, S):
     values += [(diag.REFUSED_COMMANDS, float(node.refused)),
                (diag.SATURATION_EVENTS, float(node.saturation_events))]
     return level, message, values
+
+
+def _disturbances(node, S):
+    """(level, message, values) of the floor's vibration and the thermal drift."""
+    values, parts = [], []
+    f = node.floor
+    if f is not None:
+        parts.append(f"floor {node.params['floor']}, {f.rms_acceleration:.3g} m/s^2 RMS")
+        values += [(diag.FLOOR_RMS_ACCELERATION, f.rms_acceleration),
+                   (diag.FLOOR_PEAK_STRESS_RATIO, f.sim.peak_stress_ratio)]
+        if f.floor.note:
+            parts.append(f.floor.note)
+        if node.grip is not None and node.sim.placed:
+            parts.append("the floor's share does not press on the object")
+    th = node.thermal
+    if th is not None:
+        dT = th.temperature(node.sim.time)
+        dx, dy = th.offset(node.point_name, node.sim.time)
+        parts.append(f"temperature {dT:+.3g} K")
+        values += [(diag.TEMPERATURE_CHANGE, dT), (diag.THERMAL_OFFSET_X, dx),
+                   (diag.THERMAL_OFFSET_Y, dy)]
+    return S.OK, "; ".join(parts), values
 
 
 def _timing_message(node, rtf: float) -> str:

@@ -19,16 +19,24 @@ __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
-           "SATURATED", "VOLTAGE", "EFFECTIVE_VOLTAGE", "STACK_OVERLOADS"]
+           "SATURATED", "VOLTAGE", "EFFECTIVE_VOLTAGE", "STACK_OVERLOADS", "DISTURBANCES",
+           "FLOOR_RMS_ACCELERATION", "FLOOR_PEAK_STRESS_RATIO", "TEMPERATURE_CHANGE",
+           "THERMAL_OFFSET_X", "THERMAL_OFFSET_Y"]
 
 # the parts of a status name "<node>: <part>"
 STRESS, ACTUATOR, TIMING, LOOP = "stress", "actuator", "timing", "loop"
-CONTACT, GRASP, SENSORS = "contact", "grasp", "sensors"
+CONTACT, GRASP, SENSORS, DISTURBANCES = "contact", "grasp", "sensors", "disturbances"
 # keys: per hinge "<hinge>" + STRESS_RATIO, per actuator "<actuator>" + FORCE, SATURATED
 # (and a piezo stack's + VOLTAGE, EFFECTIVE_VOLTAGE; the device's STACK_OVERLOADS)
 STRESS_RATIO = "_stress_ratio"
 FORCE, SATURATED = "_force", "_saturated"
 VOLTAGE, EFFECTIVE_VOLTAGE, STACK_OVERLOADS = "_voltage", "_effective_voltage", "stack_overloads"
+# disturbances: the floor's RMS acceleration so far and its own peak stress ratio; the
+# temperature change now and the controlled point's thermal offset (x, y)
+FLOOR_RMS_ACCELERATION = "floor_rms_acceleration"
+FLOOR_PEAK_STRESS_RATIO = "floor_peak_stress_ratio"
+TEMPERATURE_CHANGE, THERMAL_OFFSET_X, THERMAL_OFFSET_Y = ("temperature_change",
+                                                          "thermal_offset_x", "thermal_offset_y")
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
 REFUSED_COMMANDS, SATURATION_EVENTS = "refused_commands", "saturation_events"
 REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mode"

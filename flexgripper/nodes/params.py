@@ -107,7 +107,17 @@ SIM_PARAMS = (
                                    "DAC with no latency); ideal: held as it comes, to the bit",
           choices=("modelled", "ideal"), read_only=True),
     Param("noise_seed", 0, "seed of the sensors' noise (a recording stores it: the same seed "
-                           "gives the same noise) [-]", 0, 2**31 - 1, read_only=True),
+                           "gives the same noise) and of the floor's vibration [-]",
+          0, 2**31 - 1, read_only=True),
+    Param("floor", "none", "the base's vibration: none, a vibration criterion (VC-A .. VC-E, "
+                           "office, workshop: on its curve in every one-third octave 1-80 "
+                           "Hz, both axes), or a CSV file of t [s], ax, ay [m/s^2]",
+          read_only=True),
+    Param("temperature_step", 0.0, "a thermal drift: the piece's temperature moves by this "
+                                   "much toward a new value [K] (0: none)", -50.0, 50.0,
+          read_only=True),
+    Param("temperature_time_constant", 600.0, "how fast it gets there (first order) [s]",
+          1e-3, 1e6, read_only=True),
     Param("object", "bead", "the object ~/place_object puts between the jaws: a preset "
                             "(bead: 0.2 mm glass bead; cell: soft 0.2 mm cell) or its fields "
                             "as a YAML mapping, e.g. {preset: bead, friction: 0.2}"),

@@ -82,7 +82,7 @@ def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
                                   math.cos(0.5 * th), sec, nanosec)
 
 
-def sample_map(engine, point: str, columns=None) -> np.ndarray:
+def sample_map(engine, point: str, columns=None, commands: bool = True) -> np.ndarray:
     """One matrix to what a sample publishes, in order: the joints' positions, velocities
     and efforts (hinge loads, then the actuators' force on the mechanism), then ``point``
     (x, y, theta).
@@ -90,20 +90,21 @@ def sample_map(engine, point: str, columns=None) -> np.ndarray:
     ``columns``: None maps the engine simulator's state z = [q; v; f] (the actuators' force
     is the state's own); else these output-matrix columns (rows, k) of other loads, the
     contact's (``contact.ContactModel.Y_c``), whose static part adds to the same rows and
-    to no force."""
+    to no force. ``commands`` False: the state's inputs are not the actuators' (the floor's,
+    disturbance.response), and add to no effort but a stack's."""
     hinges = [h.name for h in engine.model.hinges]
     rows = engine.output_rows(*[("defl", h) for h in hinges], ("actuator", "pos"),
                               *[("rate", h) for h in hinges], ("actuator", "vel"),
                               *[("load", h) for h in hinges], ("pos", point))
     Y = (engine.output_matrix if columns is None else columns)[rows]
-    na = engine.modal_input.shape[1]
     model = engine.model
+    na = len(model.actuator_names)
     # an actuator's effort is its force on the mechanism: the held force, or a stack's
     # k (d e - delta), e the effective voltage held and delta its travel (row nh of Y)
     nh = len(hinges)
     k = model.series_stiffness
     force = -k[:, None] * Y[3 * nh:3 * nh + na]
-    if columns is None:                           # the state ends with the held command
+    if columns is None and commands:              # the state ends with the held command
         force[:, Y.shape[1] - na:] += np.diag(model.gains)
     top = 2 * (3 * nh + na) + 3 * nh
     return np.vstack([Y[:top], force, Y[top:]])

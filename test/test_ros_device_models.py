@@ -1,6 +1,7 @@
-"""The piezo gripper over rclpy: the sim node takes volts on voltage_command and refuses
-forces, publishes the stack's force as the actuator's effort, and the compensated closed
-loop in lockstep is the in-process run's to round-off.
+"""The device's models over rclpy. The piezo gripper: the sim node takes volts on
+voltage_command and refuses forces, publishes the stack's force as the actuator's effort,
+and the compensated closed loop in lockstep is the in-process run's to round-off. The
+disturbances: a floor and a drift set as ROS parameters reach the samples and diagnostics.
 
 Needs ROS 2 Jazzy (rclpy and the message packages); skipped where rclpy is not installed.
 """
@@ -115,3 +116,40 @@ def test_the_compensated_piezo_loop_in_lockstep_is_the_in_process_run(ros):
     for (stamp, value), end in zip(adopted, [s for s, _ in adopted[1:]] + [0.16e9]):
         held = [ros_y[s] - rest for s in stamps if stamp + 20 * MS <= s < end]
         assert abs(np.mean(held) - value) < 0.01 * 20e-6
+
+
+def test_sim_node_on_a_vibrating_floor_warming_up(ros):
+    """floor VC-A and a 2 K step as ROS parameters: point C moves with no command, by the
+    thermal offset the diagnostics report plus the floor's share (nanometres), and the
+    disturbances status names both."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+
+    from flexgripper.ros.common import qos_for
+    from flexgripper.ros.sim_node import SimNode
+
+    context, add = ros
+    add(SimNode(context=context, parameter_overrides=[
+        Parameter("floor", value="VC-A"), Parameter("temperature_step", value=2.0),
+        Parameter("temperature_time_constant", value=0.5), Parameter("diagnostics_rate",
+                                                                     value=5.0)]))
+    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
+    pc, dg = [], []
+    probe.create_subscription(PoseStamped, "point_c", pc.append, qos_for("point_c"))
+    probe.create_subscription(DiagnosticArray, "diagnostics", dg.append, qos_for("diagnostics"))
+
+    def status():
+        for arr in dg[::-1]:
+            for s in arr.status:
+                if s.name.endswith("disturbances"):
+                    return s
+    assert wait_for(lambda: status() is not None and len(pc) > 500, 20.0)
+    st = status()
+    values = {kv.key: float(kv.value) for kv in st.values}
+    assert "floor VC-A" in st.message and "temperature" in st.message
+    assert 0.0 < values["temperature_change"] <= 2.0
+    assert values["floor_rms_acceleration"] > 0.01
+    model = load_model(config_path("gripper.yaml"))
+    rest_y = model.spec.outputs[0].point[1]
+    dy = pc[-1].pose.position.y - rest_y
+    assert dy > 0.1 * values["thermal_offset_y"] > 0     # warming: C rises (0.22 um/K)
