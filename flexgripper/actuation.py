@@ -1,7 +1,7 @@
 """The force driver between the controller's command and the actuator (``driver:`` in the
 mechanism file)::
 
-    driver: {dac_bits: 16, latency: 0.0}
+    driver: {dac_bits: 16, latency: 0.0, bandwidth: 5000.0}
 
 - **DAC**: each actuator's force, once within its limits, is rounded to one of the
   2^dac_bits levels that span them (16 bits over the gripper's [0, 0.5] N: 7.6 uN a count,
@@ -10,14 +10,20 @@ mechanism file)::
   delay the loop does not see). The device steps to that instant and changes the force
   there, so every step stays exact; a command that arrives while the one before it waits
   follows it in order.
+- **Bandwidth** [Hz, default none]: the force follows each command along a first order of
+  this bandwidth (a power amplifier's), exactly (:mod:`flexgripper.dynamics.lag`: its
+  response adds to the held force's, free of contact; while an object is placed the force
+  acts at once). For a piezo stack it acts on the effective voltage: the hysteresis sees
+  the voltage held.
 
-The defaults are a 16-bit analog output (a typical DAQ card's) that updates with no delay.
-The driver's bandwidth is not modelled: the force is held between its changes. The sim
-parameter ``actuators: ideal`` holds each command as it comes, to the bit.
+The defaults are a 16-bit analog output (a typical DAQ card's) that updates with no delay
+and no lag. The sim parameter ``actuators: ideal`` holds each command as it comes, to the
+bit.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import asdict, dataclass
 
@@ -30,6 +36,12 @@ __all__ = ["DriverSpec", "Driver", "parse_driver"]
 class DriverSpec:
     dac_bits: int = 16
     latency: float = 0.0
+    bandwidth: float | None = None       # [Hz], first order; None: the force at once
+
+    @property
+    def tau(self) -> float | None:
+        """The first-order time constant [s] (None: no lag)."""
+        return None if self.bandwidth is None else 1.0 / (2.0 * math.pi * self.bandwidth)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -42,7 +54,8 @@ def parse_driver(p: Problems, raw) -> DriverSpec:
     if raw is None:
         return DriverSpec()
     rules = {"dac_bits": BITS_RULE,
-             "latency": (float, lambda v: 0.0 <= v <= 1.0, "a delay in [0, 1] s")}
+             "latency": (float, lambda v: 0.0 <= v <= 1.0, "a delay in [0, 1] s"),
+             "bandwidth": (float, lambda v: 0.1 <= v <= 1e9, "a bandwidth in [0.1, 1e9] Hz")}
     return read_fields(p, "driver", raw, DriverSpec, {}, rules) or DriverSpec()
 
 

@@ -79,7 +79,8 @@ def test_a_recording_is_replayed_through_its_driver(tmp_path):
     r = analyze(tmp_path / "bag", resimulate=True)
     assert r.resimulation["max_difference_of_peak"] < 1e-9
     assert r.extras["data"].provenance["driver"] == {
-        "dac_bits": 12, "latency": 1e-3, "note": "the force as the driver held it"}
+        "dac_bits": 12, "latency": 1e-3, "bandwidth": None,
+        "note": "the force as the driver held it"}
 
 
 @pytest.mark.parametrize("driver, words", [
@@ -87,7 +88,9 @@ def test_a_recording_is_replayed_through_its_driver(tmp_path):
     ({"dac_bits": 12.5}, "driver.dac_bits"),
     ({"latency": -1e-3}, "driver.latency: must be a delay in [0, 1] s"),
     ({"latency": "soon"}, "driver.latency"),
-    ({"bandwidth": 1e3}, "driver.bandwidth: is not a field"),
+    ({"bandwidth": -1e3}, "driver.bandwidth: must be a bandwidth in [0.1, 1e9] Hz"),
+    ({"bandwidth": float("inf")}, "driver.bandwidth: must be a bandwidth"),
+    ({"slew": 1e3}, "driver.slew: is not a field"),
     ([16], "driver: must be a mapping"),
 ])
 def test_bad_driver_fields_are_refused_by_name(driver, words):
@@ -96,3 +99,53 @@ def test_bad_driver_fields_are_refused_by_name(driver, words):
     with pytest.raises(InputError) as e:
         parse_mechanism(doc)
     assert words in str(e.value)
+
+
+def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
+    """A driver of 200 Hz (no DAC): the effort published is c (1 - exp(-t / tau)) after a
+    step to c, to round-off; of 2 kHz: point C under 40 random commands is the full M, B, K's exact
+    step with the lag's state, exp(A dt), to 1e-6 of its peak (expm's own accuracy);
+    analyze --resimulate replays the lag from the recording to 1e-9 of its peak."""
+    import math
+
+    from scipy.linalg import expm
+
+    from flexgripper.analysis.replay import analyze
+
+    slow = gripper_with(tmp_path, {"dac_bits": 0, "bandwidth": 200.0})
+    js, _ = efforts(slow, {}, [(0.0, 0.02)], 0.006)
+    t = np.arange(js.size) * 1e-3                              # the step at the first sample
+    want = 0.02 * -np.expm1(-t * 2 * math.pi * 200.0)
+    assert np.max(np.abs(js - want)) < 1e-15 and want[1] < 0.02 * 0.75
+    mech = gripper_with(tmp_path, {"dac_bits": 0, "bandwidth": 2000.0})
+    tau = 1.0 / (2 * math.pi * 2000.0)
+    rng = np.random.default_rng(5)
+    commands = [(k * 1e-3, float(f)) for k, f in enumerate(rng.uniform(0, 0.05, 40))]
+    bag = tmp_path / "bag"
+    s = Standalone(mech, params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                          "sensors": "ideal"}), record=bag)
+    got = []
+    s.bus.listen(lambda topic, m, now: got.append(m.pose.position.x),
+                 topics=["/gripper/point_c"])
+    for tc, f in commands:
+        s.command_at(tc, [f])
+    s.run(0.045)
+    s.close()
+    model = s.model
+    n = model.ndof
+    Minv = np.linalg.inv(model.M)
+    A = np.zeros((2 * n + 2, 2 * n + 2))
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n], A[n:2 * n, n:2 * n] = -Minv @ model.K, -Minv @ model.B
+    A[n:2 * n, 2 * n] = Minv @ model.input_matrix[:, 0]         # the force applied, f
+    A[2 * n, 2 * n], A[2 * n, 2 * n + 1] = -1 / tau, 1 / tau    # f' = (c - f) / tau
+    T = expm(A * 1e-3)
+    x, ref = np.zeros(2 * n + 2), []
+    for k in range(45):
+        ref.append(model.controlled @ x[:n])
+        x[2 * n + 1] = commands[k][1] if k < 40 else commands[-1][1]
+        x = T @ x
+    c = np.array(got[:45]) - model.spec.outputs[0].point[0]
+    assert np.max(np.abs(c - ref)) < 1e-6 * np.max(np.abs(ref))
+    r = analyze(bag, resimulate=True).resimulation
+    assert r["max_difference"] < 1e-9 * r["recorded_peak"]

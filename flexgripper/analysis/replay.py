@@ -438,7 +438,7 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
             ideal = recorded_parameters(meta).get("actuators", "modelled") == "ideal"
             F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
         traj = eng.new().run(F, data.dt)
-        y_model = traj.outputs[0][:data.n]
+        y_model = traj.outputs[0][:data.n] + _lagged(eng, model, meta, F, data.dt)
         extra = _disturbed(model, meta, data, result.axis)
         if extra is not None:                  # the floor and the drift, seeded, replayed
             y_model = y_model + extra
@@ -459,6 +459,27 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
         if "point_c_measured" in topics:
             result.resimulation["sensor"] = _replayed_sensor(path, topics, model, meta, data,
                                                              y_model, result.axis)
+
+
+def _lagged(eng, model, meta, F, dt: float):
+    """The driver's lag's share of the controlled output at the grid's samples (before
+    each command acts; 0 without a bandwidth or with ideal actuators)."""
+    from ..actuation import DriverSpec
+    from ..dynamics.lag import LagResponse
+
+    tau = (model.spec.driver or DriverSpec()).tau
+    if tau is None or recorded_parameters(meta).get("actuators", "modelled") == "ideal":
+        return 0.0
+    lag = LagResponse(eng, [tau] * F.shape[1])
+    row = eng.controlled_row
+    out = np.empty(F.shape[0])
+    prev = np.zeros(F.shape[1])
+    for k in range(F.shape[0]):
+        out[k] = row @ lag.z
+        lag.retarget(F[k] - prev)
+        prev = F[k]
+        lag.step(dt)
+    return out
 
 
 def _disturbed(model, meta, data, axis: str):

@@ -99,6 +99,9 @@ class ContactSimulator:
     def hold(self, applied, saturated) -> None:
         self.sim.hold(applied, saturated)
 
+    def note_stress(self, ratio: float) -> None:
+        self.sim.note_stress(ratio)
+
     def reset(self) -> None:
         self.sim.reset()
         if self.cm is not None:

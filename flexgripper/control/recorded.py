@@ -149,7 +149,8 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     n = int(round(shift))
     if n:
         u = np.concatenate([np.full(n, u[0]), u[:-n]])
-    prov["driver"] = {**spec.to_dict(), "note": "the force as the driver held it"}
+    prov["driver"] = {**spec.to_dict(), "note": "the force as the driver held it" + (
+        "" if spec.bandwidth is None else "; its lag to each level is the plant's")}
     if abs(shift - n) > 1e-6:
         prov["notes"].append(f"the driver's latency ({spec.latency:g} s) is not a whole "
                              f"number of samples: the force is placed {n} sample(s) late")

@@ -248,6 +248,11 @@ class Simulator:
         self.time += dt
         self._note_peak(peak)
 
+    def note_stress(self, ratio: float) -> None:
+        """A peak stress ratio reached by what this simulator does not hold itself (a
+        driver's lag, added by superposition)."""
+        self._note_peak(float(ratio))
+
     def _note_peak(self, peak: float) -> None:
         if peak > self.peak_stress_ratio:
             self.peak_stress_ratio = peak

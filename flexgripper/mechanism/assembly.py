@@ -222,7 +222,12 @@ class _Layout:
         spec = self.spec
         for i, b in enumerate(spec.bodies):
             pts = {o.name: o.point for o in spec.outputs if o.body == b.name}
-            eb = elastic_body(spec, b, pts)
+            try:
+                eb = elastic_body(spec, b, pts)
+            except ValueError as exc:         # an outline the mesher cannot cut into pieces
+                raise InputError([f"bodies[{i}].outline: body {b.name!r} cannot be meshed "
+                                  f"for its elastic model ({exc}): check its points, or use "
+                                  f"body_model: rigid"]) from None
             k = self._add([f"{b.name}.{f.label}.{a}" for f in eb.faces for a in AXES]
                           + [f"{b.name}.mode{j + 1}" for j in range(eb.modes)])
             self.elastic[b.name] = (eb, np.arange(k, k + eb.size))

@@ -51,6 +51,7 @@ from .lockstep import Gate
 from .samples import JOINT_AXES, _set, joint_names, plain_state_messages, sample_map
 from .markers import MarkerTemplate
 from .measured import Measurements
+from .superposed import Superposed
 
 __all__ = ["DeviceNode", "JOINT_AXES", "joint_names"]
 
@@ -116,7 +117,8 @@ class DeviceNode:
 
             self.stacks = StackDrive(model, params["actuators"] == "ideal", self.log)
         self._creeping = self.stacks is not None and self.stacks.creeping
-        self.floor, self.thermal = _disturbances(model, params, ctrl)
+        # what adds to the engine's state: the driver's lag, the floor, the thermal drift
+        self.added = Superposed(model, self.engine, params, self.driver, ctrl)
         self.on_applied = []              # f(time [s], forces [N]): each force the driver holds
         self._last_now = None
         self._last_tick = None
@@ -257,15 +259,19 @@ class DeviceNode:
         voltages (through the hysteresis and the creep) are the engine's input."""
         if self.stacks:
             forces = self.stacks.apply(forces)
-        self.sim.hold(forces, saturated)
-        for f in self.on_applied:
-            f(self.sim.time, forces)
+        self._set_inputs(forces, saturated)
 
     def _creep(self, dt: float) -> None:
         """After a step of dt: the stacks' creep moves on, and the effective voltages it
         gives are held over the next step (flexgripper.piezo.creep)."""
-        forces = self.stacks.creep(dt)
-        self.sim.hold(forces, self.sim.saturated)
+        self._set_inputs(self.stacks.creep(dt), self.sim.saturated)
+
+    def _set_inputs(self, forces: list, saturated) -> None:
+        """The engine's inputs from now: held, or reached through the driver's lag (which
+        starts from the force applied now; with an object placed the force acts at once)."""
+        self.added.retarget(forces, self.sim.command.tolist(),
+                            self.grip is not None and self.sim.placed)
+        self.sim.hold(forces, saturated)
         for f in self.on_applied:
             f(self.sim.time, forces)
 
@@ -281,10 +287,10 @@ class DeviceNode:
         t = self.sim.time
         self.sim.reset()
         self.measured.reset()
-        if self.floor is not None:
-            self.floor.reset()
+        self.added.reset()
         if self.driver is not None:
             self.driver.reset()
+
         if self.stacks:
             self.stacks.reset()
         self._last_now = self._last_tick = None
@@ -411,10 +417,9 @@ class DeviceNode:
             self.sim.remove()
             self.log("error", f"{exc}; the object was removed, the device goes on")
             self.sim.step(dt)
+        self.added.step(self.sim, dt)
         if self._creeping:
             self._creep(dt)
-        if self.floor is not None:
-            self.floor.step(self.sim.time - dt, dt)
         self._window.cpu += _time.perf_counter() - c0
 
     def _advance_to(self, now_ns: int) -> None:
@@ -453,9 +458,9 @@ class DeviceNode:
         The values are stored with ``object.__setattr__``: they are of the stored types
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
-        v = self._state_map @ self.sim.z
-        if self.floor is not None or self.thermal is not None:
-            v = v + self._disturbed()
+        v = self._state_map @ self.added.state(self.sim.z)
+        if self.added.disturbed:
+            v = v + self.added.disturbance(self.sim.time, self._state_map.shape[0])
         if self.grip is not None and self.sim.placed and self.sim.lam.any():
             v = v + self._contact_state_map() @ self.sim.loads
         y = array("d", v.tobytes())
@@ -505,28 +510,3 @@ class DeviceNode:
 
     def _late(self) -> int:
         return self.gate.late if self.gate is not None else 0
-
-    def _disturbed(self) -> np.ndarray:
-        """What the floor's vibration and the thermal drift add to the sample now."""
-        d = self.floor.values() if self.floor is not None else np.zeros(self._state_map.shape[0])
-        if self.thermal is not None:
-            d[-3:-1] += self.thermal.offset(self.point_name, self.sim.time)
-        return d
-
-
-def _disturbances(model, params: dict, point: str):
-    """(floor response or None, thermal drift or None) of the sim parameters, each refused
-    by name before the run when wrong."""
-    floor = thermal = None
-    if params["floor"] != "none":
-        from ..disturbance import Floor, FloorResponse
-
-        source = Floor(params["floor"], params["noise_seed"], 1.0 / params["publish_rate"])
-        floor = FloorResponse(model, source, point, params["max_frequency"],
-                              params["full_model"])
-    if params["temperature_step"] != 0.0:
-        from ..disturbance import ThermalDrift
-
-        thermal = ThermalDrift(model, params["temperature_step"],
-                               params["temperature_time_constant"])
-    return floor, thermal

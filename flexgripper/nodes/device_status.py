@@ -87,7 +87,7 @@ def diagnostics(node, now_ns: int):
     statuses = [stress, act, timing, node.measured.status(
         lambda level, text, values: status(f"{SIM_NODE}: {diag.SENSORS}", level, text,
                                            values))]
-    if node.floor is not None or node.thermal is not None:
+    if node.added.disturbed:
         statuses.append(status(f"{SIM_NODE}: {diag.DISTURBANCES}", *_disturbances(node, S)))
     if node.grip is not None:
         obj = node.grip.status(lambda part, level, text, values: status(
@@ -124,7 +124,7 @@ def _actuator(node, o, S):
 def _disturbances(node, S):
     """(level, message, values) of the floor's vibration and the thermal drift."""
     values, parts = [], []
-    f = node.floor
+    f = node.added.floor
     if f is not None:
         parts.append(f"floor {node.params['floor']}, {f.rms_acceleration:.3g} m/s^2 RMS")
         values += [(diag.FLOOR_RMS_ACCELERATION, f.rms_acceleration),
@@ -133,7 +133,7 @@ def _disturbances(node, S):
             parts.append(f.floor.note)
         if node.grip is not None and node.sim.placed:
             parts.append("the floor's share does not press on the object")
-    th = node.thermal
+    th = node.added.thermal
     if th is not None:
         dT = th.temperature(node.sim.time)
         dx, dy = th.offset(node.point_name, node.sim.time)
