@@ -223,3 +223,29 @@ def test_a_stack_with_force_limits_or_beside_a_force_actuator_is_refused(tmp_pat
     doc["actuators"].append(second)
     with pytest.raises(InputError, match="either every actuator is a piezo stack"):
         parse_mechanism(doc)
+
+
+def test_the_stack_command_measures_the_loop_and_the_creep_it_was_given(capsys, tmp_path):
+    """flexgripper stack on the piezo gripper: the loop at point C is the datasheet's 12 %
+    wide (within the creep and the dynamics it rides on), its stroke the linear gain's, and
+    the creep 1 % a decade; a linear stack has neither; bad options are named."""
+    import json
+
+    from flexgripper.cli import main
+
+    assert main(["stack", "--cycles", "1", "--period", "1", "--hold", "2", "--json",
+                 "--plot", str(tmp_path / "s.png")]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["loop_width_of_stroke"] == pytest.approx(0.12, abs=0.01)
+    assert r["stroke_at_c"] == pytest.approx(r["linear_stroke_at_c"], rel=0.01)
+    assert r["creep_per_decade"] == pytest.approx(0.01, rel=0.05)
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+    assert main(["stack", "--ideal", "--cycles", "1", "--period", "1", "--hold", "1",
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert abs(r["loop_width_of_stroke"]) < 0.005 and abs(r["creep_per_decade"]) < 1e-6
+    assert main(["stack", "--hold", "0", "--cycles", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--cycles: must be 1 to 100" in err and "--hold: must be in [0.2, 3600] s" in err
+    assert main(["stack", "gripper"]) == 2
+    assert "no piezo stack (actuators[].stack) to drive" in capsys.readouterr().err

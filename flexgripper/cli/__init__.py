@@ -17,11 +17,13 @@ from . import identify as _identify
 from . import mechanism as _mechanism
 from . import run as _run
 from . import simulate as _simulate
+from . import stack as _stack
 from . import validate as _validate
 
 __all__ = ["main", "build_parser"]
 
-_COMMANDS = (_run, _hinge, _mechanism, _simulate, _identify, _analyze, _validate)
+_COMMANDS = (_run, _hinge, _mechanism, _simulate, _identify, _analyze, _validate,
+             _stack)
 
 EPILOG = """\
 examples:
