@@ -76,3 +76,58 @@ def wait_for(predicate, timeout=10.0, poll=0.002):
             return True
         time.sleep(poll)
     return predicate()
+
+
+STEPS = ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6))
+MS = 1_000_000
+
+
+def lockstep_against_in_process(ros, ctrl_params: dict, sim_params: dict,
+                                mechanism=None, controller=None):
+    """The controller node and the sim node in lockstep over rclpy (ROS parameters
+    ``ctrl_params``, ``sim_params``; use_sim_time and step_mode set here) through the three
+    steps of STEPS, then the in-process run with the same setpoint instants (mechanism,
+    controller overrides ``controller``). Checks that no sample is lost or late, and returns
+    (stamps [ns], the ROS point C x, the in-process one, the setpoints adopted, rest x)."""
+    import numpy as np
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.parameter import Parameter
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import Float64
+
+    from flexgripper.ros.controller_node import ControllerRosNode
+    from flexgripper.ros.sim_node import SimNode
+    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+    context, add = ros
+    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
+    got = []
+    probe.create_subscription(PoseStamped, "point_c", lambda m: got.append(
+        (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.pose.position.x)),
+        qos_profile_sensor_data)
+    pub = probe.create_publisher(Float64, "setpoint", 10)
+    ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
+        Parameter("use_sim_time", value=True)] + [
+        Parameter(k, value=v) for k, v in ctrl_params.items()]))
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep")] + [
+        Parameter(k, value=v) for k, v in sim_params.items()]))
+    for t, r in STEPS:
+        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
+        pub.publish(Float64(data=r))
+    assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
+    ros_y = dict(got)
+    stamps = sorted(s for s in ros_y if s <= 0.16e9)
+    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]   # none lost
+    assert sim.logic.gate.late == 0 and sim.logic.refused == 0
+    adopted = list(ctrl.logic.adopted)[1:]
+    assert [v for _, v in adopted] == [v for _, v in STEPS]
+    run = Standalone(mechanism, params=sim_parameters(),
+                     controller=controller_parameters(overrides=controller))
+    for stamp, value in adopted:          # between the sample before and the one it answered
+        run.setpoint_at((stamp - MS // 2) * 1e-9, value)
+    log = run.run(0.1605)
+    ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
+    return (stamps, np.array([ros_y[s] for s in stamps]), np.array([ref[s] for s in stamps]),
+            adopted, run.controlled.rest)

@@ -18,16 +18,11 @@ from rclpy.parameter import Parameter  # noqa: E402
 from flexgripper.mechanism import load_model  # noqa: E402
 from flexgripper.paths import config_path  # noqa: E402
 
-from conftest import wait_for  # noqa: E402
+from conftest import MS, lockstep_against_in_process, wait_for  # noqa: E402
 
 ROS_DOMAIN = 81
-MS = 1_000_000
 PIEZO = str(config_path("gripper_piezo.yaml"))
 TF = str(config_path("identified_tf_piezo.yaml"))
-
-
-def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def test_sim_node_takes_volts_and_publishes_the_stacks_force(ros):
@@ -72,47 +67,11 @@ def test_the_compensated_piezo_loop_in_lockstep_is_the_in_process_run(ros):
     """The controller node on voltage_command with the inverse PI model and the sim node
     in lockstep, sensors, DAC, hysteresis and creep modelled: every sample equals the
     in-process run's with the same setpoint instants, and each step settles."""
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import qos_profile_sensor_data
-    from std_msgs.msg import Float64
-
-    from flexgripper.ros.controller_node import ControllerRosNode
-    from flexgripper.ros.sim_node import SimNode
-    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
-
-    context, add = ros
-    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
-    got = []
-    probe.create_subscription(PoseStamped, "point_c",
-                              lambda m: got.append((stamp_ns(m), m.pose.position.x)),
-                              qos_profile_sensor_data)
-    pub = probe.create_publisher(Float64, "setpoint", 10)
-    ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
-        Parameter("use_sim_time", value=True), Parameter("mechanism", value=PIEZO),
-        Parameter("tf_file", value=TF), Parameter("command_topic", value="voltage_command")]))
-    sim = add(SimNode(context=context, parameter_overrides=[
-        Parameter("step_mode", value="lockstep"), Parameter("mechanism", value=PIEZO)]))
-    for t, r in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
-        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
-        pub.publish(Float64(data=r))
-    assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
-    ros_y = dict(got)
-    stamps = sorted(s for s in ros_y if s <= 0.16e9)
-    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]
-    assert sim.logic.gate.late == 0 and sim.logic.refused == 0
-    adopted = list(ctrl.logic.adopted)[1:]
-    assert [v for _, v in adopted] == [20e-6, 40e-6, 20e-6]
-
-    run = Standalone(PIEZO, params=sim_parameters(), controller=controller_parameters(
-        overrides={"tf_file": TF}))
-    for stamp, value in adopted:
-        run.setpoint_at((stamp - MS // 2) * 1e-9, value)
-    log = run.run(0.1605)
-    ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
-    a = np.array([ros_y[s] for s in stamps])
-    b = np.array([ref[s] for s in stamps])
-    rest = run.controlled.rest
+    stamps, a, b, adopted, rest = lockstep_against_in_process(
+        ros, {"mechanism": PIEZO, "tf_file": TF, "command_topic": "voltage_command"},
+        {"mechanism": PIEZO}, mechanism=PIEZO, controller={"tf_file": TF})
     assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b - rest))
+    ros_y = dict(zip(stamps, a))
     for (stamp, value), end in zip(adopted, [s for s, _ in adopted[1:]] + [0.16e9]):
         held = [ros_y[s] - rest for s in stamps if stamp + 20 * MS <= s < end]
         assert abs(np.mean(held) - value) < 0.01 * 20e-6

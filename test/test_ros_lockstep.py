@@ -22,7 +22,7 @@ rclpy = pytest.importorskip(
 
 from rclpy.parameter import Parameter  # noqa: E402
 
-from conftest import wait_for  # noqa: E402
+from conftest import lockstep_against_in_process, wait_for  # noqa: E402
 
 from flexgripper import msgs as fmsgs  # noqa: E402
 
@@ -223,46 +223,8 @@ def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
     """Sim node (lockstep) and controller node (use_sim_time, stamped commands) over rclpy:
     every sample equals ``flexgripper run``'s in-process loop to round-off, for the same
     setpoint instants (those at which the controller adopted each setpoint)."""
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import qos_profile_sensor_data
-    from std_msgs.msg import Float64
-
-    from flexgripper.ros.controller_node import ControllerRosNode
-    from flexgripper.ros.sim_node import SimNode
-    from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
-
-    context, add = ros
-    probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
-    got = []
-    probe.create_subscription(PoseStamped, "point_c",
-                              lambda m: got.append((stamp_ns(m), m.pose.position.x)),
-                              qos_profile_sensor_data)
-    pub = probe.create_publisher(Float64, "setpoint", 10)
-    ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
-        Parameter("use_sim_time", value=True),
-        Parameter("command_topic", value="joint_command")]))
-    sim = add(SimNode(context=context, parameter_overrides=[
-        Parameter("step_mode", value="lockstep")]))
-    for t, r in ((0.01, 20e-6), (0.06, 40e-6), (0.11, 20e-6)):
-        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
-        pub.publish(Float64(data=r))
-    assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
-    ros = dict(got)
-    stamps = sorted(s for s in ros if s <= 0.16e9)
-    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]   # none lost
-    assert sim.logic.gate.late == 0 and sim.logic.refused == 0
-    adopted = list(ctrl.logic.adopted)[1:]
-    assert [v for _, v in adopted] == [20e-6, 40e-6, 20e-6]
-
-    run = Standalone(params=sim_parameters(), controller=controller_parameters(overrides={
-        "command_topic": "joint_command"}))
-    for stamp, value in adopted:          # between the sample before and the one it answered
-        run.setpoint_at((stamp - MS // 2) * 1e-9, value)
-    log = run.run(0.1605)
-    ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
-    ros_y = np.array([ros[s] for s in stamps])
-    ref_y = np.array([ref[s] for s in stamps])
-    rest = run.controlled.rest
+    stamps, ros_y, ref_y, _, rest = lockstep_against_in_process(
+        ros, {"command_topic": "joint_command"}, {}, controller={"command_topic": "joint_command"})
     assert np.max(np.abs(ros_y - ref_y)) <= 1e-12 * np.max(np.abs(ref_y - rest))
     peak = np.max(ros_y - rest)
     assert peak <= 40e-6 * 1.02                       # <= 2 % overshoot on the 20 um steps
