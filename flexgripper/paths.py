@@ -16,7 +16,8 @@ from .errors import InputError
 __all__ = ["config_dir", "config_path", "resolve_mechanism", "EXAMPLES"]
 
 #: Short names of the example mechanisms.
-EXAMPLES = {"gripper": "gripper.yaml", "fourbar": "fourbar.yaml"}
+EXAMPLES = {"gripper": "gripper.yaml", "fourbar": "fourbar.yaml",
+            "gripper_piezo": "gripper_piezo.yaml"}
 
 
 def _candidates():

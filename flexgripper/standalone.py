@@ -157,7 +157,7 @@ class Standalone:
         self.model = load_model(self.mechanism_path)
         self.bus = Bus()
         self.log = RunLog() if log is None else log
-        self.command_listeners = []        # f(time [s], forces): every force applied
+        self.command_listeners = []        # f(time [s], inputs): every input applied (N, or V)
         self.device = DeviceNode(self.model, self.params, msgs,
                                  log=lambda lvl, txt: self._log(SIM_NODE, lvl, txt),
                                  clock_mode="external")

@@ -149,3 +149,20 @@ def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
     assert np.max(np.abs(c - ref)) < 1e-6 * np.max(np.abs(ref))
     r = analyze(bag, resimulate=True).resimulation
     assert r["max_difference"] < 1e-9 * r["recorded_peak"]
+
+
+def test_the_lag_goes_into_the_device_when_an_object_is_placed(tmp_path):
+    """A 2 kHz driver rings C after a step; placing an object mid-transient folds the lag's
+    share into the device's state: every output is continuous across the placement."""
+    mech = gripper_with(tmp_path, {"dac_bits": 0, "bandwidth": 2000.0})
+    s = Standalone(mech, params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                          "sensors": "ideal"}))
+    s.command_at(0.0, [0.3])
+    s.run(0.0203)
+    dev = s.device
+    assert np.abs(dev.added.lag.z).max() > 0
+    before = np.array(dev.state_messages(0)[0].position)
+    ok, _ = dev.grip.on_place()
+    assert ok and not dev.added.lag.z.any()
+    after = np.array(dev.state_messages(0)[0].position)
+    assert np.max(np.abs(after - before)) <= 1e-12 * np.max(np.abs(before))

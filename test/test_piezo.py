@@ -200,12 +200,18 @@ def _mechanism(tmp_path, actuator):
 
 
 @pytest.mark.parametrize("stack, message", [
-    ({"stiffness": -1.0}, r"actuators\[0\].stack.stiffness: must be a stiffness > 0"),
+    ({"stiffness": -1.0}, r"actuators\[0\].stack.stiffness: must be a stiffness in "
+                          r"\[1e3, 1e11\] N/m"),
     ({"voltage_limits": [10, 100]}, r"stack.voltage_limits: must be \[min, max\] in V, "
                                     r"min <= 0 <= max"),
     ({"hysteresis": 0.7}, r"stack.hysteresis: must be a width over the stroke in \[0, 0.5\)"),
     ({"creep_from": 10.0, "creep_to": 1.0}, r"stack.creep_to: must be after creep_from"),
     ({"colour": 1}, r"stack.colour: is not a field"),
+    ({"stiffness": 1e25}, r"stack.stiffness: must be a stiffness in \[1e3, 1e11\] N/m"),
+    ({"stroke_per_volt": 1e300}, r"stack.stroke_per_volt: must be a free stroke per volt"),
+    ({"voltage_min": 5}, r"stack.voltage_min: is not a field: give voltage_limits"),
+    ({"voltage_limits": [0, 1e6]}, r"stack.voltage_limits: must be .* within 10 kV"),
+    ({"creep_from": 1e-4, "creep_to": 1e9}, r"stack.creep_to: .* within 12 decades"),
 ])
 def test_bad_stack_fields_are_refused_by_name(tmp_path, stack, message):
     doc = _mechanism(tmp_path, {"stack": stack, "force_limits": None})
@@ -249,3 +255,49 @@ def test_the_stack_command_measures_the_loop_and_the_creep_it_was_given(capsys, 
     assert "--cycles: must be 1 to 100" in err and "--hold: must be in [0.2, 3600] s" in err
     assert main(["stack", "gripper"]) == 2
     assert "no piezo stack (actuators[].stack) to drive" in capsys.readouterr().err
+
+
+def test_a_stack_device_keeps_its_state_refuses_nan_and_resets_to_rest():
+    """A linear stack (actuators: ideal) still holds its voltage; a NaN voltage is refused
+    naming voltage_command and the voltage kept; after a reset the modelled stack is at
+    rest, and the same commands give the same samples as on a new device; a thermal drift
+    of a stack mechanism is refused."""
+    from flexgripper import msgs
+
+    def command(s, v):
+        m = msgs.Float64MultiArray()
+        m.data = [v]
+        s.device.on_voltage_command(m)
+
+    ideal = Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
+        "marker_rate": 0.0, "actuators": "ideal"}))
+    command(ideal, 50.0)
+    assert ideal.device.stacks.voltages == [50.0] and ideal.device.sim.command.tolist() == [50.0]
+    logs = []
+    ideal.device.log = lambda level, text: logs.append(text)
+    command(ideal, float("nan"))
+    assert ideal.device.refused == 1 and ideal.device.stacks.voltages == [50.0]
+    assert "voltage_command: must be finite voltages" in logs[0] and "[50.0] V" in logs[0]
+
+    def samples(s):
+        got = []
+        s.bus.listen(lambda topic, m, now: got.append(m.pose.position.x),
+                     topics=["/gripper/point_c"])
+        for k, v in enumerate((30.0, 80.0, 20.0, 60.0)):
+            s.command_at(s.bus.now_ns * 1e-9 + k * 0.01, [v])
+        s.run(0.05)
+        return got
+
+    params = sim_parameters(overrides={"marker_rate": 0.0, "sensors": "ideal"})
+    used = Standalone(config_path("gripper_piezo.yaml"), params=params)
+    samples(used)
+    used.device.on_reset()
+    st = used.device.stacks.stacks[0]
+    assert st.voltage == st.h == st.effective == 0.0 and not any(st.creep.z)
+    fresh = Standalone(config_path("gripper_piezo.yaml"), params=params)
+    a, b = samples(used), samples(fresh)
+    assert a[1:] == b[1:len(a)]
+    with pytest.raises(InputError, match="temperature_step: a thermal drift of a mechanism "
+                                         "with a piezo stack is not modelled"):
+        Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
+            "temperature_step": 1.0}))

@@ -6,6 +6,8 @@ disturbances: a floor and a drift set as ROS parameters reach the samples and di
 Needs ROS 2 Jazzy (rclpy and the message packages); skipped where rclpy is not installed.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -56,8 +58,10 @@ def test_sim_node_takes_volts_and_publishes_the_stacks_force(ros):
     js = got[-1]                 # (the stack 4000 times stiffer: a residue of 1e-6 of its
     assert js.effort[-1] == pytest.approx(k_m * js.position[-1], rel=5e-3)   # travel, 0.4 %)
     stack = sim.logic.stacks.stacks[0]
-    pi = stack.spec.hysteresis_model()
-    assert stack.h == pytest.approx(pi(sim.logic.stacks.voltages[0]), rel=1e-12)
+    v = sim.logic.stacks.voltages[0]                       # (on the DAC's levels)
+    assert abs(v - 50.0) < 1e-3
+    assert stack.h == pytest.approx(stack.spec.hysteresis_model().major_loop(
+        v, 0.0, 100.0, True), rel=1e-12)                   # rest is the loop's bottom
     assert 1.0 < stack.effective / stack.h < 1.02          # a few decades of creep at most
     forces.publish(Float64MultiArray(data=[0.01]))
     assert wait_for(lambda: sim.logic.refused == 1, 5.0)
@@ -109,6 +113,10 @@ def test_sim_node_on_a_vibrating_floor_warming_up(ros):
     assert 0.0 < values["temperature_change"] <= 2.0
     assert values["floor_rms_acceleration"] > 0.01
     model = load_model(config_path("gripper.yaml"))
-    rest_y = model.spec.outputs[0].point[1]
-    dy = pc[-1].pose.position.y - rest_y
-    assert dy > 0.1 * values["thermal_offset_y"] > 0     # warming: C rises (0.22 um/K)
+    base = next(b for b in model.spec.bodies if b.grounded)
+    rest = model.spec.outputs[0].point
+    last = pc[-1]
+    t = last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec
+    want = 23.6e-6 * 2.0 * -math.expm1(-t / 0.5) * (rest[1] - base.centroid[1])
+    assert want > 0.1e-6                                 # warming: C rises, 0.22 um/K
+    assert abs(last.pose.position.y - rest[1] - want) < 5e-9     # + the floor's nanometres

@@ -133,11 +133,10 @@ def run_static(args) -> int:
         print(json.dumps(s, indent=2))
         return 0
     print(f"{model.spec.name}: {model.ndof} degrees of freedom, {len(model.hinges)} hinges")
-    volts = model.stacks
-    what = ("per volt of" if volts else "per newton of") if per_newton else "at"
-    print(f"static response {what} "
-          + ", ".join(f"{a} = {v:g} {u}" for a, v, u in zip(model.actuator_names, f,
-                                                              model.units)) + ":")
+    what = ("per volt of" if model.stacks else "per newton of") if per_newton else "at"
+    given = zip(model.actuator_names, f, model.units)
+    print(f"static response {what} " + ", ".join(f"{a} = {v:g} {u}" for a, v, u in given)
+          + ":")
     print(f"  {'point':10s} {'ux [m]':>13s} {'uy [m]':>13s} {'theta [rad]':>13s}")
     for k, v in s["outputs"].items():
         print(f"  {k:10s} {v['ux']:13.4e} {v['uy']:13.4e} {v['theta']:13.4e}")
@@ -155,9 +154,12 @@ def run_static(args) -> int:
     for a, y in enumerate(s["yield_force"]):
         g = unit_gains(model)[name][axis, a]
         lim = model.force_limits[a]
-        print(f"yield force of {y['actuator']}: {y['force']:.4g} N (first hinge to yield: "
+        u = model.units[a]
+        what = "voltage" if u == "V" else "force"
+        print(f"yield {what} of {y['actuator']}: {y['force']:.4g} {u} (first hinge to yield: "
               f"{y['hinge']}); point {name} moves {g * y['force']:.4e} "
-              f"{'m' if axis < 2 else 'rad'} there; actuator limits [{lim[0]:g}, {lim[1]:g}] N")
+              f"{'m' if axis < 2 else 'rad'} there; actuator limits [{lim[0]:g}, {lim[1]:g}] "
+              f"{u}")
     return 0
 
 

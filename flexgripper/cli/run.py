@@ -83,7 +83,8 @@ def add_parser(sub) -> None:
                         "controller takes the measurement as it is (estimator: none)")
     p.add_argument("--open-loop", action="store_true", help="a force step, no controller")
     p.add_argument("--force-step", type=float, nargs="+", metavar="F", default=None,
-                   help="open loop: force after the step [N], one per actuator (default 0.05)")
+                   help="open loop: force after the step [N], one per actuator (default "
+                        "0.05); a piezo stack's voltage [V] (default 10)")
     p.add_argument("--step-time", type=float, default=0.005, help="open loop: [s] (default "
                                                                   "0.005)")
     p.add_argument("--duration", type=float, default=None,

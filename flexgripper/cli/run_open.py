@@ -56,9 +56,11 @@ def _open_loop_standalone(args, params, record, duration) -> Standalone:
 
 
 def _step_forces(args, s) -> np.ndarray:
-    """The forces after the step [N], one per actuator (default 0.05 N); the run is closed
-    when their number does not match the mechanism's."""
-    f = np.asarray(args.force_step if args.force_step is not None else [0.05], dtype=float)
+    """The forces after the step [N], one per actuator (default 0.05 N; a piezo stack's
+    voltages [V], default 10 V); the run is closed when their number does not match the
+    mechanism's."""
+    default = [10.0 if u == "V" else 0.05 for u in s.model.units]
+    f = np.asarray(args.force_step if args.force_step is not None else default, dtype=float)
     n = len(s.model.actuator_names)
     if f.size != n:
         s.close()
@@ -96,7 +98,7 @@ def _open_loop_report(s, log, f, step_time, duration) -> dict:
     m = step_metrics(a["t"], a["y"], step_time, target, start=0.0)
     return {
         "mode": "open_loop", "mechanism": model.spec.name, "duration": duration,
-        "force_step": f.tolist(), "applied": applied.tolist(),
+        "force_step": f.tolist(), "applied": applied.tolist(), "unit": s.model.units[0],
         "static_target": target, "metrics": m.as_dict(),
         "peak_stress_ratio": s.device.sim.peak_stress_ratio, "yielded": s.device.sim.yielded,
         "real_time_factor": real_time_factor(duration, s.wall_time),
@@ -109,11 +111,13 @@ def _open_loop_report(s, log, f, step_time, duration) -> dict:
 def _print_open_loop(r, step_time, wall_time, point, unit) -> None:
     """The open-loop report as text; point C's figures in ``unit``."""
     m = r["metrics"]
-    print(f"{r['mechanism']}: open-loop force step to {r['applied']} N at "
+    u = r.get("unit", "N")
+    print(f"{r['mechanism']}: open-loop {'voltage' if u == 'V' else 'force'} step to "
+          f"{r['applied']} {u} at "
           f"{step_time:g} s, {r['duration']:g} s simulated in {wall_time:.3f} s "
           f"({r['real_time_factor']:.1f} x real time)")
     if r["applied"] != r["force_step"]:
-        print(f"  requested {r['force_step']} N: saturated to the actuator limits")
+        print(f"  requested {r['force_step']} {u}: saturated to the actuator limits")
     print(f"  point {point}: static target {r['static_target']:.4e} {unit}, final "
           f"{m['final']:.4e} {unit}, peak {m['peak']:.4e} {unit}")
     print(f"  rise time {_fmt_s(m['rise_time'])}, overshoot {m['overshoot']:.1f} %, 2 % "

@@ -31,8 +31,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("stack", help="a piezo stack's hysteresis loop and creep at point C",
                        description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("mechanism", nargs="?", default="config/gripper_piezo.yaml",
-                   help="mechanism YAML with piezo stacks (default config/gripper_piezo.yaml)")
+    p.add_argument("mechanism", nargs="?", default="gripper_piezo",
+                   help="mechanism YAML with piezo stacks (default: the installed "
+                        "config/gripper_piezo.yaml, short name gripper_piezo)")
     p.add_argument("--cycles", type=int, default=2, help="triangle cycles (default 2)")
     p.add_argument("--period", type=float, default=2.0,
                    help="one cycle [s] (default 2 s)")
@@ -50,7 +51,10 @@ def run_stack(args) -> int:
     from ..paths import resolve_mechanism
     from ..standalone import Standalone, sim_parameters
 
+    from .paths import output_file
+
     _check(args)
+    output_file("--plot", args.plot, (".png", ".pdf", ".svg"))
     params = sim_parameters(overrides={"marker_rate": 0.0, "sensors": "ideal",
                                        "actuators": "ideal" if args.ideal else "modelled"})
     s = Standalone(resolve_mechanism(args.mechanism), params=params)
@@ -59,9 +63,10 @@ def run_stack(args) -> int:
     stack = s.model.spec.actuators[0].stack
     lo, hi = stack.voltage_min, stack.voltage_max
     step = 0.5 * (lo + hi) if args.step_voltage is None else args.step_voltage
-    if not lo <= step <= hi:
+    if not (lo <= step <= hi and abs(step) >= 0.01 * (hi - lo)):
         raise InputError([f"--step-voltage: must be within the stack's voltage limits "
-                          f"[{lo:g}, {hi:g}] V, got {step:g}"])
+                          f"[{lo:g}, {hi:g}] V and at least 1 % of the range from 0 V (the "
+                          f"creep is a fraction of the step), got {step:g}"])
     gain = float(s.model.controlled @ np.linalg.solve(s.model.K, s.model.input_matrix[:, 0]))
     loop = _loop(s, lo, hi, args.cycles, args.period)
     creep = _creep(resolve_mechanism(args.mechanism), params, step, args.hold)
@@ -129,14 +134,21 @@ def _report(stack, gain, loop, creep, step) -> dict:
     t0 = stack.creep_from
     ref = np.interp(t0, t, y)
     decades = math.log10(t[-1] / t0) if t[-1] > t0 else float("nan")
-    return {"stroke_at_c": float(np.max(last) - np.min(last)),
+    stroke = float(np.max(last) - np.min(last))
+    per = (y[-1] / ref - 1) / decades if decades > 0 and ref != 0 else math.nan
+    return {"stroke_at_c": stroke,
             "loop_width_at_mid": float(width),
-            "loop_width_of_stroke": float(width / (np.max(last) - np.min(last))),
+            "loop_width_of_stroke": _finite(width / stroke if stroke > 0 else math.nan),
             "linear_stroke_at_c": gain * (stack.voltage_max - stack.voltage_min),
             "creep_step_voltage": step, "creep_at_t0": float(ref),
             "creep_at_end": float(y[-1]), "creep_decades": decades,
-            "creep_per_decade": float((y[-1] / ref - 1) / decades) if decades > 0 else None,
+            "creep_per_decade": _finite(per),
             "datasheet": {"hysteresis": stack.hysteresis, "creep": stack.creep}}
+
+
+def _finite(x) -> float | None:
+    """A figure, or None (null in JSON) where the measurement cannot give one."""
+    return float(x) if math.isfinite(x) else None
 
 
 def _text(r, name) -> str:
@@ -145,8 +157,9 @@ def _text(r, name) -> str:
         f"{name}: the stack's loop and creep at point C",
         f"  loop over the voltage range: stroke {r['stroke_at_c'] * 1e6:.3f} um at C (linear "
         f"gain: {r['linear_stroke_at_c'] * 1e6:.3f} um), width at mid-range "
-        f"{r['loop_width_at_mid'] * 1e6:.3f} um = {r['loop_width_of_stroke']:.1%} of the "
-        f"stroke (datasheet {r['datasheet']['hysteresis']:.0%})",
+        f"{r['loop_width_at_mid'] * 1e6:.3f} um = "
+        + (f"{r['loop_width_of_stroke']:.1%}" if r['loop_width_of_stroke'] is not None
+           else "--") + f" of the stroke (datasheet {r['datasheet']['hysteresis']:.0%})",
         f"  creep after a step to {r['creep_step_voltage']:g} V: "
         f"{r['creep_at_t0'] * 1e6:.4f} um at t0, {r['creep_at_end'] * 1e6:.4f} um after "
         f"{r['creep_decades']:.2f} decades: "

@@ -25,6 +25,7 @@ sample held from its time to the next one's, zero before the first and from the 
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,9 @@ class Floor:
             self._file = None
         else:
             self._file = load_floor_file(source)
+            if self._file[0][0] > 0.0:
+                self.note = (f"floor: {source} starts at {self._file[0][0]:g} s; the floor "
+                             f"is still before")
         self._start = -1                  # the first sample index of the block held
         self._values = None
 
@@ -114,8 +118,11 @@ def load_floor_file(path) -> tuple:
                           f"{', '.join(CRITERIA)}, or a CSV of t [s], ax, ay [m/s^2])"])
     try:
         with p.open() as fh:
-            header = not _numeric(fh.readline())
-        data = np.loadtxt(p, delimiter=",", ndmin=2, skiprows=1 if header else 0)
+            first = fh.readline()
+        header = not _numeric(first) and not any(c.isdigit() for c in first.split(",")[0])
+        with warnings.catch_warnings():         # (an empty file: the message below says it)
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(p, delimiter=",", ndmin=2, skiprows=1 if header else 0)
     except (ValueError, OSError) as exc:
         raise InputError([f"{where}: not a CSV of numbers t, ax, ay: {exc}"]) from None
     if data.shape[1] != 3 or data.shape[0] < 2:

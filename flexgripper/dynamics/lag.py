@@ -42,7 +42,8 @@ class LagResponse:
 
     @property
     def g(self) -> np.ndarray:
-        """The applied force minus the command, per actuator [N]."""
+        """The applied input minus the command, per actuator (a force [N], or a stack's
+        effective voltage [V])."""
         return self.z[2 * self._m:]
 
     def retarget(self, delta) -> None:

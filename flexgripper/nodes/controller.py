@@ -174,8 +174,8 @@ class ControllerNode:
         self.last_u = u
         # the force the device's driver will hold for it: on its DAC's levels (the file's)
         self._held = self._levels.level([u])[0] if self._levels is not None else u
-        if self.compensator is not None:   # (the effective voltage is u, near enough)
-            self._held = u
+        if self.compensator is not None and math.isfinite(u):   # (the effective voltage
+            self._held = u                                        # is u, near enough)
             lo, hi = self.u_limits
             u = min(max(self.compensator(u), lo), hi)
         data = [0.0] * self.n_act

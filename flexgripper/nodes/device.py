@@ -119,7 +119,11 @@ class DeviceNode:
         self._creeping = self.stacks is not None and self.stacks.creeping
         # what adds to the engine's state: the driver's lag, the floor, the thermal drift
         self.added = Superposed(model, self.engine, params, self.driver, ctrl)
-        self.on_applied = []              # f(time [s], forces [N]): each force the driver holds
+        if self.added.floor is not None and self.added.floor.floor.note:
+            self.log("warn", self.added.floor.floor.note)
+        # f(time [s], inputs): each input the engine holds (forces [N]; a stack's effective
+        # voltages [V])
+        self.on_applied = []
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0
@@ -166,6 +170,10 @@ class DeviceNode:
             return self._refuse(CommandError([
                 f"{topic}: {len(data)} value(s), the device has {self.n_act} "
                 f"actuator(s) ({', '.join(self.model.actuator_names)}); keeping "
+                f"{self._held_command()}"]))
+        if self.stacks and not all(map(math.isfinite, data)):
+            return self._refuse(CommandError([
+                f"{topic}: must be finite voltages, got {data}; keeping "
                 f"{self._held_command()}"]))
         if self._apply(data) and self.gate is not None:
             self._offer(None)
@@ -227,8 +235,11 @@ class DeviceNode:
 
     def _apply(self, forces) -> bool:
         try:
-            if self.driver is None:
+            if self.driver is None and not self.stacks:
                 status = self.sim.set_force(forces)
+            elif self.driver is None:      # a linear stack: the voltage itself
+                status = self.sim.check_force(forces)
+                self._hold(list(status.applied), status.saturated)
             else:                          # through the driver: its levels, when it is due
                 status = self.sim.check_force(forces)
                 levels = self.driver.level(status.applied)
@@ -264,13 +275,13 @@ class DeviceNode:
     def _creep(self, dt: float) -> None:
         """After a step of dt: the stacks' creep moves on, and the effective voltages it
         gives are held over the next step (flexgripper.piezo.creep)."""
-        self._set_inputs(self.stacks.creep(dt), self.sim.saturated)
+        self._set_inputs(self.stacks.creep(dt), self.sim.saturated, through_driver=False)
 
-    def _set_inputs(self, forces: list, saturated) -> None:
+    def _set_inputs(self, forces: list, saturated, through_driver: bool = True) -> None:
         """The engine's inputs from now: held, or reached through the driver's lag (which
-        starts from the force applied now; with an object placed the force acts at once)."""
-        self.added.retarget(forces, self.sim.command.tolist(),
-                            self.grip is not None and self.sim.placed)
+        starts from the force applied now); a stack's creep is not the driver's."""
+        if through_driver:
+            self.added.retarget(forces, self.sim.command.tolist())
         self.sim.hold(forces, saturated)
         for f in self.on_applied:
             f(self.sim.time, forces)
@@ -285,9 +296,9 @@ class DeviceNode:
     def on_reset(self) -> tuple[bool, str]:
         """std_srvs/Trigger ``~/reset``: back to the undeformed state."""
         t = self.sim.time
+        self.added.reset(t)
         self.sim.reset()
         self.measured.reset()
-        self.added.reset()
         if self.driver is not None:
             self.driver.reset()
 
@@ -417,7 +428,7 @@ class DeviceNode:
             self.sim.remove()
             self.log("error", f"{exc}; the object was removed, the device goes on")
             self.sim.step(dt)
-        self.added.step(self.sim, dt)
+        self.added.step(self.sim, dt, self.grip is not None and self.sim.placed)
         if self._creeping:
             self._creep(dt)
         self._window.cpu += _time.perf_counter() - c0

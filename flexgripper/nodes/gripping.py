@@ -64,6 +64,7 @@ class Gripping:
                 except (yaml.YAMLError, InputError, TypeError, ValueError):
                     raise InputError([f"object_position: '[x, y]' in m, or empty, got "
                                       f"{text!r}"]) from None
+            self.device.added.fold(self.sim)
             self.sim.place(obj)
         except InputError as exc:
             return False, f"not placed: {exc}"

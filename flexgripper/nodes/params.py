@@ -21,7 +21,7 @@ __all__ = ["Param", "SIM_PARAMS", "CONTROLLER_PARAMS", "RECORDER_PARAMS", "valid
 #: the overrides that make every model of the device ideal, and the controller take the
 #: measurement as it is: the exact device (flexgripper run --ideal)
 IDEAL_SIM = {"sensors": "ideal", "actuators": "ideal"}
-IDEAL_CONTROLLER = {"estimator": "none"}
+IDEAL_CONTROLLER = {"estimator": "none", "hysteresis_compensation": "none"}
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,11 @@ class Param:
         k = self.kind
         if k is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        if k is float and isinstance(value, str):   # YAML 1.1 reads 6e2 as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
         if k is list:
             if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
                 p.add(self.name, f"must be a list of strings, got {value!r}")

@@ -28,30 +28,44 @@ class Superposed:
                                        params["full_model"])
         if params["temperature_step"] != 0.0:
             from ..disturbance import ThermalDrift
+            from ..errors import InputError
+
+            if model.stacks:
+                raise InputError(["temperature_step: a thermal drift of a mechanism with a "
+                                  "piezo stack is not modelled (the stack's expansion "
+                                  "differs from the piece's and would load the hinges)"])
 
             self.thermal = ThermalDrift(model, params["temperature_step"],
                                         params["temperature_time_constant"])
         self.disturbed = self.floor is not None or self.thermal is not None
+        self.clock = 0.0                  # the environment's time at the device's time 0
 
-    def retarget(self, new: list, old: list, placed: bool) -> None:
+    def retarget(self, new: list, old: list) -> None:
         """The engine's inputs change from ``old`` to ``new``: the lag starts from the force
-        applied now (with an object placed the force acts at once: the lag's share goes)."""
+        applied now."""
         if self.lag is not None:
-            if placed:
-                self.lag.reset()
-            else:
-                self.lag.retarget([a - b for a, b in zip(new, old)])
+            self.lag.retarget([a - b for a, b in zip(new, old)])
 
-    def step(self, sim, dt: float) -> None:
-        """After the device's simulator stepped dt: the lag's share and the floor's step
-        too; the stress of the lag's sum is checked at the step's end."""
+    def fold(self, sim) -> None:
+        """Before an object is placed: the lag's share of the modes goes into the device's
+        own state (the contact steps that one alone), and the force reaches its command at
+        once (while an object is placed there is no lag)."""
         if self.lag is not None:
+            m2 = 2 * self.engine.size
+            sim.z[:m2] += self.lag.z[:m2]
+            self.lag.reset()
+
+    def step(self, sim, dt: float, placed: bool = False) -> None:
+        """After the device's simulator stepped dt: the lag's share (none while an object
+        is placed) and the floor's step too; the stress of the lag's sum is checked at the
+        step's end. Time runs on over a reset (the floor's and the drift's clock)."""
+        if self.lag is not None and not placed:
             self.lag.step(dt)
             if self.lag.z.any():
                 z = sim.z + self.lag.z
                 sim.note_stress(float(np.abs(self.engine.stress_matrix @ z).max()))
         if self.floor is not None:
-            self.floor.step(sim.time - dt, dt)
+            self.floor.step(self.clock + sim.time - dt, dt)
 
     def state(self, z: np.ndarray) -> np.ndarray:
         """The engine state with the lag's share."""
@@ -61,10 +75,13 @@ class Superposed:
         """What the floor and the thermal drift add to the sample at t [s]."""
         d = self.floor.values() if self.floor is not None else np.zeros(size)
         if self.thermal is not None:
-            d[-3:-1] += self.thermal.offset(self.point, t)
+            d[-3:-1] += self.thermal.offset(self.point, self.clock + t)
         return d
 
-    def reset(self) -> None:
+    def reset(self, elapsed: float) -> None:
+        """The device back at rest after ``elapsed`` [s] of its time: the lag's and the
+        floor's response go, the floor's signal and the temperature run on."""
+        self.clock += elapsed
         for part in (self.lag, self.floor):
             if part is not None:
                 part.reset()

@@ -56,7 +56,10 @@ class PIModel:
         self.states = list(self._initial)
 
     def __call__(self, v: float) -> float:
-        """The output after the input moves (monotonically) to ``v``; the states move on."""
+        """The output after the input moves (monotonically) to ``v``; the states move on
+        (NaN is refused: it would leave them where they are and pass for a value)."""
+        if v != v:
+            raise ValueError("PI model: the input is NaN")
         out = 0.0
         s = self.states
         for i, (r, w) in enumerate(zip(self.thresholds, self.weights)):

@@ -25,6 +25,7 @@ resonance above 100 kHz) is left out.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 from ..errors import Problems
@@ -69,20 +70,28 @@ class StackSpec:
         return d
 
 
-def _positive(v):
-    return v > 0 and v < float("inf")
-
-
 _RULES = {
-    "stiffness": (float, _positive, "a stiffness > 0 [N/m]"),
-    "stroke_per_volt": (float, _positive, "a free stroke per volt > 0 [m/V]"),
+    "stiffness": (float, lambda v: 1e3 <= v <= 1e11, "a stiffness in [1e3, 1e11] N/m"),
+    "stroke_per_volt": (float, lambda v: 1e-12 <= v <= 1e-5,
+                        "a free stroke per volt in [1e-12, 1e-5] m/V"),
     "pull_limit": (float, lambda v: 0 <= v < float("inf"), "a tension >= 0 [N]"),
     "hysteresis": (float, lambda v: 0 <= v < 0.5, "a width over the stroke in [0, 0.5)"),
     "operators": (int, lambda v: 2 <= v <= 64, "a whole number of play operators, 2 to 64"),
     "creep": (float, lambda v: 0 <= v <= 0.1, "a creep per decade in [0, 0.1]"),
-    "creep_from": (float, _positive, "a time > 0 [s]"),
-    "creep_to": (float, _positive, "a time > 0 [s]"),
+    "creep_from": (float, lambda v: 1e-4 <= v <= 1e6, "a time in [1e-4, 1e6] s"),
+    "creep_to": (float, lambda v: 1e-3 <= v <= 1e9, "a time in [1e-3, 1e9] s"),
 }
+
+
+def _number(v):
+    """A finite number (YAML 1.1 reads 1e2 as a string), or None."""
+    if isinstance(v, bool):
+        return None
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
 
 
 def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
@@ -93,24 +102,30 @@ def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
         return None
     if raw == "default":
         return StackSpec()
-    fixed = {}
-    if isinstance(raw, dict) and "voltage_limits" in raw:
-        raw = dict(raw)
-        lim = raw.pop("voltage_limits")
-        ok = isinstance(lim, list) and len(lim) == 2 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < 1e6
-            for v in lim) and lim[0] < lim[1] and lim[0] <= 0.0 <= lim[1]
-        if not ok:
-            p.add(f"{path}.voltage_limits", f"must be [min, max] in V, min <= 0 <= max "
-                                            f"(the stack rests at 0 V), got {lim!r}")
-            return None
-        fixed = {"voltage_min": float(lim[0]), "voltage_max": float(lim[1])}
-    spec = read_fields(p, path, raw, StackSpec, fixed, _RULES)
-    if spec is None:
+    if not isinstance(raw, dict):
+        p.add(path, f"must be a mapping of fields (or default), got {raw!r}")
         return None
-    if not spec.creep_from < spec.creep_to:
-        p.add(f"{path}.creep_to", f"must be after creep_from ({spec.creep_from:g} s), got "
-                                  f"{spec.creep_to:g} s")
+    raw, before = dict(raw), len(p.items)
+    for key in ("voltage_min", "voltage_max"):
+        if key in raw:
+            raw.pop(key)
+            p.add(f"{path}.{key}", "is not a field: give voltage_limits: [min, max]")
+    fixed = {"voltage_min": StackSpec.voltage_min, "voltage_max": StackSpec.voltage_max}
+    if "voltage_limits" in raw:
+        lim = raw.pop("voltage_limits")
+        v = [_number(x) for x in lim] if isinstance(lim, list) and len(lim) == 2 else [None]
+        if None in v or not (v[0] < v[1] and v[0] <= 0.0 <= v[1] and max(map(abs, v)) <= 1e4):
+            p.add(f"{path}.voltage_limits", f"must be [min, max] in V, min <= 0 <= max "
+                                            f"(the stack rests at 0 V), within 10 kV, got "
+                                            f"{lim!r}")
+            return None
+        fixed = {"voltage_min": v[0], "voltage_max": v[1]}
+    spec = read_fields(p, path, raw, StackSpec, fixed, _RULES)
+    if spec is None or len(p.items) > before:
+        return None
+    if not spec.creep_from < spec.creep_to <= spec.creep_from * 1e12:
+        p.add(f"{path}.creep_to", f"must be after creep_from ({spec.creep_from:g} s), within "
+                                  f"12 decades, got {spec.creep_to:g} s")
         return None
     try:
         spec.hysteresis_model()
