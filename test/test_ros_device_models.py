@@ -92,7 +92,7 @@ def test_sim_node_on_a_vibrating_floor_warming_up(ros):
     from flexgripper.ros.sim_node import SimNode
 
     context, add = ros
-    add(SimNode(context=context, parameter_overrides=[
+    sim = add(SimNode(context=context, parameter_overrides=[
         Parameter("floor", value="VC-A"), Parameter("temperature_step", value=2.0),
         Parameter("temperature_time_constant", value=0.5), Parameter("diagnostics_rate",
                                                                      value=5.0)]))
@@ -115,8 +115,10 @@ def test_sim_node_on_a_vibrating_floor_warming_up(ros):
     model = load_model(config_path("gripper.yaml"))
     base = next(b for b in model.spec.bodies if b.grounded)
     rest = model.spec.outputs[0].point
-    last = pc[-1]
-    t = last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec
+    with sim._lock:                      # the device's own time and sample, together
+        t = sim.logic.sim.time
+        y = sim.logic.state_messages(0)[1].pose.position.y
     want = 23.6e-6 * 2.0 * -math.expm1(-t / 0.5) * (rest[1] - base.centroid[1])
     assert want > 0.1e-6                                 # warming: C rises, 0.22 um/K
-    assert abs(last.pose.position.y - rest[1] - want) < 5e-9     # + the floor's nanometres
+    assert abs(y - rest[1] - want) < 5e-9                # + the floor's nanometres
+    assert pc[-1].pose.position.y - rest[1] > 0.5 * want
