@@ -301,7 +301,6 @@ class DeviceNode:
         self.measured.reset()
         if self.driver is not None:
             self.driver.reset()
-
         if self.stacks:
             self.stacks.reset()
         self._last_now = self._last_tick = None
