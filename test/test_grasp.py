@@ -541,3 +541,28 @@ def test_a_chattering_contact_removes_the_object_not_the_device(monkeypatch):
     assert run.device.sim.time == pytest.approx(0.2, abs=1e-9)
     errors = [text for _, node, level, text in run.log.logs if level == "error"]
     assert any("chattering" in t and "removed" in t for t in errors)
+
+
+def test_the_grasp_job_takes_the_runs_mechanism_and_parameters(monkeypatch, tmp_path):
+    """flexgripper run --scenario grasp builds its device from --mechanism and the run's
+    sim and controller parameters (it once ran the installed gripper whatever was given)."""
+    import flexgripper.standalone as standalone
+    from flexgripper.cli import main
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake(mechanism=None, params=None, controller=None, **kw):
+        seen.update(mechanism=mechanism, params=params, controller=controller)
+        raise Stop
+
+    monkeypatch.setattr(standalone, "Standalone", fake)
+    with pytest.raises(Stop):
+        main(["run", "--scenario", "grasp", "--object", "bead", "--no-record",
+              "--mechanism", "gripper_thin.yaml", "--rate", "2000", "--estimator", "kalman"])
+    assert seen["mechanism"] == "gripper_thin.yaml"
+    assert seen["params"]["publish_rate"] == 2000.0 and seen["params"]["object"] == "bead"
+    assert seen["controller"]["control_rate"] == 2000.0
+    assert seen["controller"]["estimator"] == "kalman"

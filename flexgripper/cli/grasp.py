@@ -107,17 +107,20 @@ def _pull(run, fy: float) -> None:
 
 
 def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None,
-              ideal: bool = False):
+              ideal: bool = False, mechanism=None, sim=None, controller=None):
     """One grasp of a preset object; returns (metrics dict, trace, the standalone run).
-    ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER)."""
+    ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER); ``mechanism``,
+    ``sim`` and ``controller``: the mechanism and the node parameters (default: the
+    installed ones; the object, markers and ideal models are set here)."""
     from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
     from ..standalone import Standalone, controller_parameters, sim_parameters
 
     grip = GRASP_OBJECTS[obj_name] if grip is None else float(grip)
-    sp = sim_parameters(overrides={"object": obj_name, "marker_rate": 0.0,
-                                   **(IDEAL_SIM if ideal else {})})
-    cp = controller_parameters(overrides=IDEAL_CONTROLLER if ideal else None)
-    run = Standalone(params=sp, controller=cp, record=record, contact=True)
+    sp = dict(sim if sim is not None else sim_parameters(), object=obj_name, marker_rate=0.0,
+              **(IDEAL_SIM if ideal else {}))
+    cp = dict(controller if controller is not None else controller_parameters(),
+              **(IDEAL_CONTROLLER if ideal else {}))
+    run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True)
     trace, marks = GraspTrace(), {}
     run.bus.timer(int(1e6), _schedule(run, obj_name, grip, trace, marks))
     run.run(DURATION, progress=progress)
@@ -181,8 +184,9 @@ def print_grasp(r: dict) -> None:
           f"{'yes' if r['crushed'] else 'no'} (compression {100 * r['compression']:.2f} %)")
 
 
-def run_scenario(args, record, check_record) -> int:
-    """``flexgripper run --scenario grasp``: each object's grasp, its report, bag and plot."""
+def run_scenario(args, record, check_record, params=None, cparams=None) -> int:
+    """``flexgripper run --scenario grasp``: each object's grasp, its report, bag and plot,
+    on --mechanism with the run's sim and controller parameters ``params``, ``cparams``."""
     import json
 
     from ..progress import Progress
@@ -197,7 +201,8 @@ def run_scenario(args, record, check_record) -> int:
         check_record(bag, args.overwrite)
         with Progress(f"grasp of the {name}", DURATION) as bar:
             r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar,
-                                    ideal=args.ideal)
+                                    ideal=args.ideal, mechanism=args.mechanism, sim=params,
+                                    controller=cparams)
         results.append((r, trace))
         if args.json:
             continue

@@ -171,7 +171,7 @@ def run(args) -> int:
     if args.scenario == "grasp":
         from .grasp import run_scenario
 
-        return run_scenario(args, record, check_record)
+        return run_scenario(args, record, check_record, params, _controller_params(args))
     if args.open_loop:
         from .run_open import open_loop
 
@@ -180,7 +180,8 @@ def run(args) -> int:
 
 
 # ------------------------------------------------------------------ closed loop
-def _closed_loop(args, params, record) -> int:
+def _controller_params(args) -> dict:
+    """The controller's parameters: the file's (--controller-params), then the options'."""
     cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
@@ -188,7 +189,11 @@ def _closed_loop(args, params, record) -> int:
         cov["estimator"] = args.estimator
     if args.ideal:
         cov.update(IDEAL_CONTROLLER)
-    cparams = controller_parameters(args.controller_params, cov)
+    return controller_parameters(args.controller_params, cov)
+
+
+def _closed_loop(args, params, record) -> int:
+    cparams = _controller_params(args)
     if params["publish_rate"] < cparams["control_rate"]:
         params = dict(params, publish_rate=cparams["control_rate"])
     setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
