@@ -154,7 +154,8 @@ def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
 
 def test_the_lag_goes_into_the_device_when_an_object_is_placed(tmp_path):
     """A 2 kHz driver rings C after a step; placing an object mid-transient folds the lag's
-    share into the device's state: every output is continuous across the placement."""
+    share into the device's state: every output is continuous across the placement, and
+    the commands act at once while it is placed; a placement refused leaves the lag be."""
     mech = gripper_with(tmp_path, {"dac_bits": 0, "bandwidth": 2000.0})
     s = Standalone(mech, params=sim_parameters(overrides={"marker_rate": 0.0,
                                                           "sensors": "ideal"}))
@@ -162,8 +163,16 @@ def test_the_lag_goes_into_the_device_when_an_object_is_placed(tmp_path):
     s.run(0.0203)
     dev = s.device
     assert np.abs(dev.added.lag.z).max() > 0
+    lag = dev.added.lag.z.copy()
+    dev.params["object"] = "{shape: sphere, diameter: 5.0e-3, density: 2500.0}"
+    ok, _ = dev.grip.on_place()                       # too large for the gap: refused ...
+    assert not ok and np.array_equal(dev.added.lag.z, lag)   # ... and the lag goes on
+    dev.params["object"] = "bead"
     before = np.array(dev.state_messages(0)[0].position)
     ok, _ = dev.grip.on_place()
     assert ok and not dev.added.lag.z.any()
     after = np.array(dev.state_messages(0)[0].position)
     assert np.max(np.abs(after - before)) <= 1e-12 * np.max(np.abs(before))
+    s.command_at(0.0205, [0.28])                      # placed: the force acts at once
+    s.run(0.0212)
+    assert not dev.added.lag.z.any() and dev.state_messages(0)[0].effort[-1] == 0.28

@@ -566,3 +566,20 @@ def test_the_grasp_job_takes_the_runs_mechanism_and_parameters(monkeypatch, tmp_
     assert seen["params"]["publish_rate"] == 2000.0 and seen["params"]["object"] == "bead"
     assert seen["controller"]["control_rate"] == 2000.0
     assert seen["controller"]["estimator"] == "kalman"
+    from flexgripper.paths import config_path
+
+    faster = tmp_path / "controller.yaml"            # a faster loop from its file: the device
+    faster.write_text(config_path("controller.yaml").read_text().replace(   # keeps up
+        "control_rate: 1000.0", "control_rate: 2000.0"))
+    with pytest.raises(Stop):
+        main(["run", "--scenario", "grasp", "--object", "bead", "--no-record",
+              "--controller-params", str(faster)])
+    assert seen["params"]["publish_rate"] == 2000.0 == seen["controller"]["control_rate"]
+
+
+def test_the_grasp_job_refuses_a_mechanism_without_jaws(capsys):
+    from flexgripper.cli import main
+
+    assert main(["run", "--scenario", "grasp", "--object", "bead", "--no-record",
+                 "--mechanism", "fourbar"]) == 2
+    assert "has no jaws to grip with" in capsys.readouterr().err

@@ -121,6 +121,10 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     cp = dict(controller if controller is not None else controller_parameters(),
               **(IDEAL_CONTROLLER if ideal else {}))
     run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True)
+    if run.device.grip is None:
+        run.close()
+        raise InputError([f"--scenario grasp: the mechanism {run.model.spec.name!r} has no "
+                          f"jaws to grip with (jaws: in its file)"])
     trace, marks = GraspTrace(), {}
     run.bus.timer(int(1e6), _schedule(run, obj_name, grip, trace, marks))
     run.run(DURATION, progress=progress)

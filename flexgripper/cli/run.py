@@ -171,7 +171,9 @@ def run(args) -> int:
     if args.scenario == "grasp":
         from .grasp import run_scenario
 
-        return run_scenario(args, record, check_record, params, _controller_params(args))
+        cparams = _controller_params(args)
+        return run_scenario(args, record, check_record, _at_control_rate(params, cparams),
+                            cparams)
     if args.open_loop:
         from .run_open import open_loop
 
@@ -192,10 +194,16 @@ def _controller_params(args) -> dict:
     return controller_parameters(args.controller_params, cov)
 
 
+def _at_control_rate(params: dict, cparams: dict) -> dict:
+    """The device publishes at least at the control rate (the loop runs per sample)."""
+    if params["publish_rate"] < cparams["control_rate"]:
+        return dict(params, publish_rate=cparams["control_rate"])
+    return params
+
+
 def _closed_loop(args, params, record) -> int:
     cparams = _controller_params(args)
-    if params["publish_rate"] < cparams["control_rate"]:
-        params = dict(params, publish_rate=cparams["control_rate"])
+    params = _at_control_rate(params, cparams)
     setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
     prev = cparams["initial_setpoint"]
     for i, (_, v) in enumerate(setpoints):

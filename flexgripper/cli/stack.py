@@ -19,7 +19,8 @@ open loop, on the in-process bus, and reads point C along its controlled axis:
    quasi-static against the mechanism's modes), from rest; point C against the voltage,
    beside the stack's Prandtl-Ishlinskii major loop through the static gain;
 2. the creep: a step to --step-voltage held for --hold seconds; point C against log time,
-   beside the datasheet's law L(t0) (1 + gamma log10(t / t0)).
+   beside the datasheet's law L(t0) (1 + gamma log10(t / t0)); the default step is half the
+   maximum voltage.
 
 It prints the loop's width at mid-range and the stroke at C, the creep per decade, and
 with --plot draws both. Sensors are ideal (the truth); the DAC and the stack's models are
@@ -62,7 +63,7 @@ def run_stack(args) -> int:
         raise InputError([f"{args.mechanism}: no piezo stack (actuators[].stack) to drive"])
     stack = s.model.spec.actuators[0].stack
     lo, hi = stack.voltage_min, stack.voltage_max
-    step = 0.5 * (lo + hi) if args.step_voltage is None else args.step_voltage
+    step = 0.5 * hi if args.step_voltage is None else args.step_voltage
     if not (lo <= step <= hi and abs(step) >= 0.01 * (hi - lo)):
         raise InputError([f"--step-voltage: must be within the stack's voltage limits "
                           f"[{lo:g}, {hi:g}] V and at least 1 % of the range from 0 V (the "

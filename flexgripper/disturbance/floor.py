@@ -103,8 +103,9 @@ class Floor:
         out = np.zeros((2, t.size))
         ok = (idx >= 0) & (idx < ft.size - 1)     # sample i held over [t_i, t_i+1)
         out[:, ok] = fa[:, idx[ok]]
-        if (t > ft[-1]).any() and self.note is None:
-            self.note = f"floor: {self.source} ends at {ft[-1]:g} s; the floor is still after"
+        if (t > ft[-1]).any() and "ends at" not in (self.note or ""):
+            end = f"floor: {self.source} ends at {ft[-1]:g} s; the floor is still after"
+            self.note = end if self.note is None else f"{self.note}; {end}"
         return out
 
 

@@ -281,7 +281,8 @@ class DeviceNode:
         """The engine's inputs from now: held, or reached through the driver's lag (which
         starts from the force applied now); a stack's creep is not the driver's."""
         if through_driver:
-            self.added.retarget(forces, self.sim.command.tolist())
+            self.added.retarget(forces, self.sim.command.tolist(),
+                                self.grip is not None and self.sim.placed)
         self.sim.hold(forces, saturated)
         for f in self.on_applied:
             f(self.sim.time, forces)

@@ -64,8 +64,12 @@ class Gripping:
                 except (yaml.YAMLError, InputError, TypeError, ValueError):
                     raise InputError([f"object_position: '[x, y]' in m, or empty, got "
                                       f"{text!r}"]) from None
-            self.device.added.fold(self.sim)
-            self.sim.place(obj)
+            undo = self.device.added.fold(self.sim)
+            try:
+                self.sim.place(obj)
+            except InputError:
+                undo()
+                raise
         except InputError as exc:
             return False, f"not placed: {exc}"
         st = self.sim.contact_state()

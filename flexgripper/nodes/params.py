@@ -10,6 +10,7 @@ files in ``config/*.yaml`` use the ROS layout: ``/**/NODE_NAME: {ros__parameters
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from ..errors import InputError, Problems
@@ -22,6 +23,10 @@ __all__ = ["Param", "SIM_PARAMS", "CONTROLLER_PARAMS", "RECORDER_PARAMS", "valid
 #: measurement as it is: the exact device (flexgripper run --ideal)
 IDEAL_SIM = {"sensors": "ideal", "actuators": "ideal"}
 IDEAL_CONTROLLER = {"estimator": "none", "hysteresis_compensation": "none"}
+
+
+#: what YAML 1.1 (PyYAML) leaves a string and YAML 1.2 (ROS's parser) reads as a number
+_YAML11_FLOAT = re.compile(r"[-+]?[0-9]+(\.[0-9]*)?[eE][-+]?[0-9]+")
 
 
 @dataclass(frozen=True)
@@ -42,11 +47,8 @@ class Param:
         k = self.kind
         if k is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
-        if k is float and isinstance(value, str):   # YAML 1.1 reads 6e2 as a string
-            try:
-                value = float(value)
-            except ValueError:
-                pass
+        if k is float and isinstance(value, str) and _YAML11_FLOAT.fullmatch(value.strip()):
+            value = float(value)            # YAML 1.1 reads 6e2 as a string (ROS: a double)
         if k is list:
             if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
                 p.add(self.name, f"must be a list of strings, got {value!r}")

@@ -40,20 +40,27 @@ class Superposed:
         self.disturbed = self.floor is not None or self.thermal is not None
         self.clock = 0.0                  # the environment's time at the device's time 0
 
-    def retarget(self, new: list, old: list) -> None:
+    def retarget(self, new: list, old: list, placed: bool = False) -> None:
         """The engine's inputs change from ``old`` to ``new``: the lag starts from the force
-        applied now."""
-        if self.lag is not None:
+        applied now (while an object is placed there is no lag: the force acts at once)."""
+        if self.lag is not None and not placed:
             self.lag.retarget([a - b for a, b in zip(new, old)])
 
-    def fold(self, sim) -> None:
+    def fold(self, sim):
         """Before an object is placed: the lag's share of the modes goes into the device's
         own state (the contact steps that one alone), and the force reaches its command at
-        once (while an object is placed there is no lag)."""
-        if self.lag is not None:
-            m2 = 2 * self.engine.size
-            sim.z[:m2] += self.lag.z[:m2]
-            self.lag.reset()
+        once. Returns what undoes it (a placement refused)."""
+        if self.lag is None:
+            return lambda: None
+        m2 = 2 * self.engine.size
+        z, lag = sim.z[:m2].copy(), self.lag.z.copy()
+        sim.z[:m2] += self.lag.z[:m2]
+        self.lag.reset()
+
+        def undo():
+            sim.z[:m2] = z
+            self.lag.z[:] = lag
+        return undo
 
     def step(self, sim, dt: float, placed: bool = False) -> None:
         """After the device's simulator stepped dt: the lag's share (none while an object
