@@ -438,10 +438,9 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
             ideal = recorded_parameters(meta).get("actuators", "modelled") == "ideal"
             F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
         traj = eng.new().run(F, data.dt)
-        y_model = traj.outputs[0][:data.n] + _lagged(eng, model, meta, F, data.dt)
-        extra = _disturbed(model, meta, data, result.axis)
-        if extra is not None:                  # the floor and the drift, seeded, replayed
-            y_model = y_model + extra
+        # the driver's lag, the floor and the drift (seeded), as the device added them
+        y_model = traj.outputs[0][:data.n] + _superposed(eng, model, meta, F, data,
+                                                         result.axis)
         ok = np.isfinite(data.y)
         diff = data.y[ok] - y_model[ok]
         scale = float(np.max(np.abs(data.y[ok]))) if ok.any() else math.nan
@@ -461,36 +460,20 @@ def _grid_work(result: Analysis, path, model, meta, identify, order, hint, resim
                                                              y_model, result.axis)
 
 
-def _lagged(eng, model, meta, F, dt: float):
-    """The driver's lag's share of the controlled output at the grid's samples (before
-    each command acts; 0 without a bandwidth or with ideal actuators)."""
-    from ..actuation import DriverSpec
-    from ..dynamics.lag import LagResponse
-
-    tau = (model.spec.driver or DriverSpec()).tau
-    if tau is None or recorded_parameters(meta).get("actuators", "modelled") == "ideal":
-        return 0.0
-    lag = LagResponse(eng, [tau] * F.shape[1])
-    row = eng.controlled_row
-    out = np.empty(F.shape[0])
-    prev = np.zeros(F.shape[1])
-    for k in range(F.shape[0]):
-        out[k] = row @ lag.z
-        lag.retarget(F[k] - prev)
-        prev = F[k]
-        lag.step(dt)
-    return out
-
-
-def _disturbed(model, meta, data, axis: str):
-    """The recording's floor vibration and thermal drift on its grid (its run metadata's sim
-    parameters), or None."""
-    from ..disturbance import disturbed_output
+def _superposed(eng, model, meta, F, data, axis: str):
+    """The driver's lag's, the floor's and the drift's share of the controlled output at
+    the grid's samples, as the recording's parameters made them (nodes.superposed)."""
+    from ..actuation import Driver, DriverSpec
     from ..nodes.params import SIM_PARAMS
+    from ..nodes.superposed import Superposed
 
     params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
-    k = AXES.index(axis.split(".")[1])
-    return None if k > 1 else disturbed_output(model, params, data.t, k)
+    driver = None if params["actuators"] == "ideal" else \
+        Driver(model.force_limits, model.spec.driver or DriverSpec())
+    added = Superposed(model, eng, params, driver, model.spec.controlled_output[0])
+    if added.lag is None and not added.disturbed:
+        return 0.0
+    return added.replay(F, data.t, data.dt, AXES.index(axis.split(".")[1]))
 
 
 def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:

@@ -428,7 +428,8 @@ class DeviceNode:
             self.sim.remove()
             self.log("error", f"{exc}; the object was removed, the device goes on")
             self.sim.step(dt)
-        self.added.step(self.sim, dt, self.grip is not None and self.sim.placed)
+        self.added.step(self.sim.time - dt, dt, self.sim, self.grip is not None and
+                        self.sim.placed)
         if self._creeping:
             self._creep(dt)
         self._window.cpu += _time.perf_counter() - c0

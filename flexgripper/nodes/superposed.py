@@ -62,17 +62,18 @@ class Superposed:
             self.lag.z[:] = lag
         return undo
 
-    def step(self, sim, dt: float, placed: bool = False) -> None:
-        """After the device's simulator stepped dt: the lag's share (none while an object
-        is placed) and the floor's step too; the stress of the lag's sum is checked at the
-        step's end. Time runs on over a reset (the floor's and the drift's clock)."""
+    def step(self, t0: float, dt: float, sim=None, placed: bool = False) -> None:
+        """From the device's time t0 by dt [s], beside its simulator ``sim``: the lag's
+        share (none while an object is placed) and the floor's step; the stress of the lag's
+        sum with ``sim`` is checked at the step's end. Time runs on over a reset (the
+        floor's and the drift's clock)."""
         if self.lag is not None and not placed:
             self.lag.step(dt)
-            if self.lag.z.any():
+            if sim is not None and self.lag.z.any():
                 z = sim.z + self.lag.z
                 sim.note_stress(float(np.abs(self.engine.stress_matrix @ z).max()))
         if self.floor is not None:
-            self.floor.step(self.clock + sim.time - dt, dt)
+            self.floor.step(self.clock + t0, dt)
 
     def state(self, z: np.ndarray) -> np.ndarray:
         """The engine state with the lag's share."""
@@ -84,6 +85,26 @@ class Superposed:
         if self.thermal is not None:
             d[-3:-1] += self.thermal.offset(self.point, self.clock + t)
         return d
+
+    def replay(self, inputs: np.ndarray, times, dt: float, axis: int) -> np.ndarray:
+        """What the lag, the floor and the drift add to the controlled point's ``axis`` (0 x,
+        1 y, 2 theta) at a recording's samples ``times`` [s] (from the device's time 0, ``dt``
+        apart), ``inputs[k]`` the engine's inputs over [t_k, t_k + dt): the share a device
+        of these parameters added to its samples, for a re-simulation."""
+        row = self.engine.controlled_row
+        out = np.zeros(len(times))
+        prev, now = np.zeros(inputs.shape[1]), 0.0
+        for k, t in enumerate(times):
+            if t > now:
+                self.step(now, dt if k else t - now)
+                now = t
+            if self.lag is not None:
+                out[k] = row @ self.lag.z
+                self.retarget(inputs[k], prev)
+                prev = inputs[k]
+            if self.disturbed:
+                out[k] += self.disturbance(t, 3)[axis - 3]
+        return out
 
     def reset(self, elapsed: float) -> None:
         """The device back at rest after ``elapsed`` [s] of its time: the lag's and the
