@@ -1,0 +1,157 @@
+"""A recording identified and re-simulated on its uniform grid (``flexgripper analyze
+--identify --resimulate``): the model and the engine its run metadata hold, the transfer
+function from what the sensor read, and the model driven by the recorded commands as the
+device held them (its driver, its stacks, the lag, the floor and the drift it superposed),
+with its sensor replayed on the result."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InputError
+from ..mechanism.description import AXES
+from ..nodes.pose import ControlledAxis
+from ..recording.description import recorded_parameters
+
+__all__ = ["grid_work", "recorded_model", "recorded_engine"]
+
+
+def recorded_model(meta: dict | None, where: str = "recording"):
+    """(Model or None, note): the mechanism stored in a recording's run metadata."""
+    from ..control.recorded import recorded_spec
+    from ..mechanism import assemble
+
+    spec, note = recorded_spec(meta, where)
+    if spec is None:
+        return None, note
+    try:
+        model = assemble(spec)
+    except InputError as exc:
+        return None, f"the mechanism in the run metadata does not assemble: {exc}"
+    return model, f"{model.spec.name}, from the recording's run metadata"
+
+
+def recorded_engine(model, meta: dict | None):
+    """The engine the recording's device ran (its ``full_model`` and ``max_frequency``
+    parameters from the run metadata; the node's defaults otherwise), and a note."""
+    from ..dynamics import Engine
+    from ..nodes.params import SIM_PARAMS
+
+    defaults = {p.name: p.default for p in SIM_PARAMS}
+    params = recorded_parameters(meta)
+    full = bool(params.get("full_model", defaults["full_model"]))
+    fmax = float(params.get("max_frequency", defaults["max_frequency"]))
+    eng = Engine.build(model, full=True) if full else Engine.build(model, max_frequency=fmax)
+    src = "the recording's parameters" if "full_model" in params else "the node's defaults"
+    return eng, (f"{'full' if full else f'reduced (modes <= {fmax:g} Hz)'} model, as "
+                 f"{src} say")
+
+
+def grid_work(result, path, model, meta, identify, order, hint, resim) -> None:
+    from ..control.compare import compare_with_model
+    from ..control.era import frequency_hints, nrmse
+    from ..control.era import identify as identify_tf
+    from ..control.recorded import load_recording
+
+    topics = result.topics
+    if "point_c" not in topics or "force_command" not in topics:
+        raise InputError(["--identify/--resimulate need point_c and force_command in the "
+                          "recording"], where=str(path))
+    data = load_recording(path, force_topic=topics["force_command"],
+                          point_topic=topics["point_c"], axis=result.axis.split(".")[1])
+    result.extras["data"] = data
+    if identify:                 # from what the sensor read when it was recorded (as a bench)
+        seen = data if "point_c_measured" not in topics else load_recording(
+            path, force_topic=topics["force_command"], point_topic=topics["point_c_measured"],
+            axis=result.axis.split(".")[1])
+        hints, hint_text = frequency_hints(hint, model, data.dt)
+        res = identify_tf(seen, order, frequency_hint=hints)
+        comp = compare_with_model(res, model) if model is not None else None
+        result.identification = {"frequency_hint": hint_text, "result": res.to_dict(),
+                                 "comparison": comp.to_dict() if comp is not None else None}
+        result.extras["identified"] = res
+        result.extras["model"] = model
+    if resim:
+        if model is None:
+            raise InputError(["--resimulate: the recording holds no mechanism in its run "
+                              "metadata; give one with --mechanism"], where=str(path))
+        eng, eng_note = recorded_engine(model, meta)
+        F = np.zeros((data.n, eng.modal_input.shape[1]))
+        F[:, 0] = data.u - data.rest_force     # the recorded actuator (the first)
+        stack = model.spec.actuators[0].stack
+        if stack is not None:                  # its volts through its hysteresis and creep
+            from ..piezo import effective_voltages
+
+            ideal = recorded_parameters(meta).get("actuators", "modelled") == "ideal"
+            F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
+        traj = eng.new().run(F, data.dt)
+        # the driver's lag, the floor and the drift (seeded), as the device added them
+        y_model = traj.outputs[0][:data.n] + _superposed(eng, model, meta, F, data,
+                                                         result.axis)
+        ok = np.isfinite(data.y)
+        diff = data.y[ok] - y_model[ok]
+        scale = float(np.max(np.abs(data.y[ok]))) if ok.any() else math.nan
+        result.resimulation = {
+            "engine": eng_note, "samples": int(ok.sum()), "sampling_period": data.dt,
+            "rms_difference": float(np.sqrt(np.mean(diff ** 2))) if diff.size else None,
+            "max_difference": float(np.max(np.abs(diff))) if diff.size else None,
+            "max_difference_of_peak": (float(np.max(np.abs(diff))) / scale
+                                       if diff.size and scale > 0 else None),
+            "fit_nrmse_percent": nrmse(data.y[ok], y_model[ok]) if diff.size else None,
+            "model_peak_stress_ratio": float(np.max(traj.stress)),
+            "recorded_peak": scale}
+        result.extras["resim"] = (data.t, data.y, y_model)
+        result.extras["resim_stress"] = traj.stress[:data.n]
+        if "point_c_measured" in topics:
+            result.resimulation["sensor"] = _replayed_sensor(path, topics, model, meta, data,
+                                                             y_model, result.axis)
+
+
+def _superposed(eng, model, meta, F, data, axis: str):
+    """The driver's lag's, the floor's and the drift's share of the controlled output at
+    the grid's samples, as the recording's parameters made them (nodes.superposed)."""
+    from ..actuation import Driver, DriverSpec
+    from ..nodes.params import SIM_PARAMS
+    from ..nodes.superposed import Superposed
+
+    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+    driver = None if params["actuators"] == "ideal" else \
+        Driver(model.force_limits, model.spec.driver or DriverSpec())
+    added = Superposed(model, eng, params, driver, model.spec.controlled_output[0])
+    if added.lag is None and not added.disturbed:
+        return 0.0
+    return added.replay(F, data.t, data.dt, AXES.index(axis.split(".")[1]))
+
+
+def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
+    """The displacement sensor run again on the re-simulated samples with the recording's
+    seed and models (its run metadata: noise_seed, sensors; the mechanism's sensors:),
+    against what it read (point_c_measured): equal to the bit but for an ADC count that
+    round-off can flip, when the run is reproduced."""
+    from ..nodes.params import SIM_PARAMS
+    from ..nodes.pose import pose_axis
+    from ..recording import BagReader
+    from ..sensing import Instruments, SensorsSpec
+
+    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+    ins = Instruments(model, model.spec.sensors or SensorsSpec(), int(params["noise_seed"]),
+                      ideal=params["sensors"] == "ideal")
+    ctrl = ControlledAxis.of(model.spec)
+    origin = data.provenance["grid"]["origin"] - ctrl.rest       # the model's y: from rest
+    k_axis = AXES.index(axis.split(".")[1])
+    read = np.array([pose_axis(m.msg.pose, k_axis) for m in
+                     BagReader(path).messages(topics["point_c_measured"])])
+    n = min(read.size, y_model.size)
+    # as the device made them: the rest coordinate plus the reading
+    replay = np.array([ctrl.rest + ins.displacement.read(k * data.dt, (y_model[k] + origin,))[0]
+                       for k in range(n)])
+    diff = np.abs(read[:n] - replay)
+    ok = np.isfinite(diff)
+    diff = diff[ok]
+    q = ins.displacement.q[0]
+    return {"seed": int(params["noise_seed"]), "model": params["sensors"],
+            "samples": int(ok.sum()), "equal": int(np.count_nonzero(diff == 0)),
+            "max_difference": float(diff.max()) if diff.size else None,
+            "adc_count": q, "within_a_count": bool(diff.size and diff.max() <= q * 1.0001)}
