@@ -111,7 +111,8 @@ SIM_PARAMS = (
           choices=("modelled", "ideal"), read_only=True),
     Param("actuators", "modelled", "modelled: each command goes through the force driver "
                                    "of the mechanism file (driver:, or the default 16-bit "
-                                   "DAC with no latency); ideal: held as it comes, to the bit",
+                                   "DAC with no latency or lag) and a piezo stack's "
+                                   "hysteresis and creep; ideal: held as it comes, to the bit",
           choices=("modelled", "ideal"), read_only=True),
     Param("noise_seed", 0, "seed of the sensors' noise (a recording stores it: the same seed "
                            "gives the same noise) and of the floor's vibration [-]",
