@@ -33,18 +33,24 @@ def recorded_model(meta: dict | None, where: str = "recording"):
     return model, f"{model.spec.name}, from the recording's run metadata"
 
 
+def _sim_params(meta: dict | None) -> dict:
+    """The sim node's parameters a recording's device ran with: the node's defaults under
+    those its run metadata hold."""
+    from ..nodes.params import SIM_PARAMS
+
+    return {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+
+
 def recorded_engine(model, meta: dict | None):
     """The engine the recording's device ran (its ``full_model`` and ``max_frequency``
     parameters from the run metadata; the node's defaults otherwise), and a note."""
     from ..dynamics import Engine
-    from ..nodes.params import SIM_PARAMS
 
-    defaults = {p.name: p.default for p in SIM_PARAMS}
-    params = recorded_parameters(meta)
-    full = bool(params.get("full_model", defaults["full_model"]))
-    fmax = float(params.get("max_frequency", defaults["max_frequency"]))
+    params = _sim_params(meta)
+    full, fmax = bool(params["full_model"]), float(params["max_frequency"])
     eng = Engine.build(model, full=True) if full else Engine.build(model, max_frequency=fmax)
-    src = "the recording's parameters" if "full_model" in params else "the node's defaults"
+    src = ("the recording's parameters" if "full_model" in recorded_parameters(meta) else
+           "the node's defaults")
     return eng, (f"{'full' if full else f'reduced (modes <= {fmax:g} Hz)'} model, as "
                  f"{src} say")
 
@@ -84,7 +90,7 @@ def grid_work(result, path, model, meta, identify, order, hint, resim) -> None:
         if stack is not None:                  # its volts through its hysteresis and creep
             from ..piezo import effective_voltages
 
-            ideal = recorded_parameters(meta).get("actuators", "modelled") == "ideal"
+            ideal = _sim_params(meta)["actuators"] == "ideal"
             F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
         traj = eng.new().run(F, data.dt)
         # the driver's lag, the floor and the drift (seeded), as the device added them
@@ -113,10 +119,9 @@ def _superposed(eng, model, meta, F, data, axis: str):
     """The driver's lag's, the floor's and the drift's share of the controlled output at
     the grid's samples, as the recording's parameters made them (nodes.superposed)."""
     from ..actuation import Driver, DriverSpec
-    from ..nodes.params import SIM_PARAMS
     from ..nodes.superposed import Superposed
 
-    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+    params = _sim_params(meta)
     driver = None if params["actuators"] == "ideal" else \
         Driver(model.force_limits, model.spec.driver or DriverSpec())
     added = Superposed(model, eng, params, driver, model.spec.controlled_output[0])
@@ -130,12 +135,11 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     seed and models (its run metadata: noise_seed, sensors; the mechanism's sensors:),
     against what it read (point_c_measured): equal to the bit but for an ADC count that
     round-off can flip, when the run is reproduced."""
-    from ..nodes.params import SIM_PARAMS
     from ..nodes.pose import pose_axis
     from ..recording import BagReader
     from ..sensing import Instruments, SensorsSpec
 
-    params = {p.name: p.default for p in SIM_PARAMS} | recorded_parameters(meta)
+    params = _sim_params(meta)
     ins = Instruments(model, model.spec.sensors or SensorsSpec(), int(params["noise_seed"]),
                       ideal=params["sensors"] == "ideal")
     ctrl = ControlledAxis.of(model.spec)
