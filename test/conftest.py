@@ -131,3 +131,40 @@ def lockstep_against_in_process(ros, ctrl_params: dict, sim_params: dict,
     ref = {int(round(t * 1e9)): y + run.controlled.rest for t, y in zip(log.t, log.y)}
     return (stamps, np.array([ros_y[s] for s in stamps]), np.array([ref[s] for s in stamps]),
             adopted, run.controlled.rest)
+
+
+def modal_reference(M, K, B, G, row, inputs, dt, tau=None):
+    """``row`` @ u at t_k = k dt from rest, the inputs ``inputs[k]`` (on the columns of G)
+    held over [t_k, t_k+1) -- or, with ``tau``, reached along a first-order lag -- by an
+    implementation of its own: the generalised eigenproblem (scipy eigh; the damping is
+    proportional, so the modes decouple) and each mode's small block exponential (scipy
+    expm). One expm of the whole first-order system is good to about 1e-6 only: its MHz
+    modes make it stiff, and its rounding varies with the BLAS threads."""
+    import numpy as np
+    import scipy.linalg as sl
+
+    lam, V = sl.eigh(K, M)                              # V^T M V = I
+    C = V.T @ B @ V
+    assert np.max(np.abs(C - np.diag(np.diag(C)))) < 1e-8 * np.max(np.abs(np.diag(C)))
+    G = np.asarray(G, float).reshape(len(lam), -1)
+    k = G.shape[1]
+    b, c = V.T @ G, np.asarray(row) @ V
+    lag = 0 if tau is None else k                       # the applied inputs' own states
+    steps = []
+    for w2, damp, bi in zip(lam, np.diag(C), b):
+        Z = np.zeros((2 + lag + k, 2 + lag + k))
+        Z[0, 1], Z[1, 0], Z[1, 1] = 1.0, -w2, -damp
+        Z[1, 2:2 + k] = bi                              # the mode is driven by the applied
+        if tau is not None:                             # inputs: f' = (u - f) / tau
+            Z[2:2 + k, 2:2 + k] = -np.eye(k) / tau
+            Z[2:2 + k, 2 + k:] = np.eye(k) / tau
+        steps.append(sl.expm(Z * dt))
+    E = np.array(steps)
+    x = np.zeros((len(lam), 2 + lag))
+    ys = []
+    for u in np.asarray(inputs, float).reshape(len(inputs), k):
+        ys.append(float(c @ x[:, 0]))
+        full = np.concatenate([x, np.broadcast_to(u, (len(lam), k))], axis=1)
+        x = np.einsum("nij,nj->ni", E[:, :2 + lag, :], full)
+    ys.append(float(c @ x[:, 0]))
+    return np.array(ys)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import modal_reference
 from flexgripper.actuation import Driver, DriverSpec
 from flexgripper.errors import InputError
 from flexgripper.mechanism.description import parse_mechanism
@@ -103,13 +104,11 @@ def test_bad_driver_fields_are_refused_by_name(driver, words):
 
 def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
     """A driver of 200 Hz (no DAC): the effort published is c (1 - exp(-t / tau)) after a
-    step to c, to round-off; of 2 kHz: point C under 40 random commands is the full M, B, K's exact
-    step with the lag's state, exp(A dt), to 3e-6 of its peak (expm's own accuracy over
-    modes from 888 Hz to MHz);
-    analyze --resimulate replays the lag from the recording to 1e-9 of its peak."""
+    step to c, to round-off. Of 2 kHz: point C under 40 random commands is the full M, B,
+    K's exact step with the lag's state (conftest.modal_reference: eigh and each mode's
+    block expm) to 1e-6 of its peak (the device runs the reduced model), and analyze
+    --resimulate replays the lag from the recording to 1e-9 of its peak."""
     import math
-
-    from scipy.linalg import expm
 
     from flexgripper.analysis.replay import analyze
 
@@ -133,21 +132,11 @@ def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
     s.run(0.045)
     s.close()
     model = s.model
-    n = model.ndof
-    Minv = np.linalg.inv(model.M)
-    A = np.zeros((2 * n + 2, 2 * n + 2))
-    A[:n, n:2 * n] = np.eye(n)
-    A[n:2 * n, :n], A[n:2 * n, n:2 * n] = -Minv @ model.K, -Minv @ model.B
-    A[n:2 * n, 2 * n] = Minv @ model.input_matrix[:, 0]         # the force applied, f
-    A[2 * n, 2 * n], A[2 * n, 2 * n + 1] = -1 / tau, 1 / tau    # f' = (c - f) / tau
-    T = expm(A * 1e-3)
-    x, ref = np.zeros(2 * n + 2), []
-    for k in range(45):
-        ref.append(model.controlled @ x[:n])
-        x[2 * n + 1] = commands[k][1] if k < 40 else commands[-1][1]
-        x = T @ x
+    held = [f for _, f in commands] + [commands[-1][1]] * 5
+    ref = modal_reference(model.M, model.K, model.B, model.input_matrix, model.controlled,
+                          held, 1e-3, tau=tau)[:45]
     c = np.array(got[:45]) - model.spec.outputs[0].point[0]
-    assert np.max(np.abs(c - ref)) < 3e-6 * np.max(np.abs(ref))    # (scipy 1.11: 1.1e-6)
+    assert np.max(np.abs(c - ref)) < 1e-6 * np.max(np.abs(ref))
     r = analyze(bag, resimulate=True).resimulation
     assert r["max_difference"] < 1e-9 * r["recorded_peak"]
 

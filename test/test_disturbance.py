@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 import yaml
-from scipy.linalg import expm
 from scipy.signal import welch
 
+from conftest import modal_reference
 from flexgripper.disturbance import BANDS, Floor, band_velocity, rigid_translation
 from flexgripper.errors import InputError
 from flexgripper.paths import config_path
@@ -47,10 +47,10 @@ def _floor_file(tmp_path, rows) -> str:
 @pytest.mark.parametrize("full", [True, False])
 def test_the_floor_response_is_the_full_models_matrix_exponential(tmp_path, full):
     """A recorded floor of 40 random accelerations held 1 ms each: point C's x, as the
-    device publishes it, against the full M, B, K's exact step exp([[0, I], [-M^-1 K,
-    -M^-1 B]] dt) under the load -M r a: to 3e-6 of its peak with every mode (expm's own
-    accuracy over modes from 888 Hz to MHz), 1e-3 with the reduced model (its static
-    correction of the hinges' modes)."""
+    device publishes it, against the full M, B, K's exact step under the load -M r a
+    (conftest.modal_reference: eigh and each mode's block expm): to 1e-7 of its peak, with
+    every mode and with the reduced model alike (the floor's motion is far below the
+    hinges' modes, which the reduced model takes statically)."""
     rng = np.random.default_rng(7)
     acc = rng.normal(0.0, 0.05, (40, 2))
     path = _floor_file(tmp_path, [(k * 1e-3, *a) for k, a in enumerate(acc)] + [(0.04, 0, 0)])
@@ -61,26 +61,15 @@ def test_the_floor_response_is_the_full_models_matrix_exponential(tmp_path, full
         "/gripper/point_c"])
     s.run(0.05)
     model = s.model
-    n = model.ndof
-    Minv = np.linalg.inv(model.M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.B]])
-    G = -model.M @ rigid_translation(model)
-    Aa = np.zeros((2 * n + 2, 2 * n + 2))
-    Aa[:2 * n, :2 * n] = A
-    Aa[n:2 * n, 2 * n:] = Minv @ G
-    T = expm(Aa * 1e-3)
-    x = np.zeros(2 * n + 2)
-    ref = []
-    for k in range(50):
-        ref.append(model.controlled @ x[:n])
-        x[2 * n:] = acc[k] if k < 40 else 0.0
-        x = T @ x
+    inputs = np.vstack([acc, np.zeros((10, 2))])
+    ref = modal_reference(model.M, model.K, model.B, -model.M @ rigid_translation(model),
+                          model.controlled, inputs, 1e-3)[:50]
     rest = model.spec.outputs[0].point[0]
     c = np.array(got[:50]) - rest
     peak = np.max(np.abs(ref))
     assert peak > 1e-10
     err = np.max(np.abs(c - np.array(ref))) / peak
-    assert err < (3e-6 if full else 1e-3), err
+    assert err < 1e-7, err
 
 
 def test_the_thermal_drift_is_the_uniform_expansion():

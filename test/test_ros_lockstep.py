@@ -22,7 +22,7 @@ rclpy = pytest.importorskip(
 
 from rclpy.parameter import Parameter  # noqa: E402
 
-from conftest import lockstep_against_in_process, wait_for  # noqa: E402
+from conftest import lockstep_against_in_process, modal_reference, wait_for  # noqa: E402
 
 from flexgripper import msgs as fmsgs  # noqa: E402
 
@@ -70,32 +70,13 @@ class Client:
 
 def exported_zoh(tmp_path, forces, dt=1e-3):
     """Point C's x at the samples of an exact ZOH simulation of ``flexgripper export``'s
-    M, B, K (scipy expm of the first-order system), rest position excluded."""
-    import scipy.linalg as sl
-
+    M, B, K, rest position excluded (conftest.modal_reference)."""
     out = tmp_path / "model.npz"
     subprocess.run([sys.executable, "-m", "flexgripper", "export", "gripper", "-o", str(out)],
                    check=True, capture_output=True)
     d = np.load(out)
-    M, K, B, Bu = d["M"], d["K"], d["B"], d["input_matrix"]
     row = d["output_matrix"][list(d["output_names"]).index("C.x")]
-    # in coordinates of unit mass (q = D q'): the elastic model's DOFs span metres and
-    # radians of stiff faces, and unscaled the expm is good to a few 1e-7 only
-    D = 1.0 / np.sqrt(np.diag(M))
-    M, K, B = (D[:, None] * A * D[None, :] for A in (M, K, B))
-    Bu, row = D[:, None] * Bu, row * D
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    Z = np.zeros((2 * n + 1, 2 * n + 1))
-    Z[:n, n:2 * n] = np.eye(n)
-    Z[n:2 * n, :n], Z[n:2 * n, n:2 * n] = -Minv @ K, -Minv @ B
-    Z[n:2 * n, 2 * n] = (Minv @ Bu)[:, 0]
-    E = sl.expm(Z * dt)
-    x, ys = np.zeros(2 * n), [0.0]
-    for f in forces:
-        x = E[:2 * n, :2 * n] @ x + E[:2 * n, 2 * n] * f
-        ys.append(row @ x[:n])
-    return np.array(ys)
+    return modal_reference(d["M"], d["K"], d["B"], d["input_matrix"], row, forces, dt)
 
 
 def bus_lockstep_samples(forces):
