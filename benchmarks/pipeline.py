@@ -28,7 +28,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from flexgripper.analysis.resim import BetweenSamples  # noqa: E402
+from flexgripper.analysis.resim import BetweenSamples, between_engine  # noqa: E402
 from flexgripper.dynamics import Engine  # noqa: E402
 from flexgripper.standalone import (RunLog, Standalone, controller_parameters,  # noqa: E402
                                     sim_parameters)
@@ -58,7 +58,7 @@ def pipeline(duration: float, controller: bool, record: bool, full: bool) -> flo
         else:
             s.command_at(0.01, [0.02])
         if full:
-            between = BetweenSamples(Engine.build(s.model, full=True), duration, windows)
+            between = BetweenSamples(between_engine(s.model, 1e-5), duration, windows)
             s.command_listeners.append(between.add)
         t0 = time.perf_counter()
         s.run(duration)

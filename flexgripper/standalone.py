@@ -28,6 +28,7 @@ from .nodes.pose import ControlledAxis
 from .nodes.recorder import RecorderNode, run_metadata
 from .nodes.topics import CONTROLLER_NODE, NAMESPACE, SIM_NODE, device_topics
 from .paths import config_path, resolve_mechanism
+from .standalone_tick import SampleTick
 
 __all__ = ["Standalone", "RunLog", "sim_parameters", "controller_parameters"]
 
@@ -171,8 +172,7 @@ class Standalone:
                        lambda m: self.device.on_joint_command(m, self.bus.now_ns))
         node.subscribe("voltage_command",
                        lambda m: self.device.on_voltage_command(m, self.bus.now_ns))
-        node.timer(self.params["publish_rate"], lambda now: node.publish_all(
-            self.device.on_timer(now)))
+        node.timer(self.params["publish_rate"], lambda now: self.sampler.tick(now))
         if self.params["marker_rate"] > 0:
             node.timer(self.params["marker_rate"],
                        lambda now: node.publish_all(self.device.markers(now)))
@@ -207,6 +207,7 @@ class Standalone:
         for topic, take in self._collectors().items():   # each only on its own topic
             self.bus.listen(take, topics=[topic])
         node.publish_all(self.device.description(str(self.mechanism_path)))
+        self.sampler = SampleTick(self)    # (after the run's own wiring: any more is a user's)
         self.wall_time = 0.0
 
     def _add_controller(self, params: dict, plant) -> None:

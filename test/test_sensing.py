@@ -134,7 +134,7 @@ def test_ideal_sensors_read_the_truth_to_the_bit(tmp_path):
     assert [list(m.data) for m in seen["force_command"]] == \
         [list(m.data) for m in truth["force_command"]]
     ins = s.device.measured.instruments
-    assert list(seen["strain"][-1].data) == list(ins.true_strain(s.device._values))
+    assert list(seen["strain"][-1].data) == list(ins.true_strain(s.device.values))
 
 
 def test_modelled_readings_are_the_truth_plus_the_sensor_and_are_recorded(tmp_path):
@@ -187,7 +187,7 @@ def test_strain_gauges_at_rest_equal_the_static_solve():
     s.run(1.0)                                     # the 1 % damped modes: at rest
     u = np.linalg.solve(model.K, model.input_matrix @ [0.05])
     ins = s.device.measured.instruments
-    got = np.array(ins.true_strain(s.device._values))
+    got = np.array(ins.true_strain(s.device.values))
     hinges = {h.name: h for h in model.hinges}
     for j, name in enumerate(ins.gauge_names):
         h = hinges[name]
@@ -196,7 +196,7 @@ def test_strain_gauges_at_rest_equal_the_static_solve():
         assert got[j] == pytest.approx(0.5 * (top - bottom) @ load, rel=1e-6)
         quarter = Instruments(model, SensorsSpec(strain_gauges=(
             GaugeSpec(name, bridge="quarter"),)), 0, ideal=True)
-        assert quarter.true_strain(s.device._values)[0] == pytest.approx(top @ load, rel=1e-6)
+        assert quarter.true_strain(s.device.values)[0] == pytest.approx(top @ load, rel=1e-6)
     assert 1e-5 < abs(got).max() < 6.3e-3            # strained, below the yield strain
     g = GaugeSpec("pivot_r", bridge="full")
     assert g.noise_density == pytest.approx(GaugeSpec("pivot_r").noise_density / 2)

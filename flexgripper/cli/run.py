@@ -10,8 +10,7 @@ from pathlib import Path
 
 
 from .. import interrupts
-from ..analysis.resim import BetweenSamples
-from ..dynamics import Engine
+from ..analysis.resim import BetweenSamples, between_engine
 from ..errors import InputError
 from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
 from ..progress import Progress
@@ -305,7 +304,7 @@ def _windows(setpoints, duration):
 def _between(s, windows, duration) -> BetweenSamples:
     """The motion between the samples, re-simulated while the run goes, from the commands
     as the device received them (see BetweenSamples)."""
-    acc = BetweenSamples(Engine.build(s.model, full=True), duration, windows, FINE_DT,
+    acc = BetweenSamples(between_engine(s.model, FINE_DT), duration, windows, FINE_DT,
                          max_window=FINE_WINDOW)
     s.command_listeners.append(acc.add)
     return acc

@@ -47,17 +47,20 @@ class Bus:
         self.published: dict[str, int] = {}
         self._listeners = []               # (callback, the topics it wants or None: all)
         self._routes: dict[str, tuple] = {}   # topic -> (listeners, subscribers), cached
+        self.wiring = 0                    # subscriptions and listeners added so far
 
     # -- wiring ---------------------------------------------------------------------
     def subscribe(self, topic: str, callback) -> None:
         self._subs.setdefault(topic, []).append(callback)
         self._routes.clear()
+        self.wiring += 1
 
     def listen(self, callback, topics=None) -> None:
         """``callback(topic, msg, now_ns)`` for every message on every topic (a recorder),
         or on ``topics`` only; listeners are called in the order they were added."""
         self._listeners.append((callback, None if topics is None else frozenset(topics)))
         self._routes.clear()
+        self.wiring += 1
 
     def _route(self, topic: str) -> tuple:
         """The listeners and subscribers of ``topic``, found once until the wiring changes."""

@@ -72,6 +72,7 @@ class ControllerNode:
         self._pending = True
         self.y = None
         self.sample_ns = None             # stamp of the point-C sample being answered
+        self.command_stamp = None         # what the newest command is stamped with [ns]
         self.last_u = 0.0
         self.refused = 0
         self.saturations = 0
@@ -139,8 +140,16 @@ class ControllerNode:
 
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
-        self.sample_ns = to_ns(msg.header.stamp)
-        self.y_measured = y = self.controlled.displacement(msg.pose)
+        self.take(to_ns(msg.header.stamp), self.controlled.displacement(msg.pose))
+        if self.params["trigger"] == "point_c":
+            return self.on_timer(now_ns)
+        return []
+
+    def take(self, stamp_ns: int, y: float) -> None:
+        """The sample stamped ``stamp_ns`` of the controlled axis, y [m] from rest (what
+        :meth:`on_point_c` reads off the pose)."""
+        self.sample_ns = stamp_ns
+        self.y_measured = y
         if self.estimator is not None:
             if self.grasp is not None and self.grasp.phase in ("force", "release"):
                 # pressed on an object the free-air model does not hold: the filter starts
@@ -149,9 +158,6 @@ class ControllerNode:
             else:                          # (with the force that acted since the last sample)
                 y = self.estimator.update(y, self._held)
         self.y = y
-        if self.params["trigger"] == "point_c":
-            return self.on_timer(now_ns)
-        return []
 
     # ---------------------------------------------------------------- output
     def on_timer(self, now_ns: int) -> list:
@@ -159,8 +165,24 @@ class ControllerNode:
 
         ``joint_command`` is stamped with the point-C sample it answers (trigger point_c)
         or with ``now_ns`` (trigger timer)."""
-        if self.y is None:
+        data = self.command(now_ns)
+        if data is None:
             return []
+        if self.params["command_topic"] == "joint_command":
+            msg = self.msgs.JointState()
+            time_from_ns(self.command_stamp, out=msg.header.stamp)
+            msg.name = list(self.model.actuator_names)
+            msg.effort = data
+        else:
+            msg = self.msgs.Float64MultiArray()
+            _set(msg, "data", array("d", data))      # floats: nothing to check
+        return [(self.params["command_topic"], msg)]
+
+    def command(self, now_ns: int) -> list | None:
+        """The command of this control period, one value per actuator (None before point C
+        is seen): what :meth:`on_timer` publishes."""
+        if self.y is None:
+            return None
         u = self.grasp.step(self.y_measured) if self.grasp is not None else None
         if u is None:                      # the position law's step (not a grip's)
             u = self.law.step(self.setpoint, self.y)
@@ -180,15 +202,8 @@ class ControllerNode:
             u = min(max(self.compensator(u), lo), hi)
         data = [0.0] * self.n_act
         data[self.actuator] = float(u)
-        if self.params["command_topic"] == "joint_command":
-            msg = self.msgs.JointState()
-            time_from_ns(stamp, out=msg.header.stamp)
-            msg.name = list(self.model.actuator_names)
-            msg.effort = data
-        else:
-            msg = self.msgs.Float64MultiArray()
-            _set(msg, "data", array("d", data))      # floats: nothing to check
-        return [(self.params["command_topic"], msg)]
+        self.command_stamp = stamp
+        return data
 
     def on_gripper_goal(self, position: float, max_effort: float):
         """A control_msgs/action/GripperCommand goal: ``position`` the gap between the

@@ -48,7 +48,8 @@ from ..errors import InputError
 from ..mechanism.assembly import Model
 from ..msgs import time_from_ns
 from .lockstep import Gate
-from .samples import JOINT_AXES, _set, joint_names, plain_state_messages, sample_map
+from .samples import (JOINT_AXES, _set, joint_names, plain_state_messages, point_pose,
+                      sample_map)
 from .markers import MarkerTemplate
 from .measured import Measurements
 from .device_commands import CommandIntake
@@ -108,8 +109,8 @@ class DeviceNode(CommandIntake):
         ctrl, axis = model.spec.controlled_output
         self.point_name = ctrl
         self.rest = {o.name: tuple(map(float, o.point)) for o in model.spec.outputs}
-        self._rest_xy = self.rest[ctrl][:2]
-        self.measured = Measurements(model, params, msgs, self.frame, self._rest_xy)
+        self.rest_xy = self.rest[ctrl][:2]
+        self.measured = Measurements(model, params, msgs, self.frame, self.rest_xy)
         self.driver = None if params["actuators"] == "ideal" else \
             Driver(model.force_limits, model.spec.driver or DriverSpec())
         self.stacks = None                # piezo stacks: their hysteresis and creep
@@ -134,6 +135,7 @@ class DeviceNode(CommandIntake):
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
         self._state_map = sample_map(self.engine, ctrl)
+        self.values = self.stamp = None   # the newest sample (sample_values) and its stamp
         self._contact_map = self._contact_map_of = None
         self._markers = None              # the drawing's template, built before the loop
         if params.get("marker_rate", 0) > 0:  # starts: 10 ms once, an overrun inside it
@@ -193,6 +195,11 @@ class DeviceNode(CommandIntake):
             if self.gate.stamp_ns is None:
                 return self._sample()
             return self._lockstep_step(self.gate.deadline())
+        return self._sample(self.tick(now_ns))
+
+    def tick(self, now_ns: int) -> int:
+        """Advance for the period timer's tick at ``now_ns`` (not in lockstep); the stamp of
+        the sample it gives."""
         self._tick_stats(now_ns)
         first = self._last_tick is None
         self._last_tick = now_ns
@@ -201,7 +208,7 @@ class DeviceNode(CommandIntake):
                 self._step(self.period)
         else:
             self._advance_to(now_ns)
-        return self._sample(now_ns if self.clock_mode == "external" else self.sim_time_ns())
+        return now_ns if self.clock_mode == "external" else self.sim_time_ns()
 
     def lockstep_poll(self) -> list:
         """Lockstep under ROS (after each command, and on a wall timer): the next sample
@@ -235,10 +242,8 @@ class DeviceNode(CommandIntake):
             stamp = self._lockstep_stamp()
             self.gate.published(stamp, self.wall_clock())
         js, pc = self.state_messages(stamp)
-        if self.stacks:
-            self.stacks.check(self.stack_forces())
         out = [("joint_states", js), ("point_c", pc)]
-        out += self.measured.messages(self.sim.time, self._values, *self._stamp)
+        out += self.measured.messages(self.sim.time, self.values, *self.stamp)
         if self.grip is not None and self.sim.placed:
             out += self.grip.messages(stamp)
         if self.clock_mode == "simulated":
@@ -250,7 +255,7 @@ class DeviceNode(CommandIntake):
     def stack_forces(self) -> list:
         """Each stack's force on the mechanism now [N] (> 0 pushing): the sample's efforts."""
         n = len(self.names)
-        return list(self._values[3 * n - self.n_act:3 * n])
+        return list(self.values[3 * n - self.n_act:3 * n])
 
     def _tick_stats(self, now_ns: int) -> None:
         if self._last_tick is not None:
@@ -317,25 +322,36 @@ class DeviceNode(CommandIntake):
         _set(js, "name", self.names)             # strings (joint_names): nothing to check
         return js, pc
 
-    def state_messages(self, stamp_ns: int):
-        """joint_states (hinge joints, then the actuators) and point_c at ``stamp_ns``.
-
-        The values are stored with ``object.__setattr__``: they are of the stored types
-        already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
-        skipped here, the device's hot path; rclpy's field properties still check theirs."""
+    def sample_values(self, stamp_ns: int) -> array:
+        """The sample at ``stamp_ns`` as numbers, in :func:`.samples.sample_map`'s order (the
+        joints' positions, velocities and efforts, then point C's displacement x, y, theta),
+        kept with its stamp (sec, nanosec) for the messages; a stack's overload is counted
+        here."""
         v = self._state_map @ self.added.state(self.sim.z)
         if self.added.disturbed:
             v = v + self.added.disturbance(self.sim.time, self._state_map.shape[0])
         if self.grip is not None and self.sim.placed and self.sim.lam.any():
             v = v + self._contact_state_map() @ self.sim.loads
         y = array("d", v.tobytes())
-        n = len(self.names)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if not 0 <= sec < 2**31:
             time_from_ns(stamp_ns)                  # says what is wrong with the stamp
-        self._values, self._stamp = y, (sec, nanosec)
+        self.values, self.stamp = y, (sec, nanosec)
+        if self.stacks:
+            self.stacks.check(self.stack_forces())
+        return y
+
+    def state_messages(self, stamp_ns: int):
+        """joint_states (hinge joints, then the actuators) and point_c at ``stamp_ns``.
+
+        The values are stored with ``object.__setattr__``: they are of the stored types
+        already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
+        skipped here, the device's hot path; rclpy's field properties still check theirs."""
+        y = self.sample_values(stamp_ns)
+        n = len(self.names)
+        sec, nanosec = self.stamp
         if self._plain:
-            return plain_state_messages(self.names, self.frame, self._rest_xy, y, sec, nanosec)
+            return plain_state_messages(self.names, self.frame, self.rest_xy, y, sec, nanosec)
         js, pc = self._reuse or self._new_state_messages()
         for stamp in (js.header.stamp, pc.header.stamp):
             _set(stamp, "sec", sec)
@@ -343,14 +359,13 @@ class DeviceNode(CommandIntake):
         _set(js, "position", y[:n])
         _set(js, "velocity", y[n:2 * n])
         _set(js, "effort", y[2 * n:3 * n])
-        x0, y0 = self._rest_xy
-        dx, dy, th = y[3 * n:]
+        px, py, qz, qw = point_pose(self.rest_xy, y, n)
         p, q = pc.pose.position, pc.pose.orientation
-        _set(p, "x", x0 + dx)
-        _set(p, "y", y0 + dy)
+        _set(p, "x", px)
+        _set(p, "y", py)
         _set(p, "z", 0.0)
-        _set(q, "z", math.sin(0.5 * th))
-        _set(q, "w", math.cos(0.5 * th))
+        _set(q, "z", qz)
+        _set(q, "w", qw)
         return js, pc
 
     def markers(self, now_ns: int):

@@ -31,6 +31,11 @@ class CommandIntake:
         self._command(msg, now_ns, "voltage_command")
 
     def _command(self, msg, now_ns, topic: str) -> None:
+        self.command_values(list(msg.data), topic, now_ns)
+
+    def command_values(self, data: list, topic: str, now_ns: int | None = None) -> None:
+        """The data of a ``topic`` (force_command or voltage_command) message arrived at
+        ``now_ns``, checked, refused by name or applied (see :meth:`on_force_command`)."""
         self._arrived(now_ns)
         wanted = "voltage_command" if self.stacks else "force_command"
         if topic != wanted:
@@ -38,7 +43,6 @@ class CommandIntake:
                 f"{topic}: this device's actuators are "
                 f"{'piezo stacks driven in volts' if self.stacks else 'driven by force'}: "
                 f"publish {wanted}"]))
-        data = list(msg.data)
         if len(data) != self.n_act:
             return self._refuse(CommandError([
                 f"{topic}: {len(data)} value(s), the device has {self.n_act} "

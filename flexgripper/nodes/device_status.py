@@ -110,7 +110,7 @@ def _actuator(node, o, S):
     forces = o.force
     values = []
     if node.stacks:
-        forces = node.stack_forces() if hasattr(node, "_values") else [0.0] * len(names)
+        forces = node.stack_forces() if node.values is not None else [0.0] * len(names)
         for a, s in zip(names, node.stacks):
             values += [(a + diag.VOLTAGE, s.voltage), (a + diag.EFFECTIVE_VOLTAGE, s.effective)]
         values.append((diag.STACK_OVERLOADS, float(over)))

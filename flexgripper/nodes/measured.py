@@ -25,25 +25,29 @@ class Measurements:
         self.plain = msgs is _our_msgs
         self.last = None                  # (displacement, strains) of the newest sample
         names = self.instruments.gauge_names
-        self._layout = None
+        self.strain_layout = None
         if names:
             dim = msgs.MultiArrayDimension()
             dim.label, dim.size, dim.stride = ",".join(names), len(names), len(names)
-            self._layout = msgs.MultiArrayLayout()
-            self._layout.dim = [dim]
+            self.strain_layout = msgs.MultiArrayLayout()
+            self.strain_layout.dim = [dim]
 
     @property
     def topics(self) -> tuple:
-        return ("point_c_measured",) + (("strain",) if self._layout is not None else ())
+        return ("point_c_measured",) + (("strain",) if self.strain_layout is not None else ())
 
     def reset(self) -> None:
         self.instruments.reset()
 
-    def messages(self, t: float, values, sec: int, nanosec: int) -> list:
-        """[(topic, msg)] of one sample: ``values`` in sample_map's order, t the device's
-        simulated time [s] (what bias drifts with), (sec, nanosec) the sample's stamp."""
-        d, strain = self.instruments.read(t, values)
-        self.last = (d, strain)
+    def read(self, t: float, values) -> tuple:
+        """(displacement, strains or None) the sensors read of one sample (see
+        :meth:`messages`)."""
+        self.last = self.instruments.read(t, values)
+        return self.last
+
+    def pose(self, d: float) -> tuple:
+        """(x, y, qz, qw) of ``point_c_measured`` for the reading d: the rest pose of point
+        C, d added along the controlled axis."""
         x, y = self.rest_xy
         th = 0.0
         if self.axis == 0:
@@ -52,7 +56,13 @@ class Measurements:
             y = y + d
         else:
             th = d
-        qz, qw = math.sin(0.5 * th), math.cos(0.5 * th)
+        return x, y, math.sin(0.5 * th), math.cos(0.5 * th)
+
+    def messages(self, t: float, values, sec: int, nanosec: int) -> list:
+        """[(topic, msg)] of one sample: ``values`` in sample_map's order, t the device's
+        simulated time [s] (what bias drifts with), (sec, nanosec) the sample's stamp."""
+        d, strain = self.read(t, values)
+        x, y, qz, qw = self.pose(d)
         if self.plain:
             pose = plain_pose_stamped(self.frame, x, y, qz, qw, sec, nanosec)
         else:
@@ -68,7 +78,7 @@ class Measurements:
         out = [("point_c_measured", pose)]
         if strain is not None:
             msg = self.msgs.Float64MultiArray()
-            msg.layout = self._layout
+            msg.layout = self.strain_layout
             _set(msg, "data", array("d", strain))
             out.append(("strain", msg))
         return out

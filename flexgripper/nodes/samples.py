@@ -14,7 +14,7 @@ from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 
 __all__ = ["JOINT_AXES", "joint_names", "plain_pose_stamped", "plain_state_messages",
-           "sample_map"]
+           "point_pose", "sample_map"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
@@ -32,6 +32,13 @@ def joint_names(model: Model) -> list[str]:
                             f"actuator named like a hinge joint); rename it in the "
                             f"mechanism file"])
     return names
+
+
+def point_pose(rest_xy, values, n_joints: int) -> tuple:
+    """(x, y, qz, qw) of point C's planar pose in a sample's ``values`` (sample_map's order:
+    its displacement x, y, theta after the joints' 3 n values), about ``rest_xy``."""
+    (x0, y0), (dx, dy, th) = rest_xy, values[3 * n_joints:]
+    return x0 + dx, y0 + dy, math.sin(0.5 * th), math.cos(0.5 * th)
 
 
 def _plain_header(msg, frame: str, sec: int, nanosec: int) -> None:
@@ -77,9 +84,7 @@ def plain_state_messages(names: list, frame: str, rest_xy, y: array, sec: int,
     _set(js, "position", y[:n])
     _set(js, "velocity", y[n:2 * n])
     _set(js, "effort", y[2 * n:3 * n])
-    (x0, y0), (dx, dy, th) = rest_xy, y[3 * n:]
-    return js, plain_pose_stamped(frame, x0 + dx, y0 + dy, math.sin(0.5 * th),
-                                  math.cos(0.5 * th), sec, nanosec)
+    return js, plain_pose_stamped(frame, *point_pose(rest_xy, y, n), sec, nanosec)
 
 
 def sample_map(engine, point: str, columns=None, commands: bool = True) -> np.ndarray:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import operator
 import os
+from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -266,14 +267,43 @@ class BagWriter:
         fast = self._fast.get(topic)
         if fast is None:
             return None
-        cls, channel, layout = fast
-        fits, fill = layout.fits, layout.filler()
+        cls, _, layout = fast
+        fits = layout.fits
+        return self._filled_writer(topic, lambda msg: type(msg) is cls and fits(msg),
+                                   layout.filler())
+
+    def row_writer(self, topic: str):
+        """``write(values, log_time_ns, publish_time_ns) -> bool`` for a topic whose layout
+        is learnt (None before): a message of the learnt shape given as its numeric fields,
+        in :meth:`Layout.values` order (a float sequence; the strings are the shape's). The
+        in-process run's path: its samples are numbers before they are messages. False, and
+        nothing written, for a sequence of another length."""
+        fast = self._fast.get(topic)
+        if fast is None:
+            return None
+        n = len(fast[2].leaves)
+        return self._filled_writer(topic, lambda values: len(values) == n, array.extend,
+                                   closed=self._check_open)
+
+    def layout(self, topic: str) -> Layout | None:
+        """The layout learnt from the topic's first message (None: not yet, or a message
+        with no fixed layout)."""
+        fast = self._fast.get(topic)
+        return None if fast is None else fast[2]
+
+    def _filled_writer(self, topic: str, fits, fill, closed=lambda: None):
+        """What :meth:`writer` and :meth:`row_writer` give: ``fits(item)`` says whether
+        ``fill(out, item)`` appends its values to the array('d') ``out``; ``closed()`` is
+        called before False is returned for a closed bag (it may raise)."""
+        _, channel, layout = self._fast[topic]
         add, counts = self._mcap.add_filled, self._counts
 
         def write(msg, log_t, pub_t) -> bool:
-            if type(msg) is not cls or self._closed or type(log_t) is not int or \
-                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) \
-                    or not fits(msg):
+            if self._closed:
+                closed()
+                return False
+            if type(log_t) is not int or type(pub_t) is not int or \
+                    not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) or not fits(msg):
                 return False
             chunk_written = add(channel, layout, fill, msg, log_t, pub_t)
             counts[topic] += 1

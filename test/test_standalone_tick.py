@@ -1,0 +1,90 @@
+"""The in-process run's samples by numbers (flexgripper.standalone_tick) against the
+message path: the same bag to the byte, the same run's log and node state to the bit."""
+
+import os
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from flexgripper.nodes.params import IDEAL_SIM
+from flexgripper.paths import config_path
+from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+CASES = {
+    "designed": ({}, {}, None),
+    "pid": ({}, {"design": "pid"}, None),
+    "kalman": ({}, {"estimator": "kalman"}, None),
+    "ideal": (IDEAL_SIM, {}, None),
+    "feedback on the truth": ({}, {"feedback": "point_c"}, None),
+    "open loop": ({}, None, None),
+    "piezo": ({}, {"command_topic": "voltage_command",
+                   "tf_file": str(config_path("identified_tf_piezo.yaml"))}, "gripper_piezo"),
+}
+
+
+def _run(tmp_path, name, case, numbers: bool):
+    sim, ctrl, mech = case
+    bag = os.path.join(tmp_path, f"{name}_{numbers}")
+    s = Standalone(mech, params=sim_parameters(overrides=sim), record=bag,
+                   controller=None if ctrl is None else controller_parameters(overrides=ctrl))
+    if not numbers:                        # a listener of one's own: the message path
+        s.bus.listen(lambda *a: None, topics=["/gripper/nothing"])
+    if ctrl is None:
+        s.command_at(0.005, [20.0 if mech else 0.02])
+        s.command_at(0.03, [float("nan")])     # refused, by either path
+    else:
+        s.setpoint_at(0.005, 2e-5)
+        s.setpoint_at(0.03, 3e-5)
+    s.run(0.06)
+    s.close()
+    return s
+
+
+def _messages(bag):
+    path = next(p for p in os.listdir(bag) if p.endswith(".mcap"))
+    with open(os.path.join(bag, path), "rb") as f:
+        return [(ch.topic, m.log_time, m.publish_time, m.data)
+                for _, ch, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_samples_by_numbers_are_the_message_paths_to_the_byte(tmp_path, name):
+    a = _run(tmp_path, name, CASES[name], True)
+    b = _run(tmp_path, name, CASES[name], False)
+    assert a.sampler.numeric_ticks > 55 and b.sampler.numeric_ticks == 0
+    ma, mb = _messages(a.bag_path), _messages(b.bag_path)
+    assert len(ma) == len(mb) > 200
+    # the metadata record holds the run's wall time, which differs; every message does not
+    assert [m for m in ma if not m[0].endswith("diagnostics")] == \
+        [m for m in mb if not m[0].endswith("diagnostics")]
+    la, lb = a.log.arrays(), b.log.arrays()
+    for key in la:
+        assert np.array_equal(la[key], lb[key]), key
+    assert a.log.logs == b.log.logs
+    assert a.bus.published == b.bus.published
+    for attr in ("refused", "saturation_events", "overruns"):
+        assert getattr(a.device, attr) == getattr(b.device, attr), attr
+    assert np.array_equal(a.device.sim.z, b.device.sim.z)
+    assert a.device.sim.peak_stress_ratio == b.device.sim.peak_stress_ratio
+    if a.controller is not None:
+        assert (a.controller.saturations, a.controller.last_u, a.controller.y) == \
+            (b.controller.saturations, b.controller.last_u, b.controller.y)
+
+
+def test_an_object_placed_takes_the_message_path_and_back(tmp_path):
+    """While an object is between the jaws its topics are published: the message path;
+    once it is gone, the numbers again."""
+    s = Standalone(params=sim_parameters(overrides={"marker_rate": 0.0}),
+                   controller=controller_parameters(), contact=True,
+                   record=os.path.join(tmp_path, "bag"))
+    s.setpoint_at(0.0, 4e-5)               # the jaws open wide enough for the bead
+    s.run(0.03)
+    before = s.sampler.numeric_ticks
+    assert before > 25 and s.device.grip.on_place()[0]
+    s.run(0.04)
+    assert s.sampler.numeric_ticks == before
+    s.device.grip.on_remove()
+    s.run(0.05)
+    assert s.sampler.numeric_ticks >= before + 9
+    s.close()
