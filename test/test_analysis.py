@@ -405,6 +405,31 @@ def _agrees(fast, g, name):
         assert fast == g.data
 
 
+@pytest.mark.parametrize("mechanism", ["gripper.yaml", "gripper_piezo.yaml"])
+def test_the_motion_between_samples_needs_only_the_modes_its_grid_follows(mechanism):
+    """The re-simulation between the samples keeps the modes up to 10 / fine_dt and the
+    static share of the others: every mode's fine samples within 1e-11 and the peak
+    stress within 1e-12, under commands that step every 1 ms, with a third of the modes."""
+    from flexgripper.analysis.resim import between_engine, between_samples
+    from flexgripper.dynamics import Engine
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    model = load_model(config_path(mechanism))
+    full, kept = Engine.build(model, full=True), between_engine(model, 1e-5)
+    assert kept.omega.size * 3 <= full.omega.size
+    assert kept.omega.max() <= 2 * np.pi * 1e6 < full.omega.max()
+    rng = np.random.default_rng(3)
+    cmd_t = np.arange(0.0, 0.1, 1e-3)
+    top = float(model.force_limits[0][1])
+    cmd = rng.uniform(0, 0.2 * top, (cmd_t.size, 1))
+    a, b = (between_samples(e, cmd_t, cmd, 0.1, 1e-5, [(0.0, 0.1)]) for e in (full, kept))
+    ya, yb = a.windows[0][1], b.windows[0][1]
+    assert ya.size == yb.size > 9000
+    assert np.abs(yb - ya).max() <= 1e-11 * np.abs(ya).max()
+    assert b.peak_stress_ratio == pytest.approx(a.peak_stress_ratio, rel=1e-12)
+
+
 def test_between_samples_streams_what_one_batch_gives():
     """The chunked pass equals one batch of the same commands: the windows' samples, the
     peak stress, and a picture whose bins bound the motion; its memory does not grow with

@@ -313,3 +313,25 @@ def test_scalar_step_is_the_matrix_step(model, which):
     assert a.yielded == b.yielded
     np.testing.assert_array_equal(a.saturated, b.saturated)
     np.testing.assert_array_equal(a.command, b.command)
+
+
+def test_a_prepared_step_is_the_step_it_caches(model):
+    """Simulator.prepare(dt) caches a step of dt before the first one: the same motion and
+    peak stress (to round-off) as a simulator that builds its cache on the way, under
+    forces that change every step; a bad dt is refused by name."""
+    from flexgripper.errors import InputError
+
+    eng = Engine.build(model)
+    F = np.random.default_rng(11).uniform(0.0, 0.1, 200)
+    a, b = eng.new(), eng.new()
+    a.prepare(1e-3)
+    for f in F:
+        for s in (a, b):
+            s.set_force([f])
+            s.step(1e-3)
+    np.testing.assert_allclose(a.z, b.z, rtol=1e-12, atol=1e-12 * np.abs(b.z).max())
+    assert a.peak_stress_ratio == pytest.approx(b.peak_stress_ratio, rel=1e-12)
+    assert a.time == b.time
+    for bad in (0.0, -1e-3, float("nan"), 1):
+        with pytest.raises(InputError, match="dt: must be a finite time > 0"):
+            a.prepare(bad)

@@ -797,3 +797,44 @@ def test_rows_scattered_into_a_chunk_land_where_one_by_one_copies_put_them():
         got = np.zeros_like(want)
         _scatter(got, dst, block)
         assert np.array_equal(got, want)
+
+
+def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
+    """A topic's messages given as their layout's values (the in-process run's path) are
+    recorded as the messages themselves would be; a row of another length is refused,
+    naming its topic, and so is a write to a closed bag."""
+    def pose(x):
+        p = m.PoseStamped()
+        p.header.frame_id, p.header.stamp.sec, p.pose.position.x = "base", 3, x
+        p.pose.orientation.w = 1.0
+        return p
+
+    paths = []
+    for rows in (False, True):
+        w = BagWriter(tmp_path / f"b{rows}", compression="none")
+        w.add_topic("/a", m.PoseStamped)
+        w.add_topic("/b", m.Float64)
+        layout = w.learn("/a", pose(0.0))
+        assert w.layout("/a") is layout and w.learn("/b", m.Float64()) is not None
+        write = w.rows_writer(["/a", "/b"])
+        for k in range(5):
+            x = 1e-6 * (k + 1)
+            if rows:
+                write([layout.values(pose(x)), (2.0 * x,)], 10 + k, 10 + k)
+            else:
+                f = m.Float64()
+                f.data = 2.0 * x
+                w.write("/a", pose(x), 10 + k)
+                w.write("/b", f, 10 + k)
+        if rows:
+            with pytest.raises(InputError, match="'/b'"):
+                write([layout.values(pose(0.0)), (1.0, 2.0)], 20, 20)
+        w.close()
+        if rows:
+            with pytest.raises(InputError, match="closed"):
+                write([layout.values(pose(0.0)), (1.0,)], 20, 20)
+        path = next((tmp_path / f"b{rows}").glob("*.mcap"))
+        with open(path, "rb") as f:
+            paths.append([(c.topic, msg.log_time, msg.data)
+                          for _, c, msg in make_reader(f).iter_messages()])
+    assert paths[0] == paths[1] and len(paths[0]) == 10

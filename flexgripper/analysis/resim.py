@@ -52,11 +52,11 @@ def resimulate(engine: Engine, cmd_t, cmd, duration: float, dt: float,
 
 def between_engine(model, fine_dt: float) -> Engine:
     """The engine that re-simulates the motion on a grid ``fine_dt`` apart: the modes up to
-    2 / fine_dt (200 kHz for 10 us), the others through the static correction. A mode
-    above that swings through more than two periods between grid points, so the grid
-    cannot follow it; its static share is exact. On the gripper this is 10 of its 70
-    modes, the fine samples within 1e-10 of every mode's and 20 times faster."""
-    return Engine.build(model, max_frequency=2.0 / fine_dt)
+    10 / fine_dt (1 MHz for 10 us), the others through the static correction. A mode
+    above swings through ten periods and more between two grid points, which cannot follow
+    it; its static share is exact. On the gripper and the piezo gripper that is 19 of
+    their 70 modes, with the fine samples within 1e-11 of every mode's (test_analysis)."""
+    return Engine.build(model, max_frequency=10.0 / fine_dt)
 
 
 @dataclass

@@ -215,22 +215,7 @@ class Simulator:
                 peak = float(np.abs(self._Ssub @ z).max())
                 z[:self._m2] = self._Ad @ z
         elif dt == self._last_dt:
-            A, Bd = self.engine.discretize(dt)
-            self._Ad = np.hstack([A, Bd])      # [q; v] <- [A | Bd] [q; v; f]: one product
-            self._Ssub = np.vstack(self.engine.stress_maps(dt))
-            self._dt = dt
-            if self._m <= SCALAR_MODES:
-                E, G = oscillator_zoh(self.engine.omega, self.engine.zeta, dt)
-                self._scalar = [tuple(float(x) for x in (E[0, 0, i], E[0, 1, i], E[1, 0, i],
-                                                          E[1, 1, i], G[0, i], G[1, i]))
-                                for i in range(self._m)]
-                self._held = None
-                S = self.engine.stress_static
-                self._scalar_model = (self.engine.modal_input.tolist(),
-                                      (self.engine.omega ** 2).tolist(),
-                                      (1.0 / self.engine.omega).tolist(),
-                                      self.engine.stress_weight.tolist(),
-                                      float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else 0.0)
+            self.prepare(dt)
             self.step(dt)
             return
         else:
@@ -239,6 +224,30 @@ class Simulator:
             peak = self._step_new_length(dt)
         self.time += dt
         self._note_peak(peak)
+
+    def prepare(self, dt: float) -> None:
+        """Cache the transition and intra-step stress maps of a step of dt [s] (what a
+        length seen twice in a row gets), so that a run of steps of dt starts at their
+        cost: a device does this for its period before its first sample."""
+        if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
+            raise InputError([f"dt: must be a finite time > 0 [s], got {dt!r}"])
+        A, Bd = self.engine.discretize(dt)
+        self._Ad = np.hstack([A, Bd])          # [q; v] <- [A | Bd] [q; v; f]: one product
+        self._Ssub = np.vstack(self.engine.stress_maps(dt))
+        self._dt = self._last_dt = dt
+        self._scalar = None
+        if self._m <= SCALAR_MODES:
+            E, G = oscillator_zoh(self.engine.omega, self.engine.zeta, dt)
+            self._scalar = [tuple(float(x) for x in (E[0, 0, i], E[0, 1, i], E[1, 0, i],
+                                                      E[1, 1, i], G[0, i], G[1, i]))
+                            for i in range(self._m)]
+            self._held = None
+            S = self.engine.stress_static
+            self._scalar_model = (self.engine.modal_input.tolist(),
+                                  (self.engine.omega ** 2).tolist(),
+                                  (1.0 / self.engine.omega).tolist(),
+                                  self.engine.stress_weight.tolist(),
+                                  float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else 0.0)
 
     def take(self, qv, dt: float, peak: float) -> None:
         """Continue from modal state ``qv`` = [q; v] reached over a step of dt [s] by a

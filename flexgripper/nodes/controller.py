@@ -168,6 +168,10 @@ class ControllerNode:
         data = self.command(now_ns)
         if data is None:
             return []
+        return [(self.params["command_topic"], self.command_message(data))]
+
+    def command_message(self, data: list):
+        """The message of ``command_topic`` carrying ``data`` (one value per actuator)."""
         if self.params["command_topic"] == "joint_command":
             msg = self.msgs.JointState()
             time_from_ns(self.command_stamp, out=msg.header.stamp)
@@ -176,7 +180,7 @@ class ControllerNode:
         else:
             msg = self.msgs.Float64MultiArray()
             _set(msg, "data", array("d", data))      # floats: nothing to check
-        return [(self.params["command_topic"], msg)]
+        return msg
 
     def command(self, now_ns: int) -> list | None:
         """The command of this control period, one value per actuator (None before point C

@@ -85,6 +85,10 @@ class DeviceNode(CommandIntake):
         self.engine = Engine.build(model, max_frequency=params["max_frequency"],
                                    full=params["full_model"])
         self.sim = self.engine.new()
+        # the step of one period is cached before the first sample (the bus's period in
+        # ns, as the clock's ticks give it)
+        self.sim.prepare(int(round(1e9 / params["publish_rate"])) * 1e-9 * (
+            float(params["real_time_factor"]) if clock_mode == "simulated" else 1.0))
         self.grip = None                  # an object between the jaws (nodes.gripping)
         if model.spec.jaws:
             from ..contact import ContactSimulator
@@ -348,8 +352,11 @@ class DeviceNode(CommandIntake):
         already (float, int, array('d')), so flexgripper.msgs' check of every assignment is
         skipped here, the device's hot path; rclpy's field properties still check theirs."""
         y = self.sample_values(stamp_ns)
+        return self.state_messages_of(y, *self.stamp)
+
+    def state_messages_of(self, y: array, sec: int, nanosec: int):
+        """joint_states and point_c of the sample values ``y`` stamped (sec, nanosec)."""
         n = len(self.names)
-        sec, nanosec = self.stamp
         if self._plain:
             return plain_state_messages(self.names, self.frame, self.rest_xy, y, sec, nanosec)
         js, pc = self._reuse or self._new_state_messages()
@@ -374,11 +381,13 @@ class DeviceNode(CommandIntake):
         place; the transports publish bytes as they are)."""
         if self._markers is None:
             self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
+        scale, stamp = self.params["marker_exaggeration"], self.stamp_ns(now_ns)
+        if self.grip is None or not self.sim.placed:   # free: the modal state's picture
+            return [("markers", self._markers.render_state(self.engine, self.sim.z, scale,
+                                                           stamp))]
         u = self.sim.state()[:self.model.ndof]
-        out = [("markers", self._markers.render(u, self.params["marker_exaggeration"],
-                                                self.stamp_ns(now_ns)))]
-        grip = self.grip.markers(self.stamp_ns(now_ns), u, self.params["marker_exaggeration"]) \
-            if self.grip is not None else None
+        out = [("markers", self._markers.render(u, scale, stamp))]
+        grip = self.grip.markers(stamp, u, scale)
         return out + ([("markers", grip)] if grip is not None else [])
 
     def diagnostics(self, now_ns: int):

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 
@@ -113,6 +114,7 @@ class GraspLogic:
         dc = float(self.C @ np.linalg.solve(np.eye(self.A.shape[0]) - self.A, self.B) + self.D)
         self.C, self.D = self.C * self.jaws.K / dc, self.D * self.jaws.K / dc
         self.xp = None
+        self._rows = None
         self.phase = "idle"           # idle | approach | force | release | open
         self.goal: GraspGoal | None = None
         self.estimate = 0.0           # grip force per jaw [N]
@@ -182,12 +184,16 @@ class GraspLogic:
     def predict(self, u_applied: float) -> float:
         """The free-air model's point C at this sample: its state advanced over the last
         period by the command held over it (from rest under that command at first)."""
-        n = self.A.shape[0]
+        if self._rows is None:             # plain floats: a step is a handful of products
+            self._rows = (self.A.tolist(), self.B.tolist(), self.C.tolist())
+        A, B, C = self._rows
         if self.xp is None:
-            self.xp = np.linalg.solve(np.eye(n) - self.A, self.B) * u_applied
+            n = self.A.shape[0]
+            self.xp = (np.linalg.solve(np.eye(n) - self.A, self.B) * u_applied).tolist()
         else:
-            self.xp = self.A @ self.xp + self.B * u_applied
-        return float(self.C @ self.xp + self.D * u_applied)
+            x = self.xp
+            self.xp = [sum(map(mul, row, x)) + b * u_applied for row, b in zip(A, B)]
+        return sum(map(mul, C, self.xp)) + self.D * u_applied
 
     def step(self, y: float) -> float | None:
         """The command for this sample while a grasp phase runs; None: the node's law."""

@@ -152,19 +152,38 @@ class MarkerTemplate:
         self._bytes = np.frombuffer(data, dtype=np.uint8).copy()
         self._k8 = np.arange(8)
         self._k4 = np.arange(4)
+        # the coordinates as float64 slots of the bytes (CDR aligns a double to 8 bytes
+        # after the 4-byte encapsulation header): one assignment instead of 8 bytes each
+        self._slots = (self._xy - 4) // 8 if np.all(self._xy % 8 == 4) else None
+        self._modal = None                # (engine, G @ [Phi, 0, R]) of the modal product
 
-    def points(self, u, exaggeration: float) -> np.ndarray:
-        """The picture's points (P, 2) [m] for displacements ``u`` (ndof)."""
-        q = (self.G @ u).reshape(-1, 3) * exaggeration
+    def points(self, u, exaggeration: float, gu=None) -> np.ndarray:
+        """The picture's points (P, 2) [m] for displacements ``u`` (ndof), or for ``gu``,
+        G @ u made already (:meth:`render_state`)."""
+        q = (self.G @ u if gu is None else gu).reshape(-1, 3) * exaggeration
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
         ox, oy = self.off[:, 0], self.off[:, 1]
         return self.base + q[:, :2] + np.stack([c * ox - s * oy, s * ox + c * oy], axis=1)
 
-    def render(self, u, exaggeration: float, stamp_ns: int) -> bytes:
-        """The CDR bytes of the MarkerArray for ``u``, every marker stamped ``stamp_ns``."""
+    def render_state(self, engine, z, exaggeration: float, stamp_ns: int) -> bytes:
+        """:meth:`render` of the displacements Phi q + R f of ``engine``'s simulator state
+        z = [q; v; f], as one product with G [Phi, 0, R], made once per engine (the modes
+        are a few, the picture's points thousands)."""
+        if self._modal is None or self._modal[0] is not engine:
+            m = engine.Phi.shape[1]
+            self._modal = (engine, np.hstack([self.G @ engine.Phi, np.zeros((len(self.G), m)),
+                                              self.G @ engine.residual]))
+        return self.render(None, exaggeration, stamp_ns, gu=self._modal[1] @ z)
+
+    def render(self, u, exaggeration: float, stamp_ns: int, gu=None) -> bytes:
+        """The CDR bytes of the MarkerArray for ``u`` (or ``gu``, see :meth:`points`),
+        every marker stamped ``stamp_ns``."""
         buf = self._bytes.copy()
-        xy = np.ascontiguousarray(self.points(u, exaggeration), dtype="<f8").reshape(-1)
-        buf[self._xy[:, None] + self._k8] = xy.view(np.uint8).reshape(-1, 8)
+        xy = np.ascontiguousarray(self.points(u, exaggeration, gu), dtype="<f8").reshape(-1)
+        if self._slots is not None:
+            buf[4:4 + 8 * ((buf.size - 4) // 8)].view("<f8")[self._slots] = xy
+        else:
+            buf[self._xy[:, None] + self._k8] = xy.view(np.uint8).reshape(-1, 8)
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         buf[self._sec[:, None] + self._k4] = np.frombuffer(struct.pack("<i", sec), np.uint8)
         buf[self._nsec[:, None] + self._k4] = np.frombuffer(struct.pack("<I", nsec), np.uint8)

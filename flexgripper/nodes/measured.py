@@ -62,6 +62,10 @@ class Measurements:
         """[(topic, msg)] of one sample: ``values`` in sample_map's order, t the device's
         simulated time [s] (what bias drifts with), (sec, nanosec) the sample's stamp."""
         d, strain = self.read(t, values)
+        return self.messages_of(d, strain, sec, nanosec)
+
+    def messages_of(self, d: float, strain, sec: int, nanosec: int) -> list:
+        """[(topic, msg)] of the readings d (and strain) stamped (sec, nanosec)."""
         x, y, qz, qw = self.pose(d)
         if self.plain:
             pose = plain_pose_stamped(self.frame, x, y, qz, qw, sec, nanosec)

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import operator
 import os
-from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -249,6 +248,13 @@ class BagWriter:
         if write is not None and write(msg, log_time_ns, log_time_ns if publish_time_ns is None
                                        else publish_time_ns):
             return
+        self.learn(topic, msg)
+        self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
+
+    def learn(self, topic: str, msg) -> Layout | None:
+        """The layout of ``topic``'s messages, learnt from ``msg`` (a message of the shape
+        they will have; nothing is written) unless it was already: what the first
+        message written on a topic does. None: the messages have no fixed layout."""
         cls, _, channel = self._topic(topic)
         if type(msg) is not cls:
             raise InputError(f"expects {cls.ROS_TYPE}, got {type(msg).__name__}",
@@ -258,7 +264,7 @@ class BagWriter:
             if layout is not None:
                 self._fast[topic] = (cls, channel, layout)
                 self._writers[topic] = self.writer(topic)
-        self.write_cdr(topic, to_cdr(msg), log_time_ns, publish_time_ns)
+        return self._layouts[topic]
 
     def writer(self, topic: str):
         """``write(msg, log_time_ns, publish_time_ns) -> bool`` for a topic whose layout is
@@ -267,43 +273,14 @@ class BagWriter:
         fast = self._fast.get(topic)
         if fast is None:
             return None
-        cls, _, layout = fast
-        fits = layout.fits
-        return self._filled_writer(topic, lambda msg: type(msg) is cls and fits(msg),
-                                   layout.filler())
-
-    def row_writer(self, topic: str):
-        """``write(values, log_time_ns, publish_time_ns) -> bool`` for a topic whose layout
-        is learnt (None before): a message of the learnt shape given as its numeric fields,
-        in :meth:`Layout.values` order (a float sequence; the strings are the shape's). The
-        in-process run's path: its samples are numbers before they are messages. False, and
-        nothing written, for a sequence of another length."""
-        fast = self._fast.get(topic)
-        if fast is None:
-            return None
-        n = len(fast[2].leaves)
-        return self._filled_writer(topic, lambda values: len(values) == n, array.extend,
-                                   closed=self._check_open)
-
-    def layout(self, topic: str) -> Layout | None:
-        """The layout learnt from the topic's first message (None: not yet, or a message
-        with no fixed layout)."""
-        fast = self._fast.get(topic)
-        return None if fast is None else fast[2]
-
-    def _filled_writer(self, topic: str, fits, fill, closed=lambda: None):
-        """What :meth:`writer` and :meth:`row_writer` give: ``fits(item)`` says whether
-        ``fill(out, item)`` appends its values to the array('d') ``out``; ``closed()`` is
-        called before False is returned for a closed bag (it may raise)."""
-        _, channel, layout = self._fast[topic]
+        cls, channel, layout = fast
+        fits, fill = layout.fits, layout.filler()
         add, counts = self._mcap.add_filled, self._counts
 
         def write(msg, log_t, pub_t) -> bool:
-            if self._closed:
-                closed()
-                return False
-            if type(log_t) is not int or type(pub_t) is not int or \
-                    not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) or not fits(msg):
+            if type(msg) is not cls or self._closed or type(log_t) is not int or \
+                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) \
+                    or not fits(msg):
                 return False
             chunk_written = add(channel, layout, fill, msg, log_t, pub_t)
             counts[topic] += 1
@@ -316,6 +293,45 @@ class BagWriter:
                 self._committed_now()
             return True
         return write
+
+    def rows_writer(self, topics):
+        """``write(rows, log_time_ns, publish_time_ns)`` of messages on ``topics`` at one
+        time, in that order, each given as its numeric fields in :meth:`Layout.values`
+        order (the strings are the learnt shape's): the in-process run's path, whose samples
+        are numbers before they are messages. None while a topic's layout is not learnt. A
+        closed bag raises; so does a row of another length (InputError naming its topic),
+        before anything is written."""
+        fast = [self._fast.get(t) for t in topics]
+        if None in fast:
+            return None
+        entries = [(channel, layout) for _, channel, layout in fast]
+        sizes = [len(layout.leaves) for _, _, layout in fast]
+        add, counts = self._mcap.add_rows, self._counts
+
+        def write(rows, log_t: int, pub_t: int) -> None:
+            if self._closed or list(map(len, rows)) != sizes:
+                self._check_open()
+                bad = next(t for t, r, k in zip(topics, rows, sizes) if len(r) != k)
+                raise InputError("a row of another length than the topic's layout",
+                                 where=f"topic {bad!r}")
+            log_t, pub_t = self._times(log_t, pub_t)
+            chunk_written = add(entries, rows, log_t, pub_t)
+            for t in topics:
+                counts[t] += 1
+            if self._start_ns is not None and self._start_ns <= log_t:
+                if log_t > self._end_ns:      # time goes on: the end moves, the start stays
+                    self._end_ns = log_t
+                if chunk_written:
+                    self._committed_now()
+            else:
+                self._note(topics[0], log_t, chunk_written, counted=True)
+        return write
+
+    def layout(self, topic: str) -> Layout | None:
+        """The layout learnt from the topic's first message (None: not yet, or a message
+        with no fixed layout)."""
+        fast = self._fast.get(topic)
+        return None if fast is None else fast[2]
 
     def write_cdr(self, topic: str, data: bytes, log_time_ns: int,
                   publish_time_ns: int | None = None):

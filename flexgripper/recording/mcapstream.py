@@ -141,6 +141,23 @@ class McapStream:
         self._size += _MESSAGE_SIZE + layout.size
         return self._size >= self._chunk_size and self.end_chunk()
 
+    def add_rows(self, entries, rows, log_time: int, publish_time: int) -> bool:
+        """Messages of fixed layouts at one time, in order: ``entries`` [(channel, layout)]
+        (one layout per channel), ``rows`` each one's values; True when they filled the
+        chunk and the chunk was written."""
+        chunk = self._rows
+        for (channel, layout), values in zip(entries, rows):
+            got = chunk.get(channel)
+            if got is None:
+                got = chunk[channel] = _Rows(layout)
+            got.values.extend(values)
+            got.order.append(self._n)
+            got.log.append(log_time)
+            got.publish.append(publish_time)
+            self._n += 1
+            self._size += _MESSAGE_SIZE + layout.size
+        return self._size >= self._chunk_size and self.end_chunk()
+
     def end_chunk(self) -> bool:
         """Write the chunk in progress and its message indexes (nothing if it is empty)."""
         if not self._n:

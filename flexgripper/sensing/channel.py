@@ -68,6 +68,8 @@ class Chain:
         self.top = [2.0 ** (b - 1) - 1 if b > 0 else 0.0 for b in self.bits]
         self.seed = (int(seed), zlib.crc32(name.encode()))
         self._out = [0] * self.k
+        self._channels = list(zip(self.bias, self.drift, self.sigma,
+                                  [0.5 * v for v in self.span], self.q, self.top))
         self._weights = {}                # step length -> per channel (a, b, c, noise gain)
         self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
         self._normals, self._next = [], 0
@@ -104,24 +106,45 @@ class Chain:
         """The channels' readings at time t [s] of the quantities ``truth`` (k values)."""
         if self.ideal:
             return [float(v) for v in truth]
-        x = [float(v) + b + d * t for v, b, d in zip(truth, self.bias, self.drift)]
         xi = self._normal()
-        if self.t is None:                # a sensor settled on the first value
-            self.s = x
-            self.e = [g * n for g, n in zip(self.sigma, xi)]
-        elif t > self.t:
-            W = self._step_weights(t - self.t)
-            self.s = [a * s + b * xp + c * xn for (a, b, c, _), s, xp, xn in
-                      zip(W, self.s, self.x, x)]
-            self.e = [a * e + g * m * n for (a, _, _, m), e, g, n in
-                      zip(W, self.e, self.sigma, xi)]
-        self.t, self.x = t, x
-        value = [self._convert(i, s + e) for i, (s, e) in enumerate(zip(self.s, self.e))]
+        if self.t is not None and t > self.t:
+            value = self._advance(t, truth, xi, self._step_weights(t - self.t))
+        else:
+            x = [float(v) + b + d * t for v, b, d in zip(truth, self.bias, self.drift)]
+            if self.t is None:            # a sensor settled on the first value
+                self.s = x
+                self.e = [g * n for g, n in zip(self.sigma, xi)]
+            self.t, self.x = t, x
+            value = [self._convert(i, s + e) for i, (s, e) in enumerate(zip(self.s, self.e))]
         self.history.append(value)
         if self.latency == 0:
             return value
         h = self.history
         return [h[max(0, len(h) - 1 - L)][i] for i, L in enumerate(self._lat)]
+
+    def _advance(self, t: float, truth, xi, W) -> list:
+        """The readings at t after the last sample's: steps 1 to 4 of the module's list,
+        channel by channel in one pass (what a sample costs), the same arithmetic as
+        :meth:`_convert`."""
+        s, x, e, value = [], [], [], []
+        out = self._out
+        for i, (v, (b, dr, g, half, q, top), (a, wb, wc, m), s0, x0, e0, n) in enumerate(zip(
+                truth, self._channels, W, self.s, self.x, self.e, xi)):
+            xn = float(v) + b + dr * t
+            sn = a * s0 + wb * x0 + wc * xn
+            en = a * e0 + g * m * n
+            y = sn + en
+            if y > half or y < -half:
+                out[i] += 1
+                y = half if y > 0 else -half
+            if q:
+                y = min(max(round(y / q), -top - 1), top) * q
+            s.append(sn)
+            x.append(xn)
+            e.append(en)
+            value.append(y)
+        self.t, self.s, self.x, self.e = t, s, x, e
+        return value
 
     def _convert(self, i: int, y: float) -> float:
         """Clip to the range and round to the ADC's counts (channel i)."""
