@@ -6,10 +6,14 @@ in-process bus, with one more part of the pipeline than the line before, and its
 real-time factor (simulated time / wall time, the median of --repeat runs):
 
 1. the engine alone: set_force + step every 1 ms (the device's own work);
-2. the device node: joint_states and point_c built every sample, no controller;
+2. the device node: joint_states, point_c, point_c_measured and strain every sample
+   (through its sensors), no controller;
 3. + the controller node (the designed controller answering every sample);
 4. + the recorder (every message encoded as CDR and written to an MCAP bag);
-5. + the run's log and the re-simulation between the samples (``flexgripper run`` itself).
+5. + the run's log and the re-simulation between the samples (``flexgripper run`` itself);
+6. line 5 again with every sample's traffic as messages on the bus (a listener of the
+   benchmark's own turns flexgripper.standalone_tick's numbers off): the baseline of the
+   numeric path, in the same run.
 
 The last column is each line's ratio to the engine alone. Medians: the machines are shared
 and noisy.
@@ -46,13 +50,16 @@ def engine_alone(duration: float) -> float:
     return time.perf_counter() - t0
 
 
-def pipeline(duration: float, controller: bool, record: bool, full: bool) -> float:
+def pipeline(duration: float, controller: bool, record: bool, full: bool,
+             messages: bool = False) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         windows = [(0.01, duration)]
         s = Standalone(params=sim_parameters(),
                        controller=controller_parameters() if controller else None,
                        record=os.path.join(tmp, "bag") if record else None,
                        log=RunLog(keep=windows, segments=[0.01]) if full else None)
+        if messages:
+            s.bus.listen(lambda *a: None, topics=["/benchmark/nothing"])
         if controller:
             s.setpoint_at(0.01, 2e-5)
         else:
@@ -82,6 +89,7 @@ def main(argv=None) -> int:
         ("+ controller node", lambda: pipeline(T, True, False, False)),
         ("+ recorder (CDR, MCAP)", lambda: pipeline(T, True, True, False)),
         ("+ log, between samples (run)", lambda: pipeline(T, True, True, True)),
+        ("the run, samples as messages", lambda: pipeline(T, True, True, True, True)),
     ]
     print(f"closed loop at 1 kHz, {T:g} s simulated per run, median of {args.repeat}")
     print(f"{'':34s} {'wall s':>8s} {'x real time':>12s} {'vs engine':>10s}")

@@ -144,6 +144,7 @@ class DeviceNode(CommandIntake):
         self._markers = None              # the drawing's template, built before the loop
         if params.get("marker_rate", 0) > 0:  # starts: 10 ms once, an overrun inside it
             self._markers = MarkerTemplate(model, self.point_name, self.frame)
+            self._markers.bind(self.engine)
         self._reuse = (self._new_state_messages() if reuse_messages else None)
         self._plain = msgs is _our_msgs and not reuse_messages   # messages made slot by slot
         self._k = 0                       # lockstep: samples since _base_ns

@@ -170,10 +170,15 @@ class MarkerTemplate:
         z = [q; v; f], as one product with G [Phi, 0, R], made once per engine (the modes
         are a few, the picture's points thousands)."""
         if self._modal is None or self._modal[0] is not engine:
-            m = engine.Phi.shape[1]
-            self._modal = (engine, np.hstack([self.G @ engine.Phi, np.zeros((len(self.G), m)),
-                                              self.G @ engine.residual]))
+            self.bind(engine)
         return self.render(None, exaggeration, stamp_ns, gu=self._modal[1] @ z)
+
+    def bind(self, engine) -> None:
+        """Make :meth:`render_state`'s product for ``engine`` now (a device does before
+        its first sample)."""
+        Phi = np.ascontiguousarray(engine.Phi)
+        self._modal = (engine, np.hstack([self.G @ Phi, np.zeros((len(self.G), Phi.shape[1])),
+                                          self.G @ np.ascontiguousarray(engine.residual)]))
 
     def render(self, u, exaggeration: float, stamp_ns: int, gu=None) -> bytes:
         """The CDR bytes of the MarkerArray for ``u`` (or ``gu``, see :meth:`points`),
