@@ -7,7 +7,8 @@ Why: on the bus a sample's messages exist only to be taken apart again, by the r
 1 kHz, building, delivering and taking apart five messages a sample was most of a run's
 time. Here the device's, the controller's and the recorder's own logic run in the order the
 bus runs them, on the numbers the messages would hold, so the bag, the run's log and every
-node's state are the message path's, bit for bit (test_standalone checks both paths).
+node's state are the message path's, bit for bit (test_standalone_tick checks both
+paths).
 
 It serves only where the bus would do nothing else with those messages: no lockstep, no
 object placed between the jaws, a controller that answers each sample on force_command or
@@ -109,11 +110,11 @@ class SampleTick:
             y = dev.sample_values(stamp)
             d, strain = meas.read(sim.time, y)
             js, pc, pm = _sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
+            for t in full:                 # (published, then delivered: the bus's order)
+                published[t] = published.get(t, 0) + 1
             if writers is not None:
                 w_sample((js, pc, pm) if strain is None else
                          (js, pc, pm, strain_head + array("d", strain)), now, now)
-            for t in full:
-                published[t] = published.get(t, 0) + 1
             t = stamp * 1e-9
             true = axis_value(pc[2], pc[3], pc[7], pc[8], axis) - rest
             read = axis_value(pm[2], pm[3], pm[7], pm[8], axis) - rest
@@ -126,9 +127,9 @@ class SampleTick:
             if data is None:
                 return
             values = array("d", data)
+            published[cmd_full] = published.get(cmd_full, 0) + 1
             if writers is not None:
                 w_cmd((cmd_head + values,), now, now)
-            published[cmd_full] = published.get(cmd_full, 0) + 1
             on_command(values, now)
             apply(list(values), cmd, now)
         return tick

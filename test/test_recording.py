@@ -826,9 +826,10 @@ def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
                 f.data = 2.0 * x
                 w.write("/a", pose(x), 10 + k)
                 w.write("/b", f, 10 + k)
-        if rows:
-            with pytest.raises(InputError, match="'/b'"):
-                write([layout.values(pose(0.0)), (1.0, 2.0)], 20, 20)
+        if rows:                         # refused whole, before anything is written
+            for bad, where in ((1.0, 2.0), "'/b'"), (("x",), "'/b'"), (None, "2 topic"):
+                with pytest.raises(InputError, match=where):
+                    write([layout.values(pose(0.0))] + ([bad] if bad else []), 20, 20)
         w.close()
         if rows:
             with pytest.raises(InputError, match="closed"):

@@ -6,6 +6,8 @@ import os
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from flexgripper.nodes.params import IDEAL_SIM
 from flexgripper.paths import config_path
@@ -88,3 +90,33 @@ def test_an_object_placed_takes_the_message_path_and_back(tmp_path):
     s.run(0.05)
     assert s.sampler.numeric_ticks >= before + 9
     s.close()
+
+
+def _chunks(bag):
+    """Each chunk's messages, as (channel, log time) (the diagnostics' bytes hold the wall
+    time's real-time factor, which differs from run to run)."""
+    path = next(p for p in os.listdir(bag) if p.endswith(".mcap"))
+    with open(os.path.join(bag, path), "rb") as f:
+        return [[(m.channel_id, m.log_time) for m in breakup_chunk(r)
+                 if isinstance(m, Message)]
+                for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+
+
+def test_the_chunks_and_metadata_yaml_are_the_message_paths(tmp_path):
+    """Across the chunks a long run fills, the same chunk records, and at every moment the
+    same metadata.yaml (what a crash leaves): each message of a sample is written as the
+    message path writes it, the chunk ending after the one that fills it."""
+    out = {}
+    for numbers in (True, False):
+        s = Standalone(params=sim_parameters(), controller=controller_parameters(),
+                       record=os.path.join(tmp_path, str(numbers), "bag"))
+        if not numbers:
+            s.bus.listen(lambda *a: None, topics=["/gripper/nothing"])
+        s.setpoint_at(0.005, 2e-5)
+        s.run(1.3)
+        yaml_mid = (s.bag_path / "metadata.yaml").read_text()
+        s.close()
+        out[numbers] = (yaml_mid, _chunks(s.bag_path), s.sampler.numeric_ticks)
+    assert out[True][2] > 1000 and out[False][2] == 0
+    assert len(out[True][1]) >= 2 and out[True][1] == out[False][1]
+    assert out[True][0] == out[False][0]

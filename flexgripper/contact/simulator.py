@@ -99,6 +99,9 @@ class ContactSimulator:
     def hold(self, applied, saturated) -> None:
         self.sim.hold(applied, saturated)
 
+    def prepare(self, dt: float) -> None:
+        self.sim.prepare(dt)
+
     def note_stress(self, ratio: float) -> None:
         self.sim.note_stress(ratio)
 

@@ -85,10 +85,6 @@ class DeviceNode(CommandIntake):
         self.engine = Engine.build(model, max_frequency=params["max_frequency"],
                                    full=params["full_model"])
         self.sim = self.engine.new()
-        # the step of one period is cached before the first sample (the bus's period in
-        # ns, as the clock's ticks give it)
-        self.sim.prepare(int(round(1e9 / params["publish_rate"])) * 1e-9 * (
-            float(params["real_time_factor"]) if clock_mode == "simulated" else 1.0))
         self.grip = None                  # an object between the jaws (nodes.gripping)
         if model.spec.jaws:
             from ..contact import ContactSimulator
@@ -105,6 +101,10 @@ class DeviceNode(CommandIntake):
         self.gate = (Gate(params["lockstep_timeout"]) if params["step_mode"] == "lockstep"
                      else None)
         self.period = 1.0 / params["publish_rate"]
+        # the step of one period is cached before the first sample: one period (fixed,
+        # lockstep), or the timer's period in ns as the clock's ticks give it (elapsed)
+        self.sim.prepare(self.period if self.fixed or self.gate is not None else
+                         int(round(1e9 / params["publish_rate"])) * 1e-9 * self.rtf)
         self.frame = params["frame_id"]
         self.wall_clock = wall_clock
         self.names = joint_names(model)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import operator
 import os
+from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -298,33 +299,31 @@ class BagWriter:
         """``write(rows, log_time_ns, publish_time_ns)`` of messages on ``topics`` at one
         time, in that order, each given as its numeric fields in :meth:`Layout.values`
         order (the strings are the learnt shape's): the in-process run's path, whose samples
-        are numbers before they are messages. None while a topic's layout is not learnt. A
-        closed bag raises; so does a row of another length (InputError naming its topic),
-        before anything is written."""
+        are numbers before they are messages. Each is written as :meth:`write` writes its
+        message, so the chunks and ``metadata.yaml`` are the same. None while a topic's
+        layout is not learnt. A closed bag raises; so does a row that is not numbers of its
+        layout's length (InputError naming its topic), before anything is written."""
         fast = [self._fast.get(t) for t in topics]
         if None in fast:
             return None
-        entries = [(channel, layout) for _, channel, layout in fast]
-        sizes = [len(layout.leaves) for _, _, layout in fast]
-        add, counts = self._mcap.add_rows, self._counts
+        entries = [(t, channel, layout, len(layout.leaves)) for t, (_, channel, layout)
+                   in zip(topics, fast)]
+        add, counts, extend = self._mcap.add_filled, self._counts, array.extend
 
         def write(rows, log_t: int, pub_t: int) -> None:
-            if self._closed or list(map(len, rows)) != sizes:
-                self._check_open()
-                bad = next(t for t, r, k in zip(topics, rows, sizes) if len(r) != k)
-                raise InputError("a row of another length than the topic's layout",
-                                 where=f"topic {bad!r}")
+            self._check_open()
+            rows = [_row(r, topic, k) for r, (topic, _, _, k) in _pairs(rows, entries)]
             log_t, pub_t = self._times(log_t, pub_t)
-            chunk_written = add(entries, rows, log_t, pub_t)
-            for t in topics:
-                counts[t] += 1
-            if self._start_ns is not None and self._start_ns <= log_t:
-                if log_t > self._end_ns:      # time goes on: the end moves, the start stays
-                    self._end_ns = log_t
-                if chunk_written:
-                    self._committed_now()
-            else:
-                self._note(topics[0], log_t, chunk_written, counted=True)
+            for values, (topic, channel, layout, _) in zip(rows, entries):
+                chunk_written = add(channel, layout, extend, values, log_t, pub_t)
+                counts[topic] += 1
+                if self._start_ns is not None and self._start_ns <= log_t:
+                    if log_t > self._end_ns:  # time goes on: the end moves, the start stays
+                        self._end_ns = log_t
+                    if chunk_written:
+                        self._committed_now()
+                else:
+                    self._note(topic, log_t, chunk_written, counted=True)
         return write
 
     def layout(self, topic: str) -> Layout | None:
@@ -440,6 +439,27 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
+
+
+def _pairs(rows, entries):
+    """The rows with their topics' entries (one row per topic, or InputError)."""
+    if len(rows) != len(entries):
+        raise InputError(f"{len(rows)} row(s) for {len(entries)} topic(s) "
+                         f"({', '.join(e[0] for e in entries)})")
+    return zip(rows, entries)
+
+
+def _row(values, topic: str, size: int) -> array:
+    """``values`` as the array('d') a layout's row is, checked: ``size`` numbers."""
+    try:
+        row = values if type(values) is array and values.typecode == "d" else \
+            array("d", values)
+    except TypeError:
+        raise InputError("a row of numbers is expected", where=f"topic {topic!r}") from None
+    if len(row) != size:
+        raise InputError(f"a row of {len(row)} value(s); its layout has {size}",
+                         where=f"topic {topic!r}")
+    return row
 
 
 def _library() -> str:
