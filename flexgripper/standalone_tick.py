@@ -66,6 +66,8 @@ class SampleTick:
             (["strain"] if meas.strain_layout is not None else [])
         if run.recorder is None:
             return self._numbers(topics, None, None, cmd)
+        if any(name(t) not in run.recorder.topics for t in topics + ([cmd] if cmd else [])):
+            return None                         # (a recorder of other topics)
         bag, k = run.recorder.writer, len(meas.instruments.gauge_names)
         values = array("d", [1e-7 * (i + 1.5) for i in range(3 * len(dev.names) + 3)])
         d, strain, stamp = 3.25e-6, [1e-5 * (i + 1.25) for i in range(k)] or None, (12, 345)
