@@ -33,6 +33,7 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from flexgripper.analysis.resim import BetweenSamples, between_engine  # noqa: E402
+from flexgripper.cli.run import FINE_DT  # noqa: E402
 from flexgripper.dynamics import Engine  # noqa: E402
 from flexgripper.standalone import (RunLog, Standalone, controller_parameters,  # noqa: E402
                                     sim_parameters)
@@ -65,7 +66,8 @@ def pipeline(duration: float, controller: bool, record: bool, full: bool,
         else:
             s.command_at(0.01, [0.02])
         if full:
-            between = BetweenSamples(between_engine(s.model, 1e-5), duration, windows)
+            between = BetweenSamples(between_engine(s.model, FINE_DT), duration, windows,
+                                     FINE_DT)
             s.command_listeners.append(between.add)
         t0 = time.perf_counter()
         s.run(duration)

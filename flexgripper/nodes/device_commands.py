@@ -157,8 +157,8 @@ class CommandIntake:
     def _set_inputs(self, forces: list, saturated, through_driver: bool = True) -> None:
         """The engine's inputs from now: held, or reached through the driver's lag (which
         starts from the force applied now); a stack's creep is not the driver's."""
-        if through_driver and self.added.lag is not None:
-            self.added.retarget(forces, self.sim.command.tolist(),
+        if through_driver:
+            self.added.retarget(forces, self.sim.command,
                                 self.grip is not None and self.sim.placed)
         self.sim.hold(forces, saturated)
         for f in self.on_applied:

@@ -44,7 +44,7 @@ class Superposed:
         """The engine's inputs change from ``old`` to ``new``: the lag starts from the force
         applied now (while an object is placed there is no lag: the force acts at once)."""
         if self.lag is not None and not placed:
-            self.lag.retarget([a - b for a, b in zip(new, old)])
+            self.lag.retarget(np.subtract(new, old))
 
     def fold(self, sim):
         """Before an object is placed: the lag's share of the modes goes into the device's

@@ -308,22 +308,14 @@ class BagWriter:
             return None
         entries = [(t, channel, layout, len(layout.leaves)) for t, (_, channel, layout)
                    in zip(topics, fast)]
-        add, counts, extend = self._mcap.add_filled, self._counts, array.extend
+        add, note = self._mcap.add_filled, self._note
 
         def write(rows, log_t: int, pub_t: int) -> None:
             self._check_open()
             rows = [_row(r, topic, k) for r, (topic, _, _, k) in _pairs(rows, entries)]
             log_t, pub_t = self._times(log_t, pub_t)
             for values, (topic, channel, layout, _) in zip(rows, entries):
-                chunk_written = add(channel, layout, extend, values, log_t, pub_t)
-                counts[topic] += 1
-                if self._start_ns is not None and self._start_ns <= log_t:
-                    if log_t > self._end_ns:  # time goes on: the end moves, the start stays
-                        self._end_ns = log_t
-                    if chunk_written:
-                        self._committed_now()
-                else:
-                    self._note(topic, log_t, chunk_written, counted=True)
+                note(topic, log_t, add(channel, layout, array.extend, values, log_t, pub_t))
         return write
 
     def layout(self, topic: str) -> Layout | None:

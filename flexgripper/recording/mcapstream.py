@@ -128,26 +128,18 @@ class McapStream:
         """A message of ``layout`` (one per channel) as the values ``fill(out, msg)``
         appends to the array('d') ``out`` (all of them, or none and an exception); True when
         it filled the chunk and the chunk was written."""
-        rows = self._rows_of(channel, layout)
-        fill(rows.values, msg)
-        self._place(rows, layout, log_time, publish_time)
-        return self._size >= self._chunk_size and self.end_chunk()
-
-    def _rows_of(self, channel: int, layout) -> _Rows:
         rows = self._rows.get(channel)
         if rows is None:
             rows = self._rows[channel] = _Rows(layout)
         elif rows.layout is not layout:
             raise ValueError(f"channel {channel}: one layout per channel")
-        return rows
-
-    def _place(self, rows: _Rows, layout, log_time: int, publish_time: int) -> None:
-        """The place of a message whose values were just appended to ``rows``."""
+        fill(rows.values, msg)
         rows.order.append(self._n)
         rows.log.append(log_time)
         rows.publish.append(publish_time)
         self._n += 1
         self._size += _MESSAGE_SIZE + layout.size
+        return self._size >= self._chunk_size and self.end_chunk()
 
     def end_chunk(self) -> bool:
         """Write the chunk in progress and its message indexes (nothing if it is empty)."""

@@ -70,6 +70,9 @@ class Chain:
         self._out = [0] * self.k
         self._channels = list(zip(self.bias, self.drift, self.sigma,
                                   [0.5 * v for v in self.span], self.q, self.top))
+        # the step's weights (a, b, c, noise gain) of a first sample (settled on its value,
+        # the noise at its stationary level) and of no time passed (the filter holds)
+        self._first, self._hold = [(0.0, 0.0, 1.0, 1.0)] * self.k, [(1.0, 0.0, 0.0, 0.0)] * self.k
         self._weights = {}                # step length -> per channel (a, b, c, noise gain)
         self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
         self._normals, self._next = [], 0
@@ -83,7 +86,7 @@ class Chain:
     def reset(self) -> None:
         """Back to the first sample (the noise stream goes on)."""
         self.t = None
-        self.s = self.x = self.e = None
+        self.s = self.x = self.e = [0.0] * self.k
         self.history = deque(maxlen=self.latency + 1)
 
     def _normal(self) -> list:
@@ -106,16 +109,9 @@ class Chain:
         """The channels' readings at time t [s] of the quantities ``truth`` (k values)."""
         if self.ideal:
             return [float(v) for v in truth]
-        xi = self._normal()
-        if self.t is not None and t > self.t:
-            value = self._advance(t, truth, xi, self._step_weights(t - self.t))
-        else:
-            x = [float(v) + b + d * t for v, b, d in zip(truth, self.bias, self.drift)]
-            if self.t is None:            # a sensor settled on the first value
-                self.s = x
-                self.e = [g * n for g, n in zip(self.sigma, xi)]
-            self.t, self.x = t, x
-            value = [self._convert(i, s + e) for i, (s, e) in enumerate(zip(self.s, self.e))]
+        W = self._first if self.t is None else \
+            self._step_weights(t - self.t) if t > self.t else self._hold
+        value = self._advance(t, truth, self._normal(), W)
         self.history.append(value)
         if self.latency == 0:
             return value
@@ -123,9 +119,8 @@ class Chain:
         return [h[max(0, len(h) - 1 - L)][i] for i, L in enumerate(self._lat)]
 
     def _advance(self, t: float, truth, xi, W) -> list:
-        """The readings at t after the last sample's: steps 1 to 4 of the module's list,
-        channel by channel in one pass (what a sample costs), the same arithmetic as
-        :meth:`_convert`."""
+        """The readings at t, from the last sample's state by the weights W: steps 1 to 4
+        of the module's list, channel by channel in one pass (what a sample costs)."""
         s, x, e, value = [], [], [], []
         out = self._out
         for i, (v, (b, dr, g, half, q, top), (a, wb, wc, m), s0, x0, e0, n) in enumerate(zip(
@@ -145,18 +140,6 @@ class Chain:
             value.append(y)
         self.t, self.s, self.x, self.e = t, s, x, e
         return value
-
-    def _convert(self, i: int, y: float) -> float:
-        """Clip to the range and round to the ADC's counts (channel i)."""
-        half = 0.5 * self.span[i]
-        if y > half or y < -half:
-            self._out[i] += 1
-            y = half if y > 0 else -half
-        q = self.q[i]
-        if q:
-            top = self.top[i]
-            y = min(max(round(y / q), -top - 1), top) * q
-        return y
 
     @property
     def resolution(self) -> np.ndarray:
