@@ -141,6 +141,30 @@ def test_the_drivers_bandwidth_is_the_full_models_matrix_exponential(tmp_path):
     assert r["max_difference"] < 1e-9 * r["recorded_peak"]
 
 
+def test_the_peak_stress_is_the_lagged_forces(tmp_path):
+    """A 200 Hz driver stepping to 0.18 N: the peak stress the device reports (checked at
+    the instants inside each step, of the held forces' state plus the lag's) is the one of
+    the engine driven by the lagged force itself on a 1 us grid, to 2e-3 (that grid's hold),
+    and not the held step's, which would pass yield."""
+    import math
+
+    from flexgripper.dynamics import Engine
+
+    mech = gripper_with(tmp_path, {"dac_bits": 0, "bandwidth": 200.0})
+    s = Standalone(mech, params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                          "sensors": "ideal"}))
+    s.command_at(0.0, [0.18])
+    s.run(0.03)
+    eng, h = Engine.build(s.model), 1e-6
+    t = np.arange(int(round(0.03 / h))) * h
+    lagged = eng.new().run((0.18 * -np.expm1(-t * 2 * math.pi * 200.0))[:, None], h)
+    held = eng.new().run(np.full((t.size, 1), 0.18), h)
+    assert float(held.stress.max()) > 1.0                      # the held step would yield
+    assert s.device.sim.peak_stress_ratio == pytest.approx(float(lagged.stress.max()),
+                                                           rel=2e-3)
+    assert not s.device.sim.yielded
+
+
 def test_the_lag_goes_into_the_device_when_an_object_is_placed(tmp_path):
     """A 2 kHz driver rings C after a step; placing an object mid-transient folds the lag's
     share into the device's state: every output is continuous across the placement, and

@@ -18,7 +18,6 @@ is its share of every output, the static correction R g included.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -58,10 +57,32 @@ class LagResponse:
         vn = E[1, 0] * q + E[1, 1] * v + Wv @ g
         z[:m], z[m:2 * m], z[2 * m:] = qn, vn, g * decay
 
+    def instant_maps(self, dt: float, n: int) -> np.ndarray:
+        """(n, nz, nz): the lag's state from the start of a step of dt [s] to its instants
+        j dt / n, j = 1..n (the engine's :meth:`~.engine.Engine.instant_maps` for the held
+        forces), to check the stress of the sum inside the step."""
+        m, na = self._m, self.taus.size
+        out = np.zeros((n, 2 * m + na, 2 * m + na))
+        for j in range(n):
+            E, Wq, Wv, decay = self._exact(dt * (j + 1) / n)
+            for r, (a, b, W) in enumerate(((E[0, 0], E[0, 1], Wq), (E[1, 0], E[1, 1], Wv))):
+                rows = slice(r * m, (r + 1) * m)
+                out[j, rows, :m], out[j, rows, m:2 * m] = np.diag(a), np.diag(b)
+                out[j, rows, 2 * m:] = W
+            out[j, 2 * m:, 2 * m:] = np.diag(decay)
+        return out
+
     def _coefficients(self, h: float):
         got = self._cache.get(h)
-        if got is not None:
-            return got
+        if got is None:
+            got = self._exact(h)
+            if len(self._cache) < 16:
+                self._cache[h] = got
+        return got
+
+    def _exact(self, h: float):
+        """(E, Wq, Wv, decay) of a step h: the modes' transition, the lag's input to q and
+        v per actuator, and its decay (the module docstring's closed form)."""
         eng = self.engine
         w, zeta = eng.omega[:, None], eng.zeta[:, None]
         E, _ = oscillator_zoh(eng.omega, eng.zeta, h)
@@ -73,10 +94,7 @@ class LagResponse:
         Hv = decay * kv - (E[1, 0][:, None] * kq + E[1, 1][:, None] * kv)
         for i, a in zip(*np.nonzero(np.abs(det) < 1e-9 * (w * w + inv * inv))):
             Hq[i, a], Hv[i, a] = self._by_expm(i, a, h)
-        out = (E, Hq * eng.modal_input, Hv * eng.modal_input, decay[0])
-        if len(self._cache) < 16:
-            self._cache[h] = out
-        return out
+        return E, Hq * eng.modal_input, Hv * eng.modal_input, decay[0]
 
     def _by_expm(self, i: int, a: int, h: float) -> tuple:
         """The degenerate mode's response to a unit g0 through its 3 x 3 exponential."""
@@ -86,8 +104,3 @@ class LagResponse:
         A = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * zeta * w, 1.0], [0.0, 0.0, -1.0 / tau]])
         T = expm(A * h)
         return T[0, 2], T[1, 2]
-
-    @staticmethod
-    def tau(bandwidth: float) -> float:
-        """The time constant of a first-order bandwidth [Hz] [s]."""
-        return 1.0 / (2.0 * math.pi * bandwidth)

@@ -283,6 +283,12 @@ class DeviceNode(CommandIntake):
 
     def _integrate(self, dt: float) -> None:
         c0 = _time.perf_counter()
+        placed = self.grip is not None and self.sim.placed
+        z0 = None
+        if self.added.lagging(placed):    # the stress is the sum's: the held forces' alone
+            z0 = self.sim.z.copy()        # is not what the mechanism feels
+            held = self.sim.sim if self.grip is not None else self.sim
+            peak = (held.peak_stress_ratio, held.yielded)
         try:
             self.sim.step(dt)
         except InputError as exc:         # a contact that chatters: the object goes
@@ -291,8 +297,9 @@ class DeviceNode(CommandIntake):
             self.sim.remove()
             self.log("error", f"{exc}; the object was removed, the device goes on")
             self.sim.step(dt)
-        self.added.step(self.sim.time - dt, dt, self.sim, self.grip is not None and
-                        self.sim.placed)
+        if z0 is not None:
+            held.peak_stress_ratio, held.yielded = peak
+        self.added.step(self.sim.time - dt, dt, self.sim, placed, z0)
         if self._creeping:
             self._creep(dt)
         self._window.cpu += _time.perf_counter() - c0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import yaml
 
 from .. import __version__
@@ -107,7 +108,9 @@ def _actuator(node, o, S):
     message = (f"saturated at the {limits}" if sat else
                "refusing malformed commands" if node._bad_burst else
                "a piezo stack's force went beyond its limits" if over else "ok")
-    forces = o.force
+    forces = o.force                      # the held forces, plus the lag's share of them
+    if node.added.lag is not None and not (node.grip is not None and node.sim.placed):
+        forces = list(np.add(o.force, node.added.lag.g))
     values = []
     if node.stacks:
         forces = node.stack_forces() if node.values is not None else [0.0] * len(names)
@@ -134,9 +137,10 @@ def _disturbances(node, S):
         if node.grip is not None and node.sim.placed:
             parts.append("the floor's share does not press on the object")
     th = node.added.thermal
-    if th is not None:
-        dT = th.temperature(node.sim.time)
-        dx, dy = th.offset(node.point_name, node.sim.time)
+    if th is not None:                    # (on the environment's clock, as the samples)
+        t = node.added.clock + node.sim.time
+        dT = th.temperature(t)
+        dx, dy = th.offset(node.point_name, t)
         parts.append(f"temperature {dT:+.3g} K")
         values += [(diag.TEMPERATURE_CHANGE, dT), (diag.THERMAL_OFFSET_X, dx),
                    (diag.THERMAL_OFFSET_Y, dy)]

@@ -4,6 +4,8 @@ vibration and the thermal drift (:mod:`flexgripper.disturbance`)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["Superposed"]
@@ -38,6 +40,7 @@ class Superposed:
             self.thermal = ThermalDrift(model, params["temperature_step"],
                                         params["temperature_time_constant"])
         self.disturbed = self.floor is not None or self.thermal is not None
+        self._stress_maps = {}            # step length -> (held forces', lag's) stacked maps
         self.clock = 0.0                  # the environment's time at the device's time 0
 
     def retarget(self, new: list, old: list, placed: bool = False) -> None:
@@ -62,18 +65,37 @@ class Superposed:
             self.lag.z[:] = lag
         return undo
 
-    def step(self, t0: float, dt: float, sim=None, placed: bool = False) -> None:
+    def lagging(self, placed: bool) -> bool:
+        """Whether the lag has a share to add now (none while an object is placed)."""
+        return self.lag is not None and not placed and bool(self.lag.z.any())
+
+    def step(self, t0: float, dt: float, sim=None, placed: bool = False, z0=None) -> None:
         """From the device's time t0 by dt [s], beside its simulator ``sim``: the lag's
-        share (none while an object is placed) and the floor's step; the stress of the lag's
-        sum with ``sim`` is checked at the step's end. Time runs on over a reset (the
+        share (none while an object is placed) and the floor's step. With ``z0``, the state
+        ``sim`` started the step from, the stress of the sum is checked at the instants the
+        simulator checks its own at (:meth:`stress_peak`). Time runs on over a reset (the
         floor's and the drift's clock)."""
         if self.lag is not None and not placed:
+            if sim is not None and z0 is not None:
+                sim.note_stress(self.stress_peak(z0, self.lag.z, dt))
             self.lag.step(dt)
-            if sim is not None and self.lag.z.any():
-                z = sim.z + self.lag.z
-                sim.note_stress(float(np.abs(self.engine.stress_matrix @ z).max()))
         if self.floor is not None:
             self.floor.step(self.clock + t0, dt)
+
+    def stress_peak(self, z0, lag0, dt: float) -> float:
+        """The peak stress ratio of the held forces' state plus the lag's over a step of dt
+        from z0 and lag0, at the engine's checked instants of the step (its end included):
+        one product each with their stacked maps, made once per step length."""
+        maps = self._stress_maps.get(dt)
+        if maps is None:
+            eng = self.engine
+            n = eng.stress_instants(dt)
+            S = eng.stress_matrix
+            maps = (np.vstack(eng.stress_maps(dt)),
+                    np.vstack([S @ T for T in self.lag.instant_maps(dt, n)]))
+            if len(self._stress_maps) < 16:
+                self._stress_maps[dt] = maps
+        return float(np.abs(maps[0] @ z0 + maps[1] @ lag0).max())
 
     def state(self, z: np.ndarray) -> np.ndarray:
         """The engine state with the lag's share."""
@@ -108,7 +130,11 @@ class Superposed:
 
     def reset(self, elapsed: float) -> None:
         """The device back at rest after ``elapsed`` [s] of its time: the lag's and the
-        floor's response go, the floor's signal and the temperature run on."""
+        floor's response go, the floor's signal and the temperature run on (from the
+        floor's next sample: the device's steps stay on its grid)."""
+        if self.floor is not None:
+            T = self.floor.floor.period
+            elapsed = math.ceil(elapsed / T - 1e-9) * T
         self.clock += elapsed
         for part in (self.lag, self.floor):
             if part is not None:
