@@ -53,8 +53,6 @@ def parse_driver(p: Problems, raw) -> DriverSpec:
 
     if raw is None:
         return DriverSpec()
-    if isinstance(raw, dict) and "bandwidth" in raw and raw["bandwidth"] is None:
-        raw = {k: v for k, v in raw.items() if k != "bandwidth"}    # null: no lag, the default
     rules = {"dac_bits": BITS_RULE,
              "latency": (float, lambda v: 0.0 <= v <= 1.0, "a delay in [0, 1] s"),
              "bandwidth": (float, lambda v: 0.1 <= v <= 1e9, "a bandwidth in [0.1, 1e9] Hz")}

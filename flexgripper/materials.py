@@ -56,13 +56,16 @@ class Material:
             else:
                 object.__setattr__(self, field, value)
         alpha = self.thermal_expansion
-        if alpha is not None:
-            if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or \
-                    not 0.0 <= alpha < 1e-3:
+        if alpha is not None:                   # (a string such as 23e-6: YAML 1.1's)
+            try:
+                value = None if isinstance(alpha, bool) else float(alpha)
+            except (TypeError, ValueError):
+                value = None
+            if value is None or not 0.0 <= value < 1e-3:
                 problems.append(f"thermal_expansion: must be a number in [0, 1e-3) [1/K], got "
                                 f"{alpha!r}")
             else:
-                object.__setattr__(self, "thermal_expansion", float(alpha))
+                object.__setattr__(self, "thermal_expansion", value)
         if problems:
             raise InputError(problems, where=f"material {self.name!r}")
 

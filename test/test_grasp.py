@@ -577,9 +577,14 @@ def test_the_grasp_job_takes_the_runs_mechanism_and_parameters(monkeypatch, tmp_
     assert seen["params"]["publish_rate"] == 2000.0 == seen["controller"]["control_rate"]
 
 
-def test_the_grasp_job_refuses_a_mechanism_without_jaws(capsys):
+def test_the_grasp_job_refuses_a_mechanism_without_jaws(capsys, tmp_path):
+    """... before it begins a bag (a bag folder left would need --overwrite next time)."""
     from flexgripper.cli import main
 
     assert main(["run", "--scenario", "grasp", "--object", "bead", "--no-record",
                  "--mechanism", "fourbar"]) == 2
     assert "has no jaws to grip with" in capsys.readouterr().err
+    assert main(["run", "--scenario", "grasp", "--object", "bead", "--record",
+                 str(tmp_path / "b"), "--mechanism", "fourbar"]) == 2
+    assert "has no jaws to grip with" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

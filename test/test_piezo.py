@@ -280,12 +280,13 @@ def test_a_stack_device_keeps_its_state_refuses_nan_and_resets_to_rest():
     assert "voltage_command: must be finite voltages" in logs[0] and "[50.0] V" in logs[0]
 
     def samples(s):
-        got = []
+        """C over 50 ms of four voltages, from the device's time now (run() runs until)."""
+        got, t0 = [], s.bus.now_ns * 1e-9
         s.bus.listen(lambda topic, m, now: got.append(m.pose.position.x),
                      topics=["/gripper/point_c"])
         for k, v in enumerate((30.0, 80.0, 20.0, 60.0)):
-            s.command_at(s.bus.now_ns * 1e-9 + k * 0.01, [v])
-        s.run(0.05)
+            s.command_at(t0 + k * 0.01, [v])
+        s.run(t0 + 0.05)
         return got
 
     params = sim_parameters(overrides={"marker_rate": 0.0, "sensors": "ideal"})
@@ -296,8 +297,42 @@ def test_a_stack_device_keeps_its_state_refuses_nan_and_resets_to_rest():
     assert st.voltage == st.h == st.effective == 0.0 and not any(st.creep.z)
     fresh = Standalone(config_path("gripper_piezo.yaml"), params=params)
     a, b = samples(used), samples(fresh)
-    assert a[1:] == b[1:len(a)]
+    # the reset device's samples are the fresh one's, to the bit (the used device sent the
+    # sample at its t0 before the reset: its first here is the fresh one's second)
+    assert len(a) == 50 and a == b[1:]
     with pytest.raises(InputError, match="temperature_step: a thermal drift of a mechanism "
                                          "with a piezo stack is not modelled"):
         Standalone(config_path("gripper_piezo.yaml"), params=sim_parameters(overrides={
             "temperature_step": 1.0}))
+
+
+def test_a_null_stack_is_no_stack_and_yaml_numbers_are_read(tmp_path):
+    """``stack: null`` beside force_limits is a force actuator (not dropped); a second
+    actuator of stacks in the piezo gripper is refused by flexgripper stack by name; the
+    thermal expansion reads a YAML 1.1 number such as 23e-6 (a string to PyYAML)."""
+    from flexgripper.cli import main
+    from flexgripper.materials import Material
+
+    doc = yaml.safe_load(config_path("gripper.yaml").read_text())
+    doc["actuators"][0]["stack"] = None
+    spec = parse_mechanism(doc)
+    assert [a.name for a in spec.actuators] == [doc["actuators"][0]["name"]]
+    assert spec.actuators[0].stack is None and spec.actuators[0].force_max > 0
+    assert Material("x", 70e9, 0.3, 2700.0, 2e8, "23e-6").thermal_expansion == 23e-6
+    with pytest.raises(InputError, match=r"thermal_expansion: must be a number in \[0, "):
+        Material("x", 70e9, 0.3, 2700.0, 2e8, "hot")
+    doc = yaml.safe_load(config_path("gripper_piezo.yaml").read_text())
+    doc["actuators"].append(dict(doc["actuators"][0], name="second"))
+    path = tmp_path / "two.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["stack", str(path)]) == 2
+
+
+def test_static_json_says_volts_for_a_stack(capsys):
+    import json
+
+    from flexgripper.cli import main
+
+    assert main(["static", "gripper_piezo", "--json"]) == 0
+    units = json.loads(capsys.readouterr().out)["units"]
+    assert units["force"] == "V" and units["gain"] == "m/V, rad/V"

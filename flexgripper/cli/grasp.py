@@ -120,16 +120,28 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
               **(IDEAL_SIM if ideal else {}))
     cp = dict(controller if controller is not None else controller_parameters(),
               **(IDEAL_CONTROLLER if ideal else {}))
+    _check_jaws(mechanism or sp.get("mechanism") or None)   # before a bag is begun
     run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True)
-    if run.device.grip is None:
-        run.close()
-        raise InputError([f"--scenario grasp: the mechanism {run.model.spec.name!r} has no "
-                          f"jaws to grip with (jaws: in its file)"])
     trace, marks = GraspTrace(), {}
     run.bus.timer(int(1e6), _schedule(run, obj_name, grip, trace, marks))
     run.run(DURATION, progress=progress)
     run.close()
     return _metrics(obj_name, grip, trace, marks, run), trace, run
+
+
+def _check_jaws(mechanism) -> None:
+    """Refuse a mechanism without jaws, naming it."""
+    from ..mechanism import load_mechanism
+    from ..paths import resolve_mechanism
+
+    try:
+        path = resolve_mechanism(mechanism or "gripper")
+    except InputError:
+        return                            # (a file not found: the run's to name)
+    spec = load_mechanism(path)
+    if not spec.jaws:
+        raise InputError([f"--scenario grasp: the mechanism {spec.name!r} has no jaws to grip "
+                          f"with (jaws: in its file)"])
 
 
 def _metrics(obj_name, grip, trace: GraspTrace, marks: dict, run) -> dict:

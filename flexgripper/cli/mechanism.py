@@ -45,7 +45,8 @@ def add_parser(sub) -> None:
     p.add_argument("mechanism", help=MECH_HELP)
     p.add_argument("-o", "--output", required=True, metavar="FILE.png", help="PNG to write")
     p.add_argument("--force", type=float, nargs="+", metavar="F",
-                   help="actuator force(s) [N] for the deformed shape")
+                   help="actuator force(s) [N] (a piezo stack's voltage [V]) for the "
+                        "deformed shape")
     p.add_argument("--scale", type=float, default=None,
                    help="exaggeration of the displacements (default: largest motion = 5 %% "
                         "of the outline)")
@@ -104,8 +105,10 @@ def static_summary(model, force, per_newton: bool) -> dict:
         "bodies": {k: {"elements": eb.elements, "body_modes": eb.modes,
                        "peak_stress_ratio": r.body_stress_ratio[k]}
                    for k, (eb, _) in model.elastic.items()},
-        "units": {"force": "N", "ux": "m", "uy": "m", "theta": "rad",
-                  "gain": "m/N, rad/N", "load": "N, N, N m (hinge frame)",
+        "units": {"force": ", ".join(sorted(set(model.units))), "ux": "m", "uy": "m",
+                  "theta": "rad", "gain": ", ".join(f"m/{u}, rad/{u}"
+                                                    for u in sorted(set(model.units))),
+                  "load": "N, N, N m (hinge frame)",
                   "deflection": "m, m, rad (hinge frame, end relative to start)"},
     }
 

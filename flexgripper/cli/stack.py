@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
+from ..mechanism import unit_gains
 from ..progress import Progress
 
 DESCRIPTION = """\
@@ -39,7 +40,7 @@ def add_parser(sub) -> None:
     p.add_argument("--period", type=float, default=2.0,
                    help="one cycle [s] (default 2 s)")
     p.add_argument("--step-voltage", type=float, default=None, metavar="V",
-                   help="the creep step [V] (default: the range's middle)")
+                   help="the creep step [V] (default: half the maximum voltage)")
     p.add_argument("--hold", type=float, default=30.0, metavar="S",
                    help="how long the step is held [s] (default 30)")
     p.add_argument("--ideal", action="store_true", help="a linear stack (actuators: ideal)")
@@ -56,11 +57,17 @@ def run_stack(args) -> int:
 
     _check(args)
     output_file("--plot", args.plot, (".png", ".pdf", ".svg"))
+    # one sample a millisecond (what _drive's dt is), nothing but the stack moving C
     params = sim_parameters(overrides={"marker_rate": 0.0, "sensors": "ideal",
-                                       "actuators": "ideal" if args.ideal else "modelled"})
+                                       "actuators": "ideal" if args.ideal else "modelled",
+                                       "publish_rate": 1e3, "floor": "none",
+                                       "temperature_step": 0.0})
     s = Standalone(resolve_mechanism(args.mechanism), params=params)
     if not s.model.stacks:
         raise InputError([f"{args.mechanism}: no piezo stack (actuators[].stack) to drive"])
+    if len(s.model.actuator_names) != 1:
+        raise InputError([f"{args.mechanism}: flexgripper stack drives a mechanism of one "
+                          f"piezo stack; this one has {len(s.model.actuator_names)}"])
     stack = s.model.spec.actuators[0].stack
     lo, hi = stack.voltage_min, stack.voltage_max
     step = 0.5 * hi if args.step_voltage is None else args.step_voltage
@@ -68,12 +75,14 @@ def run_stack(args) -> int:
         raise InputError([f"--step-voltage: must be within the stack's voltage limits "
                           f"[{lo:g}, {hi:g}] V and at least 1 % of the range from 0 V (the "
                           f"creep is a fraction of the step), got {step:g}"])
-    gain = float(s.model.controlled @ np.linalg.solve(s.model.K, s.model.input_matrix[:, 0]))
+    name, axis = s.model.spec.controlled_output
+    gain = float(unit_gains(s.model)[name][axis, 0])
     loop = _loop(s, lo, hi, args.cycles, args.period)
     creep = _creep(resolve_mechanism(args.mechanism), params, step, args.hold)
     report = _report(stack, gain, loop, creep, step)
     if args.plot:
-        _plot(args.plot, s.model.spec.name, stack, gain, loop, creep, step)
+        _plot(args.plot, s.model.spec.name, stack, gain, loop, creep, step,
+              report["creep_at_t0"])
         report["plot"] = args.plot
     print(json.dumps(report, indent=2) if args.json else _text(report, s.model.spec.name))
     return 0
@@ -93,21 +102,17 @@ def _check(args) -> None:
 
 def _drive(s, volts, dt: float, label: str) -> np.ndarray:
     """Point C along the controlled axis from rest, one sample per voltage held dt."""
-    got = []
-    name = "/gripper/point_c"
-    s.bus.listen(lambda topic, m, now: got.append(s.controlled.displacement(m.pose)),
-                 topics=[name])
     for k, v in enumerate(volts):
         s.command_at(k * dt, [float(v)])
     with Progress(label, len(volts) * dt) as bar:
-        s.run(len(volts) * dt, progress=bar)
-    return np.array(got[1:len(volts) + 1])
+        log = s.run(len(volts) * dt, progress=bar)
+    return np.frombuffer(log.y, dtype=float)[1:len(volts) + 1].copy()
 
 
 def _loop(s, lo, hi, cycles: int, period: float):
     n = int(round(period * 1000 / 2))
     up, down = np.linspace(lo, hi, n), np.linspace(hi, lo, n)
-    volts = np.concatenate([np.linspace(0.0, lo, 2)[1:] if lo < 0 else []] +
+    volts = np.concatenate([[lo] if lo < 0 else []] +
                            [np.concatenate([up, down])] * cycles)
     return volts, _drive(s, volts, 1e-3, "the loop"), 2 * n
 
@@ -168,7 +173,7 @@ def _text(r, name) -> str:
            else "too short to tell")])
 
 
-def _plot(path, title, stack, gain, loop, creep, step) -> None:
+def _plot(path, title, stack, gain, loop, creep, step, ref: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -192,7 +197,6 @@ def _plot(path, title, stack, gain, loop, creep, step) -> None:
     t, y = creep
     ok = t >= 1e-3
     a2.semilogx(t[ok], y[ok] * 1e6, lw=1.0, label="point C (the device)")
-    ref = np.interp(stack.creep_from, t, y)
     tt = t[t >= stack.creep_from]
     a2.semilogx(tt, ref * (1 + stack.creep * np.log10(tt / stack.creep_from)) * 1e6, "k--",
                 lw=0.8, label=f"{stack.creep:.0%} a decade from {stack.creep_from:g} s")

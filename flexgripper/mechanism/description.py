@@ -274,7 +274,7 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
         stack = _stack(p, path, a)
         if stack is not None:
             fmin, fmax = stack.voltage_min, stack.voltage_max
-        elif "stack" in a:
+        elif a.get("stack") is not None:   # (a stack with problems, named already)
             continue
         elif not (isinstance(lim, list) and len(lim) == 2):
             p.add(f"{path}.force_limits", f"must be [min, max] in N, got {lim!r}")
@@ -303,7 +303,7 @@ def _stack(p: Problems, path: str, a: dict):
     """A stack actuator's ``stack:`` (its limits are voltages: force_limits is refused)."""
     from ..piezo import parse_stack
 
-    if "stack" not in a:
+    if a.get("stack") is None:            # (stack: null is no stack)
         return None
     if "force_limits" in a:
         p.add(f"{path}.force_limits", "a piezo stack is driven in volts: give "

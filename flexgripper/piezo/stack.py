@@ -25,10 +25,10 @@ resonance above 100 kHz) is left out.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
 from ..errors import Problems
+from ..validate import number
 from .creep import Creep
 from .hysteresis import PIModel
 
@@ -83,17 +83,6 @@ _RULES = {
 }
 
 
-def _number(v):
-    """A finite number (YAML 1.1 reads 1e2 as a string), or None."""
-    if isinstance(v, bool):
-        return None
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
-
-
 def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
     """An actuator's ``stack:`` mapping, each problem named by its field (``path``.field)."""
     from ..sensing.spec import read_fields
@@ -112,12 +101,12 @@ def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
             p.add(f"{path}.{key}", "is not a field: give voltage_limits: [min, max]")
     fixed = {"voltage_min": StackSpec.voltage_min, "voltage_max": StackSpec.voltage_max}
     if "voltage_limits" in raw:
-        lim = raw.pop("voltage_limits")
-        v = [_number(x) for x in lim] if isinstance(lim, list) and len(lim) == 2 else [None]
+        lim, where = raw.pop("voltage_limits"), f"{path}.voltage_limits"
+        v = [number(p, f"{where}[{i}]", x) for i, x in enumerate(lim)] \
+            if isinstance(lim, list) and len(lim) == 2 else [None]
         if None in v or not (v[0] < v[1] and v[0] <= 0.0 <= v[1] and max(map(abs, v)) <= 1e4):
-            p.add(f"{path}.voltage_limits", f"must be [min, max] in V, min <= 0 <= max "
-                                            f"(the stack rests at 0 V), within 10 kV, got "
-                                            f"{lim!r}")
+            p.add(where, f"must be [min, max] in V, min <= 0 <= max (the stack rests at 0 V), "
+                         f"within 10 kV, got {lim!r}")
             return None
         fixed = {"voltage_min": v[0], "voltage_max": v[1]}
     spec = read_fields(p, path, raw, StackSpec, fixed, _RULES)

@@ -136,6 +136,8 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
             else:
                 values[key] = v
             continue
+        if v is None and cls.__dataclass_fields__[key].default is None:
+            continue                # null: the field's default, none (a driver's bandwidth)
         kind, ok, what = rules[key]
         if kind is float and not isinstance(v, bool):
             try:                    # (YAML 1.1 reads 500e-6 as a string, as number() does)
