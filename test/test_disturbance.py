@@ -34,8 +34,9 @@ def test_the_floor_sits_on_its_criterion():
     assert band_velocity("VC-A", 10.0) == 50e-6
     assert band_velocity("VC-A", 4.0) == pytest.approx(260e-6 * 9.80665 / (2 * math.pi * 4))
     assert abs(np.corrcoef(a)[0, 1]) < 0.01
-    assert np.array_equal(a[:, :100], np.array([Floor("VC-A", 3, 1e-3).at(k)
-                                                for k in range(100)]).T)   # seeded
+    again, other = Floor("VC-A", 3, 1e-3), Floor("VC-A", 4, 1e-3)
+    assert np.array_equal(a[:, :100], np.array([again.at(k) for k in range(100)]).T)  # seeded
+    assert not np.array_equal(a[:, :100], np.array([other.at(k) for k in range(100)]).T)
 
 
 def _floor_file(tmp_path, rows) -> str:

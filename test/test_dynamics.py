@@ -325,7 +325,14 @@ def test_a_prepared_step_is_the_step_it_caches(model):
     F = np.random.default_rng(11).uniform(0.0, 0.1, 200)
     a, b = eng.new(), eng.new()
     a.prepare(1e-3)
-    for f in F:
+    with pytest.MonkeyPatch.context() as mp:   # its first step is the cached one
+        mp.setattr(type(a), "_step_new_length",
+                   lambda self, dt: pytest.fail("the prepared step was not cached"))
+        a.set_force([F[0]])
+        a.step(1e-3)
+    b.set_force([F[0]])
+    b.step(1e-3)
+    for f in F[1:]:
         for s in (a, b):
             s.set_force([f])
             s.step(1e-3)

@@ -83,7 +83,8 @@ def test_an_object_placed_takes_the_message_path_and_back(tmp_path):
     s.setpoint_at(0.0, 4e-5)               # the jaws open wide enough for the bead
     s.run(0.03)
     before = s.sampler.numeric_ticks
-    assert before > 25 and s.device.grip.on_place()[0]
+    placed, _ = s.device.grip.on_place()
+    assert before > 25 and placed
     s.run(0.04)
     assert s.sampler.numeric_ticks == before
     s.device.grip.on_remove()
@@ -113,8 +114,10 @@ def test_the_chunks_and_metadata_yaml_are_the_message_paths(tmp_path):
         if not numbers:
             s.bus.listen(lambda *a: None, topics=["/gripper/nothing"])
         s.setpoint_at(0.005, 2e-5)
-        s.run(1.3)
-        yaml_mid = (s.bag_path / "metadata.yaml").read_text()
+        yaml_mid = []
+        for end in (0.4, 0.8, 1.3):            # (chunks end at 0.61 s and 1.25 s)
+            s.run(end)
+            yaml_mid.append((s.bag_path / "metadata.yaml").read_text())
         s.close()
         out[numbers] = (yaml_mid, _chunks(s.bag_path), s.sampler.numeric_ticks)
     assert out[True][2] > 1000 and out[False][2] == 0
