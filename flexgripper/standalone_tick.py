@@ -147,5 +147,5 @@ def _sample_rows(dev, values, stamp, d) -> tuple:
     js.extend(values[:3 * n])
     x, y, qz, qw = point_pose(dev.rest_xy, values, n)
     mx, my, mqz, mqw = dev.measured.pose(d)
-    return (js, (sec, nanosec, x, y, 0.0, 0.0, 0.0, qz, qw),
-            (sec, nanosec, mx, my, 0.0, 0.0, 0.0, mqz, mqw))
+    return (js, array("d", (sec, nanosec, x, y, 0.0, 0.0, 0.0, qz, qw)),
+            array("d", (sec, nanosec, mx, my, 0.0, 0.0, 0.0, mqz, mqw)))

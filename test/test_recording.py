@@ -11,6 +11,7 @@ import sys
 import textwrap
 import time
 import tracemalloc
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -801,41 +802,54 @@ def test_rows_scattered_into_a_chunk_land_where_one_by_one_copies_put_them():
 
 def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
     """A topic's messages given as their layout's values (the in-process run's path) are
-    recorded as the messages themselves would be; a row of another length is refused,
-    naming its topic, and so is a write to a closed bag."""
+    recorded as the messages themselves would be, in the same chunks (rows as arrays are
+    added a call at a time, unless the chunk ends among them; as tuples, one by one); a
+    row of another length is refused, naming its topic, and so is a write to a closed
+    bag."""
     def pose(x):
         p = m.PoseStamped()
         p.header.frame_id, p.header.stamp.sec, p.pose.position.x = "base", 3, x
         p.pose.orientation.w = 1.0
         return p
 
-    paths = []
-    for rows in (False, True):
-        w = BagWriter(tmp_path / f"b{rows}", compression="none")
+    paths, n = [], 60
+    for rows in (False, "tuples", "arrays"):
+        w = BagWriter(tmp_path / f"b{rows}", compression="none", chunk_size=1024)
         w.add_topic("/a", m.PoseStamped)
         w.add_topic("/b", m.Float64)
         layout = w.learn("/a", pose(0.0))
         assert w.layout("/a") is layout and w.learn("/b", m.Float64()) is not None
         write = w.rows_writer(["/a", "/b"])
-        for k in range(5):
+        for k in range(n):
             x = 1e-6 * (k + 1)
             if rows:
-                write([layout.values(pose(x)), (2.0 * x,)], 10 + k, 10 + k)
+                got = [layout.values(pose(x)), (2.0 * x,)]
+                write([array("d", r) for r in got] if rows == "arrays" else got,
+                      10 + k, 10 + k)
             else:
                 f = m.Float64()
                 f.data = 2.0 * x
                 w.write("/a", pose(x), 10 + k)
                 w.write("/b", f, 10 + k)
+            assert w.message_count == 2 * (k + 1)
         if rows:                         # refused whole, before anything is written
             for bad, where in ((1.0, 2.0), "'/b'"), (("x",), "'/b'"), (None, "2 topic"):
-                with pytest.raises(InputError, match=where):
-                    write([layout.values(pose(0.0))] + ([bad] if bad else []), 20, 20)
+                for kind in (tuple, lambda r: array("d", r)):
+                    first = kind(layout.values(pose(0.0)))
+                    with pytest.raises(InputError, match=where):
+                        write([first] + ([kind(bad) if bad != ("x",) else bad]
+                                         if bad else []), 20, 20)
+            assert w.message_count == 2 * n
         w.close()
         if rows:
             with pytest.raises(InputError, match="closed"):
                 write([layout.values(pose(0.0)), (1.0,)], 20, 20)
         path = next((tmp_path / f"b{rows}").glob("*.mcap"))
         with open(path, "rb") as f:
-            paths.append([(c.topic, msg.log_time, msg.data)
-                          for _, c, msg in make_reader(f).iter_messages()])
-    assert paths[0] == paths[1] and len(paths[0]) == 10
+            reader = make_reader(f)
+            chunks = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
+                      for c in reader.get_summary().chunk_indexes]
+            paths.append((chunks, [(c.topic, msg.log_time, msg.data)
+                                   for _, c, msg in reader.iter_messages()]))
+    assert len(paths[0][0]) > 5                         # chunks that end inside a call
+    assert paths[0] == paths[1] == paths[2] and len(paths[0][1]) == 2 * n

@@ -308,14 +308,32 @@ class BagWriter:
             return None
         entries = [(t, channel, layout, len(layout.leaves)) for t, (_, channel, layout)
                    in zip(topics, fast)]
-        add, note = self._mcap.add_filled, self._note
+        add, note, mcap = self._mcap.add_filled, self._note, self._mcap
+        pairs = [(channel, layout) for _, channel, layout, _ in entries]
+        sizes = tuple(k for *_, k in entries)
+        size, counts = mcap.rows_size(layout for _, layout in pairs), self._counts
 
-        def write(rows, log_t: int, pub_t: int) -> None:
+        def one_by_one(rows, log_t: int, pub_t: int) -> None:
             self._check_open()
             rows = [_row(r, topic, k) for r, (topic, _, _, k) in _pairs(rows, entries)]
             log_t, pub_t = self._times(log_t, pub_t)
             for values, (topic, channel, layout, _) in zip(rows, entries):
                 note(topic, log_t, add(channel, layout, array.extend, values, log_t, pub_t))
+
+        def write(rows, log_t: int, pub_t: int) -> None:
+            # the usual sample: rows of the right lengths, times in order, a chunk that does
+            # not end among them -- all at once; anything else message by message
+            if self._closed or type(log_t) is not int or type(pub_t) is not int or \
+                    not (0 <= pub_t < 2**63) or self._start_ns is None or \
+                    not self._start_ns <= log_t < 2**63 or \
+                    tuple(map(len, rows)) != sizes or \
+                    not all(type(r) is array and r.typecode == "d" for r in rows) or \
+                    not mcap.add_rows(pairs, rows, size, log_t, pub_t):
+                return one_by_one(rows, log_t, pub_t)
+            for topic in topics:
+                counts[topic] += 1
+            if log_t > self._end_ns:
+                self._end_ns = log_t
         return write
 
     def layout(self, topic: str) -> Layout | None:

@@ -141,6 +141,35 @@ class McapStream:
         self._size += _MESSAGE_SIZE + layout.size
         return self._size >= self._chunk_size and self.end_chunk()
 
+    def rows_size(self, layouts) -> int:
+        """What messages of these layouts, one each, add to the chunk [B] (for
+        :meth:`add_rows`)."""
+        return sum(_MESSAGE_SIZE + layout.size for layout in layouts)
+
+    def add_rows(self, entries, rows, size: int, log_time: int, publish_time: int) -> bool:
+        """Messages of fixed-shape channels at one time, in order, as :meth:`add_filled`
+        adds them one by one: ``entries`` [(channel, layout)], ``rows`` their values
+        (array('d') of the layouts' lengths, checked by the caller), ``size`` what they add
+        (:meth:`rows_size`). False, and nothing added, when they would fill the chunk: the
+        caller then adds them one by one, so that the chunk ends where it would."""
+        end = self._size + size
+        if end >= self._chunk_size:
+            return False
+        n, chunk = self._n, self._rows
+        for (channel, layout), values in zip(entries, rows):
+            r = chunk.get(channel)
+            if r is None:
+                r = chunk[channel] = _Rows(layout)
+            elif r.layout is not layout:
+                raise ValueError(f"channel {channel}: one layout per channel")
+            r.values.extend(values)
+            r.order.append(n)
+            r.log.append(log_time)
+            r.publish.append(publish_time)
+            n += 1
+        self._n, self._size = n, end
+        return True
+
     def end_chunk(self) -> bool:
         """Write the chunk in progress and its message indexes (nothing if it is empty)."""
         if not self._n:
