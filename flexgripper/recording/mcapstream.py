@@ -39,7 +39,9 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 def _compressor(name: str):
     if name == "zstd":
         import zstandard
-        return zstandard.ZstdCompressor().compress
+        # level 1: what mcap's C++ writer (so rosbag2's MCAP storage) takes by default; it
+        # compresses a chunk of samples twice as fast as zstandard's default 3, 10 % larger
+        return zstandard.ZstdCompressor(level=1).compress
     if name == "lz4":
         import lz4.frame
         return lz4.frame.compress
