@@ -72,8 +72,9 @@ class Chain:
                                   [0.5 * v for v in self.span], self.q, self.top))
         # the step's weights (a, b, c, noise gain) of a first sample (settled on its value,
         # the noise at its stationary level) and of no time passed (the filter holds)
-        self._first, self._hold = [(0.0, 0.0, 1.0, 1.0)] * self.k, [(1.0, 0.0, 0.0, 0.0)] * self.k
-        self._weights = {}                # step length -> per channel (a, b, c, noise gain)
+        self._first = self._merged([(0.0, 0.0, 1.0, 1.0)] * self.k)
+        self._hold = self._merged([(1.0, 0.0, 0.0, 0.0)] * self.k)
+        self._weights = {}                # step length -> its _merged weights
         self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
         self._normals, self._next = [], 0
         self.reset()
@@ -86,7 +87,7 @@ class Chain:
     def reset(self) -> None:
         """Back to the first sample (the noise stream goes on)."""
         self.t = None
-        self.s = self.x = self.e = [0.0] * self.k
+        self._state = [(0.0, 0.0, 0.0)] * self.k     # per channel: response, x, noise
         self.history = deque(maxlen=self.latency + 1)
 
     def _normal(self) -> list:
@@ -95,11 +96,17 @@ class Chain:
         self._next += 1
         return self._normals[self._next - 1]
 
+    def _merged(self, weights) -> list:
+        """Per channel, its constants with a step's weights (a, b, c, noise gain m):
+        (bias, drift, half range, count, lowest count, top count, a, b, c, sigma m)."""
+        return [(b, dr, half, q, -top - 1, top, a, wb, wc, g * m)
+                for (b, dr, g, half, q, top), (a, wb, wc, m) in zip(self._channels, weights)]
+
     def _step_weights(self, dt: float) -> list:
         got = self._weights.get(dt)
         if got is None:
-            got = [_hold_weights(w * dt) + (math.sqrt(-math.expm1(-2 * w * dt)),)
-                   for w in self.w]
+            got = self._merged([_hold_weights(w * dt) + (math.sqrt(-math.expm1(-2 * w * dt)),)
+                                for w in self.w])
             if len(self._weights) > 64:   # a jittering clock: keep the cache small
                 self._weights.clear()
             self._weights[dt] = got
@@ -112,33 +119,31 @@ class Chain:
         W = self._first if self.t is None else \
             self._step_weights(t - self.t) if t > self.t else self._hold
         value = self._advance(t, truth, self._normal(), W)
-        self.history.append(value)
         if self.latency == 0:
             return value
         h = self.history
+        h.append(value)
         return [h[max(0, len(h) - 1 - L)][i] for i, L in enumerate(self._lat)]
 
     def _advance(self, t: float, truth, xi, W) -> list:
-        """The readings at t, from the last sample's state by the weights W: steps 1 to 4
-        of the module's list, channel by channel in one pass (what a sample costs)."""
-        s, x, e, value = [], [], [], []
-        out = self._out
-        for i, (v, (b, dr, g, half, q, top), (a, wb, wc, m), s0, x0, e0, n) in enumerate(zip(
-                truth, self._channels, W, self.s, self.x, self.e, xi)):
+        """The readings at t, from the last sample's state by the weights W (merged with
+        the channels' constants): steps 1 to 4 of the module's list, channel by channel in
+        one pass (what a sample costs)."""
+        state, value, out = [], [], self._out
+        for i, (v, (b, dr, half, q, lo, top, a, wb, wc, gm), (s0, x0, e0), n) in \
+                enumerate(zip(truth, W, self._state, xi)):
             xn = float(v) + b + dr * t
             sn = a * s0 + wb * x0 + wc * xn
-            en = a * e0 + g * m * n
+            en = a * e0 + gm * n
             y = sn + en
             if y > half or y < -half:
                 out[i] += 1
                 y = half if y > 0 else -half
             if q:
-                y = min(max(round(y / q), -top - 1), top) * q
-            s.append(sn)
-            x.append(xn)
-            e.append(en)
+                y = min(max(round(y / q), lo), top) * q
+            state.append((sn, xn, en))
             value.append(y)
-        self.t, self.s, self.x, self.e = t, s, x, e
+        self.t, self._state = t, state
         return value
 
     @property
