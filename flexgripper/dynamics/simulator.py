@@ -27,6 +27,9 @@ __all__ = ["Simulator", "Outputs", "CommandStatus", "CommandError", "Trajectory"
            "SCALAR_MODES"]
 
 
+_LISTED = (list, tuple, array.array)         # what the nodes' path hands over
+
+
 class CommandError(InputError):
     """A force command that was refused (the previous command stays in force)."""
 
@@ -124,7 +127,7 @@ class Simulator:
         NaN/inf or a wrong number of values raises :class:`CommandError` and keeps the last
         valid command; values beyond the actuator's limits are saturated and reported.
         """
-        if type(force) in (list, tuple, array.array):   # the nodes' path, no array work
+        if type(force) in _LISTED:                     # the nodes' path, no array work
             status = self._set_listed(force)
             if status is not None:
                 return status
@@ -162,19 +165,23 @@ class Simulator:
         self.z[self._m2:] = self.command
 
     def _checked_list(self, force):
-        """(requested, applied) lists of a list of finite numbers of the right length, the
-        applied within the limits, and None for anything else (the general path then refuses
-        it with its message): no array work."""
-        if type(force) not in (list, tuple, array.array) or len(force) != self.command.size:
+        """(requested, applied, saturated) lists of a list of finite numbers of the right
+        length, the applied within the limits, and None for anything else (the general path
+        then refuses it with its message): no array work, one pass."""
+        if type(force) not in _LISTED or len(force) != len(self._limit_pairs):
             return None
         try:
-            f = [float(x) for x in force]
+            f = list(map(float, force))
         except (TypeError, ValueError):
             return None
-        if not all(map(math.isfinite, f)):
-            return None
-        applied = [min(max(x, lo), hi) for x, (lo, hi) in zip(f, self._limit_pairs)]
-        return f, applied, [a != x for a, x in zip(applied, f)]
+        applied, saturated = [], []
+        for x, (lo, hi) in zip(f, self._limit_pairs):
+            if not math.isfinite(x):
+                return None
+            a = hi if x > hi else lo if x < lo else x
+            applied.append(a)
+            saturated.append(a != x)
+        return f, applied, saturated
 
     def _set_listed(self, force) -> CommandStatus | None:
         """set_force of a list of finite numbers of the right length (:meth:`_checked_list`);
