@@ -296,6 +296,39 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
         raise InputError([f"band: must be a fraction in (0, 1), got {band!r}"])
     reader = BagReader(path, progress=progress)
     summary = reader.summary()
+    roles, notes = _roles(summary, namespace, where)
+    meta = summary.run_metadata
+    model, model_note = _model(meta, mechanism, where)
+    ctrl_name, axis = _controlled(model)
+    rest = None
+    if model is not None:
+        rest = ControlledAxis.of(model.spec).rest
+        origin = {"source": f"rest position of {ctrl_name} in the model", "value": rest}
+    else:
+        origin = {"source": "the first point-C sample (the device assumed at rest)",
+                  "value": None}
+
+    p = _Pass(summary, roles, model, rest, origin, notes, float(step_window), float(band))
+    try:
+        cp = json.loads((meta or {}).get("controller_parameters") or "{}")
+        p.steps.initial = float(cp.get("initial_setpoint", 0.0))
+    except (TypeError, ValueError, AttributeError):
+        pass
+    grasp = GraspMetrics()
+    handlers, role_of, wanted, contacts = _dispatch(p, grasp, summary, roles)
+    read: dict = {}                # messages read per topic, against the index's counts
+    for m in reader.messages(wanted + contacts, fast=fast_decoders()):
+        read[m.topic] = read.get(m.topic, 0) + 1
+        handlers[role_of[m.topic]](m)
+    result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)
+    result.grasp = grasp.report()
+    if identify or resimulate:
+        grid_work(result, path, model, meta, identify, order, frequency_hint, resimulate)
+    return result
+
+
+def _roles(summary, namespace, where: str) -> tuple:
+    """(role -> topic, notes) of a recording's topics; InputError if none is flexgripper's."""
     roles, notes = find_topics(summary, namespace)
     if "point_c" not in roles and "force_command" not in roles:
         have = ", ".join(f"{t.name} ({t.type})" for t in summary.topics.values()) or "none"
@@ -312,34 +345,26 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
                and not is_contact_topic(t, summary.topics[t].type)]
     if unknown:
         notes.append(f"unknown topics, not analysed: {', '.join(unknown)}")
-    meta = summary.run_metadata
-    if mechanism is not None:
-        from ..mechanism import load_model
-        from ..paths import resolve_mechanism
+    return roles, notes
 
-        model, model_note = load_model(resolve_mechanism(mechanism)), f"given: {mechanism}"
-    else:
-        model, model_note = recorded_model(meta, where)
-    ctrl_name, axis = _controlled(model)
-    rest = None
-    if model is not None:
-        rest = ControlledAxis.of(model.spec).rest
-        origin = {"source": f"rest position of {ctrl_name} in the model", "value": rest}
-    else:
-        origin = {"source": "the first point-C sample (the device assumed at rest)",
-                  "value": None}
 
-    p = _Pass(summary, roles, model, rest, origin, notes, float(step_window), float(band))
-    try:
-        cp = json.loads((meta or {}).get("controller_parameters") or "{}")
-        p.steps.initial = float(cp.get("initial_setpoint", 0.0))
-    except (TypeError, ValueError, AttributeError):
-        pass
+def _model(meta, mechanism, where: str) -> tuple:
+    """(model or None, where it came from): the given mechanism, else the recorded one."""
+    if mechanism is None:
+        return recorded_model(meta, where)
+    from ..mechanism import load_model
+    from ..paths import resolve_mechanism
+
+    return load_model(resolve_mechanism(mechanism)), f"given: {mechanism}"
+
+
+def _dispatch(p, grasp, summary, roles) -> tuple:
+    """(handler per role, role per topic, the pass's topics, the grasp's topics): who
+    takes each message read."""
     handlers = {"point_c": p.point_c, "force_command": p.force_command,
                 "setpoint": p.setpoint, "diagnostics": p.diagnostics}
     wanted = [roles[r] for r in handlers if r in roles]
     role_of = {v: k for k, v in roles.items()}
-    grasp = GraspMetrics()
     contacts = [t.name for t in summary.topics.values() if is_contact_topic(t.name, t.type)]
     for name in contacts:
         role_of[name] = name
@@ -350,16 +375,7 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     for name in pulls:
         role_of[name] = name
         handlers[name] = lambda m: grasp.pull(m.msg)
-    contacts += pulls
-    read: dict = {}                # messages read per topic, against the index's counts
-    for m in reader.messages(wanted + contacts, fast=fast_decoders()):
-        read[m.topic] = read.get(m.topic, 0) + 1
-        handlers[role_of[m.topic]](m)
-    result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)
-    result.grasp = grasp.report()
-    if identify or resimulate:
-        grid_work(result, path, model, meta, identify, order, frequency_hint, resimulate)
-    return result
+    return handlers, role_of, wanted, contacts + pulls
 
 
 def _summary_dict(s) -> dict:
