@@ -800,6 +800,83 @@ def test_rows_scattered_into_a_chunk_land_where_one_by_one_copies_put_them():
         assert np.array_equal(got, want)
 
 
+def test_a_block_of_samples_is_the_messages_written_one_by_one(tmp_path):
+    """Samples given as blocks of their topics' values are recorded as their messages
+    written one by one: the same messages, the same chunks (ending after the same message,
+    among a block's too), the same metadata.yaml after each block; a last sample without
+    its last topics, other messages between the blocks. A block of another shape, a bad
+    time or a closed bag is refused before anything is written."""
+    def pose(x, sec):
+        p = m.PoseStamped()
+        p.header.frame_id, p.header.stamp.sec, p.pose.position.x = "base", sec, x
+        p.pose.orientation.w = 1.0
+        return p
+
+    def multi(values):
+        a = m.Float64MultiArray()
+        a.data = list(values)
+        return a
+
+    rng = np.random.default_rng(5)
+    plan = [(int(rng.integers(1, 40)), int(rng.integers(1, 3)) * (rng.random() < 0.3))
+            for _ in range(30)]           # samples, and topics the last one lacks
+    out = []
+    for blocks in (False, True):
+        w = BagWriter(tmp_path / str(blocks) / "bag", compression="none", chunk_size=1500)
+        topics = ["/a", "/b", "/c"]
+        for t, cls in zip(topics + ["/other"], (m.PoseStamped, m.Float64MultiArray,
+                                               m.PoseStamped, m.Float64)):
+            w.add_topic(t, cls)
+        la, lb = w.learn("/a", pose(0.0, 0)), w.learn("/b", multi([0.0, 0.0]))
+        w.learn("/c", pose(0.0, 0))
+        write, yamls, k, t_ns = w.block_writer(topics), [], 0, 10
+        for samples, lacks in plan:
+            count = 3 * samples - lacks
+            msgs, times = [], []
+            for i in range(-(-count // 3)):
+                k += 1
+                times.append(t_ns + 1000 * i)
+                msgs += [("/a", pose(1e-6 * k, k)), ("/b", multi([0.5 * k, -1.0 * k])),
+                         ("/c", pose(-1e-6 * k, k))]
+            msgs = msgs[:count]
+            t_ns = times[-1] + 1000
+            if blocks:
+                rows = [np.array([lay.values(msg) for topic, msg in msgs if topic == t],
+                                 dtype=float).reshape(-1, len(lay.leaves))
+                        for t, lay in zip(topics, (la, lb, la))]
+                write(rows, times, count)
+            else:
+                for i, (topic, msg) in enumerate(msgs):
+                    w.write(topic, msg, times[i // 3])
+            other = m.Float64()
+            other.data = float(k)
+            w.write("/other", other, t_ns)
+            yamls.append((tmp_path / str(blocks) / "bag" / "metadata.yaml").read_text())
+        if blocks:                               # refused whole, before anything is written
+            n, good = w.message_count, [np.zeros((1, len(la.leaves))),
+                                        np.zeros((1, len(lb.leaves))),
+                                        np.zeros((1, len(la.leaves)))]
+            for bad, where in (([good[0], good[1][:, :1], good[2]], "'/b'"),
+                               ([good[0], good[1], good[2].astype(np.float32)], "'/c'"),
+                               (good[:2], "3 topic"), (good, "times")):
+                with pytest.raises(InputError, match=where):
+                    write(bad, [1.5] if where == "times" else [t_ns], 3)
+            assert w.message_count == n
+        w.close()
+        if blocks:
+            with pytest.raises(InputError, match="closed"):
+                write(good, [t_ns], 3)
+        path = next((tmp_path / str(blocks) / "bag").glob("*.mcap"))
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            chunks = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
+                      for c in reader.get_summary().chunk_indexes]
+            out.append((yamls, chunks, [(c.topic, msg.log_time, msg.publish_time, msg.data)
+                                        for _, c, msg in reader.iter_messages()]))
+    assert len(out[0][1]) > 20                  # chunks that end inside the blocks
+    assert out[0] == out[1]
+
+
 def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
     """A topic's messages given as their layout's values (the in-process run's path) are
     recorded as the messages themselves would be, in the same chunks (rows as arrays are

@@ -21,7 +21,7 @@ complete chunk (:mod:`flexgripper.recording.reader` reads such a file; ``ros2 ba
 rebuilds its summary). The run's configuration goes into an MCAP Metadata record named
 ``flexgripper`` at the start of the file, so a run can be reproduced from the file alone.
 
-The jobs by module: this one (the folder, its lock, topics and writes), ``mcapstream`` (the
+The jobs by module: this one (topics and writes), ``folder`` (the bag's folder and its lock), ``mcapstream`` (the
 MCAP file, its chunks laid out a chunk at a time), ``layout`` (a fixed-shape message's bytes,
 learnt from the library), ``metadata`` (``metadata.yaml`` and the run configuration record).
 """
@@ -34,9 +34,12 @@ from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+
 from .. import __version__
 from ..errors import InputError, Problems
 from ..msgs import _class_of, message_class, to_cdr, type_hash
+from .folder import lock_folder, prepare_folder, unlock_folder
 from .layout import Layout
 from .mcapstream import COMPRESSIONS, McapStream
 from .metadata import (METADATA_VERSION, ROS_DISTRO, ROSBAG2_METADATA_NAME,  # noqa: F401
@@ -77,61 +80,6 @@ def _time_ns(value, where: str) -> int:
     return t
 
 
-def _prepare_folder(bag_dir: Path, overwrite: bool) -> None:
-    if bag_dir.exists() and not bag_dir.is_dir():
-        raise InputError("exists and is not a folder; a rosbag2 bag is a folder",
-                         where=str(bag_dir))
-    if bag_dir.is_dir():
-        entries = sorted(bag_dir.iterdir())
-        if entries and not overwrite:
-            raise InputError("folder exists and is not empty (a bag is already there?); "
-                             "choose a new folder or overwrite it (--overwrite)",
-                             where=str(bag_dir))
-        ours = [e for e in entries if e.is_file() and (
-            e.name in ("metadata.yaml", ".metadata.yaml.tmp") or e.suffix == ".mcap")]
-        others = [e.name for e in entries if e not in ours]
-        if others:
-            raise InputError("overwriting replaces a bag, but this folder also holds "
-                             f"{', '.join(others[:5])}; not deleting them", where=str(bag_dir))
-        for e in ours:
-            e.unlink()
-    bag_dir.mkdir(parents=True, exist_ok=True)
-
-
-def _lock_folder(bag_dir: Path):
-    """Hold an exclusive lock (flock, released by the system if the process dies) on
-    ``.NAME.lock`` beside the bag folder: one writer per bag. Returns (fd, path), or None
-    where flock does not exist."""
-    try:
-        import fcntl
-    except ImportError:                   # not POSIX: no lock
-        return None
-    lock = bag_dir.parent / f".{bag_dir.name}.lock"
-    bag_dir.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
-        os.close(fd)
-        raise InputError(f"a writer (pid {holder}) is already writing a bag into this folder "
-                         f"(lock {lock}); choose another folder or let it finish",
-                         where=str(bag_dir)) from None
-    os.ftruncate(fd, 0)
-    os.write(fd, str(os.getpid()).encode())
-    return fd, lock
-
-
-def _unlock_folder(held) -> None:
-    if held is not None:
-        fd, lock = held
-        try:
-            lock.unlink()
-        except OSError:
-            pass
-        os.close(fd)
-
-
 class BagWriter:
     """Records messages to a rosbag2 bag folder (MCAP storage), crash-tolerant.
 
@@ -168,11 +116,11 @@ class BagWriter:
         problems.raise_if_any()
 
         self.path = Path(bag_dir)
-        self._lock = _lock_folder(self.path)
+        self._lock = lock_folder(self.path)
         try:
-            _prepare_folder(self.path, overwrite)
+            prepare_folder(self.path, overwrite)
         except BaseException:
-            _unlock_folder(self._lock)
+            unlock_folder(self._lock)
             raise
         self.file_name = f"{self.path.resolve().name}_0.mcap"
         self.mcap_path = self.path / self.file_name
@@ -336,6 +284,54 @@ class BagWriter:
                 self._end_ns = log_t
         return write
 
+    def block_writer(self, topics):
+        """``write(blocks, times, count)`` of a block of samples, each sample a message on
+        each of ``topics`` in that order (the in-process run's samples, as numbers): message
+        i is on topics[i % M] at times[i // M] [ns] (its log and publish time), ``count``
+        messages (a last sample may lack its last topics), ``blocks[j]`` the values of
+        topic j's messages in :meth:`Layout.values` order, a C-ordered float64 array of a
+        row per message. Written as :meth:`write` would write them one by one, so the
+        chunks end after the same messages and ``metadata.yaml`` counts the same. None while
+        a topic's layout is not learnt. A closed bag raises, and so does a block of another
+        shape (InputError naming its topic) or a bad time, before anything is written."""
+        fast = [self._fast.get(t) for t in topics]
+        if None in fast:
+            return None
+        mcap, m = self._mcap, len(topics)
+        entries = [(channel, layout) for _, channel, layout in fast]
+        widths = [len(layout.leaves) for _, layout in entries]
+        sizes = np.array([mcap.rows_size([layout]) for _, layout in entries])
+
+        def write(blocks, times, count: int) -> None:
+            self._check_open()
+            ticks = -(-count // m)
+            _check_block(topics, widths, blocks, times, count)
+            cum = np.cumsum(np.tile(sizes, ticks)[:count])
+            first = 0
+            while first < count:
+                base = int(cum[first - 1]) if first else 0
+                end = int(np.searchsorted(cum, base + mcap.room(), side="left"))
+                stop = min(end + 1, count)        # the chunk ends after message ``end``
+                mcap.add_block(entries, blocks, times, first, stop, int(cum[stop - 1]) - base)
+                self._count_block(topics, times, first, stop)
+                if end < count:
+                    mcap.end_chunk()
+                    self._committed_now()
+                first = stop
+        return write
+
+    def _count_block(self, topics, times, first: int, stop: int) -> None:
+        """The counts and the time span of a block's messages first to stop - 1."""
+        m = len(topics)
+        for j, topic in enumerate(topics):
+            self._counts[topic] += -((j - stop) // m) + ((j - first) // m)
+        span = times[first // m:(stop - 1) // m + 1]
+        lo, hi = min(span), max(span)
+        if self._start_ns is None:
+            self._start_ns, self._end_ns = lo, hi
+        else:
+            self._start_ns, self._end_ns = min(self._start_ns, lo), max(self._end_ns, hi)
+
     def layout(self, topic: str) -> Layout | None:
         """The layout learnt from the topic's first message (None: not yet, or a message
         with no fixed layout)."""
@@ -393,7 +389,7 @@ class BagWriter:
         try:
             self._write_metadata_yaml()
         finally:
-            _unlock_folder(self._lock)
+            unlock_folder(self._lock)
             self._lock = None
 
     @property
@@ -449,6 +445,27 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
+
+
+def _check_block(topics, widths, blocks, times, count: int) -> None:
+    """InputError, naming the topic, for a block of samples of another shape; for times
+    that are not integer nanoseconds in [0, 2**63)."""
+    m = len(topics)
+    if not (isinstance(count, int) and count >= 0 and len(blocks) == m
+            and len(times) >= -(-count // m)):
+        raise InputError(f"a block of {len(blocks)} topic(s), {len(times)} time(s) and "
+                         f"{count!r} message(s), for {m} topic(s) ({', '.join(topics)})")
+    for j, (topic, block, width) in enumerate(zip(topics, blocks, widths)):
+        need = (-((j - count) // m), width)
+        if not (isinstance(block, np.ndarray) and block.dtype == np.float64 and
+                block.shape == need and block.flags.c_contiguous):
+            got = block.shape if isinstance(block, np.ndarray) else type(block).__name__
+            raise InputError(f"a block of {got}; {need[0]} message(s) of {width} value(s) "
+                             f"(float64, C order) are expected", where=f"topic {topic!r}")
+    span = times[:-(-count // m)]
+    if span and not (all(type(t) is int for t in span) and 0 <= min(span) and
+                     max(span) < 2**63):
+        raise InputError("must be integer nanoseconds in [0, 2**63)", where="times")
 
 
 def _pairs(rows, entries):
