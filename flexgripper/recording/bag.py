@@ -34,8 +34,6 @@ from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
-import numpy as np
-
 from .. import __version__
 from ..errors import InputError, Problems
 from ..msgs import _class_of, message_class, to_cdr, type_hash
@@ -284,54 +282,6 @@ class BagWriter:
                 self._end_ns = log_t
         return write
 
-    def block_writer(self, topics):
-        """``write(blocks, times, count)`` of a block of samples, each sample a message on
-        each of ``topics`` in that order (the in-process run's samples, as numbers): message
-        i is on topics[i % M] at times[i // M] [ns] (its log and publish time), ``count``
-        messages (a last sample may lack its last topics), ``blocks[j]`` the values of
-        topic j's messages in :meth:`Layout.values` order, a C-ordered float64 array of a
-        row per message. Written as :meth:`write` would write them one by one, so the
-        chunks end after the same messages and ``metadata.yaml`` counts the same. None while
-        a topic's layout is not learnt. A closed bag raises, and so does a block of another
-        shape (InputError naming its topic) or a bad time, before anything is written."""
-        fast = [self._fast.get(t) for t in topics]
-        if None in fast:
-            return None
-        mcap, m = self._mcap, len(topics)
-        entries = [(channel, layout) for _, channel, layout in fast]
-        widths = [len(layout.leaves) for _, layout in entries]
-        sizes = np.array([mcap.rows_size([layout]) for _, layout in entries])
-
-        def write(blocks, times, count: int) -> None:
-            self._check_open()
-            ticks = -(-count // m)
-            _check_block(topics, widths, blocks, times, count)
-            cum = np.cumsum(np.tile(sizes, ticks)[:count])
-            first = 0
-            while first < count:
-                base = int(cum[first - 1]) if first else 0
-                end = int(np.searchsorted(cum, base + mcap.room(), side="left"))
-                stop = min(end + 1, count)        # the chunk ends after message ``end``
-                mcap.add_block(entries, blocks, times, first, stop, int(cum[stop - 1]) - base)
-                self._count_block(topics, times, first, stop)
-                if end < count:
-                    mcap.end_chunk()
-                    self._committed_now()
-                first = stop
-        return write
-
-    def _count_block(self, topics, times, first: int, stop: int) -> None:
-        """The counts and the time span of a block's messages first to stop - 1."""
-        m = len(topics)
-        for j, topic in enumerate(topics):
-            self._counts[topic] += -((j - stop) // m) + ((j - first) // m)
-        span = times[first // m:(stop - 1) // m + 1]
-        lo, hi = min(span), max(span)
-        if self._start_ns is None:
-            self._start_ns, self._end_ns = lo, hi
-        else:
-            self._start_ns, self._end_ns = min(self._start_ns, lo), max(self._end_ns, hi)
-
     def layout(self, topic: str) -> Layout | None:
         """The layout learnt from the topic's first message (None: not yet, or a message
         with no fixed layout)."""
@@ -445,27 +395,6 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
-
-
-def _check_block(topics, widths, blocks, times, count: int) -> None:
-    """InputError, naming the topic, for a block of samples of another shape; for times
-    that are not integer nanoseconds in [0, 2**63)."""
-    m = len(topics)
-    if not (isinstance(count, int) and count >= 0 and len(blocks) == m
-            and len(times) >= -(-count // m)):
-        raise InputError(f"a block of {len(blocks)} topic(s), {len(times)} time(s) and "
-                         f"{count!r} message(s), for {m} topic(s) ({', '.join(topics)})")
-    for j, (topic, block, width) in enumerate(zip(topics, blocks, widths)):
-        need = (-((j - count) // m), width)
-        if not (isinstance(block, np.ndarray) and block.dtype == np.float64 and
-                block.shape == need and block.flags.c_contiguous):
-            got = block.shape if isinstance(block, np.ndarray) else type(block).__name__
-            raise InputError(f"a block of {got}; {need[0]} message(s) of {width} value(s) "
-                             f"(float64, C order) are expected", where=f"topic {topic!r}")
-    span = times[:-(-count // m)]
-    if span and not (all(type(t) is int for t in span) and 0 <= min(span) and
-                     max(span) < 2**63):
-        raise InputError("must be integer nanoseconds in [0, 2**63)", where="times")
 
 
 def _pairs(rows, entries):

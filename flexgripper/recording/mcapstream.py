@@ -172,35 +172,6 @@ class McapStream:
         self._n, self._size = n, end
         return True
 
-    def room(self) -> int:
-        """Bytes the chunk in progress takes before it is full (the message that reaches it
-        ends the chunk)."""
-        return self._chunk_size - self._size
-
-    def add_block(self, entries, blocks, times, first: int, stop: int, size: int) -> None:
-        """Messages ``first`` to ``stop - 1`` of a block of samples, in the chunk in
-        progress (the caller ends the chunk, as :meth:`add_filled` would after the one that
-        fills it). Message i of the block is topic i % M of sample i // M, M =
-        len(entries) [(channel, layout)]; ``blocks[j]`` the values of topic j's messages,
-        a C-ordered float64 array of a row per message; ``times`` [ns] of each sample, the
-        log and publish time of its messages; ``size`` what the messages add."""
-        m, n0, chunk = len(entries), self._n - first, self._rows
-        for j, ((channel, layout), block) in enumerate(zip(entries, blocks)):
-            k0, k1 = -((j - first) // m), -((j - stop) // m)   # its samples in the range
-            if k1 <= k0:
-                continue
-            r = chunk.get(channel)
-            if r is None:
-                r = chunk[channel] = _Rows(layout)
-            elif r.layout is not layout:
-                raise ValueError(f"channel {channel}: one layout per channel")
-            r.values.frombytes(block[k0:k1].tobytes())
-            r.order.extend(range(n0 + k0 * m + j, n0 + (k1 - 1) * m + j + 1, m))
-            r.log.extend(times[k0:k1])
-            r.publish.extend(times[k0:k1])
-        self._n += stop - first
-        self._size += size
-
     def end_chunk(self) -> bool:
         """Write the chunk in progress and its message indexes (nothing if it is empty)."""
         if not self._n:
