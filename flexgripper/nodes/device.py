@@ -299,7 +299,8 @@ class DeviceNode(CommandIntake):
             self.sim.step(dt)
         if z0 is not None:
             held.peak_stress_ratio, held.yielded = peak
-        self.added.step(self.sim.time - dt, dt, self.sim, placed, z0)
+        if self.added.stepping:
+            self.added.step(self.sim.time - dt, dt, self.sim, placed, z0)
         if self._creeping:
             self._creep(dt)
         self._window.cpu += _time.perf_counter() - c0

@@ -131,7 +131,7 @@ class CommandIntake:
             self.log("info", f"good command again after {self._bad_burst} malformed force "
                              f"commands in a row")
         self._bad_burst = 0
-        if True in list(status.saturated):
+        if True in status.saturated:
             self.saturation_events += 1
         return True
 
@@ -157,7 +157,7 @@ class CommandIntake:
     def _set_inputs(self, forces: list, saturated, through_driver: bool = True) -> None:
         """The engine's inputs from now: held, or reached through the driver's lag (which
         starts from the force applied now); a stack's creep is not the driver's."""
-        if through_driver:
+        if through_driver and self.added.lag is not None:
             self.added.retarget(forces, self.sim.command,
                                 self.grip is not None and self.sim.placed)
         self.sim.hold(forces, saturated)

@@ -40,6 +40,7 @@ class Superposed:
             self.thermal = ThermalDrift(model, params["temperature_step"],
                                         params["temperature_time_constant"])
         self.disturbed = self.floor is not None or self.thermal is not None
+        self.stepping = self.lag is not None or self.floor is not None   # (step() has work)
         self._stress_maps = {}            # step length -> (held forces', lag's) stacked maps
         self.clock = 0.0                  # the environment's time at the device's time 0
 
