@@ -802,54 +802,66 @@ def test_rows_scattered_into_a_chunk_land_where_one_by_one_copies_put_them():
 
 def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
     """A topic's messages given as their layout's values (the in-process run's path) are
-    recorded as the messages themselves would be, in the same chunks (rows as arrays are
-    added a call at a time, unless the chunk ends among them; as tuples, one by one); a
-    row of another length is refused, naming its topic, and so is a write to a closed
-    bag."""
+    recorded as the messages themselves would be, in the same chunks and with the same
+    metadata.yaml after every call: rows as arrays are added a call at a time, unless the
+    chunk ends among them (also exactly at a call's last message: 8 calls a chunk); as
+    tuples or a generator, one by one. A row of another length or of no numbers is
+    refused, naming its topic, and so is a write to a closed bag."""
     def pose(x):
         p = m.PoseStamped()
         p.header.frame_id, p.header.stamp.sec, p.pose.position.x = "base", 3, x
         p.pose.orientation.w = 1.0
         return p
 
-    paths, n = [], 60
-    for rows in (False, "tuples", "arrays"):
-        w = BagWriter(tmp_path / f"b{rows}", compression="none", chunk_size=1024)
-        w.add_topic("/a", m.PoseStamped)
-        w.add_topic("/b", m.Float64)
-        layout = w.learn("/a", pose(0.0))
-        assert w.layout("/a") is layout and w.learn("/b", m.Float64()) is not None
-        write = w.rows_writer(["/a", "/b"])
-        for k in range(n):
-            x = 1e-6 * (k + 1)
+    n = 60
+    for chunk in ("8 calls", 1024, 1400):
+        out = []
+        for rows in (False, "tuples", "arrays"):
+            path = tmp_path / str(chunk) / str(rows) / "bag"
+            w = BagWriter(path, compression="none", chunk_size=1024)
+            w.add_topic("/a", m.PoseStamped)
+            w.add_topic("/b", m.Float64)
+            layout = w.learn("/a", pose(0.0))
+            assert w.layout("/a") is layout and w.learn("/b", m.Float64()) is not None
+            call = w._mcap.rows_size([layout, w.layout("/b")])
+            w._mcap._chunk_size = 8 * call if chunk == "8 calls" else chunk
+            fast, add_rows = [], w._mcap.add_rows
+            w._mcap.add_rows = lambda *a: fast.append(1) or add_rows(*a)
+            write, yamls = w.rows_writer(["/a", "/b"]), []
+            for k in range(n):
+                x = 1e-6 * (k + 1)
+                if rows:
+                    got = [layout.values(pose(x)), (2.0 * x,)]
+                    write([array("d", r) for r in got] if rows == "arrays" else
+                          [got[0], (v for v in got[1])], 10 + k, 10 + k)
+                else:
+                    f = m.Float64()
+                    f.data = 2.0 * x
+                    w.write("/a", pose(x), 10 + k)
+                    w.write("/b", f, 10 + k)
+                assert w.message_count == 2 * (k + 1)
+                yamls.append((path / "metadata.yaml").read_text())
+            assert len(fast) > (n // 2 if rows == "arrays" else -1) and \
+                (rows == "arrays" or not fast)
+            if rows:                     # refused whole, before anything is written
+                for bad, where in ((1.0, 2.0), "'/b'"), (("x",), "'/b'"), (2.0, "'/b'"), \
+                        (None, "2 topic"):
+                    for kind in (tuple, lambda r: array("d", r)):
+                        first = kind(layout.values(pose(0.0)))
+                        last = [] if bad is None else [bad] if bad in (("x",), 2.0) else \
+                            [kind(bad)]
+                        with pytest.raises(InputError, match=where):
+                            write([first] + last, 20 + n, 20 + n)
+                assert w.message_count == 2 * n
+            w.close()
             if rows:
-                got = [layout.values(pose(x)), (2.0 * x,)]
-                write([array("d", r) for r in got] if rows == "arrays" else got,
-                      10 + k, 10 + k)
-            else:
-                f = m.Float64()
-                f.data = 2.0 * x
-                w.write("/a", pose(x), 10 + k)
-                w.write("/b", f, 10 + k)
-            assert w.message_count == 2 * (k + 1)
-        if rows:                         # refused whole, before anything is written
-            for bad, where in ((1.0, 2.0), "'/b'"), (("x",), "'/b'"), (None, "2 topic"):
-                for kind in (tuple, lambda r: array("d", r)):
-                    first = kind(layout.values(pose(0.0)))
-                    with pytest.raises(InputError, match=where):
-                        write([first] + ([kind(bad) if bad != ("x",) else bad]
-                                         if bad else []), 20, 20)
-            assert w.message_count == 2 * n
-        w.close()
-        if rows:
-            with pytest.raises(InputError, match="closed"):
-                write([layout.values(pose(0.0)), (1.0,)], 20, 20)
-        path = next((tmp_path / f"b{rows}").glob("*.mcap"))
-        with open(path, "rb") as f:
-            reader = make_reader(f)
-            chunks = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
-                      for c in reader.get_summary().chunk_indexes]
-            paths.append((chunks, [(c.topic, msg.log_time, msg.data)
-                                   for _, c, msg in reader.iter_messages()]))
-    assert len(paths[0][0]) > 5                         # chunks that end inside a call
-    assert paths[0] == paths[1] == paths[2] and len(paths[0][1]) == 2 * n
+                with pytest.raises(InputError, match="closed"):
+                    write([layout.values(pose(0.0)), (1.0,)], 20, 20)
+            with open(next(path.glob("*.mcap")), "rb") as f:
+                reader = make_reader(f)
+                chunks = [(c.message_start_time, c.message_end_time, c.uncompressed_size)
+                          for c in reader.get_summary().chunk_indexes]
+                out.append((yamls, chunks, [(c.topic, msg.log_time, msg.data)
+                                            for _, c, msg in reader.iter_messages()]))
+        assert len(out[0][1]) > 5                       # chunks that end inside a call
+        assert out[0] == out[1] == out[2] and len(out[0][2]) == 2 * n

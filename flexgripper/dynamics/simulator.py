@@ -189,11 +189,11 @@ class Simulator:
         listed = self._checked_list(force)
         if listed is None:
             return None
-        f, applied, _ = listed
+        f, applied, saturated = listed
         # new arrays each call, never changed in place: the status may share them; the
-        # usual command, within the limits, needs no comparison value by value
+        # usual command, within the limits, is all False
         self.saturated = (np.zeros(len(f), dtype=bool) if applied == f else
-                          np.array([a != x for a, x in zip(applied, f)]))
+                          np.array(saturated, dtype=bool))
         self.command = np.array(applied)
         self.z[self._m2:] = applied
         return CommandStatus(f, self.command, self.saturated)

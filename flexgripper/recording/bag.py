@@ -21,9 +21,10 @@ complete chunk (:mod:`flexgripper.recording.reader` reads such a file; ``ros2 ba
 rebuilds its summary). The run's configuration goes into an MCAP Metadata record named
 ``flexgripper`` at the start of the file, so a run can be reproduced from the file alone.
 
-The jobs by module: this one (topics and writes), ``folder`` (the bag's folder and its lock), ``mcapstream`` (the
-MCAP file, its chunks laid out a chunk at a time), ``layout`` (a fixed-shape message's bytes,
-learnt from the library), ``metadata`` (``metadata.yaml`` and the run configuration record).
+The jobs by module: this one (topics and writes), ``folder`` (the bag's folder and its
+lock), ``mcapstream`` (the MCAP file, its chunks laid out a chunk at a time), ``layout`` (a
+fixed-shape message's bytes, learnt from the library), ``metadata`` (``metadata.yaml`` and
+the run configuration record).
 """
 
 from __future__ import annotations
@@ -256,7 +257,7 @@ class BagWriter:
                    in zip(topics, fast)]
         add, note, mcap = self._mcap.add_filled, self._note, self._mcap
         pairs = [(channel, layout) for _, channel, layout, _ in entries]
-        sizes = tuple(k for *_, k in entries)
+        names, sizes = [t for t, *_ in entries], tuple(k for *_, k in entries)
         size, counts = mcap.rows_size(layout for _, layout in pairs), self._counts
 
         def one_by_one(rows, log_t: int, pub_t: int) -> None:
@@ -271,12 +272,13 @@ class BagWriter:
             # not end among them -- all at once; anything else message by message
             if self._closed or type(log_t) is not int or type(pub_t) is not int or \
                     not (0 <= pub_t < 2**63) or self._start_ns is None or \
-                    not self._start_ns <= log_t < 2**63 or \
-                    tuple(map(len, rows)) != sizes or \
+                    not self._start_ns <= log_t < 2**63 or not sizes or \
+                    type(rows) not in (list, tuple) or len(rows) != len(sizes) or \
                     not all(type(r) is array and r.typecode == "d" for r in rows) or \
+                    tuple(map(len, rows)) != sizes or \
                     not mcap.add_rows(pairs, rows, size, log_t, pub_t):
                 return one_by_one(rows, log_t, pub_t)
-            for topic in topics:
+            for topic in names:
                 counts[topic] += 1
             if log_t > self._end_ns:
                 self._end_ns = log_t
