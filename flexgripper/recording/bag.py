@@ -258,6 +258,7 @@ class BagWriter:
         add, note, mcap = self._mcap.add_filled, self._note, self._mcap
         pairs = [(channel, layout) for _, channel, layout, _ in entries]
         names, sizes = [t for t, *_ in entries], tuple(k for *_, k in entries)
+        codes = ["d"] * len(entries)
         size, counts = mcap.rows_size(layout for _, layout in pairs), self._counts
 
         def one_by_one(rows, log_t: int, pub_t: int) -> None:
@@ -274,8 +275,8 @@ class BagWriter:
                     not (0 <= pub_t < 2**63) or self._start_ns is None or \
                     not self._start_ns <= log_t < 2**63 or not sizes or \
                     type(rows) not in (list, tuple) or len(rows) != len(sizes) or \
-                    not all(type(r) is array and r.typecode == "d" for r in rows) or \
-                    tuple(map(len, rows)) != sizes or \
+                    not set(map(type, rows)) <= _ARRAY or \
+                    [r.typecode for r in rows] != codes or tuple(map(len, rows)) != sizes or \
                     not mcap.add_rows(pairs, rows, size, log_t, pub_t):
                 return one_by_one(rows, log_t, pub_t)
             for topic in names:
@@ -397,6 +398,9 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
+
+
+_ARRAY = {array}                     # a row's type on the fast path (array('d'))
 
 
 def _pairs(rows, entries):

@@ -90,11 +90,10 @@ class Chain:
         self._state = [(0.0, 0.0, 0.0)] * self.k     # per channel: response, x, noise
         self.history = deque(maxlen=self.latency + 1)
 
-    def _normal(self) -> list:
-        if self._next == len(self._normals):
-            self._normals, self._next = self.rng.standard_normal((_BLOCK, self.k)).tolist(), 0
-        self._next += 1
-        return self._normals[self._next - 1]
+    def _normal_block(self) -> None:
+        """The next block of the noise's standard normals (the stream in blocks: a draw per
+        sample costs a microsecond)."""
+        self._normals, self._next = self.rng.standard_normal((_BLOCK, self.k)).tolist(), 0
 
     def _merged(self, weights) -> list:
         """Per channel, its constants with a step's weights (a, b, c, noise gain m):
@@ -116,9 +115,16 @@ class Chain:
         """The channels' readings at time t [s] of the quantities ``truth`` (k values)."""
         if self.ideal:
             return [float(v) for v in truth]
-        W = self._first if self.t is None else \
-            self._step_weights(t - self.t) if t > self.t else self._hold
-        value = self._advance(t, truth, self._normal(), W)
+        if self.t is None:
+            W = self._first
+        elif t > self.t:                  # (the step's weights, cached by its length)
+            W = self._weights.get(t - self.t) or self._step_weights(t - self.t)
+        else:
+            W = self._hold
+        if self._next == len(self._normals):
+            self._normal_block()
+        self._next += 1
+        value = self._advance(t, truth, self._normals[self._next - 1], W)
         if self.latency == 0:
             return value
         h = self.history
