@@ -230,7 +230,8 @@ class Simulator:
             self._last_dt = dt
             peak = self._step_new_length(dt)
         self.time += dt
-        self._note_peak(peak)
+        if peak > self.peak_stress_ratio:
+            self._note_peak(peak)
 
     def prepare(self, dt: float) -> None:
         """Cache the transition and intra-step stress maps of a step of dt [s] (what a

@@ -285,8 +285,9 @@ class DeviceNode(CommandIntake):
         c0 = _time.perf_counter()
         placed = self.grip is not None and self.sim.placed
         z0 = None
-        if self.added.lagging(placed):    # the stress is the sum's: the held forces' alone
-            z0 = self.sim.z.copy()        # is not what the mechanism feels
+        if self.added.lag is not None and self.added.lagging(placed):
+            z0 = self.sim.z.copy()        # the stress is the sum's: the held forces' alone
+            # is not what the mechanism feels
             held = self.sim.sim if self.grip is not None else self.sim
             peak = (held.peak_stress_ratio, held.yielded)
         try:
@@ -340,7 +341,8 @@ class DeviceNode(CommandIntake):
         joints' positions, velocities and efforts, then point C's displacement x, y, theta),
         kept with its stamp (sec, nanosec) for the messages; a stack's overload is counted
         here."""
-        v = self._state_map @ self.added.state(self.sim.z)
+        z = self.sim.z
+        v = self._state_map @ (z if self.added.lag is None else self.added.state(z))
         if self.added.disturbed:
             v = v + self.added.disturbance(self.sim.time, self._state_map.shape[0])
         if self.grip is not None and self.sim.placed and self.sim.lam.any():

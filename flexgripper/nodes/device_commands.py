@@ -107,7 +107,8 @@ class CommandIntake:
         return forces
 
     def _arrived(self, now_ns: int | None) -> None:
-        if now_ns is not None and not self.fixed and self.gate is None:
+        if now_ns is not None and not self.fixed and self.gate is None and \
+                now_ns != self._last_now:          # (at the same instant: nothing to do)
             self._advance_to(now_ns)
 
     def _apply(self, forces) -> bool:
