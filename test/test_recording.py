@@ -863,5 +863,5 @@ def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
                           for c in reader.get_summary().chunk_indexes]
                 out.append((yamls, chunks, [(c.topic, msg.log_time, msg.data)
                                             for _, c, msg in reader.iter_messages()]))
-        assert len(out[0][1]) > 5                       # chunks that end inside a call
+        assert len(out[0][1]) > 5                       # (chunks enough to tell)
         assert out[0] == out[1] == out[2] and len(out[0][2]) == 2 * n
