@@ -90,21 +90,26 @@ class RunLog:
             else:
                 merged.append([a, b])
         self._starts, self._ends = [a for a, _ in merged], [b for _, b in merged]
+        # the window the last time kept was in (all of time when everything is kept)
+        self._in = (-math.inf, math.inf) if self.keep is None else (math.inf, -math.inf)
 
     def kept(self, t: float) -> bool:
         if self.keep is None:
             return True
         i = bisect.bisect_right(self._starts, t) - 1
-        return i >= 0 and t <= self._ends[i]
+        if i >= 0 and t <= self._ends[i]:
+            self._in = (self._starts[i], self._ends[i])
+            return True
+        return False
 
     def sample(self, t: float, y: float) -> None:
         self.y_picture.add(t, y)
-        if self.kept(t):
+        if self._in[0] <= t <= self._in[1] or self.kept(t):   # (the window of the last)
             self.t.append(t)
             self.y.append(y)
 
     def measured(self, t: float, y: float) -> None:
-        if self.kept(t):
+        if self._in[0] <= t <= self._in[1] or self.kept(t):
             self.tm.append(t)
             self.ym.append(y)
 
@@ -120,7 +125,7 @@ class RunLog:
             self.peak_force = list(values)
         else:
             _raise_to(self.peak_force, values)
-        if self.kept(t):
+        if self._in[0] <= t <= self._in[1] or self.kept(t):
             self.cmd_t.append(t)
             self.cmd.extend(values)
 

@@ -34,7 +34,11 @@ class Envelope:
         # the bin being filled is kept in plain floats (a numpy element costs 0.1 us a touch)
         self.count += 1
         if self._open >= self.width:           # full: into the arrays, merged when full
-            self._store()
+            b = self._stored
+            self._t[b], self._lo[b], self._hi[b] = self._ot, self._olo, self._ohi
+            self._sum[b], self._n[b] = self._osum, self._open
+            self._stored = b + 1
+            self._open = 0
             if self._stored == self.capacity:
                 self._merge()
         if not self._open:
@@ -51,13 +55,6 @@ class Envelope:
     def bins(self) -> int:
         """Bins so far, the one being filled included (at most ``capacity``)."""
         return self._stored + (self._open > 0)
-
-    def _store(self) -> None:
-        b = self._stored
-        self._t[b], self._lo[b], self._hi[b] = self._ot, self._olo, self._ohi
-        self._sum[b], self._n[b] = self._osum, self._open
-        self._stored += 1
-        self._open = 0
 
     def _merge(self) -> None:
         h = self._stored // 2

@@ -52,6 +52,7 @@ class ContactSimulator:
         self.sim, self.jaws = sim, tuple(jaws)
         self.material, self.plate = material, plate_thickness
         self.cm = None
+        self.placed = False               # an object between the jaws (cm is its model)
         self.peak_grip = 0.0
 
     # the simulator's own interface, passed through ---------------------------------
@@ -161,6 +162,7 @@ class ContactSimulator:
     def _start(self, obj, holder: bool) -> None:
         self.obj, self._holder_given = obj, holder
         self.cm = self._model(obj)
+        self.placed = True
         self.x_obj = np.zeros(4)                          # s, r
         self.pull = np.zeros(2)
         self.anchors = np.zeros(self.cm.J)
@@ -177,7 +179,7 @@ class ContactSimulator:
 
     def remove(self) -> None:
         """Take the object away (its forces vanish with it)."""
-        self.cm = None
+        self.cm, self.placed = None, False
 
     def release(self) -> None:
         """The holder lets go: the object is held by the jaws alone (or falls free)."""
@@ -196,10 +198,6 @@ class ContactSimulator:
     def _require(self) -> None:
         if self.cm is None:
             raise InputError(["object: no object is placed (place one first)"])
-
-    @property
-    def placed(self) -> bool:
-        return self.cm is not None
 
     # state --------------------------------------------------------------------------
     def _x_now(self, cm) -> np.ndarray:
