@@ -286,8 +286,8 @@ class DeviceNode(CommandIntake):
         placed = self.grip is not None and self.sim.placed
         z0 = None
         if self.added.lag is not None and self.added.lagging(placed):
-            z0 = self.sim.z.copy()        # the stress is the sum's: the held forces' alone
-            # is not what the mechanism feels
+            # the stress is the sum's: the held forces' alone is not what the mechanism feels
+            z0 = self.sim.z.copy()
             held = self.sim.sim if self.grip is not None else self.sim
             peak = (held.peak_stress_ratio, held.yielded)
         try:

@@ -274,8 +274,7 @@ class BagWriter:
             if self._closed or type(log_t) is not int or type(pub_t) is not int or \
                     not (0 <= pub_t < 2**63) or self._start_ns is None or \
                     not self._start_ns <= log_t < 2**63 or not sizes or \
-                    type(rows) not in (list, tuple) or len(rows) != len(sizes) or \
-                    not set(map(type, rows)) <= _ARRAY or \
+                    type(rows) not in (list, tuple) or not set(map(type, rows)) <= _ARRAY or \
                     [r.typecode for r in rows] != codes or tuple(map(len, rows)) != sizes or \
                     not mcap.add_rows(pairs, rows, size, log_t, pub_t):
                 return one_by_one(rows, log_t, pub_t)

@@ -102,13 +102,12 @@ class Chain:
                 for (b, dr, g, half, q, top), (a, wb, wc, m) in zip(self._channels, weights)]
 
     def _step_weights(self, dt: float) -> list:
-        got = self._weights.get(dt)
-        if got is None:
-            got = self._merged([_hold_weights(w * dt) + (math.sqrt(-math.expm1(-2 * w * dt)),)
-                                for w in self.w])
-            if len(self._weights) > 64:   # a jittering clock: keep the cache small
-                self._weights.clear()
-            self._weights[dt] = got
+        """The merged weights of a step of dt not in the cache, cached."""
+        got = self._merged([_hold_weights(w * dt) + (math.sqrt(-math.expm1(-2 * w * dt)),)
+                            for w in self.w])
+        if len(self._weights) > 64:       # a jittering clock: keep the cache small
+            self._weights.clear()
+        self._weights[dt] = got
         return got
 
     def read(self, t: float, truth) -> list:
