@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from flexgripper import msgs
-from flexgripper.cli.grasp import OPEN_GAP, PULL, run_grasp
+from flexgripper.cli.grasp import OPEN_GAP, PULL, PULL_FRACTION, run_grasp
 from flexgripper.contact import PRESETS
 from flexgripper.nodes.grasp import GAP_TOLERANCE
 from flexgripper.nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
@@ -180,8 +180,10 @@ def _trace(s):
 def test_bead_grasp_meets_the_bars(grasps):
     """The glass bead at 1 mN: overshoot <= 10 % (measured 1.8 %), 2 % settling <= 20 ms
     (17 ms), steady error <= 1 % (6e-7), hinge stress and contact pressure below yield
-    (0.16, 0.70), and no slip under half the friction limit (2.9 nm, 53 % of the friction
-    used)."""
+    (0.16, 0.70), and no slip under half the friction limit (2.9 nm). The pull, shared by
+    the two jaws, uses half of the friction (53 %: the grip stands a little below 1 mN); the
+    impact's one-jaw bounces before it, which may pass the limit for an instant (2.3 on some
+    machines: the ~1e5 events follow the last bits of the BLAS), are not the pull's."""
     m, _ = grasps["bead"]
     assert m["object"] == "bead" and m["grip_force"] == pytest.approx(1e-3)
     assert m["overshoot"] <= 0.10
@@ -192,7 +194,7 @@ def test_bead_grasp_meets_the_bars(grasps):
     assert not m["crushed"]
     assert m["pull"] == pytest.approx(0.5 * 2 * PRESETS["bead"]["friction"] * 1e-3)
     assert m["slip"] < 1e-8
-    assert m["friction_used"] < 1.0
+    assert m["friction_used"] == pytest.approx(PULL_FRACTION, rel=0.15)
     assert m["events"] > 1000                      # the impact really was resolved
 
 

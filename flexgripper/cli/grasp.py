@@ -82,6 +82,7 @@ def _schedule(run, obj_name: str, grip: float, trace: GraspTrace, marks: dict):
                 state["stage"] = "holding"
         elif stage == "holding" and t >= marks["stalled"] + HOLD:
             limit = 2.0 * sim.cm.obj.friction * grip
+            sim.restart_peak_friction()         # the pull's share, not the impact's
             _pull(run, PULL_FRACTION * limit)
             marks["pull"], marks["pull_force"] = t, PULL_FRACTION * limit
             marks["y_before_pull"] = st.position[1]

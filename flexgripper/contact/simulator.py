@@ -186,6 +186,12 @@ class ContactSimulator:
         self._require()
         self.holder = False
 
+    def restart_peak_friction(self) -> None:
+        """The friction share's peak from this instant on (it starts at the share now): a
+        pull is judged on its own share, not on an impact's one-jaw bounces before it."""
+        self._require()
+        self.peak_friction = self.friction_used
+
     def set_pull(self, force) -> None:
         """An external force on the object [N] (x, y), held until changed."""
         self._require()
