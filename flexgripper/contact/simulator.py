@@ -5,6 +5,8 @@ the engine simulator's own (:class:`~flexgripper.dynamics.Simulator`), bit for b
 step runs through the pieces of the piecewise-linear system (:mod:`.system`): each piece in
 closed form, every event (touch, parting, a Hertz grid crossing, stick to slip and back)
 located inside the step (:mod:`.events`) and the step continued from it in the next piece.
+The peaks inside a piece (the impact, the hinges' stress) are searched where a bound
+allows a new one (:mod:`.peaks`).
 Any step length stays exact, and nothing passes through the object.
 
 Reported per jaw: the normal and tangential force on the object [N], the penetration [m],
@@ -14,13 +16,13 @@ each touch (the impact); crush of the object and onset of yield at the jaw's sur
 
 from __future__ import annotations
 
-import math
 import numpy as np
 
 from ..errors import InputError
 from .events import earliest_zero
 from .law import normal_law
 from .objects import ObjectSpec, placed
+from .peaks import PEAK_TOLERANCE, piece_peaks
 from .state import ContactState, JawContact, contact_state, friction_share, penetrations
 from .system import ContactModel, PairMode
 
@@ -29,16 +31,6 @@ __all__ = ["ContactSimulator", "JawContact", "ContactState"]
 #: events allowed in one step before it is refused as chattering
 MAX_EVENTS = 20000
 _PROBE = 1e-12                          # [s] after an event: which way a zero goes
-#: the peak stress and the impact force are resolved to this fraction (a grip at rest
-#: sits on its own peak)
-PEAK_TOLERANCE = 1e-6
-
-
-def _instants(lam, T: float) -> int:
-    """Instants to sample a piece of length T at: 8 per period of its fastest mode, 2 to
-    64."""
-    f = float(np.abs(lam).max()) / (2.0 * math.pi) if lam.size else 0.0
-    return int(min(64, max(2, math.ceil(8.0 * T * f))))
 
 
 class ContactSimulator:
@@ -303,7 +295,8 @@ class ContactSimulator:
             resp = piece.response(x, u)
             hit = self._first_event(piece, resp, dt - t)
             end = dt - t if hit is None else hit[0]
-            peak = max(peak, self._peaks(piece, resp, end, n_inst, dt))
+            peak = max(peak, piece_peaks(piece, resp, end, n_inst, dt,
+                                         self.sim.peak_stress_ratio, self.impact))
             x = resp.state(end)
             self.lam = piece.Lx @ x + piece.Lu @ u
             t += end
@@ -377,49 +370,6 @@ class ContactSimulator:
         self.anchors = anchors
         return self._u(cm, self.pull, anchors)
 
-    def _impact_peak(self, piece, resp, T: float) -> None:
-        """Raise each jaw's peak normal force to its maximum over (0, T] of the piece, where
-        its bound passes the peak so far: 64 instants, then golden-section refinement of the
-        largest (a 36 us impact inside a 0.1 ms step is found)."""
-        if T <= 0:
-            return
-        Nu = piece.Lu[0::2] @ resp.u
-        NW = piece.Lx[0::2] @ resp.W
-        NP = [piece.Lx[0::2] @ P for P in (resp.P0, resp.P1, resp.P2)]
-
-        def N(t):
-            t = np.atleast_1d(t)
-            return (NP[0][:, None] + np.outer(NP[1], t) + np.outer(NP[2], t * t)
-                    + Nu[:, None] + (NW @ np.exp(np.outer(resp.lam, t))).real)
-
-        bound = N(0.0)[:, 0] + np.abs(NW).sum(axis=1) + np.abs(NP[1]) * T + np.abs(NP[2]) * T * T
-        todo = np.flatnonzero(bound > self.impact * (1.0 + PEAK_TOLERANCE))
-        if not todo.size:
-            return
-        n = _instants(resp.lam, T)
-        ts = np.linspace(0.0, T, n + 1)[1:]
-        vals = N(ts)
-        g = (math.sqrt(5.0) - 1.0) / 2.0
-        h = T / n
-        for k in todo:
-            i = int(vals[k].argmax())
-            top = float(vals[k, i])
-            self.impact[k] = max(self.impact[k], top)
-            if i == n - 1 or top <= self.impact[k] * 0.99:
-                continue         # rising to the end of the piece, or below the peak so far
-            a, b = max(0.0, ts[i] - h), min(T, ts[i] + h)
-
-            def Nk(t, k=k):
-                return float(N(t)[k, 0])
-
-            for _ in range(30):                    # golden section on the local maximum
-                c, d = b - g * (b - a), a + g * (b - a)
-                if Nk(c) > Nk(d):
-                    b = d
-                else:
-                    a = c
-            self.impact[k] = max(self.impact[k], Nk(0.5 * (a + b)))
-
     def _anchors_for(self, modes: tuple, x, u, lam) -> np.ndarray:
         """Stick anchors that keep each sticking jaw's tangential force what it was at the
         event (zero for a jaw that just touched), solved in the new piece: its forces
@@ -440,18 +390,6 @@ class ContactSimulator:
         base = piece.Lx[rows] @ x + piece.Lu[rows] @ u0
         anchors[stick] = np.linalg.solve(piece.Lu[np.ix_(rows, cols)], target - base)
         return anchors
-
-    def _peaks(self, piece, resp, T: float, n_inst: int, dt: float) -> float:
-        """The peak stress ratio over (0, T] of a piece (at the instants the engine checks,
-        where the bound could pass the peak so far), and the jaws' peak normal forces."""
-        n = max(1, min(int(math.ceil(n_inst * T / dt)), _instants(resp.lam, T)))
-        X = resp.states(T * np.arange(1, n + 1) / n)
-        self._impact_peak(piece, resp, T)
-        bound = float(np.abs(piece.S_x @ resp.P0 + piece.S_u @ resp.u).max()) + float(
-            piece.stress_weight @ np.abs(resp.a))
-        if bound <= self.sim.peak_stress_ratio:
-            return 0.0
-        return float(np.abs(piece.S_x @ X + (piece.S_u @ resp.u)[:, None]).max())
 
     def _note_contact(self, lam, x, u) -> None:
         """The peaks, crush and slip that the contact forces now mean (in floats: this runs
