@@ -45,7 +45,7 @@ class Material:
             value = getattr(self, field)
             try:
                 value = float(value)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 problems.append(f"{field}: must be a number, got {value!r}")
                 continue
             if not math.isfinite(value):
@@ -59,7 +59,7 @@ class Material:
         if alpha is not None:                   # (a string such as 23e-6: YAML 1.1's)
             try:
                 value = None if isinstance(alpha, bool) else float(alpha)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 value = None
             if value is None or not 0.0 <= value < 1e-3:
                 problems.append(f"thermal_expansion: must be a number in [0, 1e-3) [1/K], got "

@@ -39,7 +39,7 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
         return None
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         p.add(path, f"must be a number, got {value!r}")
         return None
     if not math.isfinite(v):

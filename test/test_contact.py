@@ -445,6 +445,8 @@ def test_one_long_step_equals_ten_short_ones_in_contact(gripped):
     ({"law": "linear", "stiffness": -1}, "stiffness"),
     ({"preset": "pebble"}, "preset"),
     ({"shape": "box", "size": [1e-4, 1e-4], "law": "hertz", "youngs_modulus": 1e9}, "law"),
+    ({"preset": "bead", "size": [1e-4, 1e-4]}, "size"),      # a sphere's is its diameter
+    ({"preset": "bead", "mass": 10**400}, "mass"),           # past a float's range
 ])
 def test_bad_objects_are_refused_with_their_field(fields, field):
     """Every problem of an object is reported under its field, under 'object'."""

@@ -163,17 +163,19 @@ def _replay(eng, F):
 def test_bad_commands_keep_the_last_valid_one(model):
     sim = Engine.build(model).new()
     sim.set_force([0.1])
-    for bad in ([float("nan")], [float("inf")], [0.1, 0.2], "strong", []):
-        with pytest.raises(CommandError):
+    for bad in ([float("nan")], [float("inf")], [0.1, 0.2], "strong", [], [10**400]):
+        with pytest.raises(CommandError, match="^force: "):
             sim.set_force(bad)
         assert sim.command.tolist() == [0.1]
-    assert sim.refused == 5
+    assert sim.refused == 6
     st = sim.set_force([0.7])                 # above the actuator's 0.5 N
     assert st.saturated.tolist() == [True] and sim.command.tolist() == [0.5]
     st = sim.set_force([-1.0])                # a stack does not pull
     assert sim.command.tolist() == [0.0]
     with pytest.raises(CommandError, match="forces\\[2\\]"):
         sim.run([[0.1], [0.1], [np.nan]], 1e-4)
+    with pytest.raises(CommandError, match="^forces: must be finite"):
+        sim.run([[0.1], [10**400]], 1e-4)
     assert sim.time == 0.0                    # nothing was simulated
 
 

@@ -43,7 +43,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 WILD = st.one_of(
     st.none(), st.booleans(), st.integers(-10**9, 10**9),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.sampled_from([0.0, -1.0, 1e-300, 1e300, 5e-4, 1e-9, 1e9]),
+    st.sampled_from([0.0, -1.0, 1e-300, 1e300, 5e-4, 1e-9, 1e9, 10**400]),  # (past a float)
     st.text(max_size=8), st.lists(st.floats(-1e-2, 1e-2), max_size=4),
     st.dictionaries(st.text(max_size=4), st.integers(), max_size=2))
 

@@ -118,7 +118,7 @@ class BetweenSamples:
             try:
                 f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
                                         else np.ravel(force))]
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 return
         k = _ns(t)
         if len(f) != self._na or not all(map(math.isfinite, f)) or k >= self._end_ns:

@@ -160,6 +160,8 @@ def parse_object(value, where: str = "object") -> ObjectSpec:
             h = number(p, "size[1]", s[1], positive=True)
             size, diameter = (w, h), w
     else:
+        if value.get("size") is not None:            # (it would be ignored)
+            p.add("size", f"a {shape} takes diameter: [m]; size: [width, height] is a box's")
         diameter = number(p, "diameter", data.get("diameter"), positive=True)
         size = (diameter, diameter)
     length = _positive_or_none(p, "length", data.get("length"))
@@ -167,7 +169,7 @@ def parse_object(value, where: str = "object") -> ObjectSpec:
     if data.get("position") is not None:
         try:
             position = np.asarray(data["position"], dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             position = None
         if position is None or position.shape != (2,) or not np.all(np.isfinite(position)):
             p.add("position", f"must be [x, y] [m], got {data['position']!r}")

@@ -104,7 +104,7 @@ def _frequency(value) -> float | None:
     """``value`` as a frequency [Hz]: a finite number > 0, else None."""
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     return v if math.isfinite(v) and v > 0 else None
 

@@ -95,7 +95,7 @@ def _validation_split(p: Problems, validation):
         return validation, 0.0
     try:
         frac = float(validation if validation is not None else 0.0)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         frac = float("nan")
     if not (0.0 <= frac < 0.9):
         p.add("validation", f"must be a fraction in [0, 0.9) of the record, or "

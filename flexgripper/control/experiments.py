@@ -201,7 +201,7 @@ def _given_levels(offset, amplitude) -> dict:
         if value is not None:
             try:
                 given[key] = float(value)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 given[key] = math.nan
             if not math.isfinite(given[key]):
                 p.add(key, f"must be a finite force [N], got {value!r}")

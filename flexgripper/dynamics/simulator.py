@@ -143,6 +143,10 @@ class Simulator:
         names = self.engine.model.actuator_names
         try:
             f = np.asarray(force, dtype=float).reshape(-1)
+        except OverflowError:                   # an int past a float's range
+            self.refused += 1
+            raise CommandError([f"force: must be finite, got a number past a float's "
+                                f"range; keeping {self.command.tolist()} N"]) from None
         except (TypeError, ValueError):
             self.refused += 1
             raise CommandError([f"force: not numbers: {force!r}"]) from None
@@ -172,7 +176,7 @@ class Simulator:
             return None
         try:
             f = list(map(float, force))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             return None
         applied, saturated = [], []
         for x, (lo, hi) in zip(f, self._limit_pairs):
@@ -362,6 +366,9 @@ class Simulator:
         na = self.command.size
         try:
             F = np.asarray(forces, dtype=float).reshape(-1, na)
+        except OverflowError:                   # an int past a float's range
+            raise CommandError(["forces: must be finite, got a number past a float's range; "
+                                "nothing was simulated"]) from None
         except (TypeError, ValueError):
             raise CommandError([f"forces: need an array of N x {na} forces [N]"]) from None
         if not np.all(np.isfinite(F)):

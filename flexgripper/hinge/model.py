@@ -203,7 +203,7 @@ def _check_common(width, plane, method) -> float:
     p = Problems()
     try:
         w = float(width)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         w = math.nan
         p.add("width", f"must be a number, got {width!r}")
     else:

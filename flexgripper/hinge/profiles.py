@@ -197,7 +197,7 @@ def tabulated(x, t) -> Profile:
     try:
         xa = np.asarray(x, dtype=float).ravel()
         ta = np.asarray(t, dtype=float).ravel()
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         p.add("table", f"x and t must be numbers: {exc}")
         p.raise_if_any()
     if xa.size != ta.size:

@@ -119,7 +119,7 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
         outline = None
         try:
             outline = np.asarray(b.get("outline"), dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             p.add(f"{path}.outline", "must be a list of [x, y] points [m]")
         if outline is not None:
             if outline.ndim != 2 or outline.shape[1] != 2 or outline.shape[0] < 3:
@@ -214,7 +214,7 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
                     p.add(f"{path}.{field}", message.strip())
                 else:
                     p.add(path, item)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             p.add(path, f"bad geometry: {exc}")
         position = vec(p, f"{path}.position", h.get("position"))
         direction = vec(p, f"{path}.direction", h.get("direction"), unit=True)

@@ -18,7 +18,7 @@ def vec(p: Problems, path: str, value, unit=False):
         return None
     try:
         v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         p.add(path, f"must be a pair [x, y] of numbers, got {value!r}")
         return None
     if v.shape != (2,):

@@ -89,7 +89,7 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
         face = j.get("face")
         try:
             ab = np.asarray(face, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             ab = None
         if ab is None or ab.shape != (2, 2) or not np.all(np.isfinite(ab)):
             p.add(f"{path}.face", f"must be two points [[x0, y0], [x1, y1]] [m], got {face!r}")

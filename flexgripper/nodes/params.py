@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 from ..errors import InputError, Problems
@@ -46,6 +47,9 @@ class Param:
     def check(self, value, p: Problems) -> object:
         k = self.kind
         if k is float and isinstance(value, int) and not isinstance(value, bool):
+            if abs(value) > sys.float_info.max:
+                p.add(self.name, "must be finite, got an integer past a float's range")
+                return value
             value = float(value)
         if k is float and isinstance(value, str) and _YAML11_FLOAT.fullmatch(value.strip()):
             value = float(value)            # YAML 1.1 reads 6e2 as a string (ROS: a double)

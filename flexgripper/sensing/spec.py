@@ -142,7 +142,7 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
         if kind is float and not isinstance(v, bool):
             try:                    # (YAML 1.1 reads 500e-6 as a string, as number() does)
                 v = float(v)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 pass
         if not isinstance(v, kind) or isinstance(v, bool) or \
                 (kind is float and math.isnan(v)) or not ok(v):
