@@ -254,9 +254,12 @@ def test_a_signal_after_the_run_waits_for_the_report(tmp_path, capsys, monkeypat
         return finish(self, *a, **k)
 
     monkeypatch.setattr(resim.BetweenSamples, "finish", finish_with_a_signal)
+    monkeypatch.chdir(tmp_path)                      # the default bag goes to ./runs
     png = tmp_path / "run.png"
     code = main(["run", "--no-pid", "--duration", "0.05", "--setpoints", "0.01:2e-5",
                  "--plot", str(png)])
     out, err = capsys.readouterr()
     assert code == 130 and "interrupted after the runs" in err and "Traceback" not in err
     assert "0.0 ->  20.0" in out and png.stat().st_size > 10_000
+    bag, = (tmp_path / "runs").iterdir()             # the run's bag, closed (lock gone)
+    assert (bag / "metadata.yaml").is_file()
