@@ -151,6 +151,49 @@ def test_stale_and_early_stamps(model):
     assert any("after the newest sample" in t for _, t in logs)
 
 
+def test_a_reset_keeps_the_clock_running(model):
+    """~/reset returns the device to rest, not its clock to 0: the first sample after it is
+    one period after the newest before it (/clock never runs back; a bag holds one
+    timeline), the environment's clock (the floor's, the drift's) agrees with it, a command
+    in flight for the sample before the reset is stale (not refused as ahead of the
+    newest), and the samples after it are the exact response from rest."""
+    node, wall, logs = lockstep_device(model)
+    node.lockstep_poll()
+    for k in range(20):
+        node.on_joint_command(joint_command(k * MS, [0.05]))
+        stamp, _, _ = sample(node.lockstep_poll())
+    assert stamp == 20 * MS
+    ok, text = node.on_reset()
+    assert ok and "after 0.020000 s of simulated time" in text and "on at 0.021000 s" in text
+    stamp, x0, d = sample(node.lockstep_poll())
+    assert stamp == msgs.to_ns(d["/clock"].clock) == 21 * MS
+    assert node.added.clock == pytest.approx(0.021, abs=1e-15) and node.sim.time == 0.0
+    node.on_joint_command(joint_command(20 * MS, [0.05]))     # in flight across the reset
+    assert node.gate.stale == 1 and node.refused == 0 and node.lockstep_poll() == []
+    assert not any("after the newest sample" in t for _, t in logs)
+    forces = np.random.default_rng(3).uniform(0.0, 0.06, 50)
+    xs, stamps = [x0], [stamp]
+    for k, f in enumerate(forces):
+        node.on_joint_command(joint_command((21 + k) * MS, [f]))
+        stamp, x, _ = sample(node.lockstep_poll())
+        xs.append(x)
+        stamps.append(stamp)
+    assert stamps == [(21 + k) * MS for k in range(51)]
+    ref = reference(node, forces)
+    assert np.max(np.abs(np.array(xs) - ref)) < 1e-9 * np.max(np.abs(ref - node.rest["C"][0]))
+
+
+def test_a_reset_keeps_a_fixed_steps_clock_running(model):
+    """In fixed steps on the device's own clock (/clock) a reset does not rewind the stamps
+    either: the sample after it is one period after the newest."""
+    node = DeviceNode(model, validate({"step_mode": "fixed", "actuators": "ideal"},
+                                      SIM_PARAMS), msgs, clock_mode="simulated")
+    stamps = [sample(node.on_timer(k * MS))[0] for k in range(10)]
+    node.on_reset()
+    stamps += [sample(node.on_timer(k * MS))[0] for k in range(10, 15)]
+    assert stamps == [k * MS for k in range(15)]
+
+
 @pytest.mark.parametrize("names, effort, why", [
     ([], [0.1], "no joint names"),
     (["piezo"], [0.1, 0.2], "1 name(s) but 2 effort"),

@@ -200,6 +200,41 @@ def test_stale_and_malformed_stamped_commands_under_rclpy(ros):
     assert len(client.samples) == 4 and sim.logic.sim.command.tolist() == [0.01]
 
 
+def test_a_reset_under_rclpy_keeps_the_clock_running(ros):
+    """``~/reset`` in lockstep while a client answers every sample: /clock never runs back,
+    the samples stay exactly one period apart across the reset (one timeline), the first
+    after it is at rest, and the answer in flight for the sample before it is not refused
+    as ahead of the newest sample."""
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    from flexgripper.ros.sim_node import SimNode
+
+    context, add = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="lockstep"), Parameter("lockstep_timeout", value=5.0),
+        Parameter("actuators", value="ideal")]))
+    client = Client(context, add, [0.05] * 400)
+    clock = []
+    client.node.create_subscription(
+        Clock, "/clock", lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 10)
+    assert wait_for(lambda: len(client.samples) > 60, 30.0)
+    service = client.node.create_client(Trigger, "/gripper/gripper_sim/reset")
+    assert service.wait_for_service(timeout_sec=5.0)
+    future = service.call_async(Trigger.Request())
+    assert wait_for(future.done) and future.result().success
+    n = len(client.samples)
+    assert wait_for(lambda: len(client.samples) > n + 60, 30.0)
+    stamps = [s for s, _ in client.samples]
+    assert stamps == [stamps[0] + k * MS for k in range(len(stamps))]
+    assert all(b >= a for a, b in zip(clock, clock[1:])), "/clock ran back"
+    rest = sim.logic.rest["C"][0]
+    xs = np.array([x for _, x in client.samples]) - rest
+    first = next(k for k in range(1, len(xs)) if xs[k] == 0.0)   # at rest: the reset
+    assert first > 60 and xs[first - 1] > 1e-7                    # (0.05 N held before it)
+    assert sim.logic.refused == 0 and sim.logic.gate.stale <= 1
+
+
 def test_ros_lockstep_loop_equals_the_in_process_loop(ros):
     """Sim node (lockstep) and controller node (use_sim_time, stamped commands) over rclpy:
     every sample equals ``flexgripper run``'s in-process loop to round-off, for the same

@@ -149,15 +149,24 @@ class DeviceNode(CommandIntake):
         self._plain = msgs is _our_msgs and not reuse_messages   # messages made slot by slot
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
+        self._clock0_ns = 0               # the device's own clock at its simulator's time 0
 
     def _restart_window(self) -> None:
         """The timing statistics start afresh from now (the loop's first command)."""
         self._window = _Window(self.wall_clock(), self.sim.time)
 
     def on_reset(self) -> tuple[bool, str]:
-        """std_srvs/Trigger ``~/reset``: back to the undeformed state."""
+        """std_srvs/Trigger ``~/reset``: back to the undeformed state. A device that keeps its
+        own clock (lockstep, or /clock) goes on from one period after its newest sample:
+        time never runs back, for the nodes on /clock and for a bag."""
         t = self.sim.time
-        self.added.reset(t)
+        if self.gate is not None or self.clock_mode == "simulated":
+            newest = self._lockstep_stamp() if self.gate is not None else self.sim_time_ns()
+            clock0 = newest + int(round(self.period * 1e9))
+            self.added.reset((clock0 - self._clock0_ns) * 1e-9)
+            self._clock0_ns = clock0
+        else:
+            self.added.reset(t)
         self.sim.reset()
         self.measured.reset()
         if self.driver is not None:
@@ -166,10 +175,12 @@ class DeviceNode(CommandIntake):
             self.stacks.reset()
         self._last_now = self._last_tick = None
         self._window = _Window(self.wall_clock(), 0.0)   # the real-time factor restarts too
-        self._k, self._base_ns = 0, 0
+        self._k, self._base_ns = 0, self._clock0_ns
         if self.gate is not None:
             self.gate.reset()
-        return True, f"reset to the undeformed state (was at simulated t = {t:.6f} s)"
+        return True, (f"reset to the undeformed state after {t:.6f} s of simulated time"
+                      + (f"; the device's clock goes on at {self._clock0_ns * 1e-9:.6f} s"
+                         if self._clock0_ns else ""))
 
     def description(self, mechanism_path: str = "") -> list:
         """``device_description`` (std_msgs/String, latched): the mechanism file and the
@@ -192,7 +203,7 @@ class DeviceNode(CommandIntake):
         return self._base_ns + self._k * int(round(self.period * 1e9))
 
     def sim_time_ns(self) -> int:
-        return int(round(self.sim.time * 1e9))
+        return self._clock0_ns + int(round(self.sim.time * 1e9))
 
     def on_timer(self, now_ns: int) -> list:
         """Advance to ``now_ns`` and return [(topic, message)] to publish."""
