@@ -121,13 +121,25 @@ _SEC0, _NSEC0, _COORD0 = 0x7F3A5C00, 999_990_000, 1.0e10
 
 
 def _offsets(data: bytes, patterns) -> np.ndarray:
-    out = []
-    for pat in patterns:
-        at = data.find(pat)
-        if at < 0 or data.find(pat, at + 1) >= 0:
-            raise AssertionError("marker template: a placeholder is not unique in the CDR")
-        out.append(at)
-    return np.asarray(out)
+    """Where each placeholder (all of one length, 4 or 8 bytes) is in ``data``: one
+    vectorised pass per byte alignment, not a search of the whole encoding per placeholder
+    (thousands of them: that was 70 ms a device)."""
+    size = len(patterns[0])
+    kind = np.dtype(f"<u{size}")
+    wanted = np.frombuffer(b"".join(patterns), dtype=kind)
+    order = np.argsort(wanted)
+    where, hits = np.full(len(patterns), -1), np.zeros(len(patterns), dtype=int)
+    for a in range(size):
+        n = (len(data) - a) // size
+        words = np.frombuffer(data, dtype=kind, count=n, offset=a)
+        j = np.searchsorted(wanted, words, sorter=order).clip(0, len(wanted) - 1)
+        found = np.flatnonzero(wanted[order[j]] == words)
+        k = order[j[found]]
+        np.add.at(hits, k, 1)
+        where[k] = a + size * found
+    if not np.all(hits == 1):
+        raise AssertionError("marker template: a placeholder is not unique in the CDR")
+    return where
 
 
 class MarkerTemplate:
