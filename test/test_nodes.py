@@ -178,6 +178,25 @@ def test_simulated_clock_mode_publishes_clock(model):
     assert msgs.to_ns(out["point_c"].header.stamp) == 10_000_000
 
 
+@pytest.mark.parametrize("size", [4, 8])
+def test_marker_placeholders_are_found_at_any_alignment_once(size):
+    """The template's placeholder search: each pattern's one offset, whatever its byte
+    alignment (as bytes.find gives it), and a pattern found twice is refused."""
+    from flexgripper.nodes.markers import _offsets
+
+    rng = np.random.default_rng(size)
+    data = bytearray(rng.integers(0, 256, 997, dtype=np.uint8).tobytes())
+    at = rng.choice(np.arange(0, 997 - 2 * size, size + 1), 40, replace=False)
+    pats = [bytes([7, k, 11, 13, 17, 19, 23, 29][:size]) for k in range(40)]
+    for a, pat in zip(at, pats):
+        data[a:a + size] = pat
+    found = _offsets(bytes(data), pats)
+    assert found.tolist() == [bytes(data).find(p) for p in pats] == at.tolist()
+    data[-size:] = pats[5]                             # a second copy
+    with pytest.raises(AssertionError, match="not unique"):
+        _offsets(bytes(data), pats)
+
+
 def test_markers_are_the_drawing_of_the_deformed_mechanism(model):
     """The CDR bytes of the markers, decoded by rosbags (an independent decoder), hold the
     outlines ``flexgripper draw`` computes for the same deformation, and the stamp."""
