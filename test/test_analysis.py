@@ -613,3 +613,31 @@ def test_a_step_row_is_a_dataclass_that_reads_as_its_json_row(closed_loop):
     assert dict(bare) == {"time": 0.5, "from": 1e-5, "to": 1e-5, "window": 0.1,
                           "samples": 4, "note": "no change"}
     assert "overshoot" not in bare
+
+
+def test_a_reset_of_the_device_splits_the_step_it_cuts(tmp_path):
+    """A lockstep run reset while it holds a 20 um setpoint: the device's diagnostics say
+    when (the newest sample before the reset), and the analysis ends the step there and
+    analyses what follows as a step of its own, from rest back to the setpoint; the
+    device's report counts the reset, and a re-simulation says it does not follow one."""
+    bag = tmp_path / "reset"
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep",
+                                                      "diagnostics_rate": 10.0}),
+                     controller=controller_parameters(), record=bag)
+    run.setpoint_at(0.01, 2e-5)
+    run.run(0.06)
+    assert run.bus.call("/gripper/gripper_sim/reset")[0]
+    run.run(0.14)
+    run.close()
+    a = analyze(bag, resimulate=True)
+    first, second = a.steps
+    assert (first.time, first.start, first.target) == pytest.approx((0.01, 0.0, 2e-5))
+    assert "ended by a reset of the device at 0.0605 s" in first.note
+    assert first.window == pytest.approx(0.0505) and first.samples == 50  # t = 0.011..0.06
+    assert first.metrics.settling_time < 0.02                 # the step itself was clean
+    assert (second.time, second.start, second.target) == pytest.approx((0.0605, 0.0, 2e-5))
+    assert second.note.startswith("from rest after a reset")
+    assert second.samples == 80                               # t = 0.061..0.14
+    assert abs(second.metrics.final - 2e-5) < 0.01 * 2e-5     # back at the setpoint
+    assert a.device["resets"] == 1
+    assert any("do not follow a reset" in n for n in a.notes)

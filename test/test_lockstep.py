@@ -179,6 +179,10 @@ def test_a_reset_keeps_the_clock_running(model):
         xs.append(x)
         stamps.append(stamp)
     assert stamps == [(21 + k) * MS for k in range(51)]
+    diag = dict(node.diagnostics(0))["diagnostics"]
+    stress = {kv.key: kv.value for s in diag.status if s.name.endswith("stress")
+              for kv in s.values}
+    assert stress["resets"] == "1" and float(stress["last_reset"]) == 0.02   # its newest
     ref = reference(node, forces)
     assert np.max(np.abs(np.array(xs) - ref)) < 1e-9 * np.max(np.abs(ref - node.rest["C"][0]))
 

@@ -18,6 +18,9 @@ from .metrics import StepRow, step_metrics
 
 __all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
 
+#: the device's resets whose instants are kept (each cuts a step; the count is kept whole)
+MAX_RESETS = 1000
+
 
 class Steps:
     """Setpoint changes and the point-C samples of the current step (bounded)."""
@@ -60,6 +63,24 @@ class Steps:
         if c is not None:
             self.done.append(self._row(c, t_next))
 
+    def reset(self, t: float) -> None:
+        """The device was reset after its sample at ``t``: the step in progress ends there,
+        and the samples after it are a step of their own, from rest to the setpoint in
+        force (a step that began after ``t`` is left as it is)."""
+        c = self.current
+        if c is None or c["time"] > t:
+            return
+        carry_t, carry_y = [], []
+        while c["t"] and c["t"][-1] > t:
+            carry_t.insert(0, c["t"].pop())
+            carry_y.insert(0, c["y"].pop())
+        self.close(t)
+        row = self.done[-1]
+        self.done[-1] = replace(row, note="; ".join(
+            filter(None, (row.note, f"ended by a reset of the device at {t:.6g} s"))))
+        self.current = {"time": t, "from": 0.0, "to": self.setpoint, "t": array("d", carry_t),
+                        "y": array("d", carry_y), "cut": False, "reset": True}
+
     def _row(self, c: dict, t_next: float | None) -> StepRow:
         """The step ``c`` up to the next change at ``t_next`` (None: the end)."""
         end = (min(t_next, c["time"] + self.window) if t_next is not None
@@ -77,6 +98,8 @@ class Steps:
                     "running?)")
         elif c["cut"] and m.settling_time is None:
             note = f"not settled within the {self.window:g} s step window"
+        if c.get("reset"):
+            note = "; ".join(filter(None, ("from rest after a reset of the device", note)))
         return replace(row, metrics=m, note=note)
 
 
@@ -95,6 +118,8 @@ class Diagnostics:
         self.stress_series: list = []           # (t, peak) at the diagnostics rate
         self.controller: dict[str, str] = {}
         self.step_mode: str | None = None
+        self.resets = 0                         # the device's count, and the stamps [s] of
+        self.reset_stamps: list = []            # the newest sample before each seen
 
     def add(self, t: float, statuses) -> None:
         self.count += 1
@@ -127,6 +152,11 @@ class Diagnostics:
             self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
                                      else max(self.peak_since_reset, p))
         self.yielded |= kv.get(diag.YIELDED) == diag.flag(True)
+        n, after = diag.number(kv, diag.RESETS), diag.number(kv, diag.LAST_RESET)
+        if n > self.resets:
+            self.resets = int(n)
+            if math.isfinite(after) and len(self.reset_stamps) < MAX_RESETS:
+                self.reset_stamps.append(after)
         if math.isfinite(peak_now):
             self.stress_series.append((t, peak_now))
 
@@ -160,6 +190,7 @@ class Diagnostics:
                                        else None)),
                 "hinge_peak_stress_ratio": self.hinge_peak,
                 "yielded": self.yielded,
+                "resets": self.resets,
                 "saturation_events": self.counters.get("device_saturation_events"),
                 "refused_commands": self.counters.get("device_refused_commands"),
                 "worst_level": {k: ("OK", "WARN", "ERROR", "STALE")[min(v, 3)]

@@ -226,7 +226,15 @@ class _Pass:
 
     def diagnostics(self, m) -> None:
         self._seen(m)
-        self.clock.at_log(m.log_time_ns, self.diag.add, _diag.read(m.msg))
+        self.clock.at_log(m.log_time_ns, self._diagnostics, _diag.read(m.msg))
+
+    def _diagnostics(self, t: float, statuses) -> None:
+        seen = len(self.diag.reset_stamps)
+        self.diag.add(t, statuses)
+        for after in self.diag.reset_stamps[seen:]:    # a reset since the last report
+            t_reset = self.clock.instant_of_stamp(round(after * 1e9))
+            if t_reset is not None:                    # (half a period: the stamp's text)
+                self.steps.reset(t_reset + 0.5 * (self.clock.period or 0.0))
 
     # -- the report -------------------------------------------------------------------
     def report(self, where, reader, summary, wanted, read, ctrl_name, axis, model_note):
@@ -323,6 +331,11 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)
     result.grasp = grasp.report()
     if identify or resimulate:
+        if result.device.get("resets"):
+            result.notes.append(f"the device was reset {result.device['resets']} time(s) "
+                                "during the recording: the identification and the "
+                                "re-simulation, from rest at its start, do not follow a "
+                                "reset")
         grid_work(result, path, model, meta, identify, order, frequency_hint, resimulate)
     return result
 

@@ -202,7 +202,9 @@ def _device_lines(a) -> list[str]:
              f"ratio {_g(d['peak_stress_ratio'], fmt='{:.3f}')} of yield"
              + (" -- YIELDED" if d["yielded"] else "")
              + f", saturation events {_count(d['saturation_events'])}, refused "
-             f"commands {_count(d['refused_commands'])}"]
+             f"commands {_count(d['refused_commands'])}"
+             + (f", reset {d['resets']} time(s) (the peak is the largest between resets)"
+                if d.get("resets") else "")]
     if d["hinge_peak_stress_ratio"]:
         lines.append("  per hinge (at the reports): " + ", ".join(
             f"{h} {v:.3f}" for h, v in d["hinge_peak_stress_ratio"].items()))

@@ -150,6 +150,8 @@ class DeviceNode(CommandIntake):
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
         self._clock0_ns = 0               # the device's own clock at its simulator's time 0
+        self.resets = 0                   # ~/reset calls, and the stamp [s] of the newest
+        self.reset_after = math.nan       # sample before the latest (diagnostics)
 
     def _restart_window(self) -> None:
         """The timing statistics start afresh from now (the loop's first command)."""
@@ -160,6 +162,9 @@ class DeviceNode(CommandIntake):
         own clock (lockstep, or /clock) goes on from one period after its newest sample:
         time never runs back, for the nodes on /clock and for a bag."""
         t = self.sim.time
+        self.resets += 1
+        if self.stamp is not None:
+            self.reset_after = self.stamp[0] + self.stamp[1] * 1e-9
         if self.gate is not None or self.clock_mode == "simulated":
             newest = self._lockstep_stamp() if self.gate is not None else self.sim_time_ns()
             clock0 = newest + int(round(self.period * 1e9))

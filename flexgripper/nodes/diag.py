@@ -15,7 +15,7 @@ from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "SENSORS", "STRESS_RATIO",
-           "PEAK_SINCE_RESET",
+           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
@@ -38,6 +38,9 @@ FLOOR_PEAK_STRESS_RATIO = "floor_peak_stress_ratio"
 TEMPERATURE_CHANGE, THERMAL_OFFSET_X, THERMAL_OFFSET_Y = ("temperature_change",
                                                           "thermal_offset_x", "thermal_offset_y")
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
+# resets of the device, and the stamp [s] of the newest sample before the latest (the
+# samples stamped after it start from rest)
+RESETS, LAST_RESET = "resets", "last_reset"
 REFUSED_COMMANDS, SATURATION_EVENTS = "refused_commands", "saturation_events"
 REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mode"
 LATE_COMMANDS, STALE_COMMANDS, STEPS = "late_commands", "stale_commands", "steps"

@@ -106,6 +106,13 @@ class Clock:
         self.last_stamp, self.last_log, self.last_pub, self.last_t = st, log_ns, pub_ns, t_ns
         return t_ns * 1e-9
 
+    def instant_of_stamp(self, stamp_ns: int) -> float | None:
+        """The instant [s] of a device stamp on the samples' time line (None before the
+        first sample, or once the stamps no longer make the time line)."""
+        if self.first_stamp is None or not self.stamps_ok:
+            return None
+        return (int(stamp_ns) + self.shift - self.first_stamp) * 1e-9
+
     def _joined(self, stamp_ns: int) -> int:
         """The stamp on one time line across restarts; counts the sample and its interval."""
         self.n += 1
