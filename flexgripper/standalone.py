@@ -183,7 +183,7 @@ class Standalone:
                        lambda now: node.publish_all(self.device.markers(now)))
         node.timer(self.params["diagnostics_rate"],
                    lambda now: node.publish_all(self.device.diagnostics(now)))
-        node.service("~/reset", lambda *_: self.device.on_reset())
+        node.service("~/reset", lambda *_: self._reset(node))
         grip = self.device.grip
         if grip is not None:                 # an object between the jaws
             node.service("~/place_object", lambda *_: grip.on_place())
@@ -214,6 +214,13 @@ class Standalone:
         node.publish_all(self.device.description(str(self.mechanism_path)))
         self.sampler = SampleTick(self)    # (after the run's own wiring: any more is a user's)
         self.wall_time = 0.0
+
+    def _reset(self, node) -> tuple:
+        """``~/reset``: the device back at rest, and its diagnostics at once (the reset, in a
+        recording)."""
+        result = self.device.on_reset()
+        node.publish_all(self.device.diagnostics(self.bus.now_ns))
+        return result
 
     def _add_controller(self, params: dict, plant) -> None:
         from .control.identified import load_identified
@@ -333,8 +340,10 @@ class Standalone:
         return self.log
 
     def close(self) -> None:
-        """Finish the bag (summary, index, final metadata.yaml)."""
+        """Finish the bag (summary, index, final metadata.yaml): what the bus carries after
+        it is not recorded."""
         if self.recorder is not None:
+            self.bus.unlisten(self.recorder.on_message)
             self.recorder.close()
 
     def __enter__(self):

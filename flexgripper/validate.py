@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import sys
 from pathlib import Path
 
 from .errors import InputError, Problems
@@ -39,7 +40,10 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
         return None
     try:
         v = float(value)
-    except (TypeError, ValueError, OverflowError):
+    except OverflowError:                           # an integer past a float's range
+        p.add(path, "must be finite, got an integer past a float's range")
+        return None
+    except (TypeError, ValueError):
         p.add(path, f"must be a number, got {value!r}")
         return None
     if not math.isfinite(v):
@@ -57,7 +61,7 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
 def is_time_step(value) -> bool:
     """A real number (not a bool, a string or an array), finite and > 0."""
     return (isinstance(value, numbers.Real) and not isinstance(value, bool)
-            and math.isfinite(value) and value > 0)
+            and abs(value) <= sys.float_info.max and math.isfinite(value) and value > 0)
 
 
 def time_step(value, name: str = "dt", what: str = "time step") -> float:

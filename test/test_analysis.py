@@ -616,28 +616,34 @@ def test_a_step_row_is_a_dataclass_that_reads_as_its_json_row(closed_loop):
 
 
 def test_a_reset_of_the_device_splits_the_step_it_cuts(tmp_path):
-    """A lockstep run reset while it holds a 20 um setpoint: the device's diagnostics say
-    when (the newest sample before the reset), and the analysis ends the step there and
-    analyses what follows as a step of its own, from rest back to the setpoint; the
-    device's report counts the reset, and a re-simulation says it does not follow one."""
+    """A lockstep run reset twice while it holds 20 um, 20 ms apart (the diagnostics come
+    at 1 Hz: the device reports each reset at once), then asked for 40 um 10 ms after the
+    second: the analysis ends each step at the newest sample before a reset and analyses
+    what follows as a step of its own, from rest back to the setpoint in force; the
+    device's report counts the resets, and a re-simulation says it does not follow one."""
     bag = tmp_path / "reset"
-    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep",
-                                                      "diagnostics_rate": 10.0}),
+    run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}),
                      controller=controller_parameters(), record=bag)
     run.setpoint_at(0.01, 2e-5)
-    run.run(0.06)
-    assert run.bus.call("/gripper/gripper_sim/reset")[0]
-    run.run(0.14)
+    run.setpoint_at(0.1005, 4e-5)
+    for t in (0.06, 0.08):
+        run.run(t)
+        assert run.bus.call("/gripper/gripper_sim/reset")[0]
+    run.run(0.2)
     run.close()
     a = analyze(bag, resimulate=True)
-    first, second = a.steps
-    assert (first.time, first.start, first.target) == pytest.approx((0.01, 0.0, 2e-5))
-    assert "ended by a reset of the device at 0.0605 s" in first.note
-    assert first.window == pytest.approx(0.0505) and first.samples == 50  # t = 0.011..0.06
+    rows = np.array([(r.time, r.start, r.target, r.samples) for r in a.steps])
+    np.testing.assert_allclose(rows, [(0.01, 0.0, 2e-5, 50),      # t = 0.011 .. 0.060
+                                      (0.06, 0.0, 2e-5, 20),      # 0.061 .. 0.080
+                                      (0.08, 0.0, 2e-5, 20),      # 0.081 .. 0.100
+                                      (0.1005, 2e-5, 4e-5, 100)],  # 0.101 .. 0.200
+                               rtol=1e-9, atol=1e-15)
+    first, second, third, fourth = a.steps
+    assert first.note == "ended by a reset of the device at 0.06 s"
+    assert second.note.startswith("from rest after a reset") and "at 0.08 s" in second.note
+    assert third.note == "from rest after a reset of the device"
+    assert fourth.note is None and abs(fourth.metrics.final - 4e-5) < 0.01 * 4e-5
     assert first.metrics.settling_time < 0.02                 # the step itself was clean
-    assert (second.time, second.start, second.target) == pytest.approx((0.0605, 0.0, 2e-5))
-    assert second.note.startswith("from rest after a reset")
-    assert second.samples == 80                               # t = 0.061..0.14
-    assert abs(second.metrics.final - 2e-5) < 0.01 * 2e-5     # back at the setpoint
-    assert a.device["resets"] == 1
+    assert second.metrics.overshoot > 0.5                     # the recovery from rest
+    assert a.device["resets"] == 2
     assert any("do not follow a reset" in n for n in a.notes)

@@ -287,8 +287,10 @@ def test_standalone_run_is_recorded_and_read_by_rosbags(tmp_path):
         s.command_at(0.0, [0.0])
         s.command_at(0.002, [0.05])
         log = s.run(0.05)
-    assert s.bus.call("/gripper/gripper_sim/reset")[0]
+    assert s.bus.call("/gripper/gripper_sim/reset")[0]      # (its report is not recorded)
     assert len(log.t) == 51
+    y_end = log.y[-1]
+    s.run(0.06)                                # after close: the bag is not written to
     counts, last_x = {}, None
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
@@ -307,7 +309,7 @@ def test_standalone_run_is_recorded_and_read_by_rosbags(tmp_path):
     assert counts["/gripper/point_c"] == 51 and counts["/gripper/joint_states"] == 51
     assert counts["/gripper/force_command"] == 2
     rest = next(o.point for o in s.model.spec.outputs if o.name == "C")
-    assert last_x - rest[0] == pytest.approx(log.y[-1], rel=1e-12)
+    assert last_x - rest[0] == pytest.approx(y_end, rel=1e-12)
 
 
 def test_the_bag_holds_the_run_configuration(tmp_path):

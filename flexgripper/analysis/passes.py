@@ -18,7 +18,7 @@ from .metrics import StepRow, step_metrics
 
 __all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
 
-#: the device's resets whose instants are kept (each cuts a step; the count is kept whole)
+#: resets waiting to be taken by the steps (they are taken after each report)
 MAX_RESETS = 1000
 
 
@@ -118,8 +118,9 @@ class Diagnostics:
         self.stress_series: list = []           # (t, peak) at the diagnostics rate
         self.controller: dict[str, str] = {}
         self.step_mode: str | None = None
-        self.resets = 0                         # the device's count, and the stamps [s] of
-        self.reset_stamps: list = []            # the newest sample before each seen
+        self.resets = 0                         # the device's resets seen, and of those
+        self.new_resets: list = []              # not yet taken (stamps [ns], None: unknown)
+        self._reset_seen = None                 # (count, stamp text) of the latest
 
     def add(self, t: float, statuses) -> None:
         self.count += 1
@@ -152,11 +153,12 @@ class Diagnostics:
             self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
                                      else max(self.peak_since_reset, p))
         self.yielded |= kv.get(diag.YIELDED) == diag.flag(True)
-        n, after = diag.number(kv, diag.RESETS), diag.number(kv, diag.LAST_RESET)
-        if n > self.resets:
-            self.resets = int(n)
-            if math.isfinite(after) and len(self.reset_stamps) < MAX_RESETS:
-                self.reset_stamps.append(after)
+        seen = (kv.get(diag.RESETS), kv.get(diag.LAST_RESET))
+        if seen[0] is not None and seen != self._reset_seen:    # a reset since the last
+            self._reset_seen = seen                              # (or another device run)
+            self.resets += 1
+            if len(self.new_resets) < MAX_RESETS:
+                self.new_resets.append(diag.stamp_of_text(seen[1]))
         if math.isfinite(peak_now):
             self.stress_series.append((t, peak_now))
 

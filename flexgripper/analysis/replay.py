@@ -229,12 +229,13 @@ class _Pass:
         self.clock.at_log(m.log_time_ns, self._diagnostics, _diag.read(m.msg))
 
     def _diagnostics(self, t: float, statuses) -> None:
-        seen = len(self.diag.reset_stamps)
+        """A device's report (published at once after each reset): a reset ends the step
+        in progress after the newest sample before it (or at the report, without stamps)."""
         self.diag.add(t, statuses)
-        for after in self.diag.reset_stamps[seen:]:    # a reset since the last report
-            t_reset = self.clock.instant_of_stamp(round(after * 1e9))
-            if t_reset is not None:                    # (half a period: the stamp's text)
-                self.steps.reset(t_reset + 0.5 * (self.clock.period or 0.0))
+        for stamp in self.diag.new_resets:
+            t_reset = None if stamp is None else self.clock.instant_of_stamp(stamp)
+            self.steps.reset(t if t_reset is None else t_reset)
+        self.diag.new_resets.clear()
 
     # -- the report -------------------------------------------------------------------
     def report(self, where, reader, summary, wanted, read, ctrl_name, axis, model_note):

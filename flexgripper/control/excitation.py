@@ -229,7 +229,10 @@ def _check_levels_request(model, shape, dt, fraction, actuator):
     check_actuator(p, model, actuator)
     s = None
     if shape is not None:
-        s = np.asarray(shape, dtype=float).reshape(-1)
+        try:
+            s = np.asarray(shape, dtype=float).reshape(-1)
+        except (TypeError, ValueError, OverflowError):
+            s = np.empty(0)
         if s.size < 1 or not np.all(np.isfinite(s)):
             p.add("shape", "must be a non-empty array of finite numbers")
             s = None

@@ -62,6 +62,12 @@ class Bus:
         self._routes.clear()
         self.wiring += 1
 
+    def unlisten(self, callback) -> None:
+        """The listener ``callback`` hears nothing more (a recorder whose bag is closed)."""
+        self._listeners = [(cb, want) for cb, want in self._listeners if cb != callback]
+        self._routes.clear()
+        self.wiring += 1
+
     def _route(self, topic: str) -> tuple:
         """The listeners and subscribers of ``topic``, found once until the wiring changes."""
         route = self._routes[topic] = (

@@ -20,7 +20,8 @@ Time, by ``step_mode``:
   of the transport's clock. A command acts from the moment it arrives.
 - ``fixed`` (``simulated`` clock): exactly one period per tick, a command acting from the
   last tick.
-- ``lockstep``: sample k (stamped t_k = k / publish_rate) is followed by sample k+1 only
+- ``lockstep``: sample k (stamped t_k = k / publish_rate, going on after a reset) is
+  followed by sample k+1 only
   once the command answering sample k has arrived, or ``lockstep_timeout`` has passed
   (see :mod:`flexgripper.nodes.lockstep`); the command acts over [t_k, t_k+1). Under ROS
   the transport calls :meth:`lockstep_poll` after each command and on a wall timer, and the
@@ -150,8 +151,8 @@ class DeviceNode(CommandIntake):
         self._k = 0                       # lockstep: samples since _base_ns
         self._base_ns = 0
         self._clock0_ns = 0               # the device's own clock at its simulator's time 0
-        self.resets = 0                   # ~/reset calls, and the stamp [s] of the newest
-        self.reset_after = math.nan       # sample before the latest (diagnostics)
+        self.resets = 0                   # ~/reset calls, and the stamp [ns] of the newest
+        self.reset_after = None           # sample before the latest (diagnostics)
 
     def _restart_window(self) -> None:
         """The timing statistics start afresh from now (the loop's first command)."""
@@ -159,15 +160,18 @@ class DeviceNode(CommandIntake):
 
     def on_reset(self) -> tuple[bool, str]:
         """std_srvs/Trigger ``~/reset``: back to the undeformed state. A device that keeps its
-        own clock (lockstep, or /clock) goes on from one period after its newest sample:
-        time never runs back, for the nodes on /clock and for a bag."""
+        own clock (lockstep, or /clock) goes on one sample's gap after its newest sample:
+        time never runs back, for the nodes on /clock and for a bag. The transports publish
+        the diagnostics at once after it, so that a recording holds every reset."""
         t = self.sim.time
         self.resets += 1
         if self.stamp is not None:
-            self.reset_after = self.stamp[0] + self.stamp[1] * 1e-9
+            self.reset_after = self.stamp[0] * 1_000_000_000 + self.stamp[1]
         if self.gate is not None or self.clock_mode == "simulated":
             newest = self._lockstep_stamp() if self.gate is not None else self.sim_time_ns()
-            clock0 = newest + int(round(self.period * 1e9))
+            # one sample's gap: a period of simulated time (rtf periods when elapsed)
+            gap = self.period * (1.0 if self.gate is not None or self.fixed else self.rtf)
+            clock0 = newest + int(round(gap * 1e9))
             self.added.reset((clock0 - self._clock0_ns) * 1e-9)
             self._clock0_ns = clock0
         else:

@@ -71,8 +71,9 @@ def diagnostics(node, now_ns: int):
                     [(h + diag.STRESS_RATIO, r) for h, r in o.stress_ratio.items()]
                     + [(diag.PEAK_SINCE_RESET, node.sim.peak_stress_ratio),
                        (diag.YIELDED, diag.flag(node.sim.yielded))]
-                    + ([(diag.RESETS, float(node.resets)), (diag.LAST_RESET, node.reset_after)]
-                       if node.resets else []))
+                    + ([(diag.RESETS, float(node.resets))] if node.resets else [])
+                    + ([(diag.LAST_RESET, diag.stamp_text(node.reset_after))]
+                       if node.reset_after is not None else []))
     act = status(f"{SIM_NODE}: {diag.ACTUATOR}", *_actuator(node, o, S))
     timing = status(f"{SIM_NODE}: {diag.TIMING}",
                     S.WARN if node.overruns or node._late() else S.OK,

@@ -15,7 +15,7 @@ from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "SENSORS", "STRESS_RATIO",
-           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET",
+           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET", "stamp_text", "stamp_of_text",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
@@ -39,7 +39,7 @@ TEMPERATURE_CHANGE, THERMAL_OFFSET_X, THERMAL_OFFSET_Y = ("temperature_change",
                                                           "thermal_offset_x", "thermal_offset_y")
 PEAK_SINCE_RESET, YIELDED = "peak_since_reset", "yielded"
 # resets of the device, and the stamp [s] of the newest sample before the latest (the
-# samples stamped after it start from rest)
+# samples stamped after it start from rest), to the nanosecond (stamp_text)
 RESETS, LAST_RESET = "resets", "last_reset"
 REFUSED_COMMANDS, SATURATION_EVENTS = "refused_commands", "saturation_events"
 REAL_TIME_FACTOR, OVERRUNS, STEP_MODE = "real_time_factor", "overruns", "step_mode"
@@ -59,6 +59,21 @@ def _text(value) -> str:
         return value
     f = float(value)
     return str(int(f)) if f.is_integer() and abs(f) < 2 ** 53 else repr(f)
+
+
+def stamp_text(stamp_ns: int) -> str:
+    """A stamp [ns] as seconds to the nanosecond ('12.000345000'): a float would lose the
+    nanoseconds of a wall-clock stamp."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return f"{sec}.{nsec:09d}"
+
+
+def stamp_of_text(text) -> int | None:
+    """The stamp [ns] of :func:`stamp_text`'s text (None if it is none)."""
+    sec, dot, frac = str(text).partition(".")
+    if not (sec.isdigit() and dot and frac.isdigit() and len(frac) == 9):
+        return None
+    return int(sec) * 1_000_000_000 + int(frac)
 
 
 def status(msgs, name: str, level, message: str, hardware_id: str, values) -> object:

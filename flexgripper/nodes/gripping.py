@@ -61,7 +61,7 @@ class Gripping:
                 try:
                     pos = yaml.safe_load(text)
                     obj = placed(obj, pos)
-                except (yaml.YAMLError, InputError, TypeError, ValueError):
+                except (yaml.YAMLError, InputError, TypeError, ValueError, OverflowError):
                     raise InputError([f"object_position: '[x, y]' in m, or empty, got "
                                       f"{text!r}"]) from None
             undo = self.device.added.fold(self.sim)

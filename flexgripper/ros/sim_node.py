@@ -197,6 +197,7 @@ class SimNode(Node):
 
     def _on_reset(self, request, response):       # (under the lock)
         response.success, response.message = self.logic.on_reset()
+        self._publish(self.logic.diagnostics(self._now()))   # the reset, in a recording
         self.get_logger().info(response.message)
         return response
 
