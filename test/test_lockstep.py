@@ -198,6 +198,18 @@ def test_a_reset_keeps_a_fixed_steps_clock_running(model):
     assert stamps == [k * MS for k in range(15)]
 
 
+def test_a_reset_faster_than_real_time_keeps_the_samples_gap(model):
+    """At real_time_factor 10 (elapsed, its own clock) the samples are 10 ms of simulated
+    time apart, and so is the first after a reset from the newest before it."""
+    node = DeviceNode(model, validate({"step_mode": "elapsed", "real_time_factor": 10.0,
+                                       "actuators": "ideal"}, SIM_PARAMS), msgs,
+                      clock_mode="simulated")
+    stamps = [sample(node.on_timer(k * MS))[0] for k in range(5)]
+    node.on_reset()
+    stamps += [sample(node.on_timer(k * MS))[0] for k in range(5, 8)]
+    assert stamps == [10 * k * MS for k in range(8)]
+
+
 @pytest.mark.parametrize("names, effort, why", [
     ([], [0.1], "no joint names"),
     (["piezo"], [0.1, 0.2], "1 name(s) but 2 effort"),
