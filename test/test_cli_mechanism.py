@@ -61,6 +61,8 @@ def test_draw_and_export(tmp_path, capsys):
     (["static", "gripper", "--force", "1", "2"], "--force: the mechanism has 1 actuator"),
     (["static", "gripper", "--force", "nan"], "--force: must be finite"),
     (["modes", "gripper", "--count", "0"], "count: must be >= 1"),
+    (["simulate", "gripper", "--force-step", "0.05", "--max-memory", "nan"],
+     "--max-memory: must be a finite size > 0"),
     (["simulate", "gripper", "--force-step", "0.05", "--duration", "100", "--dt", "1e-6"],
      "1e+08 steps would keep 107 GB of outputs"),
 ])

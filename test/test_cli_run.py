@@ -57,6 +57,12 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     assert sorted(p.name for p in bag.iterdir()) == before
     assert run(capsys, "run", "--open-loop", "--duration", "0.01", "--record", bag,
                "--overwrite")[0] == 0
+    # a refused run does not replace the bag, even with --overwrite
+    kept = {p.name: p.read_bytes() for p in bag.iterdir()}
+    code, _, err = run(capsys, "run", "--open-loop", "--force-step", "0.1", "0.2",
+                       "--record", bag, "--overwrite")
+    assert code == 2 and "--force-step: the mechanism has 1 actuator(s), got 2" in err
+    assert {p.name: p.read_bytes() for p in bag.iterdir()} == kept
 
 
 @pytest.mark.parametrize("argv, expected", [
@@ -75,6 +81,7 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--setpoints", "0.01:0"], "--setpoints[0]: 0 m is the setpoint already in force"),
     (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
     # where nothing can be written even as root: the probe file says so before the run
+    (["--max-samples", "nan", "--no-record"], "--max-samples: must be a finite count > 0"),
     (["--plot", "/proc/x.png", "--no-record"], "--plot /proc/x.png: cannot write in the "
                                               "folder /proc"),
     (["--record", "/proc/bag"], "--record /proc/bag: cannot write in the folder /proc"),
@@ -263,3 +270,20 @@ def test_a_signal_after_the_run_waits_for_the_report(tmp_path, capsys, monkeypat
     assert "0.0 ->  20.0" in out and png.stat().st_size > 10_000
     bag, = (tmp_path / "runs").iterdir()             # the run's bag, closed (lock gone)
     assert (bag / "metadata.yaml").is_file()
+
+
+def test_a_pid_design_from_the_controller_file_is_reported(tmp_path, capsys):
+    """design: pid in --controller-params runs, and the report says a PID has no robust
+    prediction (its figures were formatted as the designed controller's: a traceback)."""
+    from flexgripper.paths import config_path
+
+    params = tmp_path / "controller.yaml"
+    text = config_path("controller.yaml").read_text()
+    params.write_text("\n".join(
+        line.split("design:")[0] + "design: pid" if line.strip().startswith("design:")
+        else line for line in text.splitlines()))
+    code, out, _ = run(capsys, "run", "--no-record", "--no-pid", "--controller-params",
+                       params, "--setpoints", "0.01:2e-5", "--duration", "0.03")
+    assert code == 0
+    assert "controller (design: pid, from the controller parameters)" in out
+    assert "not checked over the uncertainty set" in out

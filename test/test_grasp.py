@@ -557,7 +557,7 @@ def test_the_grasp_job_takes_the_runs_mechanism_and_parameters(monkeypatch, tmp_
         pass
 
     def fake(mechanism=None, params=None, controller=None, **kw):
-        seen.update(mechanism=mechanism, params=params, controller=controller)
+        seen.update(mechanism=mechanism, params=params, controller=controller, **kw)
         raise Stop
 
     monkeypatch.setattr(standalone, "Standalone", fake)
@@ -577,6 +577,13 @@ def test_the_grasp_job_takes_the_runs_mechanism_and_parameters(monkeypatch, tmp_
         main(["run", "--scenario", "grasp", "--object", "bead", "--no-record",
               "--controller-params", str(faster)])
     assert seen["params"]["publish_rate"] == 2000.0 == seen["controller"]["control_rate"]
+    bag = tmp_path / "g"
+    (tmp_path / "g_bead").mkdir()                    # an earlier grasp's bag: --overwrite
+    (tmp_path / "g_bead" / "metadata.yaml").write_text("x")     # lets it be replaced
+    with pytest.raises(Stop):
+        main(["run", "--scenario", "grasp", "--object", "bead", "--record", str(bag),
+              "--overwrite"])
+    assert seen["record"] == f"{bag}_bead" and seen["overwrite"] is True
 
 
 def test_the_grasp_job_refuses_a_mechanism_without_jaws(capsys, tmp_path):

@@ -108,7 +108,8 @@ def _pull(run, fy: float) -> None:
 
 
 def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None,
-              ideal: bool = False, mechanism=None, sim=None, controller=None):
+              ideal: bool = False, mechanism=None, sim=None, controller=None,
+              overwrite: bool = False):
     """One grasp of a preset object; returns (metrics dict, trace, the standalone run).
     ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER); ``mechanism``,
     ``sim`` and ``controller``: the mechanism and the node parameters (default: the
@@ -122,7 +123,8 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     cp = dict(controller if controller is not None else controller_parameters(),
               **(IDEAL_CONTROLLER if ideal else {}))
     _check_jaws(mechanism or sp.get("mechanism") or None)   # before a bag is begun
-    run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True)
+    run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True,
+                     overwrite=overwrite)
     trace, marks = GraspTrace(), {}
     run.bus.timer(int(1e6), _schedule(run, obj_name, grip, trace, marks))
     run.run(DURATION, progress=progress)
@@ -219,7 +221,7 @@ def run_scenario(args, record, check_record, params=None, cparams=None) -> int:
         with Progress(f"grasp of the {name}", DURATION) as bar:
             r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar,
                                     ideal=args.ideal, mechanism=args.mechanism, sim=params,
-                                    controller=cparams)
+                                    controller=cparams, overwrite=args.overwrite)
         results.append((r, trace))
         if args.json:
             continue

@@ -136,6 +136,8 @@ def _check_numbers(args) -> None:
     lo, hi = next((p.low, p.high) for p in CONTROLLER_PARAMS if p.name == "control_rate")
     if args.rate is not None and not (math.isfinite(args.rate) and lo <= args.rate <= hi):
         problems.append(f"--rate: must be a rate in [{lo:g}, {hi:g}] Hz, got {args.rate:g}")
+    if not (math.isfinite(args.max_samples) and args.max_samples > 0):
+        problems.append(f"--max-samples: must be a finite count > 0, got {args.max_samples:g}")
     if args.force_step is not None and not all(math.isfinite(f) for f in args.force_step):
         problems.append(f"--force-step: forces must be finite [N], got "
                         f"{' '.join(f'{f:g}' for f in args.force_step)}")

@@ -26,6 +26,7 @@ def open_loop(args, params, record) -> int:
     if not (math.isfinite(args.step_time) and 0 <= args.step_time < duration):
         raise InputError([f"--step-time: must be in [0, duration = {duration:g}) s, got "
                           f"{args.step_time}"])
+    _check_force_count(args, params)                # before a bag is begun (or replaced)
     s = _open_loop_standalone(args, params, record, duration)
     f = _step_forces(args, s)
     log = _simulate_step(s, f, args.step_time, duration, record)
@@ -53,6 +54,20 @@ def _open_loop_standalone(args, params, record, duration) -> Standalone:
                                                      "force": args.force_step,
                                                      "step_time": args.step_time}},
                       log=RunLog(keep=keep))
+
+
+def _check_force_count(args, params) -> None:
+    """Refuse --force-step values of another count than the mechanism's actuators, from
+    its file alone (no model assembled, no bag touched)."""
+    if args.force_step is None:
+        return
+    from ..mechanism import load_mechanism
+    from ..paths import resolve_mechanism
+
+    spec = load_mechanism(resolve_mechanism(args.mechanism or params["mechanism"] or "gripper"))
+    if len(args.force_step) != len(spec.actuators):
+        raise InputError([f"--force-step: the mechanism has {len(spec.actuators)} "
+                          f"actuator(s), got {len(args.force_step)} value(s)"])
 
 
 def _step_forces(args, s) -> np.ndarray:

@@ -106,6 +106,19 @@ def _fmt_ms(v):
     return "   --   " if v is None else f"{v * 1e3:7.2f} "
 
 
+def _num(v, fmt: str, scale: float = 1.0) -> str:
+    """A figure of the report, '--' where the design gives none (a PID's predictions)."""
+    return "--" if v is None or not math.isfinite(v) else format(v * scale, fmt)
+
+
+def _robust(p) -> str:
+    worst = p["worst_spectral_radius"]
+    if worst is None or not math.isfinite(worst):
+        return "not checked over the uncertainty set"
+    return (f"{'stable' if worst < 1 else 'NOT stable'} over the uncertainty set (worst "
+            f"spectral radius {worst:.3f})")
+
+
 def print_closed_loop(r) -> None:
     d = r["designed"]
     p = d["predicted"]
@@ -115,11 +128,13 @@ def print_closed_loop(r) -> None:
           f"{r['publish_rate']:g} Hz); first mode {r['first_mode_hz']:.1f} Hz, period "
           f"{r['first_mode_period'] * 1e3:.3f} ms; control period "
           f"{1e3 / r['control_rate']:.3f} ms")
-    print(f"controller (designed from the identified transfer function): predicted gain "
-          f"margin {p['gain_margin_db']:.1f} dB, phase margin {p['phase_margin_deg']:.1f} deg, "
-          f"closed-loop bandwidth {p['closed_loop_bandwidth_hz']:.1f} Hz, nominal settling "
-          f"{p['predicted_settling_time'] * 1e3:.1f} ms; stable over the uncertainty set "
-          f"(worst spectral radius {p['worst_spectral_radius']:.3f})")
+    origin = ("designed from the identified transfer function" if d["design"] != "pid" else
+              "design: pid, from the controller parameters")
+    print(f"controller ({origin}): predicted gain "
+          f"margin {_num(p['gain_margin_db'], '.1f')} dB, phase margin "
+          f"{_num(p['phase_margin_deg'], '.1f')} deg, closed-loop bandwidth "
+          f"{_num(p['closed_loop_bandwidth_hz'], '.1f')} Hz, nominal settling "
+          f"{_num(p['predicted_settling_time'], '.1f', 1e3)} ms; {_robust(p)}")
     for label in ("designed", "pid"):
         if label not in r:
             continue

@@ -57,6 +57,9 @@ def simulate_step(model, force, duration, dt, full=False, modes=None, progress=N
     if not (math.isfinite(duration) and duration > 0):
         raise InputError([f"--duration: must be a finite time > 0 [s], got {duration}"])
     time_step(dt, "--dt")
+    if not (math.isfinite(max_bytes) and max_bytes > 0):
+        raise InputError([f"--max-memory: must be a finite size > 0 [MB], got "
+                          f"{max_bytes / 2**20:g}"])
     steps = int(round(duration / dt))
     if steps < 1:
         raise InputError([f"--dt: {dt} s is longer than --duration {duration} s"])
