@@ -10,6 +10,7 @@ import control
 import numpy as np
 import pytest
 import yaml
+from conftest import closed_loop_run
 
 from flexgripper import msgs as m
 from flexgripper.cli import identify as cli_identify
@@ -531,6 +532,40 @@ def test_mcap_file_and_missing_topic(model, engine, tmp_path):
         load_recording(mcap, point_topic="/robot/point_c")
 
 
+def test_huge_force_commands_leave_a_parameter_unbounded_not_an_overflow(tmp_path):
+    """A closed-loop recording whose every 5th force command is 1e300 N (the driver held
+    them at its limit): the fit hardly determines a pole, whose interval would pass a
+    float's range -- it is left out and said so, the others given, the file round-trips."""
+    import copy
+
+    from flexgripper.recording import BagReader
+
+    closed_loop_run(tmp_path / "run", [(0.01, 2e-5), (0.05, 3e-5)], 0.08)
+    reader = BagReader(tmp_path / "run")
+    with BagWriter(tmp_path / "huge", metadata=reader.run_metadata()) as bag:
+        for topic, info in reader.summary().topics.items():
+            bag.add_topic(topic, info.type)
+        k = 0
+        for msg in reader.messages():
+            out = msg.msg
+            if msg.topic == "/gripper/force_command":
+                if k % 5 == 0:
+                    out = copy.deepcopy(out)
+                    out.data = [1e300]
+                k += 1
+            bag.write(msg.topic, out, msg.log_time_ns, msg.publish_time_ns)
+    data = load_recording(tmp_path / "huge", point_topic="/gripper/point_c_measured")
+    r = identify(data, 2)
+    (note,) = [n for n in r.notes if "do not bound" in n]
+    assert note.startswith("the fit's residuals do not bound pole") and \
+        note.endswith("no 95% interval")
+    assert "dc_gain" in r.intervals
+    for iv in r.intervals.values():
+        assert all(math.isfinite(v) for v in (iv.value, iv.std, iv.low, iv.high))
+    save_identified(r, tmp_path / "tf.yaml")
+    assert load_identified(tmp_path / "tf.yaml").intervals.keys() == r.intervals.keys()
+
+
 # -------------------------------------------------------------------------------------- CLI
 
 
@@ -617,3 +652,20 @@ def test_recording_written_by_rosbags_in_another_namespace(model, engine, tmp_pa
     res = identify(r, 2)
     c = compare_with_model(res, model)
     assert abs(c.first_mode.frequency_error) < 1e-4 and abs(c.first_mode.damping_error) < 0.01
+
+
+@pytest.mark.parametrize("budget", [1000, 7])     # whole samples a pass; a sample split
+def test_peak_stress_between_samples_is_streamed_in_bounded_passes(engine, monkeypatch,
+                                                                    budget):
+    """The substeps that resolve a mode between coarse samples are simulated in passes of
+    bounded length (a 10 ms period asked for 7 GB at once): the same peak as one pass of
+    all of them, and a sampling period that would need too many is refused by its name."""
+    F = np.random.default_rng(5).uniform(0.0, 0.1, (60, 1))
+    dt = 2e-3
+    monkeypatch.setattr(ex, "_SUBSTEPS_PER_PASS", 10**9)
+    whole = ex.peak_stress(engine, F, dt)                     # one pass
+    monkeypatch.setattr(ex, "_SUBSTEPS_PER_PASS", budget)
+    assert ex.peak_stress(engine, F, dt) == pytest.approx(whole, rel=1e-12)
+    monkeypatch.setattr(ex, "_MAX_SUBSTEPS", 100)
+    with pytest.raises(InputError, match=r"^dt: 0.002 s between samples needs \d+ substeps"):
+        ex.peak_stress(engine, F, dt)

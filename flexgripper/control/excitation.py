@@ -331,6 +331,13 @@ def _largest_within(peak, a_max: float, target: float, rho: float):
     return good, (peak(good) if good > 0 else 0.0)
 
 
+#: substeps simulated at once by peak_stress (a substep of Simulator.run holds about 160
+#: values of the reduced model: near 80 MB a pass), fewer for a large state
+_SUBSTEPS_PER_PASS, _VALUES_PER_PASS = 1 << 16, 4_000_000
+#: substeps peak_stress refuses to go beyond (about a minute)
+_MAX_SUBSTEPS = 200_000_000
+
+
 def peak_stress(engine, forces, dt: float) -> float:
     """Peak stress / yield strength over every hinge of the response from rest to
     ``forces`` (N, nact) [N], each held for ``dt`` [s] -- between the samples too.
@@ -348,5 +355,21 @@ def peak_stress(engine, forces, dt: float) -> float:
     excited = share > 1e-3 * max(float(share.max()), 1e-300)
     f = float(engine.omega[excited].max()) / (2 * math.pi) if excited.any() else 0.0
     q = max(1, int(math.ceil(_PER_PERIOD * f * dt)))
-    fine = np.repeat(np.asarray(forces, dtype=float), q, axis=0) if q > 1 else forces
-    return float(engine.new().run(fine, dt / q).stress.max())
+    F = np.asarray(forces, dtype=float)
+    if len(F) * q > _MAX_SUBSTEPS:
+        raise InputError([f"dt: {dt:g} s between samples needs {q} substeps each to follow "
+                          f"the {f:.4g} Hz mode's stress, {len(F) * q:.3g} in all (at most "
+                          f"{_MAX_SUBSTEPS:.3g}): take a smaller sampling period"])
+    sim, peak = engine.new(), 0.0
+    budget = max(1, min(_SUBSTEPS_PER_PASS, _VALUES_PER_PASS // sim.z.size))
+    if q <= budget:                           # whole samples a pass
+        per = budget // q
+        for k in range(0, len(F), per):
+            fine = np.repeat(F[k:k + per], q, axis=0)
+            peak = max(peak, float(sim.run(fine, dt / q).stress.max()))
+        return peak
+    for row in F:                             # a sample's substeps over several passes
+        for n in [budget] * (q // budget) + ([q % budget] if q % budget else []):
+            peak = max(peak, float(sim.run(np.repeat(row[None], n, axis=0), dt / q)
+                                   .stress.max()))
+    return peak
