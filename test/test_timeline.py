@@ -208,3 +208,77 @@ def test_events_wait_for_the_next_sample_in_bounded_memory(monkeypatch):
     assert [a for _, a in got] == list(range(200))
     want = [(9_000_000 + (10_000_000 + k * 1_000_000 - 9_005_000)) * 1e-9 for k in range(200)]
     np.testing.assert_allclose([t for t, _ in got], want, rtol=0, atol=1e-15)
+
+
+# ------------------------------------------------------------------ corrupt input, named
+
+def rewritten(src, dst, mutate):
+    """A copy of the bag ``src`` at ``dst`` with ``mutate(topic, msg, k)`` (k: the message's
+    index on its topic) applied to each message (returns the message to write)."""
+    import copy
+
+    reader = BagReader(src)
+    counts: dict = {}
+    with BagWriter(dst, metadata=reader.run_metadata()) as bag:
+        for topic, info in reader.summary().topics.items():
+            bag.add_topic(topic, info.type)
+        for msg in reader.messages():
+            k = counts[msg.topic] = counts.get(msg.topic, -1) + 1
+            bag.write(msg.topic, mutate(msg.topic, copy.deepcopy(msg.msg), k),
+                      msg.log_time_ns, msg.publish_time_ns)
+    return dst
+
+
+def test_stamps_jumping_by_decades_are_refused_naming_the_topic(tmp_path):
+    """Point C's stamps alternating between 0 and 2**31 - 1 s: each jump back is a restart
+    joined on one time line, which leaves 64-bit nanoseconds after a few -- an error naming
+    the topic and its stamps, not an OverflowError."""
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("/gripper/point_c", m.PoseStamped, "sensor_data")
+        bag.add_topic("/gripper/force_command", m.Float64MultiArray, "reliable")
+        for k in range(40):
+            pc = m.PoseStamped()
+            pc.header.stamp.sec = 2 ** 31 - 1 if k % 2 else 0
+            pc.header.stamp.nanosec = k * 1000
+            pc.header.frame_id = "gripper_base"
+            pc.pose.position.x = 1e-6 * k
+            pc.pose.orientation.w = 1.0
+            bag.write("/gripper/point_c", pc, T0 + k * DT)
+            bag.write("/gripper/force_command", m.Float64MultiArray(data=[k % 3 * 0.01]),
+                      T0 + k * DT + DT // 2)
+    with pytest.raises(InputError, match=r"/gripper/point_c: the header stamps make a time "
+                                         r"line of .* s over 0.039 s of recording .*went "
+                                         r"back \d+ time\(s\).*the stamps are corrupt"):
+        load_recording(tmp_path / "bag")
+    assert analyze(tmp_path / "bag").timing["clock_restarts"] > 4    # the analysis goes on
+
+
+def test_non_finite_point_c_is_counted_and_left_out_of_the_figures(closed_loop, tmp_path):
+    """Point C NaN in every 7th sample and inf in one: the analysis says how many and
+    leaves them out (no nan % or inf % among the figures); identification notes them too."""
+    bag, _ = closed_loop
+
+    def spoiled(topic, msg, k):
+        if topic == "/gripper/point_c" and (k % 7 == 3 or k == 30):
+            msg.pose.position.x = float("inf") if k == 30 else float("nan")
+        return msg
+
+    bad = rewritten(bag, tmp_path / "bad", spoiled)
+    a = analyze(bad)
+    n = a.timing["point_c_samples"]
+    bads = sum(1 for k in range(n) if k % 7 == 3 or k == 30)
+    assert f"{bads} of {n} point-C sample(s) in /gripper/point_c with a non-finite C.x: " \
+           "left out of the step metrics, the tracking error and the plots" in a.notes
+    for row in a.steps:
+        for key in ("overshoot", "steady_state_error", "rise_time", "settling_time"):
+            assert row[key] is None or np.isfinite(row[key]), (key, row)
+    assert np.isfinite(a.tracking["rms_error"]) and np.isfinite(a.tracking["max_error"])
+    y = a.series["y"]
+    assert all(np.all(np.isfinite(y[k])) for k in ("min", "max", "mean"))
+    clean = analyze(bag)
+    assert not any("non-finite" in note for note in clean.notes)
+    assert a.tracking["samples"] == clean.tracking["samples"] - sum(
+        1 for k in range(n) if (k % 7 == 3 or k == 30) and k > 10)  # after the first setpoint
+    data = load_recording(bad, point_topic="/gripper/point_c")
+    assert f"{bads} point-C sample(s) of /gripper/point_c with a non-finite C.x left out " \
+           "(gaps on the grid)" in data.provenance["notes"]

@@ -190,6 +190,7 @@ class _Pass:
         self.diag = Diagnostics()
         self.track = Stats()
         self.env_y = Envelope()
+        self.nonfinite = 0             # point-C samples whose value is not finite
         self.end_s = None
 
     def _seen(self, m) -> float:
@@ -202,6 +203,9 @@ class _Pass:
         p = _pose(m.msg)
         t = self.timing.sample(p.stamp_ns, m.log_time_ns, m.publish_time_ns)
         v = _axis_value(p, self.axis)
+        if not math.isfinite(v):       # on the clock, but out of the figures
+            self.nonfinite += 1
+            return
         if self.rest is None:
             self.rest = self.origin["value"] = v
         y = v - self.rest
@@ -248,6 +252,10 @@ class _Pass:
             notes.append(f"{self.clock.early} command(s) or setpoint(s) came more than "
                          f"{MAX_WAITING} events after the last point-C sample and were "
                          "dated from it, at the recorder's pace (the samples stopped)")
+        if self.nonfinite:
+            notes.append(f"{self.nonfinite} of {self.clock.n} point-C sample(s) in "
+                         f"{self.roles['point_c']} with a non-finite {ctrl_name}.{axis}: "
+                         "left out of the step metrics, the tracking error and the plots")
         if self.clock.restarts:
             notes.append(f"the device's clock went back {self.clock.restarts} time(s) (a "
                          "~/reset in simulated time, or a restart); the samples are kept in "

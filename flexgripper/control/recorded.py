@@ -206,7 +206,7 @@ def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
     spec, _ = recorded_spec(summary.run_metadata, where)
     act_name, controlled, axis = _names(spec, actuator, axis)
     read = _read(reader, ft, pt, setpoint_topic, actuator, act_name, axis, where)
-    timeline = build_timeline(read.events, summary.start_ns or 0)
+    timeline = build_timeline(read.events, summary.start_ns or 0, pt, where)
     counts = {ft: len(read.force) + read.refused, pt: len(read.y)}
     lost = {t: summary.topics[t].count - n for t, n in counts.items()
             if summary.topics[t].count > n}
@@ -337,6 +337,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
                          where=where)
     op = np.argsort(tl.sample_log_ns, kind="stable")
     op = op[np.isfinite(rec.y[op])]
+    nonfinite = rec.y.size - op.size
     if op.size < 3:
         raise InputError([f"{pt}: fewer than 3 finite point-C samples"], where=where)
     if dt is not None:
@@ -358,6 +359,9 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     if rec.refused:
         notes.append(f"{rec.refused} non-finite force command(s) ignored (the device keeps "
                      "the last)")
+    if nonfinite:
+        notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
+                     f"{rec.out_name} left out (gaps on the grid)")
     return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes)
 
 

@@ -26,6 +26,7 @@ __all__ = ["Interval", "LEVEL", "parameter_intervals"]
 
 LEVEL = 0.95
 _STEP = 1e-6              # central-difference step of the log parameters (relative)
+_EXP_MAX = 700.0          # exp() of more is beyond a float
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,16 @@ def _response(est, pairs, reals, theta) -> np.ndarray:
 
     B = _basis(pairs, reals, est.ue, est.dt, est.feedthrough)[est.valid]
     return B @ theta / est.scale
+
+
+def _log_interval(value: float, sd: float, z: float) -> Interval | None:
+    """The interval of a positive parameter fitted by its logarithm (standard error ``sd``
+    in it), symmetric in the logarithm; None when the data do not bound it (exp(z sd)
+    beyond a float)."""
+    if not z * sd < _EXP_MAX:
+        return None
+    up = math.exp(z * sd)
+    return Interval(value, value * sd, value / up, value * up)
 
 
 def _jacobian(est, x, npairs, theta, B) -> np.ndarray:
@@ -103,13 +114,11 @@ def parameter_intervals(est, pairs, reals, origin_samples: int = 0, level: float
         for name, value, j in ((f"f{k}", w / (2 * math.pi), 2 * i),
                                (f"zeta{k}", zeta, 2 * i + 1)):
             sd = math.sqrt(max(cov[j, j], 0.0))
-            out[name] = Interval(value, value * sd, value * math.exp(-z * sd),
-                                 value * math.exp(z * sd))
+            out[name] = _log_interval(value, sd, z)
     for k, a in enumerate(sorted(reals), start=1):
         j = 2 * len(pairs) + list(reals).index(a)
         sd = math.sqrt(max(cov[j, j], 0.0))
-        f = a / (2 * math.pi)
-        out[f"pole{k}_hz"] = Interval(f, f * sd, f * math.exp(-z * sd), f * math.exp(z * sd))
+        out[f"pole{k}_hz"] = _log_interval(a / (2 * math.pi), sd, z)
     g = np.zeros(P)                       # the static gain: sum of the g of every term
     nx = x.size
     g[nx:nx + 2 * len(pairs):2] = 1.0
@@ -119,7 +128,13 @@ def parameter_intervals(est, pairs, reals, origin_samples: int = 0, level: float
     dc = float(g[nx:] @ theta)
     sd = math.sqrt(max(float(g @ cov @ g), 0.0))      # (the gains are in the output's unit)
     out["dc_gain"] = Interval(dc, sd, dc - z * sd, dc + z * sd)
-    return out, _whiteness(r, est.ue[est.valid], level)
+    unbounded = [name for name, iv in out.items() if iv is None]
+    notes = (f"the fit's residuals do not bound {', '.join(unbounded)} (a standard error "
+             f"in the logarithm past a float's range: the data hardly determine "
+             f"{'it' if len(unbounded) == 1 else 'them'}): no {level:.0%} interval",
+             ) if unbounded else ()
+    return ({name: iv for name, iv in out.items() if iv is not None},
+            notes + _whiteness(r, est.ue[est.valid], level))
 
 
 def _whiteness(r: np.ndarray, u: np.ndarray, level: float, lags: int = 25) -> tuple:

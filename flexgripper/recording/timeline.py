@@ -47,6 +47,7 @@ LEARN_INTERVALS = 20
 #: dated as after the last sample, so that a recording whose samples stop, or never come,
 #: is read in fixed memory
 MAX_WAITING = 100_000
+_INT64 = np.iinfo(np.int64)     # the instants [ns] of a timeline
 
 
 class Clock:
@@ -203,9 +204,11 @@ class Timeline:
         return self.sample_ns * 1e-9
 
 
-def build_timeline(messages: Iterable, origin_ns: int = 0) -> Timeline:
+def build_timeline(messages: Iterable, origin_ns: int = 0, topic: str = "point C",
+                   where: str | None = None) -> Timeline:
     """The timeline of ``messages`` in file order: (kind, stamp_ns, log_ns, pub_ns) with
-    kind 'sample', 'command' or 'setpoint' (stamp_ns is read for samples only)."""
+    kind 'sample', 'command' or 'setpoint' (stamp_ns is read for samples only); ``topic``
+    names the samples' in an error."""
     clock = Clock(origin_ns)
     out = {"sample": ([], [], []), "command": ([], []), "setpoint": ([], [])}
 
@@ -232,6 +235,12 @@ def build_timeline(messages: Iterable, origin_ns: int = 0) -> Timeline:
             clock.at_publish(pub_ns, log_ns, dated, cells[-1])
     clock.close()
     st, sl, ss = out["sample"]
+    if st and not _INT64.min <= min(st) <= max(st) <= _INT64.max:
+        span = (max(sl) - min(sl)) * 1e-9
+        raise InputError([f"{topic}: the header stamps make a time line of "
+                          f"{max(map(abs, st)) * 1e-9:.3g} s over {span:.3g} s of recording "
+                          f"(the device's clock went back {clock.restarts} time(s), and "
+                          f"forward as far): the stamps are corrupt"], where=where)
     return Timeline(np.asarray(st, np.int64), np.asarray(sl, np.int64), np.asarray(ss, np.int64),
                     np.array([c[0] for c in out["command"][0]], float),
                     np.asarray(out["command"][1], np.int64),
