@@ -64,7 +64,9 @@ def test_fem_method_shows_convergence(capsys):
     (["hinge", "tabulated"], "--table"),
     (["hinge", "tabulated", "--table", "/nonexistent.csv"], "/nonexistent.csv"),
     (["hinge", "leaf", "--length", "1e-3", "--thickness", "1e-8"],
-     "times longer than thick) needs 2.13e+06 elements"),
+     "thickness: 1e-08 m at the neck of a 0.001 m long hinge is a slenderness of 1e+05"),
+    (["hinge", "leaf", "--length", "1", "--thickness", "1e-9", "--method", "closed_form"],
+     "slenderness of 1e+09; at most 10000"),                 # (it asked for 15 GB)
     (["hinge", "right_circular", "--radius", "5e-4", "--thickness", "5e-5", "--segments",
       "100000000"], "--segments: must be from 0 to 200"),
 ])

@@ -199,6 +199,20 @@ class HingeModel:
         return (float(peak[2] * self.width * t * t / 6.0), float(peak[0] * self.width * t))
 
 
+#: the longest hinge per thickness at its neck: flexure hinges are 0.1 to some 100 times
+#: longer than thick; past this a hinge is a wire, and its quadrature panels (half a
+#: thickness each) and FEM mesh would grow without bound (10 mm at 1 nm: 2e7 panels)
+MAX_SLENDERNESS = 1e4
+
+
+def _check_slenderness(profile: Profile) -> None:
+    t, l = profile.min_thickness, profile.length
+    if l > MAX_SLENDERNESS * t:
+        raise InputError([f"thickness: {t:g} m at the neck of a {l:g} m long hinge is a "
+                          f"slenderness of {l / t:.3g}; at most {MAX_SLENDERNESS:g} (a "
+                          f"thicker or shorter hinge)"])
+
+
 def _check_common(width, plane, method) -> float:
     p = Problems()
     try:
@@ -234,6 +248,7 @@ def hinge_model(profile: Profile, width: float, material: Material,
                 use_cache: bool = True) -> HingeModel:
     """Build the model of one hinge (see the module docstring for the methods)."""
     w = _check_common(width, plane, method)
+    _check_slenderness(profile)
     E, nu2d = effective_modulus(material, plane)
     G = E / (2.0 * (1.0 + nu2d))
     l = profile.length
