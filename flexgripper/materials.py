@@ -98,6 +98,9 @@ def material(name: str = "aluminium", **overrides) -> Material:
     poisson_ratio=..., density=..., yield_strength=...)`` builds a new one (all four needed).
     """
     overrides = {k: v for k, v in overrides.items() if v is not None}
+    if not isinstance(name, str) or not name.strip():
+        raise InputError([f"name: must be a non-empty string, got "
+                          f"{repr(name) if isinstance(name, str) else type(name).__name__}"])
     if name in MATERIALS:
         return replace(MATERIALS[name], **overrides) if overrides else MATERIALS[name]
     missing = [f for f in ("youngs_modulus", "poisson_ratio", "density", "yield_strength")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import stat
 import sys
 from pathlib import Path
 
@@ -90,14 +91,18 @@ def read_yaml(path):
 
     where = str(path)
     try:
-        size = Path(path).stat().st_size
-        if size > MAX_YAML_BYTES:
-            raise InputError([f"is {size / 1e6:.1f} MB; a mechanism or parameter file is a "
-                              f"few kB (at most {MAX_YAML_BYTES >> 20} MB is read): is this "
-                              f"the right file?"], where=where)
-        raw = Path(path).read_bytes()
+        info = Path(path).stat()
+        if not stat.S_ISREG(info.st_mode):      # a folder, a device (/dev/zero), a pipe
+            raise InputError(["is not a regular file: name a YAML file"], where=where)
+        with open(path, "rb") as f:             # at most the limit and a byte, whatever
+            raw = f.read(MAX_YAML_BYTES + 1)    # st_size says (0 for /proc files)
     except OSError as exc:
         raise InputError([f"cannot read the file: {exc.strerror or exc}"], where=where) from None
+    if len(raw) > MAX_YAML_BYTES:
+        size = max(info.st_size, len(raw)) / 1e6
+        raise InputError([f"is {size:.1f} MB or more; a mechanism or parameter file is a few "
+                          f"kB (at most {MAX_YAML_BYTES >> 20} MB is read): is this the right "
+                          f"file?"], where=where)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

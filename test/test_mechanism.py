@@ -219,7 +219,42 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("edit, message", BAD)
+# input the fuzzer found crashing, hanging or simulating to nan: each refused by its field
+_CUSTOM = {"youngs_modulus": 70e9, "poisson_ratio": 0.3, "density": 2700.0,
+           "yield_strength": 2e8}
+BAD_FOUND_BY_FUZZING = [
+    (lambda d: d["jaws"][0].update(output=["C"]), "jaws[0].output: must be the name of an output"),
+    (lambda d: d["sensors"]["strain_gauges"][0].update(bridge=["half"]),
+     "sensors.strain_gauges[0].bridge: must be one of"),
+    (lambda d: d["sensors"]["strain_gauges"][0].update(bridge={"a": 1}),
+     "sensors.strain_gauges[0].bridge: must be one of"),
+    (lambda d: d.update(material={"name": [1], **_CUSTOM}), "material: name: must be a non-empty"),
+    (lambda d: d.update(damping={"model": "modal", "ratios": []}), "damping.ratios: must be"),
+    (lambda d: d.update(damping={"model": "modal", "ratios": 1e300}),
+     "damping.ratios[0]: must be a damping ratio from 0 to 10"),
+    (lambda d: d.update(damping={"model": "rayleigh", "ratios": [0.01, 11]}),
+     "damping.ratios[1]: must be a damping ratio"),
+    (lambda d: d.update(damping={"model": "rayleigh", "ratios": [0.01, 0.01],
+                                 "frequencies": [1e-300, 2e-300]}),
+     "damping.frequencies[0]: must be a frequency from"),
+    (lambda d: d.update(damping={"model": "rayleigh", "ratios": [0.01, 0.01],
+                                 "frequencies": [1e3, 1e3 * (1 + 1e-12)]}),
+     "damping.frequencies: must be two different frequencies"),
+    (lambda d: d.update(plate_thickness=1e300), "plate_thickness: must be a plate thickness"),
+    (lambda d: d.update(plate_thickness=1e-300), "plate_thickness: must be a plate thickness"),
+    (lambda d: d.update(plate_thickness=10), "plate_thickness: must be a plate thickness"),
+    (lambda d: d.update(body_modes_below=1e300), "body_modes_below: must be a frequency from"),
+    (lambda d: d.update(body_modes_below=1e9), "body_modes_below: must be a frequency from"),
+    (lambda d: d.update(name=[1, 2]), "name: must be a non-empty string, got a list"),
+    (lambda d: d.update(name=""), "name: must be a non-empty string, got an empty string"),
+    (lambda d: d.update(name=None), "name: must be a non-empty string, got null"),
+    (lambda d: d.update(description={"a": 1}), "description: must be a string, got a mapping"),
+    (lambda d: d["bodies"][0].update(name=[[1] * 3] * 3), "bodies[0].name: must be a non-empty "
+                                                          "name, got a list"),
+]
+
+
+@pytest.mark.parametrize("edit, message", BAD + BAD_FOUND_BY_FUZZING)
 def test_bad_mechanisms_name_the_field(edit, message):
     d = gripper_data()
     edit(d)
@@ -260,3 +295,60 @@ def test_a_free_motion_is_refused():
     K = np.diag([1.0, 1.0, 0.0])
     with pytest.raises(InputError, match="a mechanism, not a structure"):
         _check_stiff(K, ["a.x", "a.y", "a.theta"])
+
+
+@pytest.mark.parametrize("edit", [
+    lambda d: d.update(plate_thickness=1e-6), lambda d: d.update(plate_thickness=0.1),
+    lambda d: d.update(body_modes_below=1e6),
+    lambda d: d.update(damping={"model": "modal", "ratios": [0.0, 10]}),
+    lambda d: d.update(damping={"model": "rayleigh", "ratios": [0.01, 0.02],
+                                "frequencies": [0.01, 1e8]})])
+def test_the_ends_of_the_ranges_are_accepted(edit):
+    d = gripper_data()
+    edit(d)
+    parse_mechanism(d)
+
+
+@pytest.mark.parametrize("frequencies", [[0.01, 0.02], [5e7, 1e8]])
+def test_a_rayleigh_fit_far_from_the_modes_is_refused(frequencies):
+    """In range, but the fit damps the first mode (hundreds of Hz) hundreds of times critically."""
+    d = gripper_data()
+    d["damping"] = {"model": "rayleigh", "ratios": [0.01, 0.01], "frequencies": frequencies}
+    d["body_model"] = "rigid"
+    with pytest.raises(InputError) as err:
+        assemble(parse_mechanism(d, source_path="config/gripper.yaml"))
+    assert "config/gripper.yaml: damping.frequencies:" in str(err.value)
+    assert "damp the first mode" in str(err.value)
+
+
+def test_an_alias_expanded_name_is_refused_by_its_type(tmp_path):
+    """A few hundred bytes of YAML aliases expand to 10^6 items; printing them was a hang."""
+    levels = ["&l0 [" + ", ".join(["x"] * 10) + "]"]
+    levels += [f"&l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]" for i in range(1, 6)]
+    text = config_path("gripper.yaml").read_text()
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(text.replace("name: paper_gripper", f"name: [{', '.join(levels)}]"))
+    with pytest.raises(InputError) as err:
+        load_model(bomb)
+    assert str(err.value) == f"{bomb}: name: must be a non-empty string, got a list"
+
+
+def test_only_regular_files_are_read_and_at_most_the_limit(tmp_path, monkeypatch):
+    import os
+    from pathlib import Path
+    from flexgripper import validate
+
+    os.mkfifo(tmp_path / "fifo")                    # (opening it would wait for a writer)
+    for path in ("/dev/zero", tmp_path / "fifo", tmp_path):
+        with pytest.raises(InputError, match="is not a regular file"):
+            load_model(path)
+    # the limit holds whatever st_size says (0 for /proc files)
+    monkeypatch.setattr(validate, "MAX_YAML_BYTES", 64)
+    small = tmp_path / "big.yaml"
+    small.write_text("# padding\n" * 7)
+    with pytest.raises(InputError, match="big.yaml: is 0.0 MB or more; a mechanism"):
+        load_model(small)
+    status = Path("/proc/self/status")
+    if status.exists() and status.stat().st_size == 0:
+        with pytest.raises(InputError, match="a mechanism or parameter file is a few kB"):
+            load_model(status)

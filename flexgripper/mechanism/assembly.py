@@ -34,6 +34,7 @@ from ..errors import InputError
 from ..hinge import beam
 from ..hinge.model import HingeModel, Segments, hinge_model, segment_transfer
 from .description import AXES, MechanismSpec
+from .spec import MAX_DAMPING_RATIO
 from .geometry import point_force, rigid_transfer, rotation
 from . import stubs
 
@@ -164,6 +165,7 @@ def _segment_mass(ints: np.ndarray, lumped: bool) -> np.ndarray:
 def _damping(spec: MechanismSpec, omegas: np.ndarray, M: np.ndarray, K: np.ndarray,
              modes: np.ndarray):
     d = spec.damping
+    where = spec.source_path or None
     if d.model == "modal":
         ratios = np.array([d.ratios[min(i, len(d.ratios) - 1)] for i in range(omegas.size)])
         MP = M @ modes
@@ -175,18 +177,32 @@ def _damping(spec: MechanismSpec, omegas: np.ndarray, M: np.ndarray, K: np.ndarr
     else:
         i, j = d.modes
         if max(i, j) > omegas.size:
-            raise InputError([f"damping.modes: the model has only {omegas.size} modes"])
+            raise InputError([f"damping.modes: the model has only {omegas.size} modes"],
+                             where=where)
         w1, w2 = omegas[i - 1], omegas[j - 1]
         basis = f"at modes {i} and {j} ({w1 / 2 / math.pi:.6g} Hz, {w2 / 2 / math.pi:.6g} Hz)"
     z1, z2 = d.ratios
+    fit = "damping.frequencies" if d.frequencies is not None else "damping.modes"
     # paper eq. 6 at two frequencies: zeta = alpha/(2 w) + beta w/2
-    alpha, beta = np.linalg.solve(np.array([[0.5 / w1, 0.5 * w1], [0.5 / w2, 0.5 * w2]]),
-                                  np.array([z1, z2]))
+    try:
+        alpha, beta = np.linalg.solve(np.array([[0.5 / w1, 0.5 * w1], [0.5 / w2, 0.5 * w2]]),
+                                      np.array([z1, z2]))
+    except np.linalg.LinAlgError:         # (two modes of the same frequency)
+        alpha = beta = math.nan
+    if not (math.isfinite(alpha) and math.isfinite(beta)):
+        raise InputError([f"{fit}: no finite Rayleigh coefficients fit the ratios {basis}; "
+                          f"choose them further apart"], where=where)
     ratios = alpha / (2.0 * omegas) + beta * omegas / 2.0
     if np.any(ratios < 0):
         raise InputError([f"damping: Rayleigh coefficients alpha = {alpha:.4g} 1/s, beta = "
                           f"{beta:.4g} s give negative damping to some modes; choose other "
-                          f"ratios or frequencies"])
+                          f"ratios or frequencies"], where=where)
+    if ratios[0] > MAX_DAMPING_RATIO:     # (frequencies far from the device's modes)
+        raise InputError([f"{fit}: Rayleigh coefficients alpha = {alpha:.4g} 1/s, beta = "
+                          f"{beta:.4g} s {basis} damp the first mode "
+                          f"({omegas[0] / 2 / math.pi:.6g} Hz) at a ratio of {ratios[0]:.3g}, "
+                          f"above {MAX_DAMPING_RATIO:g}: fit at frequencies near the device's "
+                          f"modes"], where=where)
     return alpha * M + beta * K, ratios, {"model": "rayleigh", "alpha": float(alpha),
                                           "beta": float(beta), "ratios": [z1, z2],
                                           "basis": basis}

@@ -66,11 +66,12 @@ from ..materials import Material, material as make_material
 from ..sensing.spec import parse_sensors
 from ..validate import MAX_SEGMENTS, number, read_yaml
 from .faces import check_faces
-from .fields import entries, listed, vec, within_reach
+from .fields import entries, kind, listed, vec, within_reach
 from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
-from .spec import (AXES, BODY_MODES_BELOW, ActuatorSpec, BodySpec, DampingSpec, HingeSpec,
-                   MechanismSpec, OutputSpec)
+from .spec import (AXES, BODY_MODES_BELOW, MAX_BODY_MODES_BELOW, MAX_DAMPING_RATIO,
+                   PLATE_THICKNESS_RANGE, RAYLEIGH_FREQUENCY_RANGE, ActuatorSpec, BodySpec,
+                   DampingSpec, HingeSpec, MechanismSpec, OutputSpec)
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
            "MechanismSpec", "AXES", "load_mechanism", "parse_mechanism"]
@@ -83,6 +84,27 @@ _TOP_KEYS = {"name", "description", "material", "plate_thickness", "plane", "hin
 
 
 _num = number
+
+
+def _within(p: Problems, path: str, value, lo: float, hi: float, what: str, unit: str = "",
+            note: str = "", positive: bool = False):
+    """``value`` as a number from ``lo`` to ``hi`` [``unit``], or None with the problem added
+    under ``path`` (``what`` it must be, and a ``note`` on why)."""
+    v = _num(p, path, value, positive=positive, nonneg=not positive)
+    if v is not None and not lo <= v <= hi:
+        p.add(path, f"must be {what} from {lo:g} to {hi:g}{unit}, got {v:g}"
+                    + (f" ({note})" if note else ""))
+        return None
+    return v
+
+
+def _text(p: Problems, path: str, value, empty: bool = False):
+    """``value`` if it is a string (not empty, unless ``empty``), else None with the problem
+    (told by its type: ``kind``)."""
+    if isinstance(value, str) and (empty or value.strip()):
+        return value
+    p.add(path, f"must be a {'string' if empty else 'non-empty string'}, got {kind(value)}")
+    return None
 
 
 def _material(p: Problems, value) -> Material | None:
@@ -175,8 +197,9 @@ def _body_model(p: Problems, data: dict):
         p.add("body_model", f"must be elastic (each body a FEM of its outline) or rigid (the "
                             f"bodies as rigid plates), got {model!r}")
         model = "rigid"
-    cut = _num(p, "body_modes_below", data.get("body_modes_below", BODY_MODES_BELOW),
-               positive=True)
+    cut = _within(p, "body_modes_below", data.get("body_modes_below", BODY_MODES_BELOW), 0.0,
+                  MAX_BODY_MODES_BELOW, "a frequency", " Hz", "the elastic bodies' modes kept: "
+                  "far above the band simulated they add dofs, not accuracy", positive=True)
     return model, cut if cut is not None else BODY_MODES_BELOW
 
 
@@ -320,7 +343,12 @@ def _damping(p: Problems, d) -> DampingSpec | None:
     model = d.get("model", "rayleigh")
     ratios = d.get("ratios", 0.01)
     rs = ratios if isinstance(ratios, list) else [ratios]
-    vals = [_num(p, f"damping.ratios[{i}]", r, nonneg=True) for i, r in enumerate(rs)]
+    if not rs:
+        p.add("damping.ratios", "must be a ratio, or a list of at least one")
+        return None
+    vals = [_within(p, f"damping.ratios[{i}]", r, 0.0, MAX_DAMPING_RATIO, "a damping ratio",
+                    note="1 is critical damping; a flexure's is about 0.01")
+            for i, r in enumerate(rs)]
     if any(v is None for v in vals):
         return None
     for k in sorted(set(map(str, d)) - {"model", "ratios", "frequencies", "modes"}):
@@ -338,11 +366,13 @@ def _damping(p: Problems, d) -> DampingSpec | None:
         if not (isinstance(f, list) and len(f) == 2):
             p.add("damping.frequencies", f"must be two frequencies [Hz], got {f!r}")
             return None
-        fs = [_num(p, f"damping.frequencies[{i}]", v, positive=True) for i, v in enumerate(f)]
+        fs = [_within(p, f"damping.frequencies[{i}]", v, *RAYLEIGH_FREQUENCY_RANGE,
+                      "a frequency", " Hz", positive=True) for i, v in enumerate(f)]
         if any(v is None for v in fs):
             return None
-        if fs[0] == fs[1]:
-            p.add("damping.frequencies", "must be two different frequencies")
+        if abs(fs[0] - fs[1]) <= 1e-6 * max(fs):      # (closer: alpha, beta ill-conditioned)
+            p.add("damping.frequencies", "must be two different frequencies (by more than "
+                                         "1 ppm)")
             return None
         return DampingSpec("rayleigh", tuple(vals), tuple(fs))
     modes = d.get("modes", [1, 2])
@@ -377,9 +407,12 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
         p.raise_if_any()
     for k in sorted(set(map(str, data)) - _TOP_KEYS):
         p.add(k, f"is not a mechanism field (fields: {', '.join(sorted(_TOP_KEYS))})")
-    name = data.get("name", Path(source_path).stem if source_path else "mechanism")
+    name = _text(p, "name", data.get("name", Path(source_path).stem if source_path
+                                      else "mechanism"))
+    description = _text(p, "description", data.get("description", ""), empty=True)
     mat = _material(p, data.get("material"))
-    width = _num(p, "plate_thickness", data.get("plate_thickness"), positive=True)
+    width = _within(p, "plate_thickness", data.get("plate_thickness"), *PLATE_THICKNESS_RANGE,
+                    "a plate thickness", " m", "SI units: 0.5 mm is 5e-4", positive=True)
     plane = data.get("plane", "stress")
     if plane not in ("stress", "strain"):
         p.add("plane", f"must be stress or strain, got {plane!r}")
@@ -433,7 +466,7 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
     sensors = parse_sensors(p, data.get("sensors"), [h.name for h in hinges]) if not p else None
     driver = parse_driver(p, data.get("driver"))
     p.raise_if_any()
-    return MechanismSpec(str(name), str(data.get("description", "")), mat, width, plane, method,
+    return MechanismSpec(name, description, mat, width, plane, method,
                          mass_model, tuple(bodies), tuple(hinges), tuple(actuators),
                          tuple(outputs), damping, controlled, source_text, source_path,
                          body_model, modes_below, jaws, sensors, driver)

@@ -9,7 +9,20 @@ import numpy as np
 from ..errors import Problems
 from ..validate import LENGTH_RANGE
 
-__all__ = ["vec", "within_reach", "check_name", "listed", "entries"]
+__all__ = ["vec", "within_reach", "check_name", "listed", "entries", "kind"]
+
+
+def kind(value) -> str:
+    """What ``value`` is, for a message: a string's text, else its type (not its text: an
+    alias-expanded nested list takes minutes and gigabytes to print)."""
+    if isinstance(value, str):
+        return repr(value) if value.strip() else "an empty string"
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    return {list: "a list", dict: "a mapping", int: "a number", float: "a number"}.get(
+        type(value), f"a {type(value).__name__}")
 
 
 def vec(p: Problems, path: str, value, unit=False):
@@ -52,7 +65,7 @@ def within_reach(p: Problems, path: str, points) -> bool:
 
 def check_name(p: Problems, path: str, value, seen: set) -> str | None:
     if not isinstance(value, str) or not value.strip():
-        p.add(path, f"must be a non-empty name, got {value!r}")
+        p.add(path, f"must be a non-empty name, got {kind(value)}")
         return None
     if not all(c.isalnum() or c == "_" for c in value):
         p.add(path, f"{value!r}: use letters, digits and '_' only (it becomes a ROS joint name)")

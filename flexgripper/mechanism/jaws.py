@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problems
-from .fields import entries
+from .fields import entries, kind
 
 __all__ = ["JawSpec", "parse_jaws"]
 
@@ -81,9 +81,14 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
                                  unknown="is not a jaw field (name, output, face)"):
         if name is None:
             continue
-        o = by_output.get(j.get("output"))
+        out_name = j.get("output")
+        if not isinstance(out_name, str):
+            p.add(f"{path}.output", f"must be the name of an output ({', '.join(by_output)}), "
+                                    f"got {kind(out_name)}")
+            continue
+        o = by_output.get(out_name)
         if o is None:
-            p.add(f"{path}.output", f"no output named {j.get('output')!r} (outputs: "
+            p.add(f"{path}.output", f"no output named {out_name!r} (outputs: "
                                     f"{', '.join(by_output)})")
             continue
         face = j.get("face")

@@ -16,13 +16,28 @@ if TYPE_CHECKING:
     from ..piezo import StackSpec
 
 __all__ = ["BodySpec", "HingeSpec", "ActuatorSpec", "OutputSpec", "DampingSpec",
-           "MechanismSpec", "AXES", "BODY_MODES_BELOW"]
+           "MechanismSpec", "AXES", "BODY_MODES_BELOW", "MAX_BODY_MODES_BELOW",
+           "PLATE_THICKNESS_RANGE", "MAX_DAMPING_RATIO", "RAYLEIGH_FREQUENCY_RANGE"]
 
 #: fixed-interface (Craig-Bampton) modes of an elastic body are kept up to this frequency
 #: [Hz]: four times the engine's default max_frequency (20 kHz). Against the whole-plate
 #: FEM, 40 kHz left the gripper's f3 (27 kHz, the shuttle swaying) 1.2 % high and the slim
 #: variant's 4 %; 80 kHz brings both to 0.6 % for two more DOFs
 BODY_MODES_BELOW = 80e3
+#: most body_modes_below [Hz]: 50 times the engine's default band (20 kHz); modes above it
+#: add dofs, not accuracy, and finding them all took 8 s at 1 MHz and 2 min at 10 MHz
+MAX_BODY_MODES_BELOW = 1e6
+#: plate thickness [m]: micro-gripper plates are cut from 10 um (silicon, foil) to a few mm
+#: (wire EDM) of sheet; beyond 1 um .. 0.1 m a unit slip (mm for m), and the plate's FEM
+#: goes singular (1e-300 m, 1e300 m) or its hinges stop being thin flexures
+PLATE_THICKNESS_RANGE = (1e-6, 0.1)
+#: largest damping ratio: 1 is critical damping, a flexure's is 1e-4 .. 0.05 (a damper, an
+#: oil bath add some); above 10 it is a slip (a percentage for a fraction), and 1e300
+#: turned the simulation into nan
+MAX_DAMPING_RATIO = 10.0
+#: Rayleigh fit frequencies [Hz]: a flexure device's modes lie from Hz to MHz; outside
+#: 0.01 Hz .. 100 MHz a slip, whose alpha and beta overflow or vanish
+RAYLEIGH_FREQUENCY_RANGE = (1e-2, 1e8)
 
 
 @dataclass(frozen=True)

@@ -131,7 +131,7 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
                 p.add(f"{path}.{key}", f"is not a field (fields: {', '.join(names)})")
             continue
         if key == "bridge":
-            if v not in BRIDGE_ARMS:
+            if not isinstance(v, str) or v not in BRIDGE_ARMS:
                 p.add(f"{path}.bridge", f"must be one of {', '.join(BRIDGE_ARMS)}, got {v!r}")
             else:
                 values[key] = v
