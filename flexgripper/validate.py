@@ -92,10 +92,11 @@ def read_yaml(path):
     where = str(path)
     try:
         info = Path(path).stat()
-        if not stat.S_ISREG(info.st_mode):      # a folder, a device (/dev/zero), a pipe
-            raise InputError(["is not a regular file: name a YAML file"], where=where)
+        if stat.S_ISDIR(info.st_mode):
+            raise InputError(["is a folder: name a YAML file"], where=where)
         with open(path, "rb") as f:             # at most the limit and a byte, whatever
-            raw = f.read(MAX_YAML_BYTES + 1)    # st_size says (0 for /proc files)
+            raw = f.read(MAX_YAML_BYTES + 1)    # st_size says (0 for /proc files, a pipe
+                                                # of <(...), /dev/zero)
     except OSError as exc:
         raise InputError([f"cannot read the file: {exc.strerror or exc}"], where=where) from None
     if len(raw) > MAX_YAML_BYTES:

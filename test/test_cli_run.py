@@ -82,6 +82,8 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
     # where nothing can be written even as root: the probe file says so before the run
     (["--max-samples", "nan", "--no-record"], "--max-samples: must be a finite count > 0"),
+    (["--setpoints", "0.01:1e-5", "0.01:2e-5"], "--setpoints[1]: 0.01 s is not after the step"),
+    (["--setpoints", "0.01:1e-5", "0.011:2e-5"], "less than 3 control periods (0.003 s)"),
     (["--plot", "/proc/x.png", "--no-record"], "--plot /proc/x.png: cannot write in the "
                                               "folder /proc"),
     (["--record", "/proc/bag"], "--record /proc/bag: cannot write in the folder /proc"),

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from flexgripper import msgs
+from flexgripper.errors import InputError
 from flexgripper.mechanism import load_model
 from flexgripper.nodes.device import DeviceNode
 from flexgripper.nodes.params import CONTROLLER_PARAMS, SIM_PARAMS, validate
@@ -290,6 +291,11 @@ def test_yield_fraction_changed_at_run_time_is_enforced(model):
     assert c.on_setpoint(sp)
     c.params["yield_fraction"] = 0.1
     assert not c.on_setpoint(sp) and c.refused == 1
+    # the first setpoint (a parameter) is held to the same rule as those sent after
+    over = 1.01 * 0.8 * c.f_yield * c.design.K_dc
+    with pytest.raises(InputError, match=r"^initial_setpoint: .* beyond 0.8 of the yield"):
+        ControllerNode(model, plant, validate({"initial_setpoint": over}, CONTROLLER_PARAMS),
+                       msgs)
 
 
 def test_a_recording_with_stamped_commands_is_analysed_and_knows_the_device(tmp_path):

@@ -333,15 +333,23 @@ def test_an_alias_expanded_name_is_refused_by_its_type(tmp_path):
     assert str(err.value) == f"{bomb}: name: must be a non-empty string, got a list"
 
 
-def test_only_regular_files_are_read_and_at_most_the_limit(tmp_path, monkeypatch):
+def test_files_are_read_to_at_most_the_limit_whatever_their_kind(tmp_path, monkeypatch):
     import os
     from pathlib import Path
     from flexgripper import validate
+    from flexgripper.mechanism import load_mechanism
 
-    os.mkfifo(tmp_path / "fifo")                    # (opening it would wait for a writer)
-    for path in ("/dev/zero", tmp_path / "fifo", tmp_path):
-        with pytest.raises(InputError, match="is not a regular file"):
-            load_model(path)
+    with pytest.raises(InputError, match="is a folder: name a YAML file"):
+        load_model(tmp_path)
+    with pytest.raises(InputError, match="/dev/zero: is 1.0 MB or more"):
+        load_model("/dev/zero")                     # (st_size 0: it was read to the end)
+    r, w = os.pipe()                                # a shell's <(...): read as a file
+    os.write(w, config_path("gripper.yaml").read_bytes())
+    os.close(w)
+    try:
+        assert load_mechanism(f"/dev/fd/{r}").name == "paper_gripper"
+    finally:
+        os.close(r)
     # the limit holds whatever st_size says (0 for /proc files)
     monkeypatch.setattr(validate, "MAX_YAML_BYTES", 64)
     small = tmp_path / "big.yaml"

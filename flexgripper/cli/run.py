@@ -123,8 +123,10 @@ def _parse_setpoints(items):
             raise InputError([f"--setpoints[{i}]: need a time >= 0 [s] and a finite "
                               f"displacement [m], got {item!r}"])
         out.append((t, v))
-    if [t for t, _ in out] != sorted(t for t, _ in out):
-        raise InputError(["--setpoints: times must increase"])
+    for i in range(1, len(out)):
+        if out[i][0] <= out[i - 1][0]:
+            raise InputError([f"--setpoints[{i}]: {out[i][0]:g} s is not after the step before "
+                              f"it ({out[i - 1][0]:g} s): times must increase"])
     return out
 
 
@@ -206,12 +208,16 @@ def _closed_loop(args, params, record) -> int:
     cparams = _controller_params(args)
     params = _at_control_rate(params, cparams)
     setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
-    prev = cparams["initial_setpoint"]
-    for i, (_, v) in enumerate(setpoints):
+    prev, t_prev = cparams["initial_setpoint"], None
+    period = 1.0 / cparams["control_rate"]
+    for i, (t, v) in enumerate(setpoints):
         if v == prev:
             raise InputError([f"--setpoints[{i}]: {v:g} m is the setpoint already in force "
                               f"(each entry is a step: give a new value)"])
-        prev = v
+        if t_prev is not None and t - t_prev < 3 * period:     # (a step's metrics need them)
+            raise InputError([f"--setpoints[{i}]: {t:g} s is less than 3 control periods "
+                              f"({3 * period:g} s) after the step before it"])
+        prev, t_prev = v, t
     duration = args.duration if args.duration is not None else setpoints[-1][0] + 0.05
     if not (math.isfinite(duration) and duration > setpoints[-1][0]):
         raise InputError([f"--duration: must reach past the last setpoint change "

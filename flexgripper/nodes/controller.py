@@ -28,6 +28,7 @@ from array import array
 from collections import deque
 
 from ..control.controller import design_controller, design_pid
+from ..errors import InputError
 from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
 from ..msgs import time_from_ns, to_ns
@@ -93,6 +94,9 @@ class ControllerNode:
             from .grasp import GraspLogic
 
             self.grasp = GraspLogic(self, plant, params)
+        why = self.refusal(self.setpoint)         # the first setpoint, checked as the others
+        if why is not None:
+            raise InputError([f"initial_setpoint: {why}"])
 
     @property
     def f_allowed(self) -> tuple[float, float]:
@@ -290,8 +294,6 @@ class ControllerNode:
 def _check_command(model, params: dict) -> None:
     """Refuse, naming the parameter, a command topic that does not fit the device's
     actuators (forces or piezo stacks' voltages)."""
-    from ..errors import InputError
-
     topic = params["command_topic"]
     if model.stacks != (topic == "voltage_command"):
         raise InputError([f"command_topic: {topic!r}, but the mechanism's actuators are "
