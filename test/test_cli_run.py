@@ -289,3 +289,20 @@ def test_a_pid_design_from_the_controller_file_is_reported(tmp_path, capsys):
     assert code == 0
     assert "controller (design: pid, from the controller parameters)" in out
     assert "not checked over the uncertainty set" in out
+
+
+def test_json_output_is_strict_json(capsys):
+    """Every command's --json goes through one writer: NaN and inf become null (Python's
+    NaN and Infinity are not JSON, and other readers refuse them)."""
+    import json
+
+    import numpy as np
+
+    from flexgripper.cli.jsonout import print_json
+
+    print_json({"rms": float("nan"), "peaks": [np.inf, np.float32(2.5)], "n": np.int64(3)})
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in the JSON")
+    assert json.loads(capsys.readouterr().out, parse_constant=refuse) == {
+        "rms": None, "peaks": [None, 2.5], "n": 3}

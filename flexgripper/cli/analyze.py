@@ -4,11 +4,12 @@ recorded run."""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
+
+from .jsonout import print_json
 
 DESCRIPTION = """\
 Analyse a recorded run: an .mcap file or a rosbag2 folder, written by flexgripper (the
@@ -100,7 +101,7 @@ def run(args) -> int:
     if args.json:
         out = a.to_dict()
         out["files"] = files
-        print(json.dumps(out, indent=2))
+        print_json(out)
     else:
         print(describe(a))
         for f in files:

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..contact.law import YIELD_ONSET
 from ..errors import InputError
+from .jsonout import print_json
 
 __all__ = ["GRASP_OBJECTS", "run_grasp", "print_grasp", "run_scenario"]
 
@@ -206,7 +207,6 @@ def print_grasp(r: dict) -> None:
 def run_scenario(args, record, check_record, params=None, cparams=None) -> int:
     """``flexgripper run --scenario grasp``: each object's grasp, its report, bag and plot,
     on --mechanism with the run's sim and controller parameters ``params``, ``cparams``."""
-    import json
 
     from ..progress import Progress
     from .run_plots import plot_grasp
@@ -229,7 +229,7 @@ def run_scenario(args, record, check_record, params=None, cparams=None) -> int:
         if r["bag"]:
             print(f"  recorded to {r['bag']}")
     if args.json:
-        print(json.dumps([r for r, _ in results], indent=2))
+        print_json([r for r, _ in results])
     plot = args.plot or (f"{record}_grasp.png" if record else None)
     if plot:
         plot_grasp(plot, results)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 import numpy as np
@@ -14,6 +13,7 @@ from ..hinge.compare import ENTRIES, entry_errors, table1
 from ..materials import MATERIALS, material
 from ..progress import Progress
 from ..validate import MAX_SEGMENTS
+from .jsonout import print_json
 
 HELP = "compliance of one flexure hinge (paper eq. 2), its load range and segments"
 
@@ -196,7 +196,7 @@ def run(args) -> int:
                         "fem": r.reference, "values": r.values, "error_percent": r.errors,
                         "paper_error_percent": r.paper_error} for r in rows]}
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print_json(summary)
         return 0
     print("\n".join(_text(h, summary, seg, compare)))
     return 0

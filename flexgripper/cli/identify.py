@@ -4,7 +4,6 @@ experiment on the simulated device, or from a recording."""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 from pathlib import Path
@@ -15,6 +14,7 @@ import numpy as np
 from ..errors import InputError
 from ..validate import time_step
 from .paths import output_file
+from .jsonout import print_json
 
 DESCRIPTION = """\
 Identify the transfer function from actuator force [N] to point C's displacement along the
@@ -176,8 +176,7 @@ def run(args) -> int:
     comparison = compare_with_model(result, model) if model is not None else None
     files = _write_files(args, result, inputs)
     if args.json:
-        print(json.dumps(_json_report(inputs, result, comparison, files), indent=2,
-                         default=_json_default))
+        print_json(_json_report(inputs, result, comparison, files))
     else:
         print(_text_report(inputs, result, comparison, files))
     return 0
@@ -309,14 +308,6 @@ def _recorded_model(source):
     from ..recording import BagReader
 
     return recorded_model(BagReader(source).run_metadata(), str(source))[0]
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
 
 
 def plot_bode(path, result, model=None, actuator: int = 0) -> None:

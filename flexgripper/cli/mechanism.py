@@ -14,6 +14,7 @@ from ..mechanism import load_model, modal_table, static_response, unit_gains, yi
 from ..paths import resolve_mechanism
 from ..progress import Progress
 from .paths import output_file
+from .jsonout import print_json
 
 MECH_HELP = ("mechanism YAML file (see config/gripper.yaml); 'gripper' and 'fourbar' name "
              "the installed examples")
@@ -133,7 +134,7 @@ def run_static(args) -> int:
     f, per_newton = _forces(model, args.force)
     s = static_summary(model, f, per_newton)
     if args.json:
-        print(json.dumps(s, indent=2))
+        print_json(s)
         return 0
     print(f"{model.spec.name}: {model.ndof} degrees of freedom, {len(model.hinges)} hinges")
     what = ("per volt of" if model.stacks else "per newton of") if per_newton else "at"
@@ -171,14 +172,13 @@ def run_modes(args) -> int:
     rows = modal_table(model, args.count)
     name, axis = model.spec.controlled_output
     if args.json:
-        print(json.dumps({"mechanism": model.spec.name, "controlled_output": name,
-                          "damping": model.damping_info,
-                          "modes": [{"number": r.number, "frequency": r.frequency,
-                                     "period": 1.0 / r.frequency, "damping_ratio": r.damping_ratio,
-                                     "participation": r.participation,
-                                     "effective_mass": r.effective_mass} for r in rows],
-                          "units": {"frequency": "Hz", "period": "s", "effective_mass": "kg"}},
-                         indent=2))
+        print_json({"mechanism": model.spec.name, "controlled_output": name,
+                    "damping": model.damping_info,
+                    "modes": [{"number": r.number, "frequency": r.frequency,
+                               "period": 1.0 / r.frequency, "damping_ratio": r.damping_ratio,
+                               "participation": r.participation,
+                               "effective_mass": r.effective_mass} for r in rows],
+                    "units": {"frequency": "Hz", "period": "s", "effective_mass": "kg"}})
         return 0
     info = model.damping_info
     print(f"{model.spec.name}: {model.ndof} degrees of freedom; damping {info['model']}"

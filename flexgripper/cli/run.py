@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -18,6 +17,7 @@ from ..standalone import RunLog, Standalone, controller_parameters, sim_paramete
 from .paths import output_file, output_folder
 from .run_plots import plot_closed_loop, plot_measured
 from .run_report import closed_loop_report, print_closed_loop
+from .jsonout import print_json
 
 DESCRIPTION = """\
 Runs the simulated gripper on an in-process bus in simulated time — the same node logic,
@@ -293,7 +293,7 @@ def _report_closed_loop(args, runs, fines, setpoints, duration, params, cparams,
               f"covers what ran" + (f", the bag {record} is complete up to there"
                                     if record else ""), file=sys.stderr)
     if args.json:
-        print(json.dumps(report, indent=2, default=float))
+        print_json(report)
     else:
         print_closed_loop(report)
 

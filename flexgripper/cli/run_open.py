@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
@@ -16,6 +15,7 @@ from ..standalone import RunLog, Standalone
 from .run import FINE_WINDOW as WINDOW    # point C kept after the step for the metrics [s]
 from .run_plots import plot_open_loop
 from .run_report import print_logs, real_time_factor
+from .jsonout import print_json
 
 __all__ = ["open_loop"]
 
@@ -39,7 +39,7 @@ def open_loop(args, params, record) -> int:
                        s.model.spec.name, name)
         report["plot"] = args.plot
     if args.json:
-        print(json.dumps(report, indent=2))
+        print_json(report)
     else:
         _print_open_loop(report, args.step_time, s.wall_time, name, "m" if axis < 2 else "rad")
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 import numpy as np
@@ -11,6 +10,7 @@ import numpy as np
 from ..errors import InputError
 from ..mechanism import unit_gains
 from ..progress import Progress
+from .jsonout import print_json
 
 DESCRIPTION = """\
 Drives the simulated device of a mechanism with piezo stacks (actuators[].stack) in volts,
@@ -84,7 +84,10 @@ def run_stack(args) -> int:
         _plot(args.plot, s.model.spec.name, stack, gain, loop, creep, step,
               report["creep_at_t0"])
         report["plot"] = args.plot
-    print(json.dumps(report, indent=2) if args.json else _text(report, s.model.spec.name))
+    if args.json:
+        print_json(report)
+    else:
+        print(_text(report, s.model.spec.name))
     return 0
 
 

@@ -9,7 +9,6 @@ fields (``--plot``).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import textwrap
@@ -21,6 +20,7 @@ import numpy as np
 from ..errors import InputError, Problems
 from ..paths import resolve_mechanism
 from ..progress import Progress
+from .jsonout import print_json
 from .mechanism import MECH_HELP
 from .paths import output_folder
 
@@ -175,7 +175,7 @@ def run_validate(args) -> int:
         for path in write_plots(spec, elastic, conv.finest.level, Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)
     if args.json:
-        print(json.dumps(to_json(v, spec), indent=2))
+        print_json(to_json(v, spec))
     else:
         print_report(v, spec)
     return 1 if args.strict and not v.passed else 0
