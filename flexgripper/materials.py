@@ -98,6 +98,8 @@ def material(name: str = "aluminium", **overrides) -> Material:
     poisson_ratio=..., density=..., yield_strength=...)`` builds a new one (all four needed).
     """
     overrides = {k: v for k, v in overrides.items() if v is not None}
+    if isinstance(name, (int, float)) and not isinstance(name, bool):
+        name = str(name)                        # (name: 7075)
     if not isinstance(name, str) or not name.strip():
         raise InputError([f"name: must be a non-empty string, got "
                           f"{repr(name) if isinstance(name, str) else type(name).__name__}"])

@@ -81,7 +81,8 @@ def test_existing_bag_is_not_overwritten(tmp_path, capsys):
     (["--setpoints", "0.01:0"], "--setpoints[0]: 0 m is the setpoint already in force"),
     (["--setpoints", "0.01:2e-5", "0.02:2e-5"], "--setpoints[1]: 2e-05 m is the setpoint"),
     # where nothing can be written even as root: the probe file says so before the run
-    (["--max-samples", "nan", "--no-record"], "--max-samples: must be a finite count > 0"),
+    (["--max-samples", "nan", "--no-record"], "--max-samples: must be a count > 0"),
+    (["--setpoints", "0.01:2e-5", "--duration", "0.0115"], "--duration: must reach 3 control"),
     (["--setpoints", "0.01:1e-5", "0.01:2e-5"], "--setpoints[1]: 0.01 s is not after the step"),
     (["--setpoints", "0.01:1e-5", "0.011:2e-5"], "less than 3 control periods (0.003 s)"),
     (["--plot", "/proc/x.png", "--no-record"], "--plot /proc/x.png: cannot write in the "
@@ -306,3 +307,11 @@ def test_json_output_is_strict_json(capsys):
         raise AssertionError(f"{constant} in the JSON")
     assert json.loads(capsys.readouterr().out, parse_constant=refuse) == {
         "rms": None, "peaks": [None, 2.5], "n": 3}
+
+
+def test_setpoints_three_control_periods_apart_are_taken(capsys):
+    """3 periods apart is enough for a step's metrics, whatever the floats' rounding
+    (0.013 - 0.01 < 0.003)."""
+    code, out, err = run(capsys, "run", "--no-record", "--no-pid", "--setpoints", "0.01:2e-5",
+                         "0.013:4e-5", "--duration", "0.016")
+    assert code == 0, err

@@ -667,5 +667,5 @@ def test_peak_stress_between_samples_is_streamed_in_bounded_passes(engine, monke
     monkeypatch.setattr(ex, "_SUBSTEPS_PER_PASS", budget)
     assert ex.peak_stress(engine, F, dt) == pytest.approx(whole, rel=1e-12)
     monkeypatch.setattr(ex, "_MAX_SUBSTEPS", 100)
-    with pytest.raises(InputError, match=r"^dt: 0.002 s between samples needs \d+ substeps"):
+    with pytest.raises(InputError, match=r"^duration: 0.12 s sampled every 0.002 s needs"):
         ex.peak_stress(engine, F, dt)

@@ -360,3 +360,24 @@ def test_files_are_read_to_at_most_the_limit_whatever_their_kind(tmp_path, monke
     if status.exists() and status.stat().st_size == 0:
         with pytest.raises(InputError, match="a mechanism or parameter file is a few kB"):
             load_model(status)
+
+
+def test_a_hinge_too_slender_is_named_in_its_file():
+    """The slenderness bound (hinge.model) is reported under the hinge's entry and file."""
+    from flexgripper.mechanism.assembly import assemble
+
+    d = gripper_data()
+    d["hinge_method"] = "closed_form"
+    d["hinges"][0]["thickness"] = 5e-8                  # 1 mm long at its neck's 50 nm
+    with pytest.raises(InputError) as err:
+        assemble(parse_mechanism(d, source_path="config/gripper.yaml"))
+    assert err.value.where == "config/gripper.yaml"
+    assert err.value.problems[0].startswith("hinges[0] (pivot_r): thickness: 5e-08 m")
+
+
+def test_numbers_as_names_and_an_empty_description_are_taken():
+    """name: 2024, a material named 7075 and a bare description: are plain text."""
+    d = gripper_data()
+    d.update(name=2024, description=None)
+    spec = parse_mechanism(d, source_path="config/gripper.yaml")
+    assert spec.name == "2024" and spec.description == ""

@@ -138,8 +138,8 @@ def _check_numbers(args) -> None:
     lo, hi = next((p.low, p.high) for p in CONTROLLER_PARAMS if p.name == "control_rate")
     if args.rate is not None and not (math.isfinite(args.rate) and lo <= args.rate <= hi):
         problems.append(f"--rate: must be a rate in [{lo:g}, {hi:g}] Hz, got {args.rate:g}")
-    if not (math.isfinite(args.max_samples) and args.max_samples > 0):
-        problems.append(f"--max-samples: must be a finite count > 0, got {args.max_samples:g}")
+    if not args.max_samples > 0:                       # (inf: no limit; nan is refused)
+        problems.append(f"--max-samples: must be a count > 0, got {args.max_samples:g}")
     if args.force_step is not None and not all(math.isfinite(f) for f in args.force_step):
         problems.append(f"--force-step: forces must be finite [N], got "
                         f"{' '.join(f'{f:g}' for f in args.force_step)}")
@@ -214,14 +214,15 @@ def _closed_loop(args, params, record) -> int:
         if v == prev:
             raise InputError([f"--setpoints[{i}]: {v:g} m is the setpoint already in force "
                               f"(each entry is a step: give a new value)"])
-        if t_prev is not None and t - t_prev < 3 * period:     # (a step's metrics need them)
+        if t_prev is not None and t - t_prev < 3 * period * (1 - 1e-9):   # (step metrics)
             raise InputError([f"--setpoints[{i}]: {t:g} s is less than 3 control periods "
                               f"({3 * period:g} s) after the step before it"])
         prev, t_prev = v, t
     duration = args.duration if args.duration is not None else setpoints[-1][0] + 0.05
-    if not (math.isfinite(duration) and duration > setpoints[-1][0]):
-        raise InputError([f"--duration: must reach past the last setpoint change "
-                          f"({setpoints[-1][0]:g} s), got {duration}"])
+    if not (math.isfinite(duration) and
+            duration - setpoints[-1][0] >= 3 * period * (1 - 1e-9)):
+        raise InputError([f"--duration: must reach 3 control periods past the last setpoint "
+                          f"change ({setpoints[-1][0]:g} s), got {duration}"])
     runs, fines = {}, {}
     designs = [("designed", cparams)]
     if not args.no_pid:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 
 import numpy as np
@@ -64,7 +65,10 @@ def _check_force_count(args, params) -> None:
     from ..mechanism import load_mechanism
     from ..paths import resolve_mechanism
 
-    spec = load_mechanism(resolve_mechanism(args.mechanism or params["mechanism"] or "gripper"))
+    path = resolve_mechanism(args.mechanism or params["mechanism"] or "gripper")
+    if not os.path.isfile(path):              # a pipe is read once: the run checks it later
+        return
+    spec = load_mechanism(path)
     if len(args.force_step) != len(spec.actuators):
         raise InputError([f"--force-step: the mechanism has {len(spec.actuators)} "
                           f"actuator(s), got {len(args.force_step)} value(s)"])

@@ -357,9 +357,10 @@ def peak_stress(engine, forces, dt: float) -> float:
     q = max(1, int(math.ceil(_PER_PERIOD * f * dt)))
     F = np.asarray(forces, dtype=float)
     if len(F) * q > _MAX_SUBSTEPS:
-        raise InputError([f"dt: {dt:g} s between samples needs {q} substeps each to follow "
-                          f"the {f:.4g} Hz mode's stress, {len(F) * q:.3g} in all (at most "
-                          f"{_MAX_SUBSTEPS:.3g}): take a smaller sampling period"])
+        raise InputError([f"duration: {len(F) * dt:g} s sampled every {dt:g} s needs "
+                          f"{len(F) * q:.3g} substeps to follow the {f:.4g} Hz mode's stress "
+                          f"between the samples (at most {_MAX_SUBSTEPS:.3g}): an experiment "
+                          f"of at most {_MAX_SUBSTEPS / (_PER_PERIOD * f):.3g} s"])
     sim, peak = engine.new(), 0.0
     budget = max(1, min(_SUBSTEPS_PER_PASS, _VALUES_PER_PASS // sim.z.size))
     if q <= budget:                           # whole samples a pass

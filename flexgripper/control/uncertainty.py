@@ -54,7 +54,7 @@ def _log_interval(value: float, sd: float, z: float) -> Interval | None:
     """The interval of a positive parameter fitted by its logarithm (standard error ``sd``
     in it), symmetric in the logarithm; None when the data do not bound it (exp(z sd)
     beyond a float)."""
-    if not z * sd < _EXP_MAX:
+    if not (z * sd < _EXP_MAX and math.log(max(value, 1e-300)) + z * sd < _EXP_MAX):
         return None
     up = math.exp(z * sd)
     return Interval(value, value * sd, value / up, value * up)

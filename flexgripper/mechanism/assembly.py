@@ -301,8 +301,13 @@ def _hinge_info(spec: MechanismSpec, layout: _Layout, h, node_slots, M, K) -> Hi
     stubs are theirs (``stubs``): the segments span the piece between the cuts, and the load
     at the last cut is carried to the hinge's end for its stress check."""
     n = K.shape[0]
-    hm = hinge_model(h.profile, spec.plate_thickness, spec.material, spec.hinge_method,
-                     spec.plane)
+    try:
+        hm = hinge_model(h.profile, spec.plate_thickness, spec.material, spec.hinge_method,
+                         spec.plane)
+    except InputError as exc:             # (a slender profile, a FEM too large): which hinge
+        i = spec.hinges.index(h)
+        raise InputError([f"hinges[{i}] ({h.name}): {p}" for p in exc.problems],
+                         where=spec.source_path or None) from None
     L = h.profile.length
     x0, x1 = (0.0, L)
     if spec.body_model == "elastic":

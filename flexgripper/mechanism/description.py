@@ -99,8 +99,13 @@ def _within(p: Problems, path: str, value, lo: float, hi: float, what: str, unit
 
 
 def _text(p: Problems, path: str, value, empty: bool = False):
-    """``value`` if it is a string (not empty, unless ``empty``), else None with the problem
-    (told by its type: ``kind``)."""
+    """``value`` as text: a string (not empty, unless ``empty``) or a number (name: 2024);
+    null is empty text where ``empty``; else None with the problem, told by its type
+    (``kind``: an alias-expanded list is never printed)."""
+    if value is None and empty:
+        return ""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = str(value)
     if isinstance(value, str) and (empty or value.strip()):
         return value
     p.add(path, f"must be a {'string' if empty else 'non-empty string'}, got {kind(value)}")
