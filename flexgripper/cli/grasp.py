@@ -81,6 +81,10 @@ def _schedule(run, obj_name: str, grip: float, trace: GraspTrace, marks: dict):
                 marks["stalled"] = t
                 run.bus.call(run.sim_node.resolve("~/release_object"))
                 state["stage"] = "holding"
+        elif stage in ("holding", "pulling") and st is None:
+            raise InputError([f"grasp of the {obj_name}: the object left the jaws while "
+                              f"{stage} (at t = {t:.4f} s; {sim.slips} passing(s) of the "
+                              f"friction limit)"])
         elif stage == "holding" and t >= marks["stalled"] + HOLD:
             limit = 2.0 * sim.cm.obj.friction * grip
             sim.restart_peak_friction()         # the pull's share, not the impact's
