@@ -230,7 +230,9 @@ def test_a_reset_under_rclpy_keeps_the_clock_running(ros):
     assert all(b >= a for a, b in zip(clock, clock[1:])), "/clock ran back"
     rest = sim.logic.rest["C"][0]
     xs = np.array([x for _, x in client.samples]) - rest
-    first = next(k for k in range(1, len(xs)) if xs[k] == 0.0)   # at rest: the reset
+    # at rest after the reset: no modal motion (the answer in flight may already hold its
+    # force, whose static share of the modes above the cut-off shows at once)
+    first = next(k for k in range(1, len(xs)) if abs(xs[k]) < 0.01 * abs(xs[k - 1]))
     assert first > 60 and xs[first - 1] > 1e-7                    # (0.05 N held before it)
     assert sim.logic.refused == 0 and sim.logic.gate.stale <= 1
 
