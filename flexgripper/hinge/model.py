@@ -206,10 +206,10 @@ MAX_SLENDERNESS = 1e4
 
 
 def _check_slenderness(profile: Profile) -> None:
-    t, l = profile.min_thickness, profile.length
-    if l > MAX_SLENDERNESS * t:
-        raise InputError([f"thickness: {t:g} m at the neck of a {l:g} m long hinge is a "
-                          f"slenderness of {l / t:.3g}; at most {MAX_SLENDERNESS:g} (a "
+    t, length = profile.min_thickness, profile.length
+    if length > MAX_SLENDERNESS * t:
+        raise InputError([f"thickness: {t:g} m at the neck of a {length:g} m long hinge is a "
+                          f"slenderness of {length / t:.3g}; at most {MAX_SLENDERNESS:g} (a "
                           f"thicker or shorter hinge)"])
 
 
