@@ -18,9 +18,6 @@ from .metrics import StepRow, step_metrics
 
 __all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
 
-#: resets waiting to be taken by the steps (they are taken after each report)
-MAX_RESETS = 1000
-
 
 class Steps:
     """Setpoint changes and the point-C samples of the current step (bounded)."""
@@ -37,16 +34,25 @@ class Steps:
         if self.setpoint is not None and value == self.setpoint:
             self.ignored += 1
             return
-        carry_t, carry_y = [], []        # samples at or after the change belong to it
-        c = self.current
-        while c is not None and c["t"] and c["t"][-1] >= t:
-            carry_t.insert(0, c["t"].pop())
-            carry_y.insert(0, c["y"].pop())
+        carry = self._carry(t, at=True)   # samples at or after the change belong to it
         self.close(t)
         start = self.setpoint if self.setpoint is not None else self.initial
-        self.current = {"time": t, "from": start, "to": value, "t": array("d", carry_t),
-                        "y": array("d", carry_y), "cut": False}
+        self._begin(t, start, value, carry)
         self.setpoint = value
+
+    def _carry(self, t: float, at: bool) -> tuple:
+        """(t, y) of the current step's samples after ``t`` (``at``: at it too), taken off
+        it: they belong to the step that begins at ``t``."""
+        out_t, out_y = array("d"), array("d")
+        c = self.current
+        while c is not None and c["t"] and (c["t"][-1] >= t if at else c["t"][-1] > t):
+            out_t.insert(0, c["t"].pop())
+            out_y.insert(0, c["y"].pop())
+        return out_t, out_y
+
+    def _begin(self, t: float, start: float, target: float, carry, reset: bool = False):
+        self.current = {"time": t, "from": start, "to": target, "t": carry[0], "y": carry[1],
+                        "cut": False, "reset": reset}
 
     def sample(self, t: float, y: float) -> None:
         c = self.current
@@ -67,19 +73,14 @@ class Steps:
         """The device was reset after its sample at ``t``: the step in progress ends there,
         and the samples after it are a step of their own, from rest to the setpoint in
         force (a step that began after ``t`` is left as it is)."""
-        c = self.current
-        if c is None or c["time"] > t:
+        if self.current is None or self.current["time"] > t:
             return
-        carry_t, carry_y = [], []
-        while c["t"] and c["t"][-1] > t:
-            carry_t.insert(0, c["t"].pop())
-            carry_y.insert(0, c["y"].pop())
+        carry = self._carry(t, at=False)
         self.close(t)
         row = self.done[-1]
         self.done[-1] = replace(row, note="; ".join(
             filter(None, (row.note, f"ended by a reset of the device at {t:.6g} s"))))
-        self.current = {"time": t, "from": 0.0, "to": self.setpoint, "t": array("d", carry_t),
-                        "y": array("d", carry_y), "cut": False, "reset": True}
+        self._begin(t, 0.0, self.setpoint, carry, reset=True)
 
     def _row(self, c: dict, t_next: float | None) -> StepRow:
         """The step ``c`` up to the next change at ``t_next`` (None: the end)."""
@@ -98,7 +99,7 @@ class Steps:
                     "running?)")
         elif c["cut"] and m.settling_time is None:
             note = f"not settled within the {self.window:g} s step window"
-        if c.get("reset"):
+        if c["reset"]:
             note = "; ".join(filter(None, ("from rest after a reset of the device", note)))
         return replace(row, metrics=m, note=note)
 
@@ -118,9 +119,9 @@ class Diagnostics:
         self.stress_series: list = []           # (t, peak) at the diagnostics rate
         self.controller: dict[str, str] = {}
         self.step_mode: str | None = None
-        self.resets = 0                         # the device's resets seen, and of those
-        self.new_resets: list = []              # not yet taken (stamps [ns], None: unknown)
-        self._reset_seen = None                 # (count, stamp text) of the latest
+        self.resets = 0                         # the device's resets seen, and the one
+        self.new_resets: list = []              # a report brought, until taken (its stamp
+        self._reset_seen = None                 # [ns], None: unknown); (count, text) of it
 
     def add(self, t: float, statuses) -> None:
         self.count += 1
@@ -157,8 +158,7 @@ class Diagnostics:
         if seen[0] is not None and seen != self._reset_seen:    # a reset since the last
             self._reset_seen = seen                              # (or another device run)
             self.resets += 1
-            if len(self.new_resets) < MAX_RESETS:
-                self.new_resets.append(diag.stamp_of_text(seen[1]))
+            self.new_resets.append(diag.stamp_of_text(seen[1]))
         if math.isfinite(peak_now):
             self.stress_series.append((t, peak_now))
 

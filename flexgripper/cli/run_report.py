@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..analysis.metrics import step_metrics
+from .analyze import _g                  # (a figure, or -- where there is none)
 
 __all__ = ["closed_loop_report", "print_closed_loop", "real_time_factor", "print_logs"]
 
@@ -106,11 +107,6 @@ def _fmt_ms(v):
     return "   --   " if v is None else f"{v * 1e3:7.2f} "
 
 
-def _num(v, fmt: str, scale: float = 1.0) -> str:
-    """A figure of the report, '--' where the design gives none (a PID's predictions)."""
-    return "--" if v is None or not math.isfinite(v) else format(v * scale, fmt)
-
-
 def _robust(p) -> str:
     worst = p["worst_spectral_radius"]
     if worst is None or not math.isfinite(worst):
@@ -131,10 +127,10 @@ def print_closed_loop(r) -> None:
     origin = ("designed from the identified transfer function" if d["design"] != "pid" else
               "design: pid, from the controller parameters")
     print(f"controller ({origin}): predicted gain "
-          f"margin {_num(p['gain_margin_db'], '.1f')} dB, phase margin "
-          f"{_num(p['phase_margin_deg'], '.1f')} deg, closed-loop bandwidth "
-          f"{_num(p['closed_loop_bandwidth_hz'], '.1f')} Hz, nominal settling "
-          f"{_num(p['predicted_settling_time'], '.1f', 1e3)} ms; {_robust(p)}")
+          f"margin {_g(p['gain_margin_db'], fmt='{:.1f}')} dB, phase margin "
+          f"{_g(p['phase_margin_deg'], fmt='{:.1f}')} deg, closed-loop bandwidth "
+          f"{_g(p['closed_loop_bandwidth_hz'], fmt='{:.1f}')} Hz, nominal settling "
+          f"{_g(p['predicted_settling_time'], 1e3, '{:.1f}')} ms; {_robust(p)}")
     for label in ("designed", "pid"):
         if label not in r:
             continue
