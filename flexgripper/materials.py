@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, replace
 
 from .errors import InputError
+from .validate import shown
 
 __all__ = ["Material", "MATERIALS", "material", "effective_modulus"]
 
@@ -46,10 +47,10 @@ class Material:
             try:
                 value = float(value)
             except (TypeError, ValueError, OverflowError):
-                problems.append(f"{field}: must be a number, got {value!r}")
+                problems.append(f"{field}: must be a number, got {shown(value)}")
                 continue
             if not math.isfinite(value):
-                problems.append(f"{field}: must be finite, got {value!r}")
+                problems.append(f"{field}: must be finite, got {shown(value)}")
             elif not low < value < high:
                 problems.append(f"{field}: must be in ({low:g}, {high:g}) "
                                 f"[{_UNITS[field]}], got {value:g}")
@@ -63,11 +64,11 @@ class Material:
                 value = None
             if value is None or not 0.0 <= value < 1e-3:
                 problems.append(f"thermal_expansion: must be a number in [0, 1e-3) [1/K], got "
-                                f"{alpha!r}")
+                                f"{shown(alpha)}")
             else:
                 object.__setattr__(self, "thermal_expansion", value)
         if problems:
-            raise InputError(problems, where=f"material {self.name!r}")
+            raise InputError(problems, where=f"material {shown(self.name)}")
 
     @property
     def shear_modulus(self) -> float:
@@ -109,7 +110,7 @@ def material(name: str = "aluminium", **overrides) -> Material:
                if f not in overrides]
     if missing:
         known = ", ".join(sorted(MATERIALS))
-        raise InputError([f"material: unknown name {name!r} (known: {known}); a custom "
+        raise InputError([f"material: unknown name {shown(name)} (known: {known}); a custom "
                           f"material needs {', '.join(missing)}"])
     return Material(name, **overrides)
 
@@ -125,4 +126,4 @@ def effective_modulus(mat: Material, plane: str = "stress") -> tuple[float, floa
     if plane == "strain":
         nu = mat.poisson_ratio
         return mat.youngs_modulus / (1.0 - nu * nu), nu / (1.0 - nu)
-    raise InputError([f"plane: must be 'stress' or 'strain', got {plane!r}"])
+    raise InputError([f"plane: must be 'stress' or 'strain', got {shown(plane)}"])

@@ -229,14 +229,8 @@ class Standalone:
         if plant is None:
             tf_path = params["tf_file"] or config_path("identified_tf.yaml")
             ident = load_identified(tf_path)
-            check_transfer_function(self.model, ident, tf_path)
-            of = (ident.provenance or {}).get("mechanism")
-            if of and of != self.model.spec.name:     # a robustness experiment, or a slip
-                self._log(CONTROLLER_NODE, "warn",
-                          f"the transfer function {tf_path} was identified on {of!r}, not "
-                          f"on {self.model.spec.name!r}: the controller is designed for "
-                          f"{of!r} (identify this mechanism, flexgripper identify MECH -o "
-                          f"TF.yaml, and pass --tf TF.yaml for its own design)")
+            for warning in check_transfer_function(self.model, ident, tf_path):
+                self._log(CONTROLLER_NODE, "warn", warning)
             plant = ident.tf
         if self.model.stacks and params["command_topic"] == "force_command":
             params = dict(params, command_topic="voltage_command")   # (the default's)

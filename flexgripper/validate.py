@@ -6,16 +6,18 @@ pass over a file reports everything that is wrong with it.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
+import reprlib
 import stat
 import sys
 from pathlib import Path
 
 from .errors import InputError, Problems
 
-__all__ = ["number", "read_yaml", "length", "is_time_step", "time_step", "MAX_YAML_BYTES",
-           "MAX_SEGMENTS", "LENGTH_RANGE"]
+__all__ = ["number", "read_yaml", "parse_yaml", "shown", "length", "is_time_step", "time_step",
+           "MAX_YAML_BYTES", "MAX_SEGMENTS", "LENGTH_RANGE"]
 
 #: dimensions of a flexure mechanism [m]: 1 nm (thin films, asymptotic checks) to 1 m. A value
 #: outside is a unit slip: the geometry would overflow or need arrays of billions of points
@@ -27,6 +29,30 @@ MAX_YAML_BYTES = 1 << 20
 #: most segments per hinge (paper eq. 3): the dynamics converge by 4-8; each segment adds 3
 #: dofs to a dense eigen-decomposition
 MAX_SEGMENTS = 200
+
+
+#: longest text of a value in a message [characters]
+SHOWN_LENGTH = 80
+_REPR = reprlib.Repr()          # a few items of each level: cheap on any value
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 3, SHOWN_LENGTH, \
+    SHOWN_LENGTH, SHOWN_LENGTH
+_KINDS = {str: "a string", list: "a list", tuple: "a list", dict: "a mapping"}
+
+
+def shown(value, limit: int = SHOWN_LENGTH) -> str:
+    """``value`` for a message: its repr when that is at most ``limit`` characters, else its
+    kind, its size and the repr's start (a YAML alias expanded into a giant list is never
+    printed whole)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    text = _REPR.repr(value)
+    if len(text) <= limit and "..." not in text:
+        return text
+    kind = _KINDS.get(type(value), f"a {type(value).__name__}")
+    if isinstance(value, (str, list, tuple, dict)):
+        kind += f" of {len(value)} {'characters' if isinstance(value, str) else 'items'}"
+    start = text[:max(limit - len(kind) - 7, 8)].rstrip()
+    return f"{kind} ({start} ...)"
 
 
 def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool = False,
@@ -86,9 +112,8 @@ def length(p: Problems, path: str, value, required: bool = True):
 
 def read_yaml(path):
     """(parsed document, text) of a YAML file; unreadable or malformed files raise
-    InputError naming the file (and the line and column of a syntax error)."""
-    import yaml
-
+    InputError naming the file (and the line and column of a syntax error, or of a key
+    given twice)."""
     where = str(path)
     try:
         info = Path(path).stat()
@@ -109,12 +134,60 @@ def read_yaml(path):
     except UnicodeDecodeError as exc:
         raise InputError([f"is not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}): "
                           f"save it as UTF-8"], where=where) from None
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)   # libyaml when there
+    return parse_yaml(text, where), text
+
+
+def parse_yaml(text: str, where: str):
+    """The YAML document ``text`` parsed safely, refusing a key given twice in one mapping;
+    malformed text raises InputError naming ``where`` (and the line and column)."""
+    import yaml
+
     try:
-        data = yaml.load(text, Loader=loader)  # noqa: S506 -- a safe loader
+        return yaml.load(text, Loader=_loader())  # noqa: S506 -- a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise InputError([f"not valid YAML{at}: {problem}"], where=where) from None
-    return data, text
+
+
+@functools.lru_cache(maxsize=None)
+def _loader():
+    """PyYAML's safe loader (libyaml's when there) that refuses duplicate keys, and names the
+    place of a value its constructor cannot read (a 5000-digit integer, month 13)."""
+    import yaml
+    from yaml.constructor import ConstructorError
+
+    class UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+        def construct_object(self, node, deep=False):
+            try:
+                return super().construct_object(node, deep=deep)
+            except (ValueError, OverflowError) as exc:
+                raise ConstructorError(None, None, f"cannot read the value ({exc})",
+                                       node.start_mark) from None
+
+        def construct_mapping(self, node, deep=False):
+            if isinstance(node, yaml.MappingNode):
+                _refuse_duplicates(self, node, ConstructorError)
+            return super().construct_mapping(node, deep=deep)
+
+    return UniqueKeyLoader
+
+
+def _refuse_duplicates(loader, node, error) -> None:
+    """Raise ``error`` at the second of two equal keys of the mapping ``node`` (a merge
+    key's ``<<`` entries may be overridden: that is what they are for)."""
+    first: dict = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue
+        key = loader.construct_object(key_node)
+        try:
+            mark = first.setdefault(key, key_node.start_mark)
+        except TypeError:                       # (an unhashable key: the constructor's)
+            continue
+        if mark is not key_node.start_mark:
+            raise error("while reading a mapping", node.start_mark,
+                        f"duplicate key {shown(key)} (first given at line {mark.line + 1}): "
+                        f"the second would silently replace the first; keep one",
+                        key_node.start_mark)

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, Problems
-from ..validate import number, read_yaml
+from ..validate import number, read_yaml, shown
 from .experiments import ExperimentData
 from .modal_tf import _Modal, _modal_from
 
 __all__ = ["IdentificationResult", "Pole", "Fit", "plain", "save_identified", "load_identified",
-           "FORMAT", "VERSION"]
+           "against_mechanism", "FORMAT", "VERSION"]
 
 FORMAT = "flexgripper/identified_tf"
 VERSION = 1
@@ -249,12 +249,12 @@ _TOP = ("format", "version", "input", "output", "units", "order", "numerator", "
 
 def _numbers(p: Problems, key: str, value, nonempty=True):
     if not isinstance(value, list) or (nonempty and not value):
-        p.add(key, f"must be a non-empty list of numbers, got {value!r}")
+        p.add(key, f"must be a non-empty list of numbers, got {shown(value)}")
         return None
     out = []
     for i, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            p.add(f"{key}[{i}]", f"must be a finite number, got {v!r}")
+            p.add(f"{key}[{i}]", f"must be a finite number, got {shown(v)}")
             return None
         out.append(float(v))
     return np.array(out)
@@ -298,6 +298,34 @@ def load_identified(path) -> IdentificationResult:
                                 modal, *_read_confidence(doc.get("confidence"), where))
 
 
+def against_mechanism(ident: IdentificationResult, spec) -> tuple[list, list]:
+    """(problems, warnings) of the transfer function ``ident`` for the mechanism ``spec``,
+    each naming the field: an output in another unit than the controlled axis's (m for x
+    and y, rad for theta) is a problem; an output or input name that is not the mechanism's
+    (``C.x`` for its controlled output and axis, an actuator's name) is a warning (a
+    transfer function identified on another mechanism is a robustness experiment)."""
+    from ..mechanism.spec import AXES
+
+    problems, warnings = [], []
+    if spec.controlled_output is None:
+        return problems, warnings
+    name, axis = spec.controlled_output
+    want = f"{name}.{AXES[axis]}"
+    out, inp = ident.output or {}, ident.input or {}
+    unit = "rad" if AXES[axis] == "theta" else "m"
+    if out.get("unit", unit) != unit:
+        problems.append(f"output.unit: {shown(out.get('unit'))}, but the mechanism's "
+                        f"controlled output {want} is in {unit}")
+    if out.get("name") is not None and out.get("name") != want:
+        warnings.append(f"output.name: {shown(out.get('name'))} is not the mechanism's "
+                        f"controlled output {want}")
+    actuators = [a.name for a in spec.actuators]
+    if inp.get("name") is not None and inp.get("name") not in actuators:
+        warnings.append(f"input.name: {shown(inp.get('name'))} is not an actuator of the "
+                        f"mechanism ({', '.join(actuators)})")
+    return problems, warnings
+
+
 def _read_confidence(conf, where: str):
     """(intervals, level) of the optional ``confidence`` block."""
     from .uncertainty import Interval
@@ -306,7 +334,7 @@ def _read_confidence(conf, where: str):
         return {}, 0.95
     p = Problems(where)
     if not isinstance(conf, dict):
-        p.add("confidence", f"must be a mapping, got {conf!r}")
+        p.add("confidence", f"must be a mapping, got {shown(conf)}")
         p.raise_if_any()
     level = _number(p, "confidence.level", conf.get("level"), positive=True)
     out = {}
@@ -315,7 +343,7 @@ def _read_confidence(conf, where: str):
             continue
         keys = ("value", "std", "low", "high")
         if not isinstance(v, dict) or set(v) != set(keys):
-            p.add(f"confidence.{k}", f"must be a mapping of {', '.join(keys)}, got {v!r}")
+            p.add(f"confidence.{k}", f"must be a mapping of {', '.join(keys)}, got {shown(v)}")
             continue
         vals = [_number(p, f"confidence.{k}.{f}", v[f]) for f in keys]
         if None not in vals:
@@ -332,16 +360,16 @@ def _check_header(p: Problems, doc: dict):
         if k not in _TOP:
             p.add(str(k), f"is not a field (fields: {', '.join(_TOP)})")
     if doc.get("format") != FORMAT:
-        p.add("format", f"must be {FORMAT!r}, got {doc.get('format')!r}")
+        p.add("format", f"must be {FORMAT!r}, got {shown(doc.get('format'))}")
     if doc.get("version") != VERSION:
-        p.add("version", f"must be {VERSION}, got {doc.get('version')!r}")
+        p.add("version", f"must be {VERSION}, got {shown(doc.get('version'))}")
     inp, out = doc.get("input"), doc.get("output")
     if not isinstance(inp, dict) or inp.get("unit") not in ("N", "V"):
         p.add("input.unit", f"must be N (a force) or V (a piezo stack's voltage), got "
-                            f"{inp.get('unit') if isinstance(inp, dict) else inp!r}")
+                            f"{shown(inp.get('unit') if isinstance(inp, dict) else inp)}")
     if not isinstance(out, dict) or out.get("unit") not in ("m", "rad"):
         p.add("output.unit", f"must be m or rad, got "
-                             f"{out.get('unit') if isinstance(out, dict) else out!r}")
+                             f"{shown(out.get('unit') if isinstance(out, dict) else out)}")
     return inp, out
 
 
@@ -352,7 +380,7 @@ def _read_polynomials(p: Problems, doc: dict):
     den = _numbers(p, "denominator", doc.get("denominator"))
     order = doc.get("order")
     if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= 8:
-        p.add("order", f"must be a whole number of poles from 1 to 8, got {order!r}")
+        p.add("order", f"must be a whole number of poles from 1 to 8, got {shown(order)}")
         order = None
     if den is not None:
         if den[0] == 0:
@@ -456,5 +484,5 @@ def _read_provenance(p: Problems, prov):
 def _read_method(p: Problems, method):
     """The file's method, checked to be a text."""
     if not isinstance(method, str) or not method:
-        p.add("method", f"must be a text, got {method!r}")
+        p.add("method", f"must be a text, got {shown(method)}")
     return method

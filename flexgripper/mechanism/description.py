@@ -16,7 +16,8 @@ File layout (see config/gripper.yaml and config/fourbar.yaml)::
       - name: base
         grounded: true
         outline: [[x, y], ...]         # polygon [m]; mass, centroid, inertia follow
-        # mass: ..., centroid: [x, y], inertia: ...   (optional overrides, kg, m, kg m^2)
+        # mass: ..., centroid: [x, y], inertia: ...   (body_model rigid: overrides, kg, m,
+        #                                            kg m^2; an elastic body's are its FEM's)
     hinges:
       - name: pivot_r
         type: right_circular           # and its geometry: radius, thickness, ...
@@ -64,9 +65,9 @@ from ..hinge.model import METHODS
 from ..hinge.profiles import PROFILE_PARAMETERS, make_profile
 from ..materials import Material, material as make_material
 from ..sensing.spec import parse_sensors
-from ..validate import MAX_SEGMENTS, number, read_yaml
+from ..validate import MAX_SEGMENTS, number, read_yaml, shown
 from .faces import check_faces
-from .fields import entries, kind, listed, vec, within_reach
+from .fields import entries, kind, listed, rigid_only, vec, within_reach
 from .jaws import parse_jaws
 from .geometry import distance_to_polygon, polygon_properties
 from .spec import (AXES, BODY_MODES_BELOW, MAX_BODY_MODES_BELOW, MAX_DAMPING_RATIO,
@@ -127,21 +128,22 @@ def _material(p: Problems, value) -> Material | None:
             for k in sorted(map(str, unknown)):
                 p.add(f"material.{k}", "is not a material property")
             return make_material(name, **{k: v[k] for k in v if k not in unknown})
-        p.add("material", f"must be a name or a mapping, got {value!r}")
+        p.add("material", f"must be a name or a mapping, got {shown(value)}")
     except InputError as exc:
         for item in exc.problems:
             p.add("material", item)
     return None
 
 
-def _bodies(p: Problems, items: list, density: float | None, width: float | None):
+def _bodies(p: Problems, items: list, density: float | None, width: float | None,
+            elastic: bool):
     out = []
     for path, b, name in entries(p, "bodies", items, ("name", "grounded", "outline", "mass",
                                                       "centroid", "inertia", "clamp"),
                                  unknown="is not a body field"):
         grounded = b.get("grounded", False)
         if not isinstance(grounded, bool):
-            p.add(f"{path}.grounded", f"must be true or false, got {grounded!r}")
+            p.add(f"{path}.grounded", f"must be true or false, got {shown(grounded)}")
             grounded = False
         outline = None
         try:
@@ -162,6 +164,8 @@ def _bodies(p: Problems, items: list, density: float | None, width: float | None
             area, centroid, J = polygon_properties(outline)
             if area <= 0 or J <= 0:
                 p.add(f"{path}.outline", "encloses no area (points collinear or repeated)")
+        if elastic:
+            b = rigid_only(p, path, b)
         mass = _num(p, f"{path}.mass", b.get("mass"), positive=True, required=False)
         inertia = _num(p, f"{path}.inertia", b.get("inertia"), positive=True, required=False)
         cen = vec(p, f"{path}.centroid", b["centroid"]) if "centroid" in b else None
@@ -184,7 +188,7 @@ def _clamp(p: Problems, path: str, value, grounded: bool):
         p.add(path, "only a grounded body is clamped")
         return None
     if not (isinstance(value, list) and len(value) == 2):
-        p.add(path, f"must be two points [[x0, y0], [x1, y1]] [m], got {value!r}")
+        p.add(path, f"must be two points [[x0, y0], [x1, y1]] [m], got {shown(value)}")
         return None
     ends = [vec(p, f"{path}[{k}]", v) for k, v in enumerate(value)]
     if any(e is None for e in ends):
@@ -200,7 +204,7 @@ def _body_model(p: Problems, data: dict):
     model = data.get("body_model", "elastic")
     if model not in ("rigid", "elastic"):
         p.add("body_model", f"must be elastic (each body a FEM of its outline) or rigid (the "
-                            f"bodies as rigid plates), got {model!r}")
+                            f"bodies as rigid plates), got {shown(model)}")
         model = "rigid"
     cut = _within(p, "body_modes_below", data.get("body_modes_below", BODY_MODES_BELOW), 0.0,
                   MAX_BODY_MODES_BELOW, "a frequency", " Hz", "the elastic bodies' modes kept: "
@@ -215,7 +219,7 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
         if not isinstance(kind, str) or (kind not in PROFILE_PARAMETERS
                                          and kind != "tabulated"):
             p.add(f"{path}.type", f"must be one of {', '.join(PROFILE_PARAMETERS)}, tabulated; "
-                                  f"got {kind!r}")
+                                  f"got {shown(kind)}")
             continue
         geometry = {k: h[k] for k in h if k not in
                     ("name", "type", "position", "direction", "bodies", "segments")}
@@ -248,12 +252,12 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
         direction = vec(p, f"{path}.direction", h.get("direction"), unit=True)
         pair = h.get("bodies")
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(b, str) for b in pair)):
-            p.add(f"{path}.bodies", f"must name two bodies [first, second], got {pair!r}")
+            p.add(f"{path}.bodies", f"must name two bodies [first, second], got {shown(pair)}")
             pair = None
         else:
             for k, b in enumerate(pair):
                 if b not in bodies:
-                    p.add(f"{path}.bodies[{k}]", f"no body named {b!r}")
+                    p.add(f"{path}.bodies[{k}]", f"no body named {shown(b)}")
                     pair = None
             if pair is not None and pair[0] == pair[1]:
                 p.add(f"{path}.bodies", f"joins {pair[0]!r} to itself")
@@ -261,7 +265,7 @@ def _hinges(p: Problems, items: list, bodies: dict, default_segments: int):
         seg = h.get("segments", default_segments)
         if isinstance(seg, bool) or not isinstance(seg, int) or not 1 <= seg <= MAX_SEGMENTS:
             p.add(f"{path}.segments", f"must be a whole number from 1 to {MAX_SEGMENTS}, got "
-                                      f"{seg!r}")
+                                      f"{shown(seg)}")
             seg = None
         if any(v is None for v in (name, profile, position, direction, pair, seg)):
             continue
@@ -283,7 +287,7 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
     for path, a, name in entries(p, kind, items):
         body = a.get("body")
         if not (isinstance(body, str) and body in bodies):
-            p.add(f"{path}.body", f"no body named {body!r}")
+            p.add(f"{path}.body", f"no body named {shown(body)}")
             body = None
         point = vec(p, f"{path}.point", a.get("point"))
         if any(v is None for v in (name, body, point)):
@@ -305,16 +309,16 @@ def _points(p: Problems, items: list, bodies: dict, kind: str):
         elif a.get("stack") is not None:   # (a stack with problems, named already)
             continue
         elif not (isinstance(lim, list) and len(lim) == 2):
-            p.add(f"{path}.force_limits", f"must be [min, max] in N, got {lim!r}")
+            p.add(f"{path}.force_limits", f"must be [min, max] in N, got {shown(lim)}")
         else:
             fmin = _num(p, f"{path}.force_limits[0]", lim[0])
             fmax = _num(p, f"{path}.force_limits[1]", lim[1])
             if fmin is not None and fmax is not None and not fmin < fmax:
-                p.add(f"{path}.force_limits", f"min must be below max, got {lim!r}")
+                p.add(f"{path}.force_limits", f"min must be below max, got {shown(lim)}")
                 fmin = None
         reaction = a.get("reaction_body")
         if reaction is not None and not (isinstance(reaction, str) and reaction in bodies):
-            p.add(f"{path}.reaction_body", f"no body named {reaction!r}")
+            p.add(f"{path}.reaction_body", f"no body named {shown(reaction)}")
             reaction = None
         if bodies[body].grounded:
             p.add(f"{path}.body", f"{body!r} is grounded: a force on it moves nothing")
@@ -361,7 +365,7 @@ def _damping(p: Problems, d) -> DampingSpec | None:
     if model == "modal":
         return DampingSpec("modal", tuple(vals))
     if model != "rayleigh":
-        p.add("damping.model", f"must be rayleigh or modal, got {model!r}")
+        p.add("damping.model", f"must be rayleigh or modal, got {shown(model)}")
         return None
     if len(vals) != 2:
         p.add("damping.ratios", f"Rayleigh damping takes two ratios (eq. 6), got {len(vals)}")
@@ -369,7 +373,7 @@ def _damping(p: Problems, d) -> DampingSpec | None:
     if "frequencies" in d:
         f = d["frequencies"]
         if not (isinstance(f, list) and len(f) == 2):
-            p.add("damping.frequencies", f"must be two frequencies [Hz], got {f!r}")
+            p.add("damping.frequencies", f"must be two frequencies [Hz], got {shown(f)}")
             return None
         fs = [_within(p, f"damping.frequencies[{i}]", v, *RAYLEIGH_FREQUENCY_RANGE,
                       "a frequency", " Hz", positive=True) for i, v in enumerate(f)]
@@ -384,7 +388,8 @@ def _damping(p: Problems, d) -> DampingSpec | None:
     if not (isinstance(modes, list) and len(modes) == 2 and all(
             isinstance(m, int) and not isinstance(m, bool) and m >= 1 for m in modes)
             and modes[0] != modes[1]):
-        p.add("damping.modes", f"must be two different mode numbers (1 = first), got {modes!r}")
+        p.add("damping.modes", f"must be two different mode numbers (1 = first), got "
+                               f"{shown(modes)}")
         return None
     return DampingSpec("rayleigh", tuple(vals), None, tuple(modes))
 
@@ -420,26 +425,27 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
                     "a plate thickness", " m", "SI units: 0.5 mm is 5e-4", positive=True)
     plane = data.get("plane", "stress")
     if plane not in ("stress", "strain"):
-        p.add("plane", f"must be stress or strain, got {plane!r}")
+        p.add("plane", f"must be stress or strain, got {shown(plane)}")
     method = data.get("hinge_method", "default")
     if not isinstance(method, str) or method not in METHODS:
-        p.add("hinge_method", f"must be one of {', '.join(METHODS)}, got {method!r}")
+        p.add("hinge_method", f"must be one of {', '.join(METHODS)}, got {shown(method)}")
     mass_model = data.get("mass_model", "consistent")
     if mass_model not in ("consistent", "lumped"):
-        p.add("mass_model", f"must be consistent or lumped, got {mass_model!r}")
+        p.add("mass_model", f"must be consistent or lumped, got {shown(mass_model)}")
     segments = data.get("segments", 4)
     if isinstance(segments, bool) or not isinstance(segments, int) or not (
             1 <= segments <= MAX_SEGMENTS):
         p.add("segments", f"must be a whole number from 1 to {MAX_SEGMENTS} (the dynamics "
-                          f"converge by 4-8), got {segments!r}")
+                          f"converge by 4-8), got {shown(segments)}")
         segments = 4
-    bodies = _bodies(p, listed(p, data, "bodies"), mat.density if mat else None, width)
+    body_model, modes_below = _body_model(p, data)
+    bodies = _bodies(p, listed(p, data, "bodies"), mat.density if mat else None, width,
+                     body_model == "elastic")
     by_name = {b.name: b for b in bodies}
     hinges = _hinges(p, listed(p, data, "hinges"), by_name, segments)
     actuators = _points(p, listed(p, data, "actuators"), by_name, "actuators")
     outputs = _points(p, listed(p, data, "outputs"), by_name, "outputs")
     damping = _damping(p, data.get("damping"))
-    body_model, modes_below = _body_model(p, data)
     if body_model == "elastic" and not p:
         check_faces(p, bodies, hinges, actuators)
     if bodies and not any(b.grounded for b in bodies):
@@ -460,9 +466,9 @@ def parse_mechanism(data, source_text: str = "", source_path: str = "") -> Mecha
         given = {o.get("name") for o in listed(Problems(), data, "outputs", False)
                  if isinstance(o, dict) and isinstance(o.get("name"), str)}
         if not (isinstance(ctrl.get("name"), str) and ctrl.get("name") in given):
-            p.add("controlled_output.name", f"no output named {ctrl.get('name')!r}")
+            p.add("controlled_output.name", f"no output named {shown(ctrl.get('name'))}")
         elif not (isinstance(ctrl.get("axis", "x"), str) and ctrl.get("axis", "x") in AXES):
-            p.add("controlled_output.axis", f"must be x, y or theta, got {ctrl.get('axis')!r}")
+            p.add("controlled_output.axis", f"must be x, y or theta, got {shown(ctrl.get('axis'))}")
         else:
             controlled = (ctrl["name"], AXES.index(ctrl.get("axis", "x")))
     if not outputs and not p:

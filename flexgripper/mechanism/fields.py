@@ -7,9 +7,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import Problems
-from ..validate import LENGTH_RANGE
+from ..validate import LENGTH_RANGE, shown
 
-__all__ = ["vec", "within_reach", "check_name", "listed", "entries", "kind"]
+__all__ = ["vec", "within_reach", "check_name", "listed", "entries", "kind", "rigid_only"]
+
+#: a rigid plate's overrides of what its outline gives (mass, centroid, inertia)
+RIGID_ONLY = ("mass", "centroid", "inertia")
 
 
 def kind(value) -> str:
@@ -32,13 +35,13 @@ def vec(p: Problems, path: str, value, unit=False):
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        p.add(path, f"must be a pair [x, y] of numbers, got {value!r}")
+        p.add(path, f"must be a pair [x, y] of numbers, got {shown(value)}")
         return None
     if v.shape != (2,):
-        p.add(path, f"must be a pair [x, y], got {value!r}")
+        p.add(path, f"must be a pair [x, y], got {shown(value)}")
         return None
     if not np.all(np.isfinite(v)):
-        p.add(path, f"must be finite, got {value!r}")
+        p.add(path, f"must be finite, got {shown(value)}")
         return None
     if unit:
         n = float(np.hypot(*v))
@@ -68,10 +71,11 @@ def check_name(p: Problems, path: str, value, seen: set) -> str | None:
         p.add(path, f"must be a non-empty name, got {kind(value)}")
         return None
     if not all(c.isalnum() or c == "_" for c in value):
-        p.add(path, f"{value!r}: use letters, digits and '_' only (it becomes a ROS joint name)")
+        p.add(path, f"{shown(value)}: use letters, digits and '_' only (it becomes a ROS joint "
+                    f"name)")
         return None
     if value in seen:
-        p.add(path, f"{value!r} is used twice")
+        p.add(path, f"{shown(value)} is used twice")
         return None
     seen.add(value)
     return value
@@ -105,3 +109,14 @@ def entries(p: Problems, key: str, items: list, fields=None, mapping: str = "mus
             for k in sorted(set(map(str, item)) - set(fields)):
                 p.add(f"{path}.{k}", unknown)
         yield path, item, check_name(p, f"{path}.name", item.get("name"), seen)
+
+
+def rigid_only(p: Problems, path: str, body: dict) -> dict:
+    """An elastic body's entry without a rigid plate's overrides (:data:`RIGID_ONLY`), each
+    one given refused: the body's FEM gives its mass and inertia."""
+    for k in RIGID_ONLY:
+        if body.get(k) is not None:
+            p.add(f"{path}.{k}", "is a rigid plate's (body_model: rigid); an elastic body's "
+                                 "(body_model: elastic, the default) follows from its "
+                                 "outline's FEM: remove it, or set body_model: rigid")
+    return {k: v for k, v in body.items() if k not in RIGID_ONLY}

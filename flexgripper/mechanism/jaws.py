@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problems
+from ..validate import shown
 from .fields import entries, kind
 
 __all__ = ["JawSpec", "parse_jaws"]
@@ -88,7 +89,7 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
             continue
         o = by_output.get(out_name)
         if o is None:
-            p.add(f"{path}.output", f"no output named {out_name!r} (outputs: "
+            p.add(f"{path}.output", f"no output named {shown(out_name)} (outputs: "
                                     f"{', '.join(by_output)})")
             continue
         face = j.get("face")
@@ -97,7 +98,7 @@ def parse_jaws(p: Problems, items, bodies: dict, outputs: list) -> tuple:
         except (TypeError, ValueError, OverflowError):
             ab = None
         if ab is None or ab.shape != (2, 2) or not np.all(np.isfinite(ab)):
-            p.add(f"{path}.face", f"must be two points [[x0, y0], [x1, y1]] [m], got {face!r}")
+            p.add(f"{path}.face", f"must be two points [[x0, y0], [x1, y1]] [m], got {shown(face)}")
             continue
         size = float(np.hypot(*(ab[1] - ab[0])))
         if size == 0.0:

@@ -302,9 +302,13 @@ def _check_command(model, params: dict) -> None:
                              "joint_command")])
 
 
-def check_transfer_function(model, ident, path) -> None:
-    """Refuse a transfer function whose input is not in the actuator's unit (a force's
-    TF for a stack's voltage), naming the file."""
+def check_transfer_function(model, ident, path) -> list:
+    """Refuse a transfer function that cannot be this mechanism's, naming the file: an input
+    in another unit than the actuator's (a force's TF for a stack's voltage), an output in
+    another unit than the controlled axis's. Returns the warnings to log: a TF identified
+    on another mechanism, or whose output or input names are not this one's (a robustness
+    experiment, or a slip)."""
+    from ..control.identified import against_mechanism
     from ..errors import InputError
 
     unit = (ident.input or {}).get("unit", "N")
@@ -312,6 +316,15 @@ def check_transfer_function(model, ident, path) -> None:
         raise InputError([f"tf_file: {path} is a transfer function from {unit}, but the "
                           f"mechanism's actuator takes {model.units[0]}: identify this "
                           f"mechanism (flexgripper identify MECH -o TF.yaml) and pass that"])
+    problems, names = against_mechanism(ident, model.spec)
+    if problems:
+        raise InputError([f"tf_file: {path}: {p}" for p in problems])
+    mine, of = model.spec.name, (ident.provenance or {}).get("mechanism")
+    if of and of != mine:
+        return [f"the transfer function {path} was identified on {of!r}, not on {mine!r}: "
+                f"the controller is designed for {of!r} (identify this mechanism, flexgripper "
+                f"identify MECH -o TF.yaml, and pass --tf TF.yaml for its own design)"]
+    return [f"tf_file: {path}: {w}" for w in names]
 
 
 def _compensator(model, params: dict, actuator: int):

@@ -16,10 +16,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import yaml
 
-from ..contact import ContactSimulator, parse_object
-from ..contact.objects import placed
+from ..contact import ContactSimulator
+from ..contact.objects import parse_object_text, parse_position_text, placed
 from ..errors import InputError
 from ..msgs import time_from_ns
 from . import diag
@@ -34,15 +33,7 @@ OBJECT_KEYS = ("grip_force", "touches", "slips", "crushed", "compression",
 
 def object_from_parameter(text: str):
     """The ``object`` parameter: a preset's name or a YAML mapping of fields."""
-    text = (text or "").strip()
-    if not text:
-        raise InputError(["object: empty; give a preset (bead, cell) or the object's fields "
-                          "as a YAML mapping"])
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputError([f"object: not YAML: {exc}"]) from None
-    return parse_object(value)
+    return parse_object_text(text, "object")
 
 
 class Gripping:
@@ -56,14 +47,9 @@ class Gripping:
         p = self.device.params
         try:
             obj = object_from_parameter(p.get("object", "bead"))
-            text = str(p.get("object_position") or "").strip()
-            if text:
-                try:
-                    pos = yaml.safe_load(text)
-                    obj = placed(obj, pos)
-                except (yaml.YAMLError, InputError, TypeError, ValueError, OverflowError):
-                    raise InputError([f"object_position: '[x, y]' in m, or empty, got "
-                                      f"{text!r}"]) from None
+            pos = parse_position_text(p.get("object_position"), "object_position")
+            if pos is not None:
+                obj = placed(obj, pos)
             undo = self.device.added.fold(self.sim)
             try:
                 self.sim.place(obj)

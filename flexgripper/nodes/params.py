@@ -15,10 +15,10 @@ import sys
 from dataclasses import dataclass
 
 from ..errors import InputError, Problems
-from ..validate import read_yaml
+from ..validate import read_yaml, shown
 
 __all__ = ["Param", "SIM_PARAMS", "CONTROLLER_PARAMS", "RECORDER_PARAMS", "validate", "defaults",
-           "load_param_file", "IDEAL_SIM", "IDEAL_CONTROLLER"]
+           "load_param_file", "IDEAL_SIM", "IDEAL_CONTROLLER", "check_controller_mechanism"]
 
 #: the overrides that make every model of the device ideal, and the controller take the
 #: measurement as it is: the exact device (flexgripper run --ideal)
@@ -39,6 +39,7 @@ class Param:
     high: float | None = None
     choices: tuple | None = None
     read_only: bool = False       # needs a restart (the rclpy adapter refuses to change it)
+    parse: object = None          # f(value): reads the value itself, raising InputError
 
     @property
     def kind(self) -> type:
@@ -55,17 +56,18 @@ class Param:
             value = float(value)            # YAML 1.1 reads 6e2 as a string (ROS: a double)
         if k is list:
             if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-                p.add(self.name, f"must be a list of strings, got {value!r}")
+                p.add(self.name, f"must be a list of strings, got {shown(value)}")
             return list(value) if isinstance(value, (list, tuple)) else value
         if not isinstance(value, k) or (k is int and isinstance(value, bool)):
-            p.add(self.name, f"must be {k.__name__}, got {value!r}")
+            p.add(self.name, f"must be {k.__name__}, got {shown(value)}")
             return value
         if k is float and not math.isfinite(value):
-            p.add(self.name, f"must be finite, got {value!r}")
+            p.add(self.name, f"must be finite, got {shown(value)}")
         elif self.low is not None and value < self.low or self.high is not None and value > self.high:
-            p.add(self.name, f"must be in [{self.low:g}, {self.high:g}], got {value!r}")
+            p.add(self.name, f"must be in [{self.low:g}, {self.high:g}], got {shown(value)}")
         elif self.choices is not None and value not in self.choices:
-            p.add(self.name, f"must be one of {', '.join(map(str, self.choices))}, got {value!r}")
+            p.add(self.name, f"must be one of {', '.join(map(str, self.choices))}, got "
+                             f"{shown(value)}")
         return value
 
 
@@ -132,9 +134,11 @@ SIM_PARAMS = (
           1e-3, 1e6, read_only=True),
     Param("object", "bead", "the object ~/place_object puts between the jaws: a preset "
                             "(bead: 0.2 mm glass bead; cell: soft 0.2 mm cell) or its fields "
-                            "as a YAML mapping, e.g. {preset: bead, friction: 0.2}"),
+                            "as a YAML mapping, e.g. {preset: bead, friction: 0.2}",
+          parse=lambda v: _contact().parse_object_text(v, "object")),
     Param("object_position", "", "where ~/place_object puts the object's centre, '[x, y]' "
-                                 "[m]; empty: the middle of the jaws' gap"),
+                                 "[m]; empty: the middle of the jaws' gap",
+          parse=lambda v: _contact().parse_position_text(v, "object_position")),
 )
 
 CONTROLLER_PARAMS = (
@@ -215,6 +219,12 @@ RECORDER_PARAMS = (
 )
 
 
+def _contact():
+    from ..contact import objects        # (numpy and the contact law: when needed only)
+
+    return objects
+
+
 def defaults(decls) -> dict:
     return {d.name: d.default for d in decls}
 
@@ -230,9 +240,22 @@ def validate(values: dict, decls, where: str | None = None) -> dict:
         if k not in by_name:
             p.add(k, f"is not a parameter (parameters: {', '.join(by_name)})")
             continue
+        before = len(p.items)
         out[k] = by_name[k].check(v, p)
+        if by_name[k].parse is not None and len(p.items) == before:
+            _parse(by_name[k], out[k], p)
     p.raise_if_any()
     return out
+
+
+def _parse(decl: Param, value, p: Problems) -> None:
+    """``decl.parse(value)``, its problems added under the parameter's name: a value that
+    is read only when it is used (the object, at ~/place_object) is checked when given."""
+    try:
+        decl.parse(value)
+    except InputError as exc:
+        for item in exc.problems:
+            p.add(exc.where or decl.name, item)
 
 
 def load_param_file(path, node_name: str) -> dict:
@@ -257,3 +280,28 @@ def load_param_file(path, node_name: str) -> dict:
                           f"'/**/{node_name}: {{ros__parameters: ...}}'); its keys are "
                           f"{keys}: is it the right file (a mechanism file?)"], where=path)
     return out
+
+
+def check_controller_mechanism(controller: dict, device_mechanism,
+                               where: str = "controller parameters") -> None:
+    """Refuse a controller parameter ``mechanism`` that names another file than the device's
+    (``device_mechanism``): the ROS controller node loads it, but a run on one bus designs
+    the controller on the device's own mechanism, so another file would be ignored."""
+    from pathlib import Path
+
+    from ..paths import resolve_mechanism
+
+    given = controller.get("mechanism") or ""
+    if not given:
+        return
+    try:
+        mine = Path(resolve_mechanism(given)).resolve()
+    except InputError as exc:
+        raise InputError([f"mechanism: {exc.where}: {item}" for item in exc.problems],
+                         where=where) from None
+    device = Path(resolve_mechanism(device_mechanism or "gripper")).resolve()
+    if mine != device:
+        raise InputError([f"mechanism: {shown(given)} is not the device's mechanism "
+                          f"({device}); the controller is designed on the device's (the "
+                          f"option --mechanism, or the sim parameter mechanism): leave it "
+                          f"empty or name the same file"], where=where)

@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from ..errors import Problems
-from ..validate import number
+from ..validate import number, shown
 from .creep import Creep
 from .hysteresis import PIModel
 
@@ -92,7 +92,7 @@ def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
     if raw == "default":
         return StackSpec()
     if not isinstance(raw, dict):
-        p.add(path, f"must be a mapping of fields (or default), got {raw!r}")
+        p.add(path, f"must be a mapping of fields (or default), got {shown(raw)}")
         return None
     raw, before = dict(raw), len(p.items)
     for key in ("voltage_min", "voltage_max"):
@@ -106,7 +106,7 @@ def parse_stack(p: Problems, path: str, raw) -> StackSpec | None:
             if isinstance(lim, list) and len(lim) == 2 else [None]
         if None in v or not (v[0] < v[1] and v[0] <= 0.0 <= v[1] and max(map(abs, v)) <= 1e4):
             p.add(where, f"must be [min, max] in V, min <= 0 <= max (the stack rests at 0 V), "
-                         f"within 10 kV, got {lim!r}")
+                         f"within 10 kV, got {shown(lim)}")
             return None
         fixed = {"voltage_min": v[0], "voltage_max": v[1]}
     spec = read_fields(p, path, raw, StackSpec, fixed, _RULES)

@@ -70,9 +70,11 @@ class ControllerRosNode(Node):
         model = load_model(resolve_mechanism(params["mechanism"] or "gripper"))
         tf_path = params["tf_file"] or str(config_path("identified_tf.yaml"))
         ident = load_identified(tf_path)
-        check_transfer_function(model, ident, tf_path)
+        warnings = check_transfer_function(model, ident, tf_path)
         plant = ident.tf
         self.logic = ControllerNode(model, plant, params, ros_msgs(), log=self._log)
+        for warning in warnings:
+            self._log("warn", warning)
         # the action's coroutine runs outside the node's callback group (an executor
         # task): with a multi-threaded executor it could meet a point_c callback
         self._lock = threading.Lock()

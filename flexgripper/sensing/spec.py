@@ -33,6 +33,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 from ..errors import Problems
+from ..validate import shown
 
 __all__ = ["DisplacementSpec", "GaugeSpec", "SensorsSpec", "parse_sensors", "read_fields",
            "BRIDGE_ARMS", "BITS_RULE"]
@@ -121,7 +122,7 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
     test, what it must be); default the sensors'), each problem named by its path."""
     rules = _RULES if rules is None else rules
     if not isinstance(raw, dict):
-        p.add(path, f"must be a mapping of fields, got {raw!r}")
+        p.add(path, f"must be a mapping of fields, got {shown(raw)}")
         return None
     names = [f for f in cls.__dataclass_fields__ if f not in fixed]
     values = dict(fixed)
@@ -132,7 +133,7 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
             continue
         if key == "bridge":
             if not isinstance(v, str) or v not in BRIDGE_ARMS:
-                p.add(f"{path}.bridge", f"must be one of {', '.join(BRIDGE_ARMS)}, got {v!r}")
+                p.add(f"{path}.bridge", f"must be one of {', '.join(BRIDGE_ARMS)}, got {shown(v)}")
             else:
                 values[key] = v
             continue
@@ -146,7 +147,7 @@ def read_fields(p: Problems, path: str, raw, cls, fixed: dict, rules: dict | Non
                 pass
         if not isinstance(v, kind) or isinstance(v, bool) or \
                 (kind is float and math.isnan(v)) or not ok(v):
-            p.add(f"{path}.{key}", f"must be {what}, got {v!r}")
+            p.add(f"{path}.{key}", f"must be {what}, got {shown(v)}")
             continue
         values[key] = v
     return cls(**values)
@@ -157,7 +158,7 @@ def parse_sensors(p: Problems, raw, hinges) -> SensorsSpec:
     if raw is None:
         return SensorsSpec()
     if not isinstance(raw, dict):
-        p.add("sensors", f"must be a mapping (displacement, strain_gauges), got {raw!r}")
+        p.add("sensors", f"must be a mapping (displacement, strain_gauges), got {shown(raw)}")
         return SensorsSpec()
     for key in raw:
         if key not in ("displacement", "strain_gauges"):
@@ -167,17 +168,17 @@ def parse_sensors(p: Problems, raw, hinges) -> SensorsSpec:
         read_fields(p, "sensors.displacement", disp, DisplacementSpec, {})
     items = raw.get("strain_gauges") or []
     if not isinstance(items, list):
-        p.add("sensors.strain_gauges", f"must be a list of gauges, got {items!r}")
+        p.add("sensors.strain_gauges", f"must be a list of gauges, got {shown(items)}")
         items = []
     gauges, seen = [], set()
     for i, g in enumerate(items):
         path = f"sensors.strain_gauges[{i}]"
         h = g.get("hinge") if isinstance(g, dict) else None
         if isinstance(g, dict) and h not in hinges:
-            p.add(f"{path}.hinge", f"no hinge named {h!r} (hinges: {', '.join(hinges)})")
+            p.add(f"{path}.hinge", f"no hinge named {shown(h)} (hinges: {', '.join(hinges)})")
             continue
         if h in seen:
-            p.add(f"{path}.hinge", f"{h!r} has gauges already")
+            p.add(f"{path}.hinge", f"{shown(h)} has gauges already")
             continue
         spec = read_fields(p, path, g, GaugeSpec, {"hinge": h})
         if spec is not None:
