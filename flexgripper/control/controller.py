@@ -87,6 +87,12 @@ def _min_jerk(x):
     return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
 
 
+#: a shaping FIR of more taps is fitted as this many blocks of equal taps (the fit's cost
+#: grows with the cube of its unknowns); the fine grid between the samples is thinned to
+#: keep at most FINE_ROWS rows
+FREE_TAPS, FINE_ROWS = 200, 1 << 15
+
+
 def _reference(plant, Ts: float, n: int, sub: int = 16):
     """FIR M (taps >= 0, sum 1, n taps) of the setpoint shaping.
 
@@ -95,28 +101,46 @@ def _reference(plant, Ts: float, n: int, sub: int = 16):
     *between* the samples too follows a minimum-jerk move of n samples as closely as
     possible (non-negative least squares on a grid ``sub`` times finer than the control
     period, using the continuous model), which keeps the staircase from ringing the mode
-    during the move.
+    during the move. Tap j's response is tap 0's delayed by j samples (the plant is
+    linear and time-invariant), so one response is computed; beyond FREE_TAPS taps, M is
+    fitted as FREE_TAPS blocks of equal taps (the move is then long and smooth).
     """
     from scipy.optimize import nnls
-    from scipy.signal import lfilter
 
     b, a = discretize(plant, Ts)
-    bf, af = discretize(plant, Ts / sub)
     B1 = b.sum()
-    extra = len(a) + 5
-    steps = n + extra
+    steps = n + len(a) + 5
+    sub = max(2, min(sub, FINE_ROWS // steps))
+    bf, af = discretize(plant, Ts / sub)
     t = np.arange(steps * sub) / (sub * max(n, 1))
     target = _min_jerk(np.clip(t, 0.0, 1.0))
-    cols = []
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = 1.0
-        u = np.cumsum(np.r_[np.convolve(a, e), np.zeros(steps)])[:steps] / B1   # unit step of r
-        cols.append(lfilter(bf, af, np.repeat(u, sub)))
-    A_ = np.array(cols).T
-    weight = 1e3 * max(1.0, np.abs(A_).max())
-    M, _ = nnls(np.vstack([A_, weight * np.ones(n)]), np.r_[target, weight])
+    width = -(-n // FREE_TAPS)                      # taps per unknown
+    k = -(-n // width)
+    sizes = np.minimum(width, n - width * np.arange(k))     # (the last may be short)
+    rows = steps * sub
+    cols = np.zeros((rows, k))
+    full = _block_response(a, bf, af, B1, steps, sub, width)
+    for j in range(k):
+        block = full if sizes[j] == width else \
+            _block_response(a, bf, af, B1, steps, sub, int(sizes[j]))
+        cols[j * width * sub:, j] = block[:rows - j * width * sub]
+    weight = 1e3 * max(1.0, np.abs(cols).max())
+    lhs, rhs = np.vstack([cols, weight * sizes]), np.r_[target, weight]
+    if width > 1:              # the same least squares on its k x k triangular factor
+        r = np.linalg.qr(np.column_stack([lhs, rhs]), mode="r")
+        lhs, rhs = r[:k, :k], r[:k, k]
+    x, _ = nnls(lhs, rhs)
+    M = np.repeat(x, width)[:n]
     return M / M.sum()
+
+
+def _block_response(a, bf, af, B1, steps: int, sub: int, width: int) -> np.ndarray:
+    """The continuous model on the fine grid driven by ``width`` taps of 1 from tap 0 (u =
+    A M / B(1) for a unit step of r, held over each sample)."""
+    from scipy.signal import lfilter
+
+    u = np.cumsum(np.r_[np.convolve(a, np.ones(width)), np.zeros(steps)])[:steps] / B1
+    return lfilter(bf, af, np.repeat(u, sub))
 
 
 def _stability_margin(b, a, num, den, n=2000):
@@ -350,7 +374,8 @@ def _report(d: ControllerDesign, nominal) -> dict:
     if Ln.real < 0 and abs(Ln.imag) <= 1e-9 * abs(Ln) and 1.0 / abs(Ln) < gm:
         gm, wpc = 1.0 / abs(Ln), math.pi / d.Ts
     sm = float(np.min(np.atleast_1d(sms))) if np.size(sms) else math.nan
-    y = predicted_step(d, nominal)
+    # (long enough for the shaped move to end and settle)
+    y = predicted_step(d, nominal, max(int(round(0.05 / d.Ts)), 3 * d.ref.size))
     # closed-loop bandwidth r -> y: the first -3 dB frequency
     w = np.logspace(0, math.log10(math.pi / d.Ts) - 1e-6, 1500)
     zi = np.exp(-1j * w * d.Ts)
