@@ -20,7 +20,11 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["StepMetrics", "StepRow", "step_metrics", "tracking_metrics"]
+__all__ = ["StepMetrics", "StepRow", "step_metrics", "tracking_metrics", "MIN_STEP"]
+
+#: the smallest step [m, or rad] whose figures mean something: below it they are the
+#: round-off of point C's coordinate and of the model's solution
+MIN_STEP = 1e-12
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import numpy as np
 from ..nodes import diag
 from ..recording.timeline import LEARN_INTERVALS, Clock
 from .accumulators import Envelope, Held, Quantiles, Stats
-from .metrics import StepRow, step_metrics
+from .metrics import MIN_STEP, StepRow, step_metrics
 
 __all__ = ["Steps", "Diagnostics", "PointC", "Setpoints", "Effort"]
 
@@ -92,6 +92,10 @@ class Steps:
             return replace(row, note="no change")
         if t.size < 3:
             return replace(row, note="fewer than 3 point-C samples after the change")
+        if abs(c["to"] - c["from"]) < MIN_STEP:
+            return replace(row, note=f"too small to measure: a step of "
+                                     f"{c['to'] - c['from']:.3g}, below {MIN_STEP:g} (m or "
+                                     f"rad): its figures would be round-off")
         m = step_metrics(t, y, c["time"], c["to"], start=c["from"], band=self.band)
         note = None
         if (m.final - c["from"]) / (c["to"] - c["from"]) < 0.1:
@@ -227,15 +231,35 @@ class PointC:
         self.periods, self.arrivals, self.quantiles = Stats(), Stats(), Quantiles()
         self.gaps = 0
         self.learned = False           # the first intervals are in the statistics
+        self.stamps_problem = None     # why the header stamps cannot time the samples
 
     def sample(self, stamp_ns: int, log_ns: int, pub_ns: int) -> float:
         """A sample on the clock (the events before it delivered first); its time [s from
         the first sample]."""
         t = self.clock.sample(stamp_ns, log_ns, pub_ns)
         if self.clock.interval is not None:
+            if self.stamps_problem is None:
+                self.stamps_problem = self._problem(stamp_ns)
             self._interval(self.clock.interval)
             self.arrivals.add(self.clock.arrival)
         return t
+
+    def _problem(self, stamp_ns: int) -> str | None:
+        """Why the latest sample's stamp cannot be on the device's clock, or None: it runs
+        back (short of a restart) or stands still, or it jumps ahead by more than a minute
+        and 10^4 times the recorder's interval (beyond any real-time factor)."""
+        c, k = self.clock, self.clock.n - 1
+        ds, arrival = c.interval, c.arrival or 0.0
+        if not c.stamps_ok:
+            if ds == 0:
+                return (f"they do not advance: sample {k} has the stamp of the one "
+                        f"before, {stamp_ns} ns")
+            return (f"the clock runs back {-ds * 1e3:.4g} ms at sample {k}, stamp "
+                    f"{stamp_ns} ns")
+        if ds > 60.0 and ds > 1e4 * arrival:
+            return (f"the clock jumps {_span(ds)} ahead at sample {k}, stamp {stamp_ns} ns, "
+                    f"while the recorder's moves {arrival * 1e3:.4g} ms")
+        return None
 
     def _interval(self, ds: float) -> None:
         c = self.clock
@@ -258,6 +282,8 @@ class PointC:
         c = self.clock
         if not self.learned and c.intervals:
             self._learn()
+        if self.stamps_problem is not None:
+            return self._unusable()
         p, n = self.periods, c.n
         span_stamp = ((c.last_stamp - c.first_stamp) * 1e-9 if n > 1 and c.stamps_ok
                       else None)
@@ -284,6 +310,29 @@ class PointC:
             "stamp_span_over_log_span": (span_stamp / span_log if span_stamp and span_log
                                          else None),
         }
+
+    def _unusable(self) -> dict:
+        """The report when the stamps cannot time the samples: what is wrong with them, the
+        transport's figures, and no period, jitter or gaps."""
+        c = self.clock
+        none = dict.fromkeys(("period_nominal", "period_mean", "period_jitter_std",
+                              "period_min", "period_max", "period_quantiles", "gaps",
+                              "stamp_span_over_log_span"))
+        return {**none, "time_origin": (f"the first point-C sample (stamp {c.first_stamp} "
+                                        f"ns, log time {c.first_log} ns)"),
+                "point_c_samples": c.n, "clock_restarts": c.restarts,
+                "sample_clock": "log times (the header stamps are not usable)",
+                "stamps_problem": self.stamps_problem,
+                "arrival_jitter_std": self.arrivals.std if self.arrivals.n > 1 else None,
+                "arrival_max": self.arrivals.hi if self.arrivals.n else None}
+
+
+def _span(s: float) -> str:
+    """A long time [s] in the unit that reads best."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600)):
+        if s >= size:
+            return f"{s / size:.4g} {unit}"
+    return f"{s:.4g} s"
 
 
 class Setpoints:

@@ -361,6 +361,7 @@ def _roles(summary, namespace, where: str) -> tuple:
         raise InputError([f"holds none of flexgripper's topics (.../point_c "
                           f"{ROLES['point_c']}, .../force_command {ROLES['force_command']}); "
                           f"its topics: {have}"], where=where)
+    _refuse_nothing(summary, roles, where)
     ours = {n.rsplit("/", 1)[-1] for n in TOPICS}
     other = [t for t in summary.topics if t not in roles.values()]
     unknown = [t for t in other if t.rsplit("/", 1)[-1] not in ours
@@ -368,6 +369,21 @@ def _roles(summary, namespace, where: str) -> tuple:
     if unknown:
         notes.append(f"unknown topics, not analysed: {', '.join(unknown)}")
     return roles, notes
+
+
+def _refuse_nothing(summary, roles: dict, where: str) -> None:
+    """InputError when neither point C (nor its measurement) nor a force command holds a
+    message: there is nothing to analyse."""
+    data = ("point_c", "point_c_measured", "force_command")
+    if any(summary.topics[roles[r]].count for r in data if r in roles):
+        return
+    named = [roles.get(r, f".../{r}") for r in data]
+    held = [f"{t.name} {t.count}" for t in summary.topics.values() if t.count]
+    why = f"; the recording is damaged: {summary.problem}" if summary.problem else ""
+    raise InputError([f"nothing to analyse: {', '.join(named)} hold no message "
+                      f"(the recording holds {sum(t.count for t in summary.topics.values())} "
+                      f"message(s) in all{': ' + ', '.join(held) if held else ''}){why}"],
+                     where=where)
 
 
 def _model(meta, mechanism, where: str) -> tuple:

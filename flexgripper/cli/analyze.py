@@ -174,8 +174,9 @@ def _response_lines(a) -> list[str]:
     volts = a.topics.get("force_command", "").endswith("/voltage_command")
     what, u = ("voltage", "V") if volts else ("force", "N")
     for act in e["actuators"]:
-        lines.append(f"  {what} {act['name']}: {e['commands']} commands, RMS "
-                     f"{act['rms']:.4g} {u}, peak {act['peak']:.4g} {u}, range "
+        rms = _g(act["rms"], none="-- (the squares pass a float's range)")
+        lines.append(f"  {what} {act['name']}: {e['commands']} commands, RMS {rms} {u}, "
+                     f"peak {act['peak']:.4g} {u}, range "
                      f"[{act['min']:.4g}, {act['max']:.4g}] {u}, variation "
                      f"{_g(act['variation_per_second'])} {u}/s")
     if e["non_finite_commands"]:
@@ -189,11 +190,19 @@ def _step_line(r) -> str:
     line = f"  {r['from'] * 1e6:9.3f} -> {r['to'] * 1e6:9.3f}  {r['time']:9.4f} |"
     if "overshoot" in r:
         line += (f" {_g(r['rise_time'], 1e3, '{:8.2f}'):>8} "
-                 f"{r['overshoot']:9.2f}% {_g(r['settling_time'], 1e3, '{:10.2f}'):>10}"
-                 f"  {r['steady_state_error']:9.4f}%")
+                 f"{_pct(r['overshoot'], 9, 2)} "
+                 f"{_g(r['settling_time'], 1e3, '{:10.2f}'):>10}"
+                 f"  {_pct(r['steady_state_error'], 9, 4)}")
     if r.get("note"):
         line += f"  ({r['note']})"
     return line
+
+
+def _pct(v: float, width: int, digits: int) -> str:
+    """A percentage ``width`` wide: fixed point, or 3 significant digits when that would
+    not fit."""
+    text = f"{v:{width}.{digits}f}%"
+    return text if len(text) <= width + 1 else f"{v:{width}.3g}%"
 
 
 def _device_lines(a) -> list[str]:
@@ -222,6 +231,23 @@ def _timing_lines(a) -> list[str]:
     if not tm["point_c_samples"]:
         return []
     rtf = tm["real_time_factor_reported"]
+    if tm.get("stamps_problem"):
+        lines = [f"timing: {tm['point_c_samples']} point-C samples; their header stamps are "
+                 f"not usable, so no period, jitter or gap figures: {tm['stamps_problem']}; "
+                 f"arrival jitter {_g(tm['arrival_jitter_std'], 1e6)} us RMS (log times)"]
+    else:
+        lines = _period_lines(tm)
+    lines.append("  real-time factor reported by the device: "
+                 + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
+                    "report(s)" if rtf else "--")
+                 + f"; overruns {_count(tm['overruns'])}"
+                 + (f"; lockstep, late commands {_count(tm['late_commands'])}"
+                    if tm.get("step_mode") == "lockstep" else ""))
+    return lines
+
+
+def _period_lines(tm) -> list[str]:
+    """The sample period, its jitter, gaps and percentiles from the header stamps."""
     lines = [f"timing: {tm['point_c_samples']} point-C samples ({tm['sample_clock']}), "
              f"period {_g(tm['period_mean'], 1e3)} ms (mean), jitter "
              f"{_g(tm['period_jitter_std'], 1e6)} us RMS, range "
@@ -232,12 +258,6 @@ def _timing_lines(a) -> list[str]:
     if qs:
         lines.append("  sample intervals: " + ", ".join(
             f"{k} {_g(v, 1e3)} ms" for k, v in qs.items()) + " (within 1 %)")
-    lines.append("  real-time factor reported by the device: "
-                 + (f"mean {rtf['mean']:.3g}, min {rtf['min']:.3g} over {rtf['reports']} "
-                    "report(s)" if rtf else "--")
-                 + f"; overruns {_count(tm['overruns'])}"
-                 + (f"; lockstep, late commands {_count(tm['late_commands'])}"
-                    if tm.get("step_mode") == "lockstep" else ""))
     return lines
 
 

@@ -230,6 +230,8 @@ def _from_recording(args) -> _Inputs:
         if model is not None:
             notes.append(f"model to compare with: {model.spec.name}, from the "
                          "recording's run metadata")
+    if data.provenance.get("saturation"):
+        notes.append(f"note: {data.provenance['saturation']}")
     hints, hint_text = _hints(args, model, data.dt)
     return _Inputs(data, args.validation, None, model, hints, hint_text, notes)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from .. import interrupts
 from ..analysis.resim import BetweenSamples, between_engine
 from ..errors import InputError
-from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
+from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM, check_controller_mechanism
 from ..progress import Progress
 from ..standalone import RunLog, Standalone, controller_parameters, sim_parameters
 from .paths import output_file, output_folder
@@ -174,7 +174,7 @@ def run(args) -> int:
     if args.scenario == "grasp":
         from .grasp import run_scenario
 
-        cparams = _controller_params(args)
+        cparams = _controller_params(args, params)
         return run_scenario(args, record, check_record, _at_control_rate(params, cparams),
                             cparams)
     if args.open_loop:
@@ -185,8 +185,9 @@ def run(args) -> int:
 
 
 # ------------------------------------------------------------------ closed loop
-def _controller_params(args) -> dict:
-    """The controller's parameters: the file's (--controller-params), then the options'."""
+def _controller_params(args, params) -> dict:
+    """The controller's parameters: the file's (--controller-params), then the options';
+    a ``mechanism`` in them that is not the device's (sim ``params``) is refused."""
     cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
@@ -194,7 +195,10 @@ def _controller_params(args) -> dict:
         cov["estimator"] = args.estimator
     if args.ideal:
         cov.update(IDEAL_CONTROLLER)
-    return controller_parameters(args.controller_params, cov)
+    cparams = controller_parameters(args.controller_params, cov)
+    check_controller_mechanism(cparams, args.mechanism or params["mechanism"],
+                               str(args.controller_params or "controller parameters"))
+    return cparams
 
 
 def _at_control_rate(params: dict, cparams: dict) -> dict:
@@ -204,20 +208,63 @@ def _at_control_rate(params: dict, cparams: dict) -> dict:
     return params
 
 
-def _closed_loop(args, params, record) -> int:
-    cparams = _controller_params(args)
-    params = _at_control_rate(params, cparams)
-    setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
+def _sensor_count(args, params, cparams) -> tuple[float, str] | None:
+    """(one count of the displacement sensor's converter [m], what it is) when the loop
+    closes on a modelled sensor with a converter, else None."""
+    import os
+
+    from ..mechanism import load_mechanism
+    from ..paths import resolve_mechanism
+
+    if params["sensors"] != "modelled" or cparams["feedback"] != "point_c_measured":
+        return None
+    path = resolve_mechanism(args.mechanism or params["mechanism"] or "gripper")
+    if not os.path.isfile(path):              # a pipe is read once: by the run
+        return None
+    sensors = load_mechanism(path).sensors
+    if sensors is None:
+        from ..sensing import SensorsSpec
+        sensors = SensorsSpec()
+    d = sensors.displacement
+    if d.adc_bits <= 0:
+        return None
+    return d.range / 2.0 ** d.adc_bits, f"{d.adc_bits} bits over {d.range:g} m"
+
+
+def _check_setpoints(args, params, cparams, setpoints) -> None:
+    """Refuse, before the run, a setpoint that is no step, a step too small for its figures
+    to be more than round-off (MIN_STEP), or one too soon after the last; note a step below
+    one count of the sensor the loop closes on (resolved only through the sensor's noise)."""
+    from ..analysis.metrics import MIN_STEP
+
     prev, t_prev = cparams["initial_setpoint"], None
     period = 1.0 / cparams["control_rate"]
+    count = _sensor_count(args, params, cparams)
     for i, (t, v) in enumerate(setpoints):
         if v == prev:
             raise InputError([f"--setpoints[{i}]: {v:g} m is the setpoint already in force "
                               f"(each entry is a step: give a new value)"])
+        if abs(v - prev) < MIN_STEP:
+            raise InputError([f"--setpoints[{i}]: a step of {v - prev:.3g} m (from "
+                              f"{prev:.12g} to {v:.12g} m) is too small to measure: below "
+                              f"{MIN_STEP:g} m its figures are round-off"])
+        if count is not None and abs(v - prev) < count[0]:
+            print(f"note: --setpoints[{i}]: a step of {v - prev:.3g} m is below one count of "
+                  f"the displacement sensor the loop closes on ({count[0]:.3g} m, "
+                  f"{count[1]}): the loop resolves it only through the sensor's noise",
+                  file=sys.stderr)
         if t_prev is not None and t - t_prev < 3 * period * (1 - 1e-9):   # (step metrics)
             raise InputError([f"--setpoints[{i}]: {t:g} s is less than 3 control periods "
                               f"({3 * period:g} s) after the step before it"])
         prev, t_prev = v, t
+
+
+def _closed_loop(args, params, record) -> int:
+    cparams = _controller_params(args, params)
+    params = _at_control_rate(params, cparams)
+    setpoints = _parse_setpoints(args.setpoints) if args.setpoints else list(DEFAULT_SETPOINTS)
+    _check_setpoints(args, params, cparams, setpoints)
+    period = 1.0 / cparams["control_rate"]
     duration = args.duration if args.duration is not None else setpoints[-1][0] + 0.05
     if not (math.isfinite(duration) and
             duration - setpoints[-1][0] >= 3 * period * (1 - 1e-9)):

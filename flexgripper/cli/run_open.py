@@ -28,6 +28,7 @@ def open_loop(args, params, record) -> int:
         raise InputError([f"--step-time: must be in [0, duration = {duration:g}) s, got "
                           f"{args.step_time}"])
     _check_force_count(args, params)                # before a bag is begun (or replaced)
+    _check_samples(args, params, duration)
     s = _open_loop_standalone(args, params, record, duration)
     f = _step_forces(args, s)
     log = _simulate_step(s, f, args.step_time, duration, record)
@@ -72,6 +73,31 @@ def _check_force_count(args, params) -> None:
     if len(args.force_step) != len(spec.actuators):
         raise InputError([f"--force-step: the mechanism has {len(spec.actuators)} "
                           f"actuator(s), got {len(args.force_step)} value(s)"])
+
+
+def _samples_in(rate: float, start: float, end: float) -> int:
+    """Device samples (at k / rate [s]) strictly between start and end (one at either end
+    may fall on its side of it by round-off)."""
+    first = math.floor(start * rate + 1e-6) + 1
+    last = math.ceil(end * rate - 1e-6) - 1
+    return max(0, last - first + 1)
+
+
+def _check_samples(args, params, duration) -> None:
+    """Refuse, before the run, a device too slow to give the step's metrics the 3 samples
+    they need between the step and the end of its window (the run, at most WINDOW)."""
+    rate, step = params["publish_rate"], args.step_time
+    end = min(duration, step + WINDOW)
+    n = _samples_in(rate, step, end)
+    if n >= 3:
+        return
+    need = (math.floor(step * rate + 1e-6) + 3.5) / rate   # half a period past the third
+    fix = (f"lengthen --duration to at least {need:g} s, or " if need <= step + WINDOW
+           else "")
+    raise InputError([f"publish_rate: {rate:g} Hz gives {n} point-C sample(s) from the step "
+                      f"at {step:g} s (--step-time) to the end of its window at {end:g} s; "
+                      f"the step's metrics need at least 3: {fix}raise publish_rate (--rate "
+                      f"HZ) to at least {math.floor(3.0 / (end - step)) + 1:d} Hz"])
 
 
 def _step_forces(args, s) -> np.ndarray:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ..analysis.metrics import step_metrics
-from .analyze import _g                  # (a figure, or -- where there is none)
+from .analyze import _g, _pct            # (a figure or --; a percentage in its column)
 
 __all__ = ["closed_loop_report", "print_closed_loop", "real_time_factor", "print_logs"]
 
@@ -144,14 +144,15 @@ def print_closed_loop(r) -> None:
               f"{'ss error':>9s} {('F max N' if unit == 'N' else 'V max'):>7s} | "
               f"{'overshoot':>9s} {'settle ms':>9s}")
         for s in x["steps"]:
-            head = f"{s['from'] * 1e6:6.1f} -> {s['to'] * 1e6:5.1f}"
+            head = f"{_um(s['from']):>6s} -> {_um(s['to']):>5s}"
             if s["refused"]:
                 print(f"  {head:>14s} | refused by the controller ({what} or yield limit)")
                 continue
             m, c = s["sampled"], s["continuous"]
-            print(f"  {head:>14s} | {_fmt_ms(m['rise_time'])} {m['overshoot']:8.2f}% "
-                  f"{_fmt_ms(m['settling_time'])} {m['steady_state_error']:8.4f}% "
-                  f"{s['peak_force']:7.4f} | {c['overshoot']:8.2f}% {_fmt_ms(c['settling_time'])}")
+            print(f"  {head:>14s} | {_fmt_ms(m['rise_time'])} {_pct(m['overshoot'], 8, 2)} "
+                  f"{_fmt_ms(m['settling_time'])} {_pct(m['steady_state_error'], 8, 4)} "
+                  f"{s['peak_force']:7.4f} | {_pct(c['overshoot'], 8, 2)} "
+                  f"{_fmt_ms(c['settling_time'])}")
         res, est = x["resolution"], x["estimator"]
         tail = (", closed on as it is" if est["kind"] == "none" else
                 f"; Kalman estimator: predicted {est['estimate_rms'] * 1e9:.2f} nm of "
@@ -172,6 +173,13 @@ def print_closed_loop(r) -> None:
     if r.get("plot"):
         print(f"wrote {r['plot']}" + (f" and {r['sensor_plot']}" if r.get("sensor_plot")
                                       else ""))
+
+
+def _um(x: float) -> str:
+    """A setpoint [m] in um for the table: one decimal, or its significant digits when
+    smaller than that shows."""
+    v = x * 1e6
+    return f"{v:.1f}" if v == 0 or abs(v) >= 0.05 else f"{v:.2g}"
 
 
 def real_time_factor(duration, wall_time) -> float:

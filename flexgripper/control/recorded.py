@@ -128,21 +128,33 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
 
 
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
-    """The force as the device's driver held it, when the run metadata say its actuators
-    were modelled: each command within the actuator's limits and on its DAC's levels, and
-    acting its latency later (by whole samples; a fraction of one is noted)."""
+    """The force as the device held it: each command within the actuator's limits (the
+    device saturates it there, whatever its actuators); when the run metadata say they
+    were modelled, also on the driver's DAC levels and acting its latency later (by whole
+    samples; a fraction of one is noted). Without a mechanism, forces too large to fit
+    are refused."""
     import dataclasses
 
     from ..actuation import Driver, DriverSpec
 
-    if rec.spec is None or recorded_parameters(meta).get("actuators", "ideal") == "ideal":
+    if rec.spec is None:
+        _check_magnitude(rec, g.grid.n)
         return g
-    spec = rec.spec.driver or DriverSpec()
     a = next((a for a in rec.spec.actuators if a.name == rec.act_name),
              rec.spec.actuators[0])
     lo, hi = a.force_min, a.force_max
+    beyond = int(np.count_nonzero((rec.force < lo) | (rec.force > hi)))
+    unit = "V" if rec.topics["force"].endswith("/voltage_command") else "N"
+    if beyond:
+        prov["saturation"] = (f"{beyond} command(s) on {rec.topics['force']} beyond the "
+                              f"actuator's limits [{lo:g}, {hi:g}] {unit}: taken as the "
+                              f"device applied them, saturated")
+        prov["notes"].append(prov["saturation"])
+    u = np.clip(g.u, lo, hi)
+    if recorded_parameters(meta).get("actuators", "ideal") == "ideal":
+        return dataclasses.replace(g, u=u) if beyond else g
+    spec = rec.spec.driver or DriverSpec()
     q = Driver([(lo, hi)], spec).counts[0]
-    u = np.clip(g.u, lo, hi)              # (Driver.level, on the whole record at once)
     if q:
         u = lo + np.round((u - lo) / q) * q
     shift = spec.latency / g.grid.dt
@@ -155,6 +167,24 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
         prov["notes"].append(f"the driver's latency ({spec.latency:g} s) is not a whole "
                              f"number of samples: the force is placed {n} sample(s) late")
     return dataclasses.replace(g, u=u)
+
+
+def _check_magnitude(rec: Recorded, n: int) -> None:
+    """Refuse a command whose force's square, summed over the record's n samples, would
+    pass a float's range (the least squares could not be formed): without the mechanism
+    the actuator's limits, where the device saturates it, are not known."""
+    bound = math.sqrt(np.finfo(float).max / max(1, n)) / 4
+    big = np.flatnonzero(np.abs(rec.force) > bound)
+    if big.size:
+        j = int(big[0])
+        unit = "V" if rec.topics["force"].endswith("/voltage_command") else "N"
+        raise InputError([f"{rec.topics['force']}: the command logged at "
+                          f"{int(rec.timeline.command_log_ns[j])} ns asks for "
+                          f"{rec.force[j]:g} {unit} ({big.size} command(s) beyond "
+                          f"{bound:.3g} {unit}): "
+                          f"too large to identify from, and the recording holds no "
+                          f"mechanism in its run metadata to say the actuator's limits "
+                          f"the device saturated it to"], where=rec.where)
 
 
 def _sensor(rec: Recorded, meta: dict | None):
