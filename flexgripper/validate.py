@@ -39,18 +39,49 @@ _REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 3, SHOWN_LENGTH
 _KINDS = {str: "a string", list: "a list", tuple: "a list", dict: "a mapping"}
 
 
+def _small(value, budget: int) -> int:
+    """What is left of ``budget`` (characters, roughly) after ``value``'s repr, or -1 once it
+    is spent: a walk that stops early, so a giant value costs no more than a small one."""
+    if isinstance(value, str):
+        return budget - len(value) - 2
+    if isinstance(value, int) and not isinstance(value, bool):
+        return budget - (value.bit_length() * 3) // 10 - 2 if value.bit_length() < 4 * budget \
+            else -1
+    if isinstance(value, dict):
+        items = [x for kv in value.items() for x in kv]
+    elif isinstance(value, (list, tuple, set, frozenset)):
+        items = value
+    else:
+        return budget - 24                       # (a float, a bool, None, a date)
+    budget -= 2
+    for item in items:
+        budget = _small(item, budget - 2)
+        if budget < 0:
+            return -1
+    return budget
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def shown(value, limit: int = SHOWN_LENGTH) -> str:
     """``value`` for a message: its repr when that is at most ``limit`` characters, else its
     kind, its size and the repr's start (a YAML alias expanded into a giant list is never
     printed whole)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
         return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
-    text = _REPR.repr(value)
-    if len(text) <= limit and "..." not in text:
-        return text
+    if _small(value, 2 * limit) >= 0:
+        text = repr(value)
+        if len(text) <= limit:
+            return text
     kind = _KINDS.get(type(value), f"a {type(value).__name__}")
     if isinstance(value, (str, list, tuple, dict)):
-        kind += f" of {len(value)} {'characters' if isinstance(value, str) else 'items'}"
+        kind += " of " + _plural(len(value), "character" if isinstance(value, str) else "item")
+    try:
+        text = _REPR.repr(value)
+    except ValueError:                            # (an integer too long to print)
+        text = "..."
     start = text[:max(limit - len(kind) - 7, 8)].rstrip()
     return f"{kind} ({start} ...)"
 
@@ -175,19 +206,24 @@ def _loader():
 
 
 def _refuse_duplicates(loader, node, error) -> None:
-    """Raise ``error`` at the second of two equal keys of the mapping ``node`` (a merge
-    key's ``<<`` entries may be overridden: that is what they are for)."""
+    """Raise ``error`` at the second of two equal keys of the mapping ``node``, as written
+    (a merge key's ``<<`` entries may be overridden: that is what they are for; two ``<<``
+    in one mapping would drop the first merge, so they are refused too)."""
     first: dict = {}
     for key_node, _ in node.value:
         if key_node.tag == "tag:yaml.org,2002:merge":
-            continue
-        key = loader.construct_object(key_node)
+            key = ("<<",)
+        else:
+            key = loader.construct_object(key_node)
         try:
             mark = first.setdefault(key, key_node.start_mark)
         except TypeError:                       # (an unhashable key: the constructor's)
             continue
         if mark is not key_node.start_mark:
+            text = getattr(key_node, "value", None)
+            written = shown(text) if isinstance(text, str) else shown(key)
+            hint = " (merge several with <<: [*a, *b])" if key == ("<<",) else ""
             raise error("while reading a mapping", node.start_mark,
-                        f"duplicate key {shown(key)} (first given at line {mark.line + 1}): "
-                        f"the second would silently replace the first; keep one",
+                        f"duplicate key {written} (first given at line {mark.line + 1}): "
+                        f"the second would silently replace the first; keep one{hint}",
                         key_node.start_mark)

@@ -125,6 +125,14 @@ def test_an_open_loop_step_on_a_slow_device_is_refused_before_the_run(tmp_path, 
     assert r["metrics"]["final"] == pytest.approx(r["static_target"], rel=0.05)
 
 
+def test_the_rate_a_slow_device_is_told_to_raise_to_is_enough():
+    from flexgripper.cli.run_open import _rate_for, _samples_in
+
+    for start, end in ((0.0125, 0.05), (0.005, 0.1), (0.001, 0.004), (0.3, 0.4003)):
+        rate = _rate_for(start, end)
+        assert min(_samples_in(r, start, end) for r in range(rate, rate + 500)) >= 3
+
+
 # --------------------------------------------------------- 3: a long settling time
 
 def _plant():
@@ -301,6 +309,9 @@ def test_corrupt_stamps_make_the_timing_say_why_not_figures(tmp_path, capsys, na
     assert t["stamps_problem"] == why
     assert all(t[k] is None for k in ("period_mean", "period_min", "period_max",
                                       "period_jitter_std", "period_quantiles", "gaps"))
+    # the times stay on the stamps past a jump ahead, and the report says so
+    assert t["sample_clock"].startswith("header stamps, with the jump" if name == "years"
+                                        else "log times")
 
 
 def test_sound_stamps_keep_their_timing_figures(tmp_path, capsys):

@@ -74,6 +74,11 @@ def test_merge_keys_may_still_be_overridden():
     """A ``<<`` merge is a documented way to share fields: its keys are not duplicates."""
     doc = parse_yaml("base: &b {a: 1, b: 2}\nother: {<<: *b, a: 3}\n", "t.yaml")
     assert doc["other"] == {"a": 3, "b": 2}
+    two = "b: &b {a: 1}\nc: &c {d: 1}\n"
+    assert parse_yaml(two + "o: {<<: [*b, *c]}\n", "t.yaml")["o"] == {"a": 1, "d": 1}
+    # two merges in one mapping: the second would drop the first's keys
+    e = refused(parse_yaml, two + "o: {<<: *b, <<: *c}\n", "t.yaml")
+    assert "line 3, column 13: duplicate key '<<'" in str(e) and "<<: [*a, *b]" in str(e)
 
 
 def test_a_value_yaml_cannot_construct_is_refused_with_its_line():
@@ -143,6 +148,8 @@ def test_transfer_function_names_are_checked_against_the_mechanism(tmp_path):
     assert problems == []
     assert warnings == ["output.name: 'Q.y' is not the mechanism's controlled output C.x",
                         "input.name: 'nothing' is not an actuator of the mechanism (piezo)"]
+    path.write_text(text.replace("  name: piezo", "  name: force"))   # (no mechanism named it)
+    assert against_mechanism(load_identified(path), spec) == ([], [])
     path.write_text(text.replace("  unit: m\n", "  unit: rad\n"))
     problems, _ = against_mechanism(load_identified(path), spec)
     assert problems == ["output.unit: 'rad', but the mechanism's controlled output C.x is "
@@ -178,6 +185,10 @@ def test_shown_is_short_whatever_the_value():
         assert len(shown(value)) <= 80, shown(value)
     assert shown(big).startswith("a list of 6 items (")
     assert shown([1.5, 2.0]) == "[1.5, 2.0]" and shown("half") == "'half'"
+    # short values whole, whatever their shape; an integer too long to print summarised
+    assert shown(list(range(7))) == "[0, 1, 2, 3, 4, 5, 6]" and shown([[[[1]]]]) == "[[[[1]]]]"
+    assert shown("a...b") == "'a...b'" and shown({i: i for i in range(5)}).startswith("{0: 0")
+    assert shown([10 ** 5000]).startswith("a list of 1 item (")
 
 
 @pytest.mark.parametrize("old, new, field", [

@@ -321,7 +321,9 @@ class PointC:
         return {**none, "time_origin": (f"the first point-C sample (stamp {c.first_stamp} "
                                         f"ns, log time {c.first_log} ns)"),
                 "point_c_samples": c.n, "clock_restarts": c.restarts,
-                "sample_clock": "log times (the header stamps are not usable)",
+                "sample_clock": ("log times (the header stamps are not usable)" if not
+                                 c.stamps_ok else "header stamps, with the jump: the times "
+                                 "after it are off by it"),
                 "stamps_problem": self.stamps_problem,
                 "arrival_jitter_std": self.arrivals.std if self.arrivals.n > 1 else None,
                 "arrival_max": self.arrivals.hi if self.arrivals.n else None}

@@ -97,7 +97,16 @@ def _check_samples(args, params, duration) -> None:
     raise InputError([f"publish_rate: {rate:g} Hz gives {n} point-C sample(s) from the step "
                       f"at {step:g} s (--step-time) to the end of its window at {end:g} s; "
                       f"the step's metrics need at least 3: {fix}raise publish_rate (--rate "
-                      f"HZ) to at least {math.floor(3.0 / (end - step)) + 1:d} Hz"])
+                      f"HZ) to at least {_rate_for(step, end):d} Hz"])
+
+
+def _rate_for(start: float, end: float) -> int:
+    """A whole rate [Hz] from which on every rate gives at least 3 samples strictly between
+    start and end: 4 periods fit in the window (3 only may give 2, by where they fall)."""
+    rate = math.ceil(4.0 / (end - start))
+    while _samples_in(rate, start, end) < 3:         # (round-off at the window's ends)
+        rate += 1
+    return rate
 
 
 def _step_forces(args, s) -> np.ndarray:

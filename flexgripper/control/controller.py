@@ -87,9 +87,9 @@ def _min_jerk(x):
     return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
 
 
-#: a shaping FIR of more taps is fitted as this many blocks of equal taps (the fit's cost
-#: grows with the cube of its unknowns); the fine grid between the samples is thinned to
-#: keep at most FINE_ROWS rows
+#: a shaping FIR of more taps is fitted as at most this many blocks of equal taps (the fit's
+#: cost grows with the cube of its unknowns); the fine grid between the samples is thinned
+#: towards FINE_ROWS rows (to 2 points a control period at the least)
 FREE_TAPS, FINE_ROWS = 200, 1 << 15
 
 
@@ -103,7 +103,8 @@ def _reference(plant, Ts: float, n: int, sub: int = 16):
     period, using the continuous model), which keeps the staircase from ringing the mode
     during the move. Tap j's response is tap 0's delayed by j samples (the plant is
     linear and time-invariant), so one response is computed; beyond FREE_TAPS taps, M is
-    fitted as FREE_TAPS blocks of equal taps (the move is then long and smooth).
+    fitted as ceil(n / ceil(n / FREE_TAPS)) blocks of equal taps, at most FREE_TAPS (the
+    move is then long and smooth).
     """
     from scipy.optimize import nnls
 

@@ -21,6 +21,9 @@ from .modal_tf import _Modal, _modal_from
 __all__ = ["IdentificationResult", "Pole", "Fit", "plain", "save_identified", "load_identified",
            "against_mechanism", "FORMAT", "VERSION"]
 
+#: the input's name of a TF identified from a recording without a mechanism to name it
+UNNAMED_INPUT = "force"
+
 FORMAT = "flexgripper/identified_tf"
 VERSION = 1
 
@@ -320,7 +323,7 @@ def against_mechanism(ident: IdentificationResult, spec) -> tuple[list, list]:
         warnings.append(f"output.name: {shown(out.get('name'))} is not the mechanism's "
                         f"controlled output {want}")
     actuators = [a.name for a in spec.actuators]
-    if inp.get("name") is not None and inp.get("name") not in actuators:
+    if inp.get("name") not in (None, UNNAMED_INPUT, *actuators):
         warnings.append(f"input.name: {shown(inp.get('name'))} is not an actuator of the "
                         f"mechanism ({', '.join(actuators)})")
     return problems, warnings

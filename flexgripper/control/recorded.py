@@ -21,6 +21,7 @@ from ..recording.description import recorded_parameters
 from ..recording.timeline import (Grid, Timeline, build_timeline, command_slots, fit_grid,
                                   held, stamped_slots)
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
+from .identified import UNNAMED_INPUT
 
 __all__ = ["load_recording", "read_recording", "on_grid", "Recorded", "OnGrid",
            "recorded_spec"]
@@ -124,7 +125,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                           "the displacement sensor's response is part of the fit's model"}
     return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
                           _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples,
-                          "V" if rec.topics["force"].endswith("/voltage_command") else "N")
+                          _unit(rec))
 
 
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
@@ -144,7 +145,7 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
              rec.spec.actuators[0])
     lo, hi = a.force_min, a.force_max
     beyond = int(np.count_nonzero((rec.force < lo) | (rec.force > hi)))
-    unit = "V" if rec.topics["force"].endswith("/voltage_command") else "N"
+    unit = _unit(rec)
     if beyond:
         prov["saturation"] = (f"{beyond} command(s) on {rec.topics['force']} beyond the "
                               f"actuator's limits [{lo:g}, {hi:g}] {unit}: taken as the "
@@ -169,6 +170,11 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     return dataclasses.replace(g, u=u)
 
 
+def _unit(rec: Recorded) -> str:
+    """The commands' unit: V on a stack's voltage_command, else N."""
+    return "V" if rec.topics["force"].endswith("/voltage_command") else "N"
+
+
 def _check_magnitude(rec: Recorded, n: int) -> None:
     """Refuse a command whose force's square, summed over the record's n samples, would
     pass a float's range (the least squares could not be formed): without the mechanism
@@ -177,7 +183,7 @@ def _check_magnitude(rec: Recorded, n: int) -> None:
     big = np.flatnonzero(np.abs(rec.force) > bound)
     if big.size:
         j = int(big[0])
-        unit = "V" if rec.topics["force"].endswith("/voltage_command") else "N"
+        unit = _unit(rec)
         raise InputError([f"{rec.topics['force']}: the command logged at "
                           f"{int(rec.timeline.command_log_ns[j])} ns asks for "
                           f"{rec.force[j]:g} {unit} ({big.size} command(s) beyond "
@@ -269,7 +275,7 @@ def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[st
 
 def _names(spec, actuator, axis) -> tuple[str, tuple | None, str]:
     """(actuator name, controlled output (point, axis) or None, axis), input checked."""
-    controlled, act_name = None, "force"
+    controlled, act_name = None, UNNAMED_INPUT
     if spec is not None:
         if isinstance(actuator, (int, np.integer)) and 0 <= actuator < len(spec.actuators):
             act_name = spec.actuators[actuator].name
