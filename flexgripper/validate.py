@@ -94,7 +94,7 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
             p.add(path, "is required")
         return None
     if isinstance(value, bool):
-        p.add(path, f"must be a number, got {value!r}")
+        p.add(path, f"must be a number, got {shown(value)}")
         return None
     try:
         v = float(value)
@@ -102,10 +102,10 @@ def number(p: Problems, path: str, value, positive: bool = False, nonneg: bool =
         p.add(path, "must be finite, got an integer past a float's range")
         return None
     except (TypeError, ValueError):
-        p.add(path, f"must be a number, got {value!r}")
+        p.add(path, f"must be a number, got {shown(value)}")
         return None
     if not math.isfinite(v):
-        p.add(path, f"must be finite, got {value!r}")
+        p.add(path, f"must be finite, got {shown(value)}")
         return None
     if positive and v <= 0:
         p.add(path, f"must be > 0, got {v:g}")
@@ -126,7 +126,7 @@ def time_step(value, name: str = "dt", what: str = "time step") -> float:
     """``value`` as a time step [s], or InputError naming ``name`` (the option, field or
     argument the user gave)."""
     if not is_time_step(value):
-        raise InputError([f"{name}: must be a finite {what} > 0 [s], got {value!r}"])
+        raise InputError([f"{name}: must be a finite {what} > 0 [s], got {shown(value)}"])
     return float(value)
 
 

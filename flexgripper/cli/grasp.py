@@ -119,7 +119,7 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER); ``mechanism``,
     ``sim`` and ``controller``: the mechanism and the node parameters (default: the
     installed ones; the object, markers and ideal models are set here)."""
-    from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM, check_controller_mechanism
+    from ..nodes.params import IDEAL_CONTROLLER, IDEAL_SIM
     from ..standalone import Standalone, controller_parameters, sim_parameters
 
     grip = GRASP_OBJECTS[obj_name] if grip is None else float(grip)
@@ -128,7 +128,6 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     cp = dict(controller if controller is not None else controller_parameters(),
               **(IDEAL_CONTROLLER if ideal else {}))
     _check_jaws(mechanism or sp.get("mechanism") or None)   # before a bag is begun
-    check_controller_mechanism(cp, mechanism or sp.get("mechanism"))
     run = Standalone(mechanism, params=sp, controller=cp, record=record, contact=True,
                      overwrite=overwrite)
     trace, marks = GraspTrace(), {}

@@ -186,8 +186,8 @@ def run(args) -> int:
 
 # ------------------------------------------------------------------ closed loop
 def _controller_params(args, params) -> dict:
-    """The controller's parameters: the file's (--controller-params), then the options';
-    a ``mechanism`` in them that is not the device's (sim ``params``) is refused."""
+    """The controller's parameters: the file's (--controller-params), then the options'; a
+    ``mechanism`` among them that is not the device's (of the sim ``params``) is refused."""
     cov = {"control_rate": args.rate} if args.rate is not None else {}
     if args.tf:
         cov["tf_file"] = args.tf
@@ -208,20 +208,27 @@ def _at_control_rate(params: dict, cparams: dict) -> dict:
     return params
 
 
-def _sensor_count(args, params, cparams) -> tuple[float, str] | None:
-    """(one count of the displacement sensor's converter [m], what it is) when the loop
-    closes on a modelled sensor with a converter, else None."""
+def mechanism_spec(args, params):
+    """The mechanism's description, read from its file for the checks before a run (no
+    model assembled, no bag touched); None for a pipe, which is read once: by the run."""
     import os
 
     from ..mechanism import load_mechanism
     from ..paths import resolve_mechanism
 
+    path = resolve_mechanism(args.mechanism or params["mechanism"] or "gripper")
+    return load_mechanism(path) if os.path.isfile(path) else None
+
+
+def _sensor_count(args, params, cparams) -> tuple[float, str] | None:
+    """(one count of the displacement sensor's converter [m], what it is) when the loop
+    closes on a modelled sensor with a converter, else None."""
     if params["sensors"] != "modelled" or cparams["feedback"] != "point_c_measured":
         return None
-    path = resolve_mechanism(args.mechanism or params["mechanism"] or "gripper")
-    if not os.path.isfile(path):              # a pipe is read once: by the run
+    spec = mechanism_spec(args, params)
+    if spec is None:
         return None
-    sensors = load_mechanism(path).sensors
+    sensors = spec.sensors
     if sensors is None:
         from ..sensing import SensorsSpec
         sensors = SensorsSpec()

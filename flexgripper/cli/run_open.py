@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import sys
 
 import numpy as np
@@ -14,6 +13,7 @@ from ..mechanism import unit_gains
 from ..progress import Progress
 from ..standalone import RunLog, Standalone
 from .run import FINE_WINDOW as WINDOW    # point C kept after the step for the metrics [s]
+from .run import mechanism_spec
 from .run_plots import plot_open_loop
 from .run_report import print_logs, real_time_factor
 from .jsonout import print_json
@@ -63,14 +63,8 @@ def _check_force_count(args, params) -> None:
     its file alone (no model assembled, no bag touched)."""
     if args.force_step is None:
         return
-    from ..mechanism import load_mechanism
-    from ..paths import resolve_mechanism
-
-    path = resolve_mechanism(args.mechanism or params["mechanism"] or "gripper")
-    if not os.path.isfile(path):              # a pipe is read once: the run checks it later
-        return
-    spec = load_mechanism(path)
-    if len(args.force_step) != len(spec.actuators):
+    spec = mechanism_spec(args, params)
+    if spec is not None and len(args.force_step) != len(spec.actuators):
         raise InputError([f"--force-step: the mechanism has {len(spec.actuators)} "
                           f"actuator(s), got {len(args.force_step)} value(s)"])
 

@@ -309,7 +309,6 @@ def check_transfer_function(model, ident, path) -> list:
     on another mechanism, or whose output or input names are not this one's (a robustness
     experiment, or a slip)."""
     from ..control.identified import against_mechanism
-    from ..errors import InputError
 
     unit = (ident.input or {}).get("unit", "N")
     if unit != model.units[0]:
