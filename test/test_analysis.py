@@ -620,7 +620,8 @@ def test_a_reset_of_the_device_splits_the_step_it_cuts(tmp_path):
     at 1 Hz: the device reports each reset at once), then asked for 40 um 10 ms after the
     second: the analysis ends each step at the newest sample before a reset and analyses
     what follows as a step of its own, from rest back to the setpoint in force; the
-    device's report counts the resets, and a re-simulation says it does not follow one."""
+    device's report counts the resets, and the re-simulation starts again from rest at
+    each (test_resets)."""
     bag = tmp_path / "reset"
     run = Standalone(params=sim_parameters(overrides={"step_mode": "lockstep"}),
                      controller=controller_parameters(), record=bag)
@@ -646,4 +647,5 @@ def test_a_reset_of_the_device_splits_the_step_it_cuts(tmp_path):
     assert first.metrics.settling_time < 0.02                 # the step itself was clean
     assert second.metrics.overshoot > 0.5                     # the recovery from rest
     assert a.device["resets"] == 2
-    assert any("do not follow a reset" in n for n in a.notes)
+    assert a.resimulation["stretches"] == 3
+    assert a.resimulation["max_difference_of_peak"] < 1e-12

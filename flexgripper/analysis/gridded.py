@@ -68,6 +68,7 @@ def grid_work(result, path, model, meta, identify, order, hint, resim) -> None:
     data = load_recording(path, force_topic=topics["force_command"],
                           point_topic=topics["point_c"], axis=result.axis.split(".")[1])
     result.extras["data"] = data
+    result.notes.extend(_reset_notes(data, result.device.get("resets") or 0))
     if identify:                 # from what the sensor read when it was recorded (as a bench)
         seen = data if "point_c_measured" not in topics else load_recording(
             path, force_topic=topics["force_command"], point_topic=topics["point_c_measured"],
@@ -84,18 +85,7 @@ def grid_work(result, path, model, meta, identify, order, hint, resim) -> None:
             raise InputError(["--resimulate: the recording holds no mechanism in its run "
                               "metadata; give one with --mechanism"], where=str(path))
         eng, eng_note = recorded_engine(model, meta)
-        F = np.zeros((data.n, eng.modal_input.shape[1]))
-        F[:, 0] = data.u - data.rest_force     # the recorded actuator (the first)
-        stack = model.spec.actuators[0].stack
-        if stack is not None:                  # its volts through its hysteresis and creep
-            from ..piezo import effective_voltages
-
-            ideal = _sim_params(meta)["actuators"] == "ideal"
-            F[:, 0] = effective_voltages(stack, F[:, 0], data.dt, ideal)
-        traj = eng.new().run(F, data.dt)
-        # the driver's lag, the floor and the drift (seeded), as the device added them
-        y_model = traj.outputs[0][:data.n] + _superposed(eng, model, meta, F, data,
-                                                         result.axis)
+        y_model, stress = _resimulated(eng, model, meta, data, result.axis)
         ok = np.isfinite(data.y)
         diff = data.y[ok] - y_model[ok]
         scale = float(np.max(np.abs(data.y[ok]))) if ok.any() else math.nan
@@ -106,28 +96,89 @@ def grid_work(result, path, model, meta, identify, order, hint, resim) -> None:
             "max_difference_of_peak": (float(np.max(np.abs(diff))) / scale
                                        if diff.size and scale > 0 else None),
             "fit_nrmse_percent": nrmse(data.y[ok], y_model[ok]) if diff.size else None,
-            "model_peak_stress_ratio": float(np.max(traj.stress)),
-            "recorded_peak": scale}
+            "model_peak_stress_ratio": float(np.max(stress)),
+            "recorded_peak": scale, "stretches": len(data.stretches())}
         result.extras["resim"] = (data.t, data.y, y_model)
-        result.extras["resim_stress"] = traj.stress[:data.n]
+        result.extras["resim_stress"] = stress
         if "point_c_measured" in topics:
             result.resimulation["sensor"] = _replayed_sensor(path, topics, model, meta, data,
                                                              y_model, result.axis)
 
 
-def _superposed(eng, model, meta, F, data, axis: str):
-    """The driver's lag's, the floor's and the drift's share of the controlled output at
-    the grid's samples, as the recording's parameters made them (nodes.superposed)."""
+def _reset_notes(data, resets: int) -> list:
+    """What the grid work makes of the device's resets: each starts a stretch from rest;
+    those the diagnostics do not place are not followed."""
+    from ..control.recorded import unplaced_note
+
+    placed = len(data.rest_starts)
+    unplaced = data.provenance.get("grid", {}).get("unplaced_resets", 0)
+    notes = [unplaced_note(unplaced)] if unplaced else []
+    if placed:
+        notes.insert(0, f"the device was reset {placed} time(s) during the recording: the "
+                        f"re-simulation starts again from rest after each, the "
+                        f"identification takes the longest stretch between them")
+    elif resets and not notes:
+        notes.append(f"the device was reset {resets} time(s) during the recording, after "
+                     "its last point-C sample or before its first: the grid work is not "
+                     "cut by it")
+    return notes
+
+
+def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """(controlled output, peak stress ratio) of the model at the grid's samples, driven by
+    the recorded commands as the device held them: each stretch between the device's
+    resets from rest, with what the device superposed (nodes.superposed) and a stack's
+    volts through its hysteresis and creep, each starting again at a reset as the
+    device's do."""
+    F = np.zeros((data.n, eng.modal_input.shape[1]))
+    F[:, 0] = data.u - data.rest_force     # the recorded actuator (the first)
+    stack = model.spec.actuators[0].stack
+    params = _sim_params(meta)
+    added = _superposer(eng, model, params)
+    k_axis = AXES.index(axis.split(".")[1])
+    y, stress = np.zeros(data.n), np.zeros(data.n)
+    for j, (a, b) in enumerate(data.stretches()):
+        Fj = F[a:b]
+        if stack is not None:
+            from ..piezo import effective_voltages
+
+            Fj[:, 0] = effective_voltages(stack, Fj[:, 0], data.dt,
+                                          params["actuators"] == "ideal")
+        traj = eng.new().run(Fj, data.dt)
+        y[a:b], stress[a:b] = traj.outputs[0][:b - a], traj.stress[:b - a]
+        if added is not None:             # the lag, the floor and the drift (seeded)
+            if j:
+                added.reset(_elapsed(data, _own_clock(meta, params), a,
+                                     data.stretches()[j - 1][0]))
+            y[a:b] += added.replay(Fj, data.t[a:b] - data.t[a], data.dt, k_axis)
+    return y, stress
+
+
+def _superposer(eng, model, params: dict):
+    """The driver's lag, the floor and the drift as the recording's parameters made them
+    (None when there are none)."""
     from ..actuation import Driver, DriverSpec
     from ..nodes.superposed import Superposed
 
-    params = _sim_params(meta)
     driver = None if params["actuators"] == "ideal" else \
         Driver(model.force_limits, model.spec.driver or DriverSpec())
     added = Superposed(model, eng, params, driver, model.spec.controlled_output[0])
-    if added.lag is None and not added.disturbed:
-        return 0.0
-    return added.replay(F, data.t, data.dt, AXES.index(axis.split(".")[1]))
+    return None if added.lag is None and not added.disturbed else added
+
+
+def _own_clock(meta: dict | None, params: dict) -> bool:
+    """Whether the recording's device kept its own clock (lockstep; under ROS also /clock:
+    a real_time_factor other than 1 or a fixed step), as the sim node decides."""
+    ros = (meta or {}).get("mode", "ros") != "standalone"
+    return params["step_mode"] == "lockstep" or ros and (
+        float(params["real_time_factor"]) != 1.0 or params["step_mode"] != "elapsed")
+
+
+def _elapsed(data, own_clock: bool, start: int, previous: int) -> float:
+    """The device's time at the reset that starts slot ``start`` since the stretch from
+    ``previous`` (DeviceNode.on_reset): on its own clock up to the sample after its newest;
+    else up to that newest sample."""
+    return float(data.t[start if own_clock else start - 1] - data.t[previous])
 
 
 def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
@@ -148,9 +199,15 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     read = np.array([pose_axis(m.msg.pose, k_axis) for m in
                      BagReader(path).messages(topics["point_c_measured"])])
     n = min(read.size, y_model.size)
-    # as the device made them: the rest coordinate plus the reading
-    replay = np.array([ctrl.rest + ins.displacement.read(k * data.dt, (y_model[k] + origin,))[0]
-                       for k in range(n)])
+    # as the device made them: the rest coordinate plus the reading, the sensor starting
+    # again at each reset (its time too: the device's, from 0)
+    replay = np.empty(n)
+    for a, b in data.stretches():
+        if a:
+            ins.reset()
+        for k in range(a, min(b, n)):
+            replay[k] = ctrl.rest + ins.displacement.read((k - a) * data.dt,
+                                                          (y_model[k] + origin,))[0]
     diff = np.abs(read[:n] - replay)
     ok = np.isfinite(diff)
     diff = diff[ok]

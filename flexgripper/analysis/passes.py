@@ -158,9 +158,9 @@ class Diagnostics:
             self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
                                      else max(self.peak_since_reset, p))
         self.yielded |= kv.get(diag.YIELDED) == diag.flag(True)
-        seen = (kv.get(diag.RESETS), kv.get(diag.LAST_RESET))
-        if seen[0] is not None and seen != self._reset_seen:    # a reset since the last
-            self._reset_seen = seen                              # (or another device run)
+        seen = diag.reset_key(kv)
+        if seen is not None and seen != self._reset_seen:       # a reset since the last
+            self._reset_seen = seen
             self.resets += 1
             self.new_resets.append(diag.stamp_of_text(seen[1]))
         if math.isfinite(peak_now):

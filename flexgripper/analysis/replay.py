@@ -340,11 +340,6 @@ def analyze(path, *, identify: bool = False, order: int = 2, frequency_hint="aut
     result = p.report(where, reader, summary, wanted, read, ctrl_name, axis, model_note)
     result.grasp = grasp.report()
     if identify or resimulate:
-        if result.device.get("resets"):
-            result.notes.append(f"the device was reset {result.device['resets']} time(s) "
-                                "during the recording: the identification and the "
-                                "re-simulation, from rest at its start, do not follow a "
-                                "reset")
         grid_work(result, path, model, meta, identify, order, frequency_hint, resimulate)
     return result
 

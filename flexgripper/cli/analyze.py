@@ -290,6 +290,11 @@ def _identification_lines(a) -> list[str]:
             [iv(k, "") for k in conf if k.startswith("zeta")] + \
             [iv("dc_gain", f"{r['output'].get('unit', 'm')}/{r['input'].get('unit', 'N')}")]
         lines.append(f"  {conf['level']:.0%} intervals (1 sigma after +-): " + "; ".join(parts))
+    st = r.get("provenance", {}).get("stretch")
+    if st:
+        lines.append(f"  from the longest stretch between the device's resets: "
+                     f"{st['from']:.6g} to {st['to']:.6g} s, {st['slots']} of {st['of']} "
+                     "samples")
     lines += [f"  note: {n}" for n in r.get("notes", []) if "residuals" in n]
     return lines
 

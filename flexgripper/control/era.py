@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -87,6 +88,24 @@ def _check_request(data, order, validation, frequency_hint):
     hints = _hint_values(p, frequency_hint)
     p.raise_if_any()
     return val_data, frac, hints
+
+
+def _longest_stretch(data: ExperimentData) -> tuple[ExperimentData, list]:
+    """The data, or with resets in them the longest stretch between two (from rest, as the
+    model starts), and a note of it: the device's state jumps to rest at a reset, which no
+    linear model of the record as one experiment follows."""
+    parts = data.stretches()
+    if len(parts) == 1:
+        return data, []
+    a, b = max(parts, key=lambda p: p[1] - p[0])
+    part = data.stretch(a, b)
+    prov = dict(part.provenance)
+    prov["stretch"] = {"first_slot": a, "slots": b - a, "of": data.n,
+                       "from": float(data.t[a]), "to": float(data.t[b - 1])}
+    part = replace(part, provenance=prov)
+    return part, [f"identified on the longest stretch between the device's {len(parts) - 1} "
+                  f"reset(s): {float(data.t[a]):.6g} to {float(data.t[b - 1]):.6g} s, "
+                  f"{b - a} of {data.n} samples, from rest"]
 
 
 def _validation_split(p: Problems, validation):
@@ -360,6 +379,7 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     import control
 
     val_data, frac, hints = _check_request(data, order, validation, frequency_hint)
+    data, stretch_notes = _longest_stretch(data)
     est = _estimation(data, frac, order, feedthrough)
     h, m = _markov(est, order, markov_length)
     pairs, reals, sol, era_order = _best(est, _starts(est, h, order), hints, refine)
@@ -367,7 +387,7 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     fit = _score(modal, data, est, val_data, frac)
     intervals, iv_notes = (parameter_intervals(est, pairs, reals, data.origin_samples)
                            if refine else ({}, ()))
-    notes = (_refinement_notes(sol) + list(iv_notes) + _alias_notes(modal, data.dt)
+    notes = (stretch_notes + _refinement_notes(sol) + list(iv_notes) + _alias_notes(modal, data.dt)
              + _validation_notes(fit, data, est, val_data) + _coincidence_notes(modal.pairs))
     num, den = modal.polynomials()
     poles = _by_frequency(Pole.of(s) for s in modal.poles() if s.imag >= 0)

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InputError, Problems
 from ..mechanism.description import AXES
-from ..validate import is_time_step
+from ..validate import is_time_step, shown
 from . import excitation as ex
 
 __all__ = ["ExperimentData", "run_experiment"]
@@ -63,6 +63,9 @@ class ExperimentData:
     origin_samples: int = 0
     #: the input's unit: N (a force), or V (a piezo stack's voltage; u is then in V)
     input_unit: str = "N"
+    #: the slots at which the device starts again from rest (a recording's resets): each
+    #: begins a stretch of its own, from rest under no force
+    rest_starts: tuple = ()
 
     def __post_init__(self):
         p = Problems("data")
@@ -81,10 +84,18 @@ class ExperimentData:
             p.add("rest_force", "must be finite")
         if u.size < 2:
             p.add("u", f"needs at least 2 samples, got {u.size}")
+        starts = tuple(self.rest_starts) if isinstance(self.rest_starts, (tuple, list)) \
+            else (None,)
+        if not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool)
+                   for s in starts) or list(starts) != sorted(set(starts)) or \
+                (starts and not 0 < starts[0] <= starts[-1] < u.size):
+            p.add("rest_starts", f"must be increasing slots from 1 to {u.size - 1}, got "
+                  f"{shown(starts)}")
         p.raise_if_any()
         for name, v in (("t", t), ("u", u), ("y", y)):
             v.setflags(write=False)
             object.__setattr__(self, name, v)
+        object.__setattr__(self, "rest_starts", tuple(int(s) for s in starts))
         object.__setattr__(self, "dt", float(self.dt))
         object.__setattr__(self, "rest_force", float(self.rest_force))
 
@@ -96,6 +107,17 @@ class ExperimentData:
     def missing(self) -> int:
         """How many samples of y are missing (NaN)."""
         return int(np.count_nonzero(np.isnan(self.y)))
+
+    def stretches(self) -> list:
+        """(first, end) slots of each stretch the device ran from rest: the whole record,
+        or the pieces its resets cut it into."""
+        b = [0, *self.rest_starts, self.n]
+        return list(zip(b[:-1], b[1:]))
+
+    def stretch(self, first: int, end: int) -> "ExperimentData":
+        """The slots first..end-1 as an experiment of their own (time from its first)."""
+        return replace(self, t=self.t[first:end] - self.t[first], u=self.u[first:end],
+                       y=self.y[first:end], rest_starts=())
 
     def with_noise(self, std: float, seed: int = 0) -> "ExperimentData":
         """The same data with N(0, std^2) sensor noise [m] added to y (seeded)."""

@@ -14,17 +14,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..validate import time_step
 from ..mechanism.description import AXES
 from ..nodes.pose import pose_axis
 from ..recording.description import recorded_parameters
-from ..recording.timeline import (Grid, Timeline, build_timeline, command_slots, fit_grid,
-                                  held, stamped_slots)
+from ..recording.timeline import Timeline, build_timeline
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
 from .identified import UNNAMED_INPUT
+from .ongrid import OnGrid, on_grid, unplaced_note
 
 __all__ = ["load_recording", "read_recording", "on_grid", "Recorded", "OnGrid",
-           "recorded_spec"]
+           "recorded_spec", "unplaced_note"]
 
 
 def _pick_topic(topics: dict, wanted: str, default: str, where: str) -> str:
@@ -109,6 +108,9 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
       as the simulation node starts; give the force if a recording starts elsewhere).
     - ``axis``: x, y or theta of the pose (theta from the quaternion); default the
       mechanism's controlled axis when the recording's run metadata hold it, else x.
+    - Resets: each reset of the device its diagnostics place (the newest sample before it)
+      starts a stretch from rest (``rest_starts``); from there the force is 0 until a
+      command sent after the reset takes over (:mod:`.ongrid`).
     """
     from ..recording import BagReader
 
@@ -125,7 +127,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                           "the displacement sensor's response is part of the fit's model"}
     return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
                           _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples,
-                          _unit(rec))
+                          _unit(rec), g.starts)
 
 
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
@@ -162,6 +164,8 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     n = int(round(shift))
     if n:
         u = np.concatenate([np.full(n, u[0]), u[:-n]])
+        for s in g.starts:      # a reset empties the driver's queue: no force until the
+            u[s:s + n] = 0.0    # first command after it comes through
     prov["driver"] = {**spec.to_dict(), "note": "the force as the driver held it" + (
         "" if spec.bandwidth is None else "; its lag to each level is the plant's")}
     if abs(shift - n) > 1e-6:
@@ -224,6 +228,9 @@ class Recorded:
     refused: int                 # non-finite commands (the device keeps the last)
     damage: list
     lost: dict
+    #: the device's resets its diagnostics tell: (stamp [ns] of the newest sample before
+    #: each, None when the report does not say; the report's log time [ns])
+    resets: list = field(default_factory=list)
 
     @property
     def axis(self) -> str:
@@ -241,7 +248,9 @@ def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
     ft, pt = _topics(summary, force_topic, point_topic, where)
     spec, _ = recorded_spec(summary.run_metadata, where)
     act_name, controlled, axis = _names(spec, actuator, axis)
-    read = _read(reader, ft, pt, setpoint_topic, actuator, act_name, axis, where)
+    dg = pt.rsplit("/", 1)[0] + "/diagnostics"     # the device's, beside its point C
+    dg = dg if dg in summary.topics and summary.topics[dg].count else None
+    read = _read(reader, ft, pt, setpoint_topic, dg, actuator, act_name, axis, where)
     timeline = build_timeline(read.events, summary.start_ns or 0, pt, where)
     counts = {ft: len(read.force) + read.refused, pt: len(read.y)}
     lost = {t: summary.topics[t].count - n for t, n in counts.items()
@@ -255,7 +264,7 @@ def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
     return Recorded(where, timeline, np.asarray(read.force, float), stamps,
                     np.asarray(read.y, float), {"force": ft, "point": pt, "axis": axis},
                     act_name, out_name, spec, summary.run_metadata, read.refused, damage,
-                    lost)
+                    lost, read.resets)
 
 
 def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[str, str]:
@@ -296,12 +305,17 @@ class _Read:
     stamps: list = field(default_factory=list)
     y: list = field(default_factory=list)
     refused: int = 0
+    resets: list = field(default_factory=list)
+    reset_seen: tuple | None = None
 
 
-def _read(reader, ft, pt, st, actuator, act_name, axis, where) -> _Read:
+def _read(reader, ft, pt, st, dg, actuator, act_name, axis, where) -> _Read:
     """One pass over the recording's topics, in file order."""
     out, i_cmd, i_pt, col = _Read(), 0, 0, AXES.index(axis)
-    for m in reader.messages([t for t in (ft, pt, st) if t]):
+    for m in reader.messages([t for t in (ft, pt, st, dg) if t]):
+        if m.topic == dg:
+            _reset_of(out, m)
+            continue
         if m.topic == pt:
             pose = getattr(m.msg, "pose", None)
             if pose is None:
@@ -325,6 +339,20 @@ def _read(reader, ft, pt, st, actuator, act_name, axis, where) -> _Read:
     return out
 
 
+def _reset_of(out: _Read, m) -> None:
+    """A reset of the device its diagnostics report ``m`` tells (the device's stress
+    status: the count of resets and the newest sample's stamp before the latest)."""
+    from ..nodes import diag
+
+    for name, kv, _ in diag.read(m.msg):
+        if diag.part(name) != diag.STRESS:
+            continue
+        key = diag.reset_key(kv)
+        if key is not None and key != out.reset_seen:
+            out.reset_seen = key
+            out.resets.append((diag.stamp_of_text(key[1]), m.log_time_ns))
+
+
 def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> float:
     """The actuator's force in command ``m``: Float64MultiArray data, or a JointState's
     effort found by the actuator's name."""
@@ -344,95 +372,6 @@ def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> floa
     return float(vals[col])
 
 
-@dataclass(frozen=True)
-class OnGrid:
-    """A recording on the uniform grid: y [slot] (NaN in gaps) from its rest position, the
-    force u [slot] held over each slot, and how each command and sample was placed."""
-
-    grid: Grid
-    t: np.ndarray                # [s] from the first slot
-    y: np.ndarray
-    u: np.ndarray                # [N]
-    rest: float                  # [N] force before the first command
-    origin: float                # point C's rest position
-    origin_samples: int          # how many samples its mean is over
-    command_slot: np.ndarray     # first slot each command (file order) acts over
-    clock: str
-    notes: list
-
-
-def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
-    """:func:`load_recording`'s placing of a read recording on its grid (see there)."""
-    tl, pt, where = rec.timeline, rec.topics["point"], rec.where
-    why = f" (the recording is damaged: {'; '.join(rec.damage)})" if rec.damage else ""
-    if rec.force.size == 0:
-        raise InputError([f"{rec.topics['force']}: no (finite) force command in the "
-                          f"recording{why}"], where=where)
-    if rec.y.size < 3:
-        raise InputError([f"{pt}: {rec.y.size} point-C sample(s); need at least 3{why}"],
-                         where=where)
-    op = np.argsort(tl.sample_log_ns, kind="stable")
-    op = op[np.isfinite(rec.y[op])]
-    nonfinite = rec.y.size - op.size
-    if op.size < 3:
-        raise InputError([f"{pt}: fewer than 3 finite point-C samples"], where=where)
-    if dt is not None:
-        time_step(dt, "dt", "sampling period")
-    grid = fit_grid(tl.sample_ns[op], dt, pt, where)
-    n, k = grid.n, grid.slot
-    y = np.full(n, np.nan)
-    y[k[grid.kept]] = rec.y[op][grid.kept]
-    oc = np.argsort(tl.command_log_ns, kind="stable")
-    slots = np.empty(oc.size, dtype=np.int64)
-    slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
-    rest = 0.0 if rest_force is None else float(rest_force)
-    u, clock = _held_force(rec, grid, op, oc, slots, rest)
-    origin, n_origin = _origin(rec, op)
-    notes = []
-    if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
-        notes.append("the first force command precedes every point-C sample: the first "
-                     f"sample is taken as the rest position (under {rest:g} N)")
-    if rec.refused:
-        notes.append(f"{rec.refused} non-finite force command(s) ignored (the device keeps "
-                     "the last)")
-    if nonfinite:
-        notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
-                     f"{rec.out_name} left out (gaps on the grid)")
-    return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes)
-
-
-def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple[np.ndarray, str]:
-    """(force held over each slot, the clock that placed it)."""
-    tl = rec.timeline
-    if not tl.stamps:
-        clock = "log times (both topics)"
-    elif np.median(np.abs(tl.sample_log_ns - tl.sample_stamp_ns)) < 1e9:
-        clock = "header stamps (point C), log times (force commands)"
-    else:       # another clock (simulated time)
-        clock = ("header stamps (point C, another clock than the recorder's; force "
-                 "commands placed by their log times among point C's)")
-    sc = rec.command_stamp_ns
-    if (sc is not None and tl.stamps
-            and np.mean(np.isin(sc, tl.sample_stamp_ns[op])) > 0.9):
-        # stamped commands (joint_command) name the sample they answer
-        idx = stamped_slots(grid, tl.sample_stamp_ns[op], sc[oc])
-        fc = rec.force[oc]
-        u = np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest)
-        return u, "header stamps (point C and the stamped force commands)"
-    return held(slots[oc], rec.force[oc], grid.n, rest), clock
-
-
-def _origin(rec: Recorded, op) -> tuple[float, int]:
-    """(point C's rest position, the samples it is the mean of): the samples logged before
-    the first command (the first sample if there are none)."""
-    tl = rec.timeline
-    logs, y = tl.sample_log_ns[op], rec.y[op]
-    before = logs < tl.command_log_ns.min()
-    if np.any(before):
-        return float(np.mean(y[before])), int(np.count_nonzero(before))
-    return float(y[0]), 1
-
-
 def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
     y, j = g.y, g.grid.jitter
     runs = _runs(np.isnan(y))
@@ -449,7 +388,9 @@ def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
                      "dropped_samples": int(np.count_nonzero(~g.grid.kept)),
                      "jitter_rms": float(np.sqrt(np.mean(j ** 2))) if j.size else 0.0,
                      "jitter_max": float(np.abs(j).max()) if j.size else 0.0,
-                     "force_commands": int(rec.force.size), "origin": g.origin},
+                     "force_commands": int(rec.force.size), "origin": g.origin,
+                     **({"rest_starts": list(g.starts)} if g.starts else {}),
+                     **({"unplaced_resets": g.unplaced} if g.unplaced else {})},
             "notes": notes, "damage": rec.damage, "lost_messages": rec.lost}
     if rec.spec is not None:
         prov["mechanism"] = rec.spec.name or "unknown"

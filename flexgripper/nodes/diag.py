@@ -15,7 +15,7 @@ from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "SENSORS", "STRESS_RATIO",
-           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET", "stamp_text", "stamp_of_text",
+           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET", "stamp_text", "stamp_of_text", "reset_key",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
@@ -74,6 +74,14 @@ def stamp_of_text(text) -> int | None:
     if not (sec.isdigit() and dot and frac.isdigit() and len(frac) == 9):
         return None
     return int(sec) * 1_000_000_000 + int(frac)
+
+
+def reset_key(values: dict):
+    """(resets, last_reset) texts of a device's stress status, None before its first reset:
+    a key other than the last report's is a reset since (or another run of the device);
+    ``stamp_of_text(key[1])`` is the stamp of the newest sample before it."""
+    key = (values.get(RESETS), values.get(LAST_RESET))
+    return key if key[0] is not None else None
 
 
 def status(msgs, name: str, level, message: str, hardware_id: str, values) -> object:

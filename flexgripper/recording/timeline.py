@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Clock", "Timeline", "Grid", "between", "build_timeline", "fit_grid",
-           "command_slots", "held", "stamped_slots"]
+           "command_slots", "held", "held_index", "stamped_slots"]
 
 #: intervals that give the nominal period of the samples
 LEARN_INTERVALS = 20
@@ -326,12 +326,18 @@ def command_slots(grid: Grid, sample_log_ns, command_log_ns) -> np.ndarray:
 def held(slots, values, n: int, rest: float) -> np.ndarray:
     """Zero-order hold on the grid: over slot k the value of the last command (in order)
     whose slot is at most k; ``rest`` before the first."""
+    idx = held_index(slots, n)
+    return np.where(idx >= 0, np.asarray(values, float)[np.clip(idx, 0, None)], rest)
+
+
+def held_index(slots, n: int) -> np.ndarray:
+    """Per slot k of ``n``, the index of the last command (in order) whose slot is at most
+    k; -1 before the first."""
     slots = np.asarray(slots)
     last = np.full(n + 1, -1, dtype=np.int64)
     ok = slots <= n
     np.maximum.at(last, slots[ok], np.flatnonzero(ok))     # the later of a slot's commands
-    idx = np.maximum.accumulate(last)[:n]
-    return np.where(idx >= 0, np.asarray(values, float)[np.clip(idx, 0, None)], rest)
+    return np.maximum.accumulate(last)[:n]
 
 
 def stamped_slots(grid: Grid, sample_stamp_ns, command_stamp_ns) -> np.ndarray:

@@ -1,0 +1,148 @@
+"""A read recording placed on the uniform grid of identification (:func:`on_grid`, for
+:func:`flexgripper.control.recorded.load_recording`): each sample's slot, the force held
+over each slot, the rest position, and the slots where the device starts again from rest
+after a reset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InputError
+from ..recording.timeline import Grid, command_slots, fit_grid, held_index, stamped_slots
+from ..validate import time_step
+
+if TYPE_CHECKING:
+    from .recorded import Recorded
+
+__all__ = ["OnGrid", "on_grid", "unplaced_note"]
+
+
+@dataclass(frozen=True)
+class OnGrid:
+    """A recording on the uniform grid: y [slot] (NaN in gaps) from its rest position, the
+    force u [slot] held over each slot, and how each command and sample was placed."""
+
+    grid: Grid
+    t: np.ndarray                # [s] from the first slot
+    y: np.ndarray
+    u: np.ndarray                # [N]
+    rest: float                  # [N] force before the first command
+    origin: float                # point C's rest position
+    origin_samples: int          # how many samples its mean is over
+    command_slot: np.ndarray     # first slot each command (file order) acts over
+    clock: str
+    notes: list
+    starts: tuple = ()           # slots the device starts again from rest at (its resets)
+    unplaced: int = 0            # resets whose diagnostics do not say after which sample
+
+
+def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
+    """:func:`load_recording`'s placing of a read recording on its grid (see there)."""
+    tl, pt, where = rec.timeline, rec.topics["point"], rec.where
+    why = f" (the recording is damaged: {'; '.join(rec.damage)})" if rec.damage else ""
+    if rec.force.size == 0:
+        raise InputError([f"{rec.topics['force']}: no (finite) force command in the "
+                          f"recording{why}"], where=where)
+    if rec.y.size < 3:
+        raise InputError([f"{pt}: {rec.y.size} point-C sample(s); need at least 3{why}"],
+                         where=where)
+    op = np.argsort(tl.sample_log_ns, kind="stable")
+    op = op[np.isfinite(rec.y[op])]
+    nonfinite = rec.y.size - op.size
+    if op.size < 3:
+        raise InputError([f"{pt}: fewer than 3 finite point-C samples"], where=where)
+    if dt is not None:
+        time_step(dt, "dt", "sampling period")
+    grid = fit_grid(tl.sample_ns[op], dt, pt, where)
+    n, k = grid.n, grid.slot
+    y = np.full(n, np.nan)
+    y[k[grid.kept]] = rec.y[op][grid.kept]
+    oc = np.argsort(tl.command_log_ns, kind="stable")
+    slots = np.empty(oc.size, dtype=np.int64)
+    slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
+    rest = 0.0 if rest_force is None else float(rest_force)
+    u, clock, held_idx, stamped = _held_force(rec, grid, op, oc, slots, rest)
+    starts, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
+    origin, n_origin = _origin(rec, op)
+    notes = [unplaced_note(unplaced)] if unplaced else []
+    if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
+        notes.append("the first force command precedes every point-C sample: the first "
+                     f"sample is taken as the rest position (under {rest:g} N)")
+    if rec.refused:
+        notes.append(f"{rec.refused} non-finite force command(s) ignored (the device keeps "
+                     "the last)")
+    if nonfinite:
+        notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
+                     f"{rec.out_name} left out (gaps on the grid)")
+    return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes,
+                  starts, unplaced)
+
+
+def unplaced_note(n: int) -> str:
+    return (f"{n} reset(s) of the device whose diagnostics do not say after which sample: "
+            "the identification and the re-simulation do not follow them")
+
+
+def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tuple:
+    """(the slots the device starts again from rest at, the resets not placed): after each
+    reset its diagnostics tell, the first sample after the newest one before it (whose
+    stamp the report holds). A reset leaves the device under no force: from that slot on,
+    a slot that would hold a command from before the reset (logged before its report; when
+    stamps place the commands, answering a sample before it) holds 0 in ``u`` (in place).
+    """
+    tl = rec.timeline
+    stamps, logs = tl.sample_stamp_ns[op], tl.sample_log_ns[op]
+    cmd_logs = tl.command_log_ns[oc]
+    cmd_stamps = rec.command_stamp_ns[oc] if stamped else None
+    starts, unknown = set(), 0
+    for stamp, log_ns in rec.resets:
+        if stamp is None:
+            unknown += 1
+            continue
+        before = np.flatnonzero((logs <= log_ns) & (stamps <= stamp))
+        j = before[-1] + 1 if before.size else 0      # the first sample after the reset
+        if j >= logs.size or grid.slot[j] == 0:
+            continue           # after the last sample or before the first: nothing to cut
+        s = int(grid.slot[j])
+        starts.add(s)
+        before = cmd_stamps <= stamp if stamped else cmd_logs < log_ns
+        k = held_idx[s:]
+        u[s:][(k >= 0) & before[np.clip(k, 0, None)]] = 0.0
+    return tuple(sorted(starts)), unknown
+
+
+def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple:
+    """(force held over each slot, the clock that placed it, per slot the index of the
+    command held (in log order; -1: none), whether the commands' stamps placed them)."""
+    tl = rec.timeline
+    if not tl.stamps:
+        clock = "log times (both topics)"
+    elif np.median(np.abs(tl.sample_log_ns - tl.sample_stamp_ns)) < 1e9:
+        clock = "header stamps (point C), log times (force commands)"
+    else:       # another clock (simulated time)
+        clock = ("header stamps (point C, another clock than the recorder's; force "
+                 "commands placed by their log times among point C's)")
+    sc = rec.command_stamp_ns
+    if (sc is not None and tl.stamps
+            and np.mean(np.isin(sc, tl.sample_stamp_ns[op])) > 0.9):
+        # stamped commands (joint_command) name the sample they answer
+        idx = stamped_slots(grid, tl.sample_stamp_ns[op], sc[oc])
+        stamped, clock = True, "header stamps (point C and the stamped force commands)"
+    else:
+        idx, stamped = held_index(slots[oc], grid.n), False
+    fc = rec.force[oc]
+    return np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest), clock, idx, stamped
+
+
+def _origin(rec: Recorded, op) -> tuple[float, int]:
+    """(point C's rest position, the samples it is the mean of): the samples logged before
+    the first command (the first sample if there are none)."""
+    tl = rec.timeline
+    logs, y = tl.sample_log_ns[op], rec.y[op]
+    before = logs < tl.command_log_ns.min()
+    if np.any(before):
+        return float(np.mean(y[before])), int(np.count_nonzero(before))
+    return float(y[0]), 1

@@ -1,0 +1,142 @@
+"""A device's resets in the grid work on a recording (``analyze --resimulate``,
+``--identify``, ``flexgripper identify RUN``): each reset its diagnostics place starts a
+stretch from rest under no force. The re-simulation restarts the model, the sensor, the
+driver, a stack, the floor and the drift there as the device restarts them, and so gives
+the recording back to round-off; identification takes the longest stretch."""
+
+import numpy as np
+import pytest
+import yaml
+
+from flexgripper.analysis.replay import analyze
+from flexgripper.control.era import identify
+from flexgripper.control.experiments import ExperimentData
+from flexgripper.control.recorded import load_recording
+from flexgripper.errors import InputError
+from flexgripper.paths import config_path
+from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+
+RESET = 0.1203                 # [s] between the samples at 0.120 and 0.121: a stretch from 121
+
+
+def recording(tmp_path, over=None, mechanism=None, closed=True, later=True, tf=None,
+              resets=(RESET,), reset=None):
+    """A 0.3 s run at 1 kHz, reset at ``resets`` (by ``reset(run)``: the service)."""
+    bag = tmp_path / "bag"
+    ctrl = controller_parameters(overrides={"tf_file": tf} if tf else None) if closed else None
+    run = Standalone(mechanism, params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                                 **(over or {})}),
+                     controller=ctrl, record=bag)
+    if closed:
+        run.setpoint_at(0.01, 2e-5)
+        run.setpoint_at(0.2, 1e-5)
+    else:
+        run.command_at(0.01, [0.03])
+        if later:
+            run.command_at(0.2, [0.02])
+    reset = reset or (lambda r: r.bus.call("/gripper/gripper_sim/reset"))
+    for t in resets:
+        run.bus.at(int(round(t * 1e9)), lambda now: reset(run))
+    run.run(0.3)
+    run.close()
+    return bag
+
+
+def driven_gripper(tmp_path) -> str:
+    doc = yaml.safe_load(open(config_path("gripper.yaml")))
+    doc["driver"] = {"dac_bits": 12, "latency": 1e-3}
+    path = tmp_path / "driven.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+@pytest.mark.parametrize("case", ["lockstep", "elapsed", "open loop", "floor", "driver",
+                                  "piezo stack"])
+def test_a_reset_is_re_simulated_from_rest(tmp_path, case):
+    """Recorded and re-simulated agree to round-off across a reset (57 % of the peak
+    apart when the model ran through it), and the sensor comes back to the bit. A stack's
+    creep keeps its own small difference, the same without a reset (4e-6 of the peak)."""
+    kw = {"lockstep": dict(over={"step_mode": "lockstep"}), "elapsed": {},
+          "open loop": dict(closed=False), "floor": dict(over={"floor": "VC-A"}),
+          "driver": dict(mechanism=driven_gripper(tmp_path)),
+          "piezo stack": dict(mechanism="gripper_piezo",
+                              tf=str(config_path("identified_tf_piezo.yaml")))}[case]
+    a = analyze(recording(tmp_path, **kw), resimulate=True)
+    r = a.resimulation
+    assert a.extras["data"].rest_starts == (121,)
+    assert r["stretches"] == 2
+    assert r["max_difference_of_peak"] < (1e-5 if case == "piezo stack" else 1e-12)
+    assert r["sensor"]["within_a_count"]
+    assert r["sensor"]["equal"] >= r["sensor"]["samples"] - (5 if case == "piezo stack" else 0)
+    assert any("starts again from rest after each" in n for n in a.notes)
+    _, y, y_model = a.extras["resim"]
+    assert y[121] == pytest.approx(0.0, abs=1e-15) and y_model[121] == 0.0   # at rest
+
+
+@pytest.mark.parametrize("later", [True, False])
+def test_a_reset_leaves_the_device_under_no_force(tmp_path, later):
+    """Open loop: 30 mN from 10 ms, a reset at 120 ms, then (or not) 20 mN at 200 ms.
+    After the reset the device holds nothing until the next command, and so does the
+    grid; point C stays at rest there."""
+    data = load_recording(recording(tmp_path, closed=False, later=later))
+    assert data.rest_starts == (121,)
+    count = 1e-5                       # (the driver's DAC: 7.6e-6 N a count)
+    np.testing.assert_allclose(data.u[11:121], 0.03, atol=count)
+    assert np.all(data.u[121:200] == 0.0)
+    np.testing.assert_allclose(data.u[200:], 0.02 if later else 0.0, atol=count)
+    assert np.max(np.abs(data.y[122:200])) < 1e-15
+
+
+def test_identification_takes_the_longest_stretch(tmp_path):
+    """Two resets cut a lockstep closed-loop run into 121, 80 and 100 samples: the first
+    stretch is identified, from rest, and says so; its first mode and DC gain are the
+    model's within 0.01 % (through the resets as one record: 0.44 % and 0.58 %, the fit
+    NRMSE 61 %)."""
+    from flexgripper.control.compare import compare_with_model
+    from flexgripper.mechanism import load_model
+
+    bag = recording(tmp_path, over={"step_mode": "lockstep", "sensors": "ideal"},
+                    resets=(RESET, 0.2003))
+    data = load_recording(bag)
+    assert data.rest_starts == (121, 201)
+    assert data.stretches() == [(0, 121), (121, 201), (201, data.n)]
+    res = identify(data, 2, frequency_hint=888.0)
+    st = res.provenance["stretch"]
+    assert (st["first_slot"], st["slots"], st["of"]) == (0, 121, data.n)
+    assert any("longest stretch between the device's 2 reset(s)" in n for n in res.notes)
+    comp = compare_with_model(res, load_model(config_path("gripper.yaml")))
+    assert abs(comp.rows[0].frequency_error) < 1e-4
+    assert abs(comp.dc_gain_error) < 1e-4
+    assert res.fit.estimation_nrmse > 99.9
+
+
+def test_a_reset_the_diagnostics_do_not_place_is_said(tmp_path):
+    """A device whose report does not say after which sample it was reset (no last_reset):
+    the grid work runs through it, as one stretch, and says so."""
+    def unplaced(run):
+        run.device.on_reset()
+        run.device.reset_after = None
+        run.sim_node.publish_all(run.device.diagnostics(run.bus.now_ns))
+
+    a = analyze(recording(tmp_path, reset=unplaced), resimulate=True)
+    assert a.extras["data"].rest_starts == ()
+    assert a.resimulation["stretches"] == 1
+    assert any("1 reset(s) of the device whose diagnostics do not say after which sample"
+               in n for n in a.notes)
+
+
+@pytest.mark.parametrize("starts", [(0,), (5, 3), (4, 4), (20,), ("3",), (True,), 7])
+def test_rest_starts_are_checked(starts):
+    n = 20
+    with pytest.raises(InputError, match="rest_starts: must be increasing slots from 1 to 19"):
+        ExperimentData(np.arange(n) * 1e-3, np.zeros(n), np.zeros(n), 1e-3,
+                       rest_starts=starts)
+
+
+def test_stretches_cut_the_record():
+    n = 20
+    d = ExperimentData(np.arange(n) * 1e-3, np.arange(n, dtype=float), np.zeros(n), 1e-3,
+                       rest_starts=[5, 12])
+    assert d.rest_starts == (5, 12) and d.stretches() == [(0, 5), (5, 12), (12, 20)]
+    part = d.stretch(5, 12)
+    assert part.n == 7 and part.t[0] == 0.0 and part.u[0] == 5.0 and part.rest_starts == ()
