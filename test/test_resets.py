@@ -20,8 +20,9 @@ RESET = 0.1203                 # [s] between the samples at 0.120 and 0.121: a s
 
 
 def recording(tmp_path, over=None, mechanism=None, closed=True, later=True, tf=None,
-              resets=(RESET,), reset=None):
-    """A 0.3 s run at 1 kHz, reset at ``resets`` (by ``reset(run)``: the service)."""
+              resets=(RESET,), reset=None, first=False):
+    """A 0.3 s run at 1 kHz, reset at ``resets`` (by ``reset(run)``: the service), and
+    before its first sample too with ``first``."""
     bag = tmp_path / "bag"
     ctrl = controller_parameters(overrides={"tf_file": tf} if tf else None) if closed else None
     run = Standalone(mechanism, params=sim_parameters(overrides={"marker_rate": 0.0,
@@ -35,6 +36,8 @@ def recording(tmp_path, over=None, mechanism=None, closed=True, later=True, tf=N
         if later:
             run.command_at(0.2, [0.02])
     reset = reset or (lambda r: r.bus.call("/gripper/gripper_sim/reset"))
+    if first:
+        run.bus.call("/gripper/gripper_sim/reset")
     for t in resets:
         run.bus.at(int(round(t * 1e9)), lambda now: reset(run))
     run.run(0.3)
@@ -140,3 +143,76 @@ def test_stretches_cut_the_record():
     assert d.rest_starts == (5, 12) and d.stretches() == [(0, 5), (5, 12), (12, 20)]
     part = d.stretch(5, 12)
     assert part.n == 7 and part.t[0] == 0.0 and part.u[0] == 5.0 and part.rest_starts == ()
+
+
+def copy_without(src, dst, drop):
+    """The bag ``src`` written again to ``dst`` without the messages ``drop(m)`` names."""
+    from flexgripper.recording import BagReader
+    from flexgripper.recording.bag import BagWriter
+
+    reader = BagReader(src)
+    with BagWriter(dst, metadata=reader.run_metadata()) as w:
+        added = set()
+        for m in reader.messages():
+            if drop(m):
+                continue
+            if m.topic not in added:
+                w.add_topic(m.topic, m.type, "reliable")
+                added.add(m.topic)
+            w.write(m.topic, m.msg, m.log_time_ns)
+    return dst
+
+
+@pytest.mark.parametrize("lost", [(121,), (120, 121), (119, 120, 121, 122)])
+def test_samples_lost_around_a_reset_do_not_move_it(tmp_path, lost):
+    """The stretch starts at the slot after the report's stamp, whether the samples around
+    it were recorded or lost (point C's and the sensor's)."""
+    src = recording(tmp_path)
+    bag = copy_without(src, tmp_path / "lossy", lambda m: m.topic.endswith(
+        ("/point_c", "/point_c_measured")) and m.log_time_ns // 1_000_000 in lost)
+    a = analyze(bag, resimulate=True)
+    assert a.extras["data"].rest_starts == (121,)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+
+
+def test_a_command_logged_just_before_a_reset_is_dropped_by_it(tmp_path):
+    """Open loop: 20 mN and then a reset at the same instant, both logged at 0.2 s. The
+    file's order says the command came first, so the reset dropped it: nothing is held
+    after, and point C stays at rest."""
+    bag = recording(tmp_path, closed=False, resets=(0.2,))   # (the command's 0.2 s first)
+    a = analyze(bag, resimulate=True)
+    data = a.extras["data"]
+    assert data.rest_starts == (201,) and np.all(data.u[201:] == 0.0)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+
+
+def test_a_reset_before_the_first_sample_cuts_nothing(tmp_path):
+    """A fresh device reset before its first sample has no sample to name: the record
+    starts from rest anyway, and nothing is said to be missed."""
+    bag = recording(tmp_path, resets=(), reset=lambda run: None, first=True)
+    a = analyze(bag, resimulate=True)
+    assert a.extras["data"].rest_starts == () and a.resimulation["stretches"] == 1
+    assert not any("do not say after which sample" in n for n in a.notes)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+
+
+def test_a_stretch_too_short_to_identify_says_so(tmp_path):
+    """Resets every 40 ms leave no stretch long enough: the error says it is the longest
+    stretch between the resets that is too short."""
+    data = load_recording(recording(tmp_path, resets=[0.0403 + 0.04 * k for k in range(7)]))
+    with pytest.raises(InputError, match=r"usable estimation samples; need at least 40, in "
+                                         r"the longest stretch between the device's 7 reset"):
+        identify(data, 2)
+
+
+def test_a_reset_stamp_after_its_report_is_not_taken(tmp_path):
+    """A report whose last_reset names a sample long after it (a corrupt report): the step
+    table ends the step at the report, and the grid work does not follow the reset."""
+    def far(run):
+        run.device.on_reset()
+        run.device.reset_after = 99_999 * 10**9
+        run.sim_node.publish_all(run.device.diagnostics(run.bus.now_ns))
+
+    a = analyze(recording(tmp_path, reset=far), resimulate=True)
+    assert a.device["resets"] == 1 and a.extras["data"].rest_starts == ()
+    assert a.steps[0].note.startswith("ended by a reset of the device at 0.12")

@@ -110,8 +110,8 @@ def _reset_notes(data, resets: int) -> list:
     those the diagnostics do not place are not followed."""
     from ..control.recorded import unplaced_note
 
-    placed = len(data.rest_starts)
-    unplaced = data.provenance.get("grid", {}).get("unplaced_resets", 0)
+    grid = data.provenance.get("grid", {})
+    placed, unplaced = grid.get("resets", len(data.rest_starts)), grid.get("unplaced_resets", 0)
     notes = [unplaced_note(unplaced)] if unplaced else []
     if placed:
         notes.insert(0, f"the device was reset {placed} time(s) during the recording: the "

@@ -238,7 +238,9 @@ class _Pass:
         self.diag.add(t, statuses)
         for stamp in self.diag.new_resets:
             t_reset = None if stamp is None else self.clock.instant_of_stamp(stamp)
-            self.steps.reset(t if t_reset is None else t_reset)
+            if t_reset is None or t_reset > t + 1e-6:    # (a stamp after its report: not
+                t_reset = t                               # the newest sample's)
+            self.steps.reset(t_reset)
         self.diag.new_resets.clear()
 
     # -- the report -------------------------------------------------------------------

@@ -90,22 +90,25 @@ def _check_request(data, order, validation, frequency_hint):
     return val_data, frac, hints
 
 
-def _longest_stretch(data: ExperimentData) -> tuple[ExperimentData, list]:
+def _longest_stretch(data: ExperimentData) -> tuple[ExperimentData, str | None]:
     """The data, or with resets in them the longest stretch between two (from rest, as the
-    model starts), and a note of it: the device's state jumps to rest at a reset, which no
+    model starts) and what it is: the device's state jumps to rest at a reset, which no
     linear model of the record as one experiment follows."""
     parts = data.stretches()
     if len(parts) == 1:
-        return data, []
+        return data, None
     a, b = max(parts, key=lambda p: p[1] - p[0])
+    said = (f"the longest stretch between the device's {len(parts) - 1} reset(s): "
+            f"{float(data.t[a]):.6g} to {float(data.t[b - 1]):.6g} s, {b - a} of {data.n} "
+            "samples, from rest")
+    if b - a < 2:
+        raise InputError([f"data: nothing to identify in {said}"], where="identify")
     part = data.stretch(a, b)
     prov = dict(part.provenance)
     prov["stretch"] = {"first_slot": a, "slots": b - a, "of": data.n,
                        "from": float(data.t[a]), "to": float(data.t[b - 1])}
     part = replace(part, provenance=prov)
-    return part, [f"identified on the longest stretch between the device's {len(parts) - 1} "
-                  f"reset(s): {float(data.t[a]):.6g} to {float(data.t[b - 1]):.6g} s, "
-                  f"{b - a} of {data.n} samples, from rest"]
+    return part, said
 
 
 def _validation_split(p: Problems, validation):
@@ -379,15 +382,22 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
     import control
 
     val_data, frac, hints = _check_request(data, order, validation, frequency_hint)
-    data, stretch_notes = _longest_stretch(data)
-    est = _estimation(data, frac, order, feedthrough)
+    data, stretch = _longest_stretch(data)
+    try:
+        est = _estimation(data, frac, order, feedthrough)
+    except InputError as exc:
+        if stretch is None:
+            raise
+        raise InputError([f"{p}, in {stretch}" for p in exc.problems], where=exc.where) \
+            from None
     h, m = _markov(est, order, markov_length)
     pairs, reals, sol, era_order = _best(est, _starts(est, h, order), hints, refine)
     modal = _modal(est, pairs, reals)
     fit = _score(modal, data, est, val_data, frac)
     intervals, iv_notes = (parameter_intervals(est, pairs, reals, data.origin_samples)
                            if refine else ({}, ()))
-    notes = (stretch_notes + _refinement_notes(sol) + list(iv_notes) + _alias_notes(modal, data.dt)
+    notes = (([f"identified on {stretch}"] if stretch else []) + _refinement_notes(sol)
+             + list(iv_notes) + _alias_notes(modal, data.dt)
              + _validation_notes(fit, data, est, val_data) + _coincidence_notes(modal.pairs))
     num, den = modal.polynomials()
     poles = _by_frequency(Pole.of(s) for s in modal.poles() if s.imag >= 0)

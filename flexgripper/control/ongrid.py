@@ -19,6 +19,9 @@ if TYPE_CHECKING:
 
 __all__ = ["OnGrid", "on_grid", "unplaced_note"]
 
+#: samples after a reset the recorder may take before its report (another topic's queue)
+_REORDERED = 10
+
 
 @dataclass(frozen=True)
 class OnGrid:
@@ -36,6 +39,7 @@ class OnGrid:
     clock: str
     notes: list
     starts: tuple = ()           # slots the device starts again from rest at (its resets)
+    placed: int = 0              # resets that start them (two may start one)
     unplaced: int = 0            # resets whose diagnostics do not say after which sample
 
 
@@ -65,7 +69,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
     rest = 0.0 if rest_force is None else float(rest_force)
     u, clock, held_idx, stamped = _held_force(rec, grid, op, oc, slots, rest)
-    starts, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
+    starts, placed, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
     origin, n_origin = _origin(rec, op)
     notes = [unplaced_note(unplaced)] if unplaced else []
     if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
@@ -78,7 +82,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
         notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
                      f"{rec.out_name} left out (gaps on the grid)")
     return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes,
-                  starts, unplaced)
+                  starts, placed, unplaced)
 
 
 def unplaced_note(n: int) -> str:
@@ -87,31 +91,48 @@ def unplaced_note(n: int) -> str:
 
 
 def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tuple:
-    """(the slots the device starts again from rest at, the resets not placed): after each
-    reset its diagnostics tell, the first sample after the newest one before it (whose
-    stamp the report holds). A reset leaves the device under no force: from that slot on,
-    a slot that would hold a command from before the reset (logged before its report; when
-    stamps place the commands, answering a sample before it) holds 0 in ``u`` (in place).
-    """
-    tl = rec.timeline
-    stamps, logs = tl.sample_stamp_ns[op], tl.sample_log_ns[op]
-    cmd_logs = tl.command_log_ns[oc]
+    """(the slots the device starts again from rest at, the resets placed, those not):
+    after each reset its diagnostics tell, the slot after that of the newest sample before
+    it (its stamp is in the report; the slot is the stamp's, whether that sample and the
+    next were recorded or lost). A reset leaves the device under no force: from that slot
+    on, a slot that would hold a command from before the reset (earlier in the file than
+    its report; when stamps place the commands, answering a sample before it) holds 0 in
+    ``u`` (in place). Before and after are the file's order, the recorder's arrival order
+    (log times can be equal)."""
+    stamps = rec.timeline.sample_stamp_ns[op]
     cmd_stamps = rec.command_stamp_ns[oc] if stamped else None
-    starts, unknown = set(), 0
-    for stamp, log_ns in rec.resets:
-        if stamp is None:
+    starts, placed, unknown = set(), 0, 0
+    for stamp, commands_before, samples_before in rec.resets:
+        logged = op < samples_before            # the samples recorded before the report
+        if not logged.any():
+            continue           # before the first sample: the record starts from rest
+        s = _start_slot(grid, stamps, logged, stamp)
+        if s is None:
             unknown += 1
             continue
-        before = np.flatnonzero((logs <= log_ns) & (stamps <= stamp))
-        j = before[-1] + 1 if before.size else 0      # the first sample after the reset
-        if j >= logs.size or grid.slot[j] == 0:
-            continue           # after the last sample or before the first: nothing to cut
-        s = int(grid.slot[j])
+        if s >= grid.n:
+            continue           # after the last sample: nothing to cut
         starts.add(s)
-        before = cmd_stamps <= stamp if stamped else cmd_logs < log_ns
+        placed += 1
+        before = cmd_stamps <= stamp if stamped else oc < commands_before
         k = held_idx[s:]
         u[s:][(k >= 0) & before[np.clip(k, 0, None)]] = 0.0
-    return tuple(sorted(starts)), unknown
+    return tuple(sorted(starts)), placed, unknown
+
+
+def _start_slot(grid: Grid, stamps, logged, stamp) -> int | None:
+    """The slot after the one of ``stamp`` (the newest sample before a reset), from the
+    newest recorded sample stamped at or before it; None when the report does not place it
+    (no stamp, or one the samples recorded around the report contradict)."""
+    prev = np.flatnonzero(logged & (stamps <= stamp)) if stamp is not None else ()
+    if not len(prev) or np.count_nonzero(logged & (stamps > stamp)) > _REORDERED:
+        return None            # (the report comes at once after the reset: before them)
+    i = prev[-1]
+    s = int(grid.slot[i]) + int(round((stamp - stamps[i]) / grid.step_ns)) + 1
+    later = np.flatnonzero(~logged)
+    if later.size and s > grid.slot[later].min():
+        return None            # past a sample published after the report: not its stamp
+    return s
 
 
 def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple:

@@ -229,7 +229,8 @@ class Recorded:
     damage: list
     lost: dict
     #: the device's resets its diagnostics tell: (stamp [ns] of the newest sample before
-    #: each, None when the report does not say; the report's log time [ns])
+    #: each, None when the report does not say; the commands and the point-C samples before
+    #: the report in the file)
     resets: list = field(default_factory=list)
 
     @property
@@ -350,7 +351,7 @@ def _reset_of(out: _Read, m) -> None:
         key = diag.reset_key(kv)
         if key is not None and key != out.reset_seen:
             out.reset_seen = key
-            out.resets.append((diag.stamp_of_text(key[1]), m.log_time_ns))
+            out.resets.append((diag.stamp_of_text(key[1]), len(out.force), len(out.y)))
 
 
 def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> float:
@@ -389,7 +390,8 @@ def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
                      "jitter_rms": float(np.sqrt(np.mean(j ** 2))) if j.size else 0.0,
                      "jitter_max": float(np.abs(j).max()) if j.size else 0.0,
                      "force_commands": int(rec.force.size), "origin": g.origin,
-                     **({"rest_starts": list(g.starts)} if g.starts else {}),
+                     **({"rest_starts": list(g.starts), "resets": g.placed}
+                        if g.starts else {}),
                      **({"unplaced_resets": g.unplaced} if g.unplaced else {})},
             "notes": notes, "damage": rec.damage, "lost_messages": rec.lost}
     if rec.spec is not None:
