@@ -115,8 +115,8 @@ def _reset_notes(data, resets: int) -> list:
     notes = [unplaced_note(unplaced)] if unplaced else []
     if placed:
         notes.insert(0, f"the device was reset {placed} time(s) during the recording: the "
-                        f"re-simulation starts again from rest after each, the "
-                        f"identification takes the longest stretch between them")
+                        "re-simulation starts again from rest after each, the "
+                        "identification takes the longest stretch between them")
     elif resets and not notes:
         notes.append(f"the device was reset {resets} time(s) during the recording, after "
                      "its last point-C sample or before its first: the grid work is not "
@@ -137,7 +137,8 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
     added = _superposer(eng, model, params)
     k_axis = AXES.index(axis.split(".")[1])
     y, stress = np.zeros(data.n), np.zeros(data.n)
-    for j, (a, b) in enumerate(data.stretches()):
+    parts = data.stretches()
+    for j, (a, b) in enumerate(parts):
         Fj = F[a:b]
         if stack is not None:
             from ..piezo import effective_voltages
@@ -148,8 +149,7 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
         y[a:b], stress[a:b] = traj.outputs[0][:b - a], traj.stress[:b - a]
         if added is not None:             # the lag, the floor and the drift (seeded)
             if j:
-                added.reset(_elapsed(data, _own_clock(meta, params), a,
-                                     data.stretches()[j - 1][0]))
+                added.reset(_elapsed(data, _own_clock(meta, params), a, parts[j - 1][0]))
             y[a:b] += added.replay(Fj, data.t[a:b] - data.t[a], data.dt, k_axis)
     return y, stress
 

@@ -84,8 +84,8 @@ class ExperimentData:
             p.add("rest_force", "must be finite")
         if u.size < 2:
             p.add("u", f"needs at least 2 samples, got {u.size}")
-        starts = tuple(self.rest_starts) if isinstance(self.rest_starts, (tuple, list)) \
-            else (None,)
+        starts = tuple(self.rest_starts) if isinstance(self.rest_starts,
+                                                        (tuple, list, np.ndarray)) else (None,)
         if not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool)
                    for s in starts) or list(starts) != sorted(set(starts)) or \
                 (starts and not 0 < starts[0] <= starts[-1] < u.size):
