@@ -216,3 +216,23 @@ def test_a_reset_stamp_after_its_report_is_not_taken(tmp_path):
     a = analyze(recording(tmp_path, reset=far), resimulate=True)
     assert a.device["resets"] == 1 and a.extras["data"].rest_starts == ()
     assert a.steps[0].note.startswith("ended by a reset of the device at 0.12")
+
+
+def test_the_sensor_replay_places_each_reading_on_its_sample(tmp_path):
+    """Samples lost from the recording (point C's and the sensor's, 3 of them): the
+    sensor, run again at every slot as the device read it, equals every recorded reading
+    to the bit; paired by order, all after the first loss were off."""
+    bag = copy_without(recording(tmp_path), tmp_path / "lossy", lambda m: m.topic.endswith(
+        ("/point_c", "/point_c_measured")) and m.log_time_ns // 1_000_000 in (50, 51, 180))
+    sensor = analyze(bag, resimulate=True).resimulation["sensor"]
+    assert sensor["samples"] == 298 and sensor["equal"] == 298
+
+
+def test_a_validation_record_with_resets_is_scored_on_its_longest_stretch(tmp_path):
+    """A second recording given as the validation data is cut at its resets too: the
+    model of one stretch scores it as well as its own held-out end."""
+    est = load_recording(recording(tmp_path / "a", over={"sensors": "ideal"}))
+    val = load_recording(recording(tmp_path / "b", over={"sensors": "ideal"},
+                                   resets=(0.1003, 0.2103)))
+    res = identify(est, 2, validation=val, frequency_hint=888.0)
+    assert res.fit.n_validation == 110 and res.fit.validation_nrmse > 99.0

@@ -7,6 +7,7 @@ with its sensor replayed on the result."""
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
@@ -184,9 +185,8 @@ def _elapsed(data, own_clock: bool, start: int, previous: int) -> float:
 def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     """The displacement sensor run again on the re-simulated samples with the recording's
     seed and models (its run metadata: noise_seed, sensors; the mechanism's sensors:),
-    against what it read (point_c_measured): equal to the bit but for an ADC count that
-    round-off can flip, when the run is reproduced."""
-    from ..nodes.pose import pose_axis
+    against what it read (point_c_measured, each reading on its sample's slot): equal to
+    the bit but for an ADC count that round-off can flip, when the run is reproduced."""
     from ..recording import BagReader
     from ..sensing import Instruments, SensorsSpec
 
@@ -195,20 +195,19 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
                       ideal=params["sensors"] == "ideal")
     ctrl = ControlledAxis.of(model.spec)
     origin = data.provenance["grid"]["origin"] - ctrl.rest       # the model's y: from rest
-    k_axis = AXES.index(axis.split(".")[1])
-    read = np.array([pose_axis(m.msg.pose, k_axis) for m in
-                     BagReader(path).messages(topics["point_c_measured"])])
-    n = min(read.size, y_model.size)
-    # as the device made them: the rest coordinate plus the reading, the sensor starting
-    # again at each reset (its time too: the device's, from 0)
-    replay = np.empty(n)
+    read = _on_slots(data, BagReader(path).messages(topics["point_c_measured"]),
+                     AXES.index(axis.split(".")[1]))
+    # as the device made them, at every slot (a sample lost from the recording was read
+    # too): the rest coordinate plus the reading, the sensor starting again at each reset
+    # (its time too: the device's, from 0)
+    replay = np.empty(data.n)
     for a, b in data.stretches():
         if a:
             ins.reset()
-        for k in range(a, min(b, n)):
+        for k in range(a, b):
             replay[k] = ctrl.rest + ins.displacement.read((k - a) * data.dt,
                                                           (y_model[k] + origin,))[0]
-    diff = np.abs(read[:n] - replay)
+    diff = np.abs(read - replay)
     ok = np.isfinite(diff)
     diff = diff[ok]
     q = ins.displacement.q[0]
@@ -216,3 +215,28 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
             "samples": int(ok.sum()), "equal": int(np.count_nonzero(diff == 0)),
             "max_difference": float(diff.max()) if diff.size else None,
             "adc_count": q, "within_a_count": bool(diff.size and diff.max() <= q * 1.0001)}
+
+
+def _on_slots(data, messages, k_axis: int) -> np.ndarray:
+    """The ``k_axis`` coordinate of pose messages of point C's samples on the data's grid,
+    each on the slot of the sample its stamp names (NaN: none); in file order, the k-th on
+    slot k, when the data have no increasing stamps (a device clock that restarted)."""
+    from ..msgs import to_ns
+    from ..nodes.pose import pose_axis
+
+    values, stamps = array("d"), array("q")
+    for m in messages:
+        values.append(pose_axis(m.msg.pose, k_axis))
+        stamps.append(to_ns(m.msg.header.stamp))
+    out = np.full(data.n, np.nan)
+    values, stamps = np.frombuffer(values), np.frombuffer(stamps, dtype=np.int64)
+    have = np.flatnonzero(data.stamps >= 0) if data.stamps is not None else None
+    if have is None or np.any(np.diff(data.stamps[have]) <= 0):
+        n = min(values.size, data.n)
+        out[:n] = values[:n]
+        return out
+    known = data.stamps[have]
+    i = np.clip(np.searchsorted(known, stamps), 0, known.size - 1)
+    hit = known[i] == stamps
+    out[have[i[hit]]] = values[hit]
+    return out

@@ -383,6 +383,8 @@ def identify(data: ExperimentData, order: int = 2, *, validation=0.3,
 
     val_data, frac, hints = _check_request(data, order, validation, frequency_hint)
     data, stretch = _longest_stretch(data)
+    if val_data is not None:                # (scored the same way)
+        val_data = _longest_stretch(val_data)[0]
     try:
         est = _estimation(data, frac, order, feedthrough)
     except InputError as exc:

@@ -66,6 +66,9 @@ class ExperimentData:
     #: the slots at which the device starts again from rest (a recording's resets): each
     #: begins a stretch of its own, from rest under no force
     rest_starts: tuple = ()
+    #: a recording's: the header stamp [ns] of each slot's sample (-1: none), which places
+    #: another topic's messages of the same samples on the grid
+    stamps: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         p = Problems("data")
@@ -91,11 +94,16 @@ class ExperimentData:
                 (starts and not 0 < starts[0] <= starts[-1] < u.size):
             p.add("rest_starts", f"must be increasing slots from 1 to {u.size - 1}, got "
                   f"{shown(starts)}")
+        stamps = None if self.stamps is None else np.asarray(self.stamps)
+        if stamps is not None and (stamps.shape != u.shape or stamps.dtype.kind not in "iu"):
+            p.add("stamps", f"must be {u.size} whole numbers [ns] (one per sample), got "
+                  f"{stamps.dtype} of shape {stamps.shape}")
         p.raise_if_any()
         for name, v in (("t", t), ("u", u), ("y", y)):
             v.setflags(write=False)
             object.__setattr__(self, name, v)
         object.__setattr__(self, "rest_starts", tuple(int(s) for s in starts))
+        object.__setattr__(self, "stamps", None if stamps is None else stamps.astype(np.int64))
         object.__setattr__(self, "dt", float(self.dt))
         object.__setattr__(self, "rest_force", float(self.rest_force))
 
@@ -117,7 +125,8 @@ class ExperimentData:
     def stretch(self, first: int, end: int) -> "ExperimentData":
         """The slots first..end-1 as an experiment of their own (time from its first)."""
         return replace(self, t=self.t[first:end] - self.t[first], u=self.u[first:end],
-                       y=self.y[first:end], rest_starts=())
+                       y=self.y[first:end], rest_starts=(),
+                       stamps=None if self.stamps is None else self.stamps[first:end])
 
     def with_noise(self, std: float, seed: int = 0) -> "ExperimentData":
         """The same data with N(0, std^2) sensor noise [m] added to y (seeded)."""

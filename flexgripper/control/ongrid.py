@@ -41,6 +41,7 @@ class OnGrid:
     starts: tuple = ()           # slots the device starts again from rest at (its resets)
     placed: int = 0              # resets that start them (two may start one)
     unplaced: int = 0            # resets whose diagnostics do not say after which sample
+    stamps: np.ndarray | None = None   # [ns] header stamp of each slot's sample (-1: none)
 
 
 def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
@@ -64,6 +65,8 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     n, k = grid.n, grid.slot
     y = np.full(n, np.nan)
     y[k[grid.kept]] = rec.y[op][grid.kept]
+    stamps = np.full(n, -1, dtype=np.int64)
+    stamps[k[grid.kept]] = tl.sample_stamp_ns[op][grid.kept]
     oc = np.argsort(tl.command_log_ns, kind="stable")
     slots = np.empty(oc.size, dtype=np.int64)
     slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
@@ -82,7 +85,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
         notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
                      f"{rec.out_name} left out (gaps on the grid)")
     return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes,
-                  starts, placed, unplaced)
+                  starts, placed, unplaced, stamps)
 
 
 def unplaced_note(n: int) -> str:

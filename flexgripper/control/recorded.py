@@ -127,7 +127,7 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
                           "the displacement sensor's response is part of the fit's model"}
     return ExperimentData(g.t, g.u, g.y, g.grid.dt, g.rest, rec.act_name, rec.out_name,
                           _AXIS_UNIT[rec.axis], prov, sensor, g.origin_samples,
-                          _unit(rec), g.starts)
+                          _unit(rec), g.starts, g.stamps)
 
 
 def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
