@@ -87,13 +87,10 @@ class ExperimentData:
             p.add("rest_force", "must be finite")
         if u.size < 2:
             p.add("u", f"needs at least 2 samples, got {u.size}")
-        starts = tuple(self.rest_starts) if isinstance(self.rest_starts,
-                                                        (tuple, list, np.ndarray)) else (None,)
-        if not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool)
-                   for s in starts) or list(starts) != sorted(set(starts)) or \
-                (starts and not 0 < starts[0] <= starts[-1] < u.size):
+        starts = _slots(self.rest_starts, u.size)
+        if starts is None:
             p.add("rest_starts", f"must be increasing slots from 1 to {u.size - 1}, got "
-                  f"{shown(starts)}")
+                  f"{shown(self.rest_starts)}")
         stamps = None if self.stamps is None else np.asarray(self.stamps)
         if stamps is not None and (stamps.shape != u.shape or stamps.dtype.kind not in "iu"):
             p.add("stamps", f"must be {u.size} whole numbers [ns] (one per sample), got "
@@ -102,7 +99,7 @@ class ExperimentData:
         for name, v in (("t", t), ("u", u), ("y", y)):
             v.setflags(write=False)
             object.__setattr__(self, name, v)
-        object.__setattr__(self, "rest_starts", tuple(int(s) for s in starts))
+        object.__setattr__(self, "rest_starts", starts)
         object.__setattr__(self, "stamps", None if stamps is None else stamps.astype(np.int64))
         object.__setattr__(self, "dt", float(self.dt))
         object.__setattr__(self, "rest_force", float(self.rest_force))
@@ -139,6 +136,17 @@ class ExperimentData:
         prov = dict(self.provenance)
         prov["noise"] = {"std": s, "seed": int(seed), "distribution": "normal, white"}
         return replace(self, y=self.y + rng.normal(0.0, s, self.n), provenance=prov)
+
+
+def _slots(value, n: int) -> tuple | None:
+    """``value`` as increasing slots from 1 to n - 1 (None if it is not that)."""
+    if not isinstance(value, (tuple, list, np.ndarray)):
+        return None
+    if not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in value):
+        return None
+    slots = tuple(int(s) for s in value)
+    ok = list(slots) == sorted(set(slots)) and (not slots or 0 < slots[0] and slots[-1] < n)
+    return slots if ok else None
 
 
 _KINDS = ("step", "chirp", "prbs")
