@@ -236,3 +236,26 @@ def test_a_validation_record_with_resets_is_scored_on_its_longest_stretch(tmp_pa
                                    resets=(0.1003, 0.2103)))
     res = identify(est, 2, validation=val, frequency_hint=888.0)
     assert res.fit.n_validation == 110 and res.fit.validation_nrmse > 99.0
+
+
+@pytest.mark.parametrize("mode, after", [("elapsed", 0.0), ("elapsed", 2e-4),
+                                         ("lockstep", 2e-4)])
+def test_a_command_between_a_reset_and_the_next_sample_acts_from_its_arrival(
+        tmp_path, mode, after):
+    """Open loop: a reset at 120.3 ms and 20 mN ``after`` it, before the next sample.
+    The device runs from rest under it from its arrival (on its own clock, lockstep, from
+    that sample on, with the force's static share already in it): the stretch starts so
+    too, to round-off (the sample at 121 ms is 24-27 um from rest in elapsed time, -11 nm
+    in lockstep)."""
+    def reset_then_command(run):
+        run.bus.call("/gripper/gripper_sim/reset")
+        run.command_at(run.bus.now_ns * 1e-9 + after, [0.02])
+
+    bag = recording(tmp_path, over={"step_mode": mode}, closed=False, later=False,
+                    reset=reset_then_command)
+    a = analyze(bag, resimulate=True)
+    leads = a.extras["data"].provenance["grid"]["rest_leads"]
+    assert [s for s, _ in leads] == [121]
+    assert leads[0][1] == pytest.approx(1e-3 - 3e-4 - after, abs=1e-9)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+    assert a.resimulation["sensor"]["equal"] == a.resimulation["sensor"]["samples"]

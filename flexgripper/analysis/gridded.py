@@ -138,7 +138,7 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
     added = _superposer(eng, model, params)
     k_axis = AXES.index(axis.split(".")[1])
     y, stress = np.zeros(data.n), np.zeros(data.n)
-    parts = data.stretches()
+    parts, own, leads = data.stretches(), _own_clock(meta, params), _leads(data)
     for j, (a, b) in enumerate(parts):
         Fj = F[a:b]
         if stack is not None:
@@ -146,13 +146,32 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
 
             Fj[:, 0] = effective_voltages(stack, Fj[:, 0], data.dt,
                                           params["actuators"] == "ideal")
-        traj = eng.new().run(Fj, data.dt)
+        sim, lead = eng.new(), 0.0
+        if stack is None and a in leads:   # a command since the reset, from its arrival
+            sim.set_force(list(F[a - 1]))
+            lead = _lead(data, a, own)
+            if lead > 0:
+                sim.step(lead)
+        traj = sim.run(Fj, data.dt)
         y[a:b], stress[a:b] = traj.outputs[0][:b - a], traj.stress[:b - a]
         if added is not None:             # the lag, the floor and the drift (seeded)
             if j:
-                added.reset(_elapsed(data, _own_clock(meta, params), a, parts[j - 1][0]))
-            y[a:b] += added.replay(Fj, data.t[a:b] - data.t[a], data.dt, k_axis)
+                added.reset(_elapsed(data, own, a, parts[j - 1][0]))
+            y[a:b] += added.replay(Fj, data.t[a:b] - data.t[a] + lead, data.dt, k_axis)
     return y, stress
+
+
+def _leads(data) -> dict:
+    """Start slot -> [s] the device ran from rest before that sample, under the first
+    command after the reset (load_recording's ``rest_leads``)."""
+    return {int(s): float(t) for s, t in data.provenance.get("grid", {}).get("rest_leads", ())}
+
+
+def _lead(data, start: int, own_clock: bool) -> float:
+    """The device's time at the first sample of the stretch from ``start``: 0, or on the
+    transport's clock the time a command since the reset already acted (a device on its
+    own clock steps only at its samples)."""
+    return 0.0 if own_clock or not start else _leads(data).get(start, 0.0)
 
 
 def _superposer(eng, model, params: dict):
@@ -201,11 +220,13 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     # too): the rest coordinate plus the reading, the sensor starting again at each reset
     # (its time too: the device's, from 0)
     replay = np.empty(data.n)
+    own = _own_clock(meta, params)
     for a, b in data.stretches():
         if a:
             ins.reset()
+        lead = _lead(data, a, own)
         for k in range(a, b):
-            replay[k] = ctrl.rest + ins.displacement.read((k - a) * data.dt,
+            replay[k] = ctrl.rest + ins.displacement.read(lead + (k - a) * data.dt,
                                                           (y_model[k] + origin,))[0]
     diff = np.abs(read - replay)
     ok = np.isfinite(diff)

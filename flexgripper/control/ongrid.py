@@ -5,6 +5,7 @@ after a reset."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -42,6 +43,7 @@ class OnGrid:
     placed: int = 0              # resets that start them (two may start one)
     unplaced: int = 0            # resets whose diagnostics do not say after which sample
     stamps: np.ndarray | None = None   # [ns] header stamp of each slot's sample (-1: none)
+    leads: dict | None = None    # start slot -> [s] the device ran from rest before it
 
 
 def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
@@ -72,7 +74,9 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
     rest = 0.0 if rest_force is None else float(rest_force)
     u, clock, held_idx, stamped = _held_force(rec, grid, op, oc, slots, rest)
-    starts, placed, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
+    placed, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
+    starts = tuple(sorted({s for s, _ in placed}))
+    leads = {} if stamped else _leads(rec, grid, op, slots, placed)
     origin, n_origin = _origin(rec, op)
     notes = [unplaced_note(unplaced)] if unplaced else []
     if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
@@ -85,7 +89,7 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
         notes.append(f"{nonfinite} point-C sample(s) of {pt} with a non-finite "
                      f"{rec.out_name} left out (gaps on the grid)")
     return OnGrid(grid, grid.t, y - origin, u, rest, origin, n_origin, slots, clock, notes,
-                  starts, placed, unplaced, stamps)
+                  starts, len(placed), unplaced, stamps, leads)
 
 
 def unplaced_note(n: int) -> str:
@@ -94,17 +98,18 @@ def unplaced_note(n: int) -> str:
 
 
 def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tuple:
-    """(the slots the device starts again from rest at, the resets placed, those not):
-    after each reset its diagnostics tell, the slot after that of the newest sample before
-    it (its stamp is in the report; the slot is the stamp's, whether that sample and the
-    next were recorded or lost). A reset leaves the device under no force: from that slot
+    """([(the slot the device starts again from rest at, the first command after the
+    reset in the file)] of the resets placed, how many are not placed): after each reset
+    its diagnostics tell, the slot after that of the newest sample before it (its stamp is
+    in the report; the slot is the stamp's, whether that sample and the next were recorded
+    or lost). A reset leaves the device under no force: from that slot
     on, a slot that would hold a command from before the reset (earlier in the file than
     its report; when stamps place the commands, answering a sample before it) holds 0 in
     ``u`` (in place). Before and after are the file's order, the recorder's arrival order
     (log times can be equal)."""
     stamps = rec.timeline.sample_stamp_ns[op]
     cmd_stamps = rec.command_stamp_ns[oc] if stamped else None
-    starts, placed, unknown = set(), 0, 0
+    placed, unknown = [], 0
     for stamp, commands_before, samples_before in rec.resets:
         logged = op < samples_before            # the samples recorded before the report
         if not logged.any():
@@ -115,12 +120,29 @@ def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tup
             continue
         if s >= grid.n:
             continue           # after the last sample: nothing to cut
-        starts.add(s)
-        placed += 1
+        placed.append((s, commands_before))
         before = cmd_stamps <= stamp if stamped else oc < commands_before
         k = held_idx[s:]
         u[s:][(k >= 0) & before[np.clip(k, 0, None)]] = 0.0
-    return tuple(sorted(starts)), placed, unknown
+    return placed, unknown
+
+
+def _leads(rec: Recorded, grid: Grid, op, slots, placed) -> dict:
+    """Per start slot, how long before its sample the device already ran from rest under
+    a command that came after the reset (the first one after its report in the file,
+    acting from its arrival on the device's clock) [s]; starts without one are left out.
+    (Commands stamped with the sample they answer are not taken before it.)"""
+    out = {}
+    tl = rec.timeline
+    first_ns = tl.sample_ns[op[0]]              # (the grid's instants are from it)
+    for s, i in placed:                         # i: the first command after the report
+        out.pop(s, None)                        # (the latest of two resets decides)
+        if i >= slots.size or slots[i] != s - 1:
+            continue                            # (none, or acting from a later sample)
+        lead = (first_ns + grid.t0_ns + grid.step_ns * s) * 1e-9 - tl.command_t[i]
+        if math.isfinite(lead) and lead >= 0:
+            out[s] = float(lead)
+    return out
 
 
 def _start_slot(grid: Grid, stamps, logged, stamp) -> int | None:

@@ -390,7 +390,8 @@ def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
                      "jitter_rms": float(np.sqrt(np.mean(j ** 2))) if j.size else 0.0,
                      "jitter_max": float(np.abs(j).max()) if j.size else 0.0,
                      "force_commands": int(rec.force.size), "origin": g.origin,
-                     **({"rest_starts": list(g.starts), "resets": g.placed}
+                     **({"rest_starts": list(g.starts), "resets": g.placed,
+                         "rest_leads": [[s, t] for s, t in sorted((g.leads or {}).items())]}
                         if g.starts else {}),
                      **({"unplaced_resets": g.unplaced} if g.unplaced else {})},
             "notes": notes, "damage": rec.damage, "lost_messages": rec.lost}
