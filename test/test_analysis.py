@@ -11,7 +11,7 @@ from conftest import closed_loop_run
 
 from flexgripper import msgs as m
 from flexgripper.analysis import step_metrics
-from flexgripper.analysis.decoding import NotFastCDR, fast_decoders
+from flexgripper.recording.decoding import NotFastCDR, fast_decoders
 from flexgripper.analysis.replay import Envelope, analyze
 from flexgripper.cli import main
 from flexgripper.errors import InputError

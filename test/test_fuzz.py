@@ -269,7 +269,7 @@ def test_recorded_messages_come_back_byte_for_byte_and_decode_as_the_library(
     from mcap.reader import make_reader
 
     from flexgripper import msgs
-    from flexgripper.analysis.decoding import NotFastCDR, fast_decoders
+    from flexgripper.recording.decoding import NotFastCDR, fast_decoders
     from flexgripper.recording import BagWriter
 
     path = tmp_path_factory.mktemp("lay") / "b"

@@ -207,6 +207,7 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
     against what it read (point_c_measured, each reading on its sample's slot): equal to
     the bit but for an ADC count that round-off can flip, when the run is reproduced."""
     from ..recording import BagReader
+    from ..recording.decoding import fast_decoders
     from ..sensing import Instruments, SensorsSpec
 
     params = _sim_params(meta)
@@ -214,7 +215,8 @@ def _replayed_sensor(path, topics, model, meta, data, y_model, axis) -> dict:
                       ideal=params["sensors"] == "ideal")
     ctrl = ControlledAxis.of(model.spec)
     origin = data.provenance["grid"]["origin"] - ctrl.rest       # the model's y: from rest
-    read = _on_slots(data, BagReader(path).messages(topics["point_c_measured"]),
+    read = _on_slots(data, BagReader(path).messages(topics["point_c_measured"],
+                                                    fast=fast_decoders()),
                      AXES.index(axis.split(".")[1]))
     # as the device made them, at every slot (a sample lost from the recording was read
     # too): the rest coordinate plus the reading, the sensor starting again at each reset
@@ -242,13 +244,14 @@ def _on_slots(data, messages, k_axis: int) -> np.ndarray:
     """The ``k_axis`` coordinate of pose messages of point C's samples on the data's grid,
     each on the slot of the sample its stamp names (NaN: none); in file order, the k-th on
     slot k, when the data have no increasing stamps (a device clock that restarted)."""
-    from ..msgs import to_ns
-    from ..nodes.pose import pose_axis
+    from ..nodes.pose import axis_value
+    from ..recording.decoding import as_pose
 
     values, stamps = array("d"), array("q")
     for m in messages:
-        values.append(pose_axis(m.msg.pose, k_axis))
-        stamps.append(to_ns(m.msg.header.stamp))
+        p = as_pose(m.msg)
+        values.append(axis_value(p.x, p.y, p.qz, p.qw, k_axis))
+        stamps.append(p.stamp_ns)
     out = np.full(data.n, np.nan)
     values, stamps = np.frombuffer(values), np.frombuffer(stamps, dtype=np.int64)
     have = np.flatnonzero(data.stamps >= 0) if data.stamps is not None else None

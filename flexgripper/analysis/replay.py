@@ -50,7 +50,7 @@ from ..nodes.pose import ControlledAxis, axis_value
 from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .grasp import GraspMetrics, is_contact_topic
-from .decoding import Pose, fast_decoders
+from ..recording.decoding import Pose, as_pose, command_values, fast_decoders
 from ..recording.timeline import MAX_WAITING, Clock
 from .gridded import grid_work, recorded_engine, recorded_model
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
@@ -110,22 +110,6 @@ def _controlled(model) -> tuple[str, str]:
 def _axis_value(p: Pose, axis: int) -> float:
     return axis_value(p.x, p.y, p.qz, p.qw, axis)
 
-
-def _pose(msg) -> Pose:
-    if isinstance(msg, Pose):
-        return msg
-    st, q, o = msg.header.stamp, msg.pose.position, msg.pose.orientation
-    return Pose(int(st.sec) * 1_000_000_000 + int(st.nanosec), str(msg.header.frame_id),
-                float(q.x), float(q.y), float(q.z), float(o.x), float(o.y), float(o.z),
-                float(o.w))
-
-
-def _values(msg):
-    """The forces of a command: Float64MultiArray's data, or JointState's effort (a fast
-    decoded JointState is (stamp, names, position, velocity, effort))."""
-    if isinstance(msg, tuple):
-        return msg[4] if len(msg) == 5 and isinstance(msg[1], tuple) else msg
-    return tuple(getattr(msg, "data", None) or getattr(msg, "effort", ()))
 
 
 def _number(msg) -> float:
@@ -200,7 +184,7 @@ class _Pass:
 
     def point_c(self, m) -> None:
         self._seen(m)
-        p = _pose(m.msg)
+        p = as_pose(m.msg)
         t = self.timing.sample(p.stamp_ns, m.log_time_ns, m.publish_time_ns)
         v = _axis_value(p, self.axis)
         if not math.isfinite(v):       # on the clock, but out of the figures
@@ -215,7 +199,7 @@ class _Pass:
             self.track.add(self.steps.setpoint - y)
 
     def force_command(self, m) -> None:
-        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), _values(m.msg)))
+        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), command_values(m.msg)[0] or ()))
 
     def _command(self, t: float, seen) -> None:
         self.effort.add(seen[0], t, seen[1])

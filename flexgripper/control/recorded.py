@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mechanism.description import AXES
-from ..nodes.pose import pose_axis
+from ..nodes.pose import axis_value
 from ..recording.description import recorded_parameters
 from ..recording.timeline import Timeline, build_timeline
 from .experiments import _AXIS_UNIT, ExperimentData, _sha256_text
@@ -311,29 +311,29 @@ class _Read:
 
 
 def _read(reader, ft, pt, st, dg, actuator, act_name, axis, where) -> _Read:
-    """One pass over the recording's topics, in file order."""
+    """One pass over the recording's topics, in file order (the device-rate messages
+    through the learnt layouts, recording.decoding)."""
+    from ..recording.decoding import fast_decoders
+
     out, i_cmd, i_pt, col = _Read(), 0, 0, AXES.index(axis)
-    for m in reader.messages([t for t in (ft, pt, st, dg) if t]):
+    for m in reader.messages([t for t in (ft, pt, st, dg) if t], fast=fast_decoders()):
         if m.topic == dg:
             _reset_of(out, m)
             continue
         if m.topic == pt:
-            pose = getattr(m.msg, "pose", None)
-            if pose is None:
-                raise InputError([f"{pt}: message {i_pt} is not a PoseStamped (type "
-                                  f"{m.type})"], where=where)
+            p = _pose_of(m, pt, i_pt, where)
             i_pt += 1
-            out.y.append(pose_axis(pose, col))
-            out.events.append(("sample", _stamp_ns(m.msg), m.log_time_ns, m.publish_time_ns))
+            out.y.append(axis_value(p.x, p.y, p.qz, p.qw, col))
+            out.events.append(("sample", p.stamp_ns, m.log_time_ns, m.publish_time_ns))
         elif m.topic == ft:
-            v = _force(m, i_cmd, ft, actuator, act_name, where)
+            v, stamp = _force(m, i_cmd, ft, actuator, act_name, where)
             i_cmd += 1
             if not math.isfinite(v):
                 out.refused += 1           # the device refuses it and keeps the last command
                 continue
             out.force.append(v)
-            if hasattr(m.msg, "effort"):
-                out.stamps.append(_stamp_ns(m.msg))
+            if stamp is not None:
+                out.stamps.append(stamp)
             out.events.append(("command", 0, m.log_time_ns, m.publish_time_ns))
         else:
             out.events.append(("setpoint", 0, m.log_time_ns, m.publish_time_ns))
@@ -354,23 +354,32 @@ def _reset_of(out: _Read, m) -> None:
             out.resets.append((diag.stamp_of_text(key[1]), len(out.force), len(out.y)))
 
 
-def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> float:
-    """The actuator's force in command ``m``: Float64MultiArray data, or a JointState's
-    effort found by the actuator's name."""
-    data, col = getattr(m.msg, "data", None), actuator
-    if data is None:
-        data = getattr(m.msg, "effort", None)
-        names = list(getattr(m.msg, "name", ()))
-        col = names.index(act_name) if act_name in names else actuator
-    if data is None:
+def _pose_of(m, pt: str, i: int, where: str):
+    """Point C's sample ``m`` as plain values (recording.decoding.Pose)."""
+    from ..recording.decoding import as_pose
+
+    try:
+        return as_pose(m.msg)
+    except AttributeError:
+        raise InputError([f"{pt}: message {i} is not a PoseStamped (type {m.type})"],
+                         where=where) from None
+
+
+def _force(m, i: int, ft: str, actuator: int, act_name: str, where: str) -> tuple:
+    """(the actuator's force in command ``m``, its stamp [ns] or None): Float64MultiArray
+    data, or a JointState's effort found by the actuator's name (and its stamp)."""
+    from ..recording.decoding import command_values
+
+    vals, names, stamp = command_values(m.msg)
+    if vals is None:
         raise InputError([f"{ft}: message {i} is not a Float64MultiArray or a JointState "
                           f"(type {m.type})"], where=where)
-    vals = list(data)
+    col = names.index(act_name) if act_name in names else actuator
     if len(vals) <= col:
         raise InputError([f"{ft}: message {i} (log time {m.log_time_ns} ns) has "
                           f"{len(vals)} value(s); actuator {actuator} needs "
                           f"{actuator + 1}"], where=where)
-    return float(vals[col])
+    return float(vals[col]), stamp
 
 
 def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
@@ -402,16 +411,6 @@ def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
         notes.append(f"recording truncated: {reader.problem}")
     notes.extend(f"damaged: {d}" for d in rec.damage)
     return prov
-
-
-def _stamp_ns(msg) -> int:
-    """A message's header stamp [ns]; 0 without one."""
-    from ..msgs import to_ns
-
-    try:
-        return to_ns(msg.header.stamp)
-    except (AttributeError, TypeError, ValueError):
-        return 0
 
 
 def _runs(mask: np.ndarray) -> list:

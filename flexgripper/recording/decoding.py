@@ -16,9 +16,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from .. import msgs
-from ..recording.layout import Layout
+from .layout import Layout
 
-__all__ = ["NotFastCDR", "Pose", "fast_decoders", "LearntDecoder"]
+__all__ = ["NotFastCDR", "Pose", "fast_decoders", "LearntDecoder", "as_pose", "command_values"]
 
 
 class NotFastCDR(ValueError):
@@ -41,6 +41,36 @@ class Pose(NamedTuple):
 
 def _pose(layout: Layout, v: tuple) -> Pose:
     return Pose(v[0] * 1_000_000_000 + v[1], layout.message.header.frame_id, *v[2:9])
+
+
+def as_pose(msg) -> Pose:
+    """A PoseStamped as plain values, whichever decoder read it."""
+    if isinstance(msg, Pose):
+        return msg
+    st, q, o = msg.header.stamp, msg.pose.position, msg.pose.orientation
+    return Pose(int(st.sec) * 1_000_000_000 + int(st.nanosec), str(msg.header.frame_id),
+                float(q.x), float(q.y), float(q.z), float(o.x), float(o.y), float(o.z),
+                float(o.w))
+
+
+def command_values(msg) -> tuple:
+    """(values, names, stamp [ns] or None) of a command, whichever decoder read it: a
+    Float64MultiArray's data (no names, no stamp), or a JointState's effort, names and
+    stamp (a fast decoded JointState is (stamp, names, position, velocity, effort));
+    values None for any other message."""
+    if isinstance(msg, tuple):
+        if len(msg) == 5 and isinstance(msg[1], tuple):
+            return msg[4], msg[1], msg[0]
+        return msg, (), None
+    data = getattr(msg, "data", None)
+    if data is not None:
+        return tuple(data), (), None
+    effort = getattr(msg, "effort", None)
+    if effort is None:
+        return None, (), None
+    st = msg.header.stamp
+    return (tuple(effort), tuple(getattr(msg, "name", ())),
+            int(st.sec) * 1_000_000_000 + int(st.nanosec))
 
 
 def _joint_state(layout: Layout, v: tuple) -> tuple:
