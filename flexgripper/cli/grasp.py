@@ -114,8 +114,9 @@ def _pull(run, fy: float) -> None:
 
 def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=None,
               ideal: bool = False, mechanism=None, sim=None, controller=None,
-              overwrite: bool = False):
-    """One grasp of a preset object; returns (metrics dict, trace, the standalone run).
+              overwrite: bool = False, object_text: str | None = None):
+    """One grasp of a preset object (or of ``object_text``, an ``object`` parameter, under
+    the name ``obj_name``); returns (metrics dict, trace, the standalone run).
     ``ideal``: the exact device (nodes.params.IDEAL_SIM, IDEAL_CONTROLLER); ``mechanism``,
     ``sim`` and ``controller``: the mechanism and the node parameters (default: the
     installed ones; the object, markers and ideal models are set here)."""
@@ -123,8 +124,8 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     from ..standalone import Standalone, controller_parameters, sim_parameters
 
     grip = GRASP_OBJECTS[obj_name] if grip is None else float(grip)
-    sp = dict(sim if sim is not None else sim_parameters(), object=obj_name, marker_rate=0.0,
-              **(IDEAL_SIM if ideal else {}))
+    sp = dict(sim if sim is not None else sim_parameters(), object=object_text or obj_name,
+              marker_rate=0.0, **(IDEAL_SIM if ideal else {}))
     cp = dict(controller if controller is not None else controller_parameters(),
               **(IDEAL_CONTROLLER if ideal else {}))
     _check_jaws(mechanism or sp.get("mechanism") or None)   # before a bag is begun
@@ -135,6 +136,32 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
     run.run(DURATION, progress=progress)
     run.close()
     return _metrics(obj_name, grip, trace, marks, run), trace, run
+
+
+def _objects(args, params) -> list:
+    """[(name, ``object`` parameter text or None, grip force [N] or None: the preset's)] to
+    grasp: the sim parameters' object when they name another than the default (a preset,
+    or a mapping of its fields: a preset's changed, or an object of its own), else the
+    --object presets (both by default)."""
+    from ..contact.objects import PRESETS, parse_object_text
+    from ..nodes.params import SIM_PARAMS
+    from ..validate import shown
+
+    text = (params or {}).get("object")
+    default = next(p.default for p in SIM_PARAMS if p.name == "object")
+    if text is None or str(text).strip() == default:
+        return [(name, None, args.grip_force) for name in args.object or ("bead", "cell")]
+    if args.object:
+        raise InputError([f"--object {' '.join(args.object)}: the sim parameters name the "
+                          f"object too (object: {shown(text)}); give it in one place"])
+    spec = parse_object_text(text, "object")
+    preset = next((k for k, v in PRESETS.items() if v["name"] == spec.name), None)
+    if preset is None and args.grip_force is None:
+        raise InputError([f"--grip-force: needed to grasp the sim parameters' object "
+                          f"{spec.name!r}, which is no preset (bead, cell) with a grip force "
+                          "of its own"])
+    grip = args.grip_force if args.grip_force is not None else GRASP_OBJECTS[preset]
+    return [(preset if str(text).strip() == preset else spec.name, text, grip)]
 
 
 def _check_jaws(mechanism) -> None:
@@ -219,13 +246,14 @@ def run_scenario(args, record, check_record, params=None, cparams=None) -> int:
                                             and args.grip_force > 0):
         raise InputError([f"--grip-force: must be a force > 0 [N], got {args.grip_force:g}"])
     results = []
-    for name in args.object or ("bead", "cell"):
+    for name, text, grip in _objects(args, params):
         bag = None if record is None else f"{record}_{name}"
         check_record(bag, args.overwrite)
         with Progress(f"grasp of the {name}", DURATION) as bar:
-            r, trace, _ = run_grasp(name, args.grip_force, bag, progress=bar,
+            r, trace, _ = run_grasp(name, grip, bag, progress=bar,
                                     ideal=args.ideal, mechanism=args.mechanism, sim=params,
-                                    controller=cparams, overwrite=args.overwrite)
+                                    controller=cparams, overwrite=args.overwrite,
+                                    object_text=text)
         results.append((r, trace))
         if args.json:
             continue

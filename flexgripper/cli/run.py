@@ -67,7 +67,8 @@ def add_parser(sub) -> None:
                         "an object, close to a grip force, hold 50 ms, pull on it, release "
                         "(a 0.2 mm glass bead at 1 mN and a soft cell at 20 uN)")
     p.add_argument("--object", choices=("bead", "cell"), nargs="+", default=None,
-                   help="grasp: which objects (default both)")
+                   help="grasp: which objects (default both; the sim parameters' object: "
+                        "instead, when they name another than the default bead)")
     p.add_argument("--grip-force", type=float, default=None, metavar="N",
                    help="grasp: the grip force [N] (default: 1 mN bead, 20 uN cell)")
     p.add_argument("--no-pid", action="store_true", help="skip the PID comparison")
