@@ -259,3 +259,31 @@ def test_a_command_between_a_reset_and_the_next_sample_acts_from_its_arrival(
     assert leads[0][1] == pytest.approx(1e-3 - 3e-4 - after, abs=1e-9)
     assert a.resimulation["max_difference_of_peak"] < 1e-12
     assert a.resimulation["sensor"]["equal"] == a.resimulation["sensor"]["samples"]
+
+
+def test_a_stale_answer_after_a_reset_is_held_at_the_next_sample(tmp_path):
+    """Lockstep with stamped commands: the answer to the sample before a reset arrives
+    after it. The device applies it (a stale command holds) and its force's static share
+    shows in the first sample after the reset; the stretch starts with it held."""
+    from flexgripper import msgs
+
+    def reset_then_stale(run):
+        run.bus.call("/gripper/gripper_sim/reset")
+        m = msgs.JointState()
+        msgs.time_from_ns(run.device.reset_after, out=m.header.stamp)
+        m.name, m.effort = ["piezo"], [0.03]
+        run.command_node.publish("joint_command", m)
+
+    bag = tmp_path / "bag"
+    run = Standalone(params=sim_parameters(overrides={"marker_rate": 0.0,
+                                                      "step_mode": "lockstep"}),
+                     controller=controller_parameters(
+                         overrides={"command_topic": "joint_command"}), record=bag)
+    run.setpoint_at(0.01, 2e-5)
+    run.bus.at(int(RESET * 1e9), lambda now: reset_then_stale(run))
+    run.run(0.2)
+    run.close()
+    a = analyze(bag, resimulate=True)
+    _, y, y_model = a.extras["resim"]
+    assert a.extras["data"].rest_starts == (121,) and y[121] != 0.0    # (its static share)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12

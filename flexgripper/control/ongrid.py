@@ -73,10 +73,10 @@ def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = N
     slots = np.empty(oc.size, dtype=np.int64)
     slots[oc] = command_slots(grid, tl.sample_log_ns[op], tl.command_log_ns[oc])
     rest = 0.0 if rest_force is None else float(rest_force)
-    u, clock, held_idx, stamped = _held_force(rec, grid, op, oc, slots, rest)
-    placed, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx, stamped)
+    u, clock, held_idx = _held_force(rec, grid, op, oc, slots, rest)
+    placed, unplaced = _rest_starts(rec, grid, op, oc, u, held_idx)
     starts = tuple(sorted({s for s, _ in placed}))
-    leads = {} if stamped else _leads(rec, grid, op, slots, placed)
+    leads = _leads(rec, grid, op, placed)
     origin, n_origin = _origin(rec, op)
     notes = [unplaced_note(unplaced)] if unplaced else []
     if tl.command_log_ns.min() < tl.sample_log_ns[op].min():
@@ -97,18 +97,17 @@ def unplaced_note(n: int) -> str:
             "the identification and the re-simulation do not follow them")
 
 
-def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tuple:
+def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx) -> tuple:
     """([(the slot the device starts again from rest at, the first command after the
     reset in the file)] of the resets placed, how many are not placed): after each reset
     its diagnostics tell, the slot after that of the newest sample before it (its stamp is
     in the report; the slot is the stamp's, whether that sample and the next were recorded
     or lost). A reset leaves the device under no force: from that slot
     on, a slot that would hold a command from before the reset (earlier in the file than
-    its report; when stamps place the commands, answering a sample before it) holds 0 in
-    ``u`` (in place). Before and after are the file's order, the recorder's arrival order
-    (log times can be equal)."""
+    its report) holds 0 in ``u`` (in place); one after it holds, even a stamped answer to
+    a sample before the reset (the device applies a stale command). Before and after are
+    the file's order, the recorder's arrival order (log times can be equal)."""
     stamps = rec.timeline.sample_stamp_ns[op]
-    cmd_stamps = rec.command_stamp_ns[oc] if stamped else None
     placed, unknown = [], 0
     for stamp, commands_before, samples_before in rec.resets:
         logged = op < samples_before            # the samples recorded before the report
@@ -121,27 +120,27 @@ def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx, stamped) -> tup
         if s >= grid.n:
             continue           # after the last sample: nothing to cut
         placed.append((s, commands_before))
-        before = cmd_stamps <= stamp if stamped else oc < commands_before
+        before = oc < commands_before
         k = held_idx[s:]
         u[s:][(k >= 0) & before[np.clip(k, 0, None)]] = 0.0
     return placed, unknown
 
 
-def _leads(rec: Recorded, grid: Grid, op, slots, placed) -> dict:
-    """Per start slot, how long before its sample the device already ran from rest under
-    a command that came after the reset (the first one after its report in the file,
-    acting from its arrival on the device's clock) [s]; starts without one are left out.
-    (Commands stamped with the sample they answer are not taken before it.)"""
+def _leads(rec: Recorded, grid: Grid, op, placed) -> dict:
+    """Per start slot, how long before its sample the device already held a command that
+    came after the reset (the first one after its report in the file, when it is before
+    that sample in the file too; it acts from its arrival on the device's clock) [s];
+    starts without one are left out."""
     out = {}
     tl = rec.timeline
     first_ns = tl.sample_ns[op[0]]              # (the grid's instants are from it)
     for s, i in placed:                         # i: the first command after the report
         out.pop(s, None)                        # (the latest of two resets decides)
-        if i >= slots.size or slots[i] != s - 1:
-            continue                            # (none, or acting from a later sample)
+        at = np.flatnonzero(grid.slot == s)     # the sample of slot s (None if lost)
+        if i >= rec.force.size or not at.size or rec.command_after[i] > op[at[0]]:
+            continue                            # (none, or after that sample)
         lead = (first_ns + grid.t0_ns + grid.step_ns * s) * 1e-9 - tl.command_t[i]
-        if math.isfinite(lead) and lead >= 0:
-            out[s] = float(lead)
+        out[s] = float(lead) if math.isfinite(lead) and lead > 0 else 0.0
     return out
 
 
@@ -162,7 +161,7 @@ def _start_slot(grid: Grid, stamps, logged, stamp) -> int | None:
 
 def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple:
     """(force held over each slot, the clock that placed it, per slot the index of the
-    command held (in log order; -1: none), whether the commands' stamps placed them)."""
+    command held (in log order; -1: none))."""
     tl = rec.timeline
     if not tl.stamps:
         clock = "log times (both topics)"
@@ -176,11 +175,11 @@ def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple:
             and np.mean(np.isin(sc, tl.sample_stamp_ns[op])) > 0.9):
         # stamped commands (joint_command) name the sample they answer
         idx = stamped_slots(grid, tl.sample_stamp_ns[op], sc[oc])
-        stamped, clock = True, "header stamps (point C and the stamped force commands)"
+        clock = "header stamps (point C and the stamped force commands)"
     else:
-        idx, stamped = held_index(slots[oc], grid.n), False
+        idx = held_index(slots[oc], grid.n)
     fc = rec.force[oc]
-    return np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest), clock, idx, stamped
+    return np.where(idx >= 0, fc[np.clip(idx, 0, None)], rest), clock, idx
 
 
 def _origin(rec: Recorded, op) -> tuple[float, int]:

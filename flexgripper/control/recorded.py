@@ -232,6 +232,8 @@ class Recorded:
     #: each, None when the report does not say; the commands and the point-C samples before
     #: the report in the file)
     resets: list = field(default_factory=list)
+    #: per command of ``force``, the point-C samples before it in the file
+    command_after: np.ndarray | None = None
 
     @property
     def axis(self) -> str:
@@ -265,7 +267,7 @@ def read_recording(reader, *, force_topic: str = _FORCE_TOPIC,
     return Recorded(where, timeline, np.asarray(read.force, float), stamps,
                     np.asarray(read.y, float), {"force": ft, "point": pt, "axis": axis},
                     act_name, out_name, spec, summary.run_metadata, read.refused, damage,
-                    lost, read.resets)
+                    lost, read.resets, np.asarray(read.after, np.int64))
 
 
 def _topics(summary, force_topic: str, point_topic: str, where: str) -> tuple[str, str]:
@@ -308,6 +310,7 @@ class _Read:
     refused: int = 0
     resets: list = field(default_factory=list)
     reset_seen: tuple | None = None
+    after: list = field(default_factory=list)     # per command: the samples before it
 
 
 def _read(reader, ft, pt, st, dg, actuator, act_name, axis, where) -> _Read:
@@ -332,6 +335,7 @@ def _read(reader, ft, pt, st, dg, actuator, act_name, axis, where) -> _Read:
                 out.refused += 1           # the device refuses it and keeps the last command
                 continue
             out.force.append(v)
+            out.after.append(len(out.y))
             if stamp is not None:
                 out.stamps.append(stamp)
             out.events.append(("command", 0, m.log_time_ns, m.publish_time_ns))
