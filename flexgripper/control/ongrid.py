@@ -102,11 +102,11 @@ def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx) -> tuple:
     reset in the file)] of the resets placed, how many are not placed): after each reset
     its diagnostics tell, the slot after that of the newest sample before it (its stamp is
     in the report; the slot is the stamp's, whether that sample and the next were recorded
-    or lost). A reset leaves the device under no force: from that slot
-    on, a slot that would hold a command from before the reset (earlier in the file than
-    its report) holds 0 in ``u`` (in place); one after it holds, even a stamped answer to
-    a sample before the reset (the device applies a stale command). Before and after are
-    the file's order, the recorder's arrival order (log times can be equal)."""
+    or lost). A reset leaves the device under no force: from that slot on, a slot that
+    would hold a command from before the reset (earlier in the file than its report) holds
+    0 in ``u`` (in place); one after it holds, even a stamped answer to a sample before the
+    reset (the device applies a stale command). Before and after are the file's order, the
+    recorder's arrival order (log times can be equal)."""
     stamps = rec.timeline.sample_stamp_ns[op]
     placed, unknown = [], 0
     for stamp, commands_before, samples_before in rec.resets:
@@ -133,6 +133,8 @@ def _leads(rec: Recorded, grid: Grid, op, placed) -> dict:
     starts without one are left out."""
     out = {}
     tl = rec.timeline
+    if rec.command_after is None:
+        return out
     first_ns = tl.sample_ns[op[0]]              # (the grid's instants are from it)
     for s, i in placed:                         # i: the first command after the report
         out.pop(s, None)                        # (the latest of two resets decides)
