@@ -111,7 +111,6 @@ def _axis_value(p: Pose, axis: int) -> float:
     return axis_value(p.x, p.y, p.qz, p.qw, axis)
 
 
-
 def _number(msg) -> float:
     return float(msg) if isinstance(msg, float) else float(getattr(msg, "data", math.nan))
 
@@ -199,7 +198,8 @@ class _Pass:
             self.track.add(self.steps.setpoint - y)
 
     def force_command(self, m) -> None:
-        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), command_values(m.msg)[0] or ()))
+        values = command_values(m.msg)[0] or ()
+        self.clock.at_log(m.log_time_ns, self._command, (self._seen(m), values))
 
     def _command(self, t: float, seen) -> None:
         self.effort.add(seen[0], t, seen[1])
