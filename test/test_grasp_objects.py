@@ -19,14 +19,17 @@ def chosen(object_text=None, objects=None, grip=None):
     return grasp._objects(SimpleNamespace(object=objects, grip_force=grip), params)
 
 
-def test_the_presets_by_default():
-    assert chosen() == [("bead", None, None), ("cell", None, None)]
-    assert chosen(objects=["cell"], grip=5e-6) == [("cell", None, 5e-6)]
+@pytest.mark.parametrize("text", [None, "bead", "'bead'", "{preset: bead}", "bead # c"])
+def test_the_presets_by_default(text):
+    """The default bead, however it is written, leaves the choice to --object."""
+    assert chosen(text) == [("bead", None, None), ("cell", None, None)]
+    assert chosen(text, objects=["cell"], grip=5e-6) == [("cell", None, 5e-6)]
 
 
 @pytest.mark.parametrize("text, grip, want", [
     ("cell", None, ("cell", "cell", 20e-6)),
-    ("{preset: bead, friction: 0.3}", None, ("glass_bead", "{preset: bead, friction: 0.3}",
+    ("{preset: cell}", None, ("cell", "{preset: cell}", 20e-6)),
+    ("{preset: bead, friction: 0.3}", None, ("bead_changed", "{preset: bead, friction: 0.3}",
                                              1e-3)),
     (BIG, 2e-3, ("big_bead", BIG, 2e-3)),
 ])
@@ -34,10 +37,13 @@ def test_the_sim_parameters_object(text, grip, want):
     assert chosen(text, grip=grip) == [want]
 
 
-def test_an_object_of_its_own_needs_a_grip_force():
+@pytest.mark.parametrize("text, name", [(BIG, "big_bead"), (
+    "{name: cell, shape: sphere, diameter: 1e-3, youngs_modulus: 1e9}", "cell")])
+def test_an_object_of_its_own_needs_a_grip_force(text, name):
+    """Even one named as a preset is (its grip force is not the preset's)."""
     with pytest.raises(InputError, match="--grip-force: needed to grasp the sim parameters' "
-                                         "object 'big_bead'"):
-        chosen(BIG)
+                                         f"object '{name}'"):
+        chosen(text)
 
 
 def test_the_object_is_named_in_one_place():

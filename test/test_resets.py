@@ -255,8 +255,10 @@ def test_a_command_between_a_reset_and_the_next_sample_acts_from_its_arrival(
                     reset=reset_then_command)
     a = analyze(bag, resimulate=True)
     leads = a.extras["data"].provenance["grid"]["rest_leads"]
-    assert [s for s, _ in leads] == [121]
-    assert leads[0][1] == pytest.approx(1e-3 - 3e-4 - after, abs=1e-9)
+    assert [s for s, _ in leads] == [121] and len(leads[0][1]) == 1
+    lead, force = leads[0][1][0]
+    assert lead == pytest.approx(1e-3 - 3e-4 - after, abs=1e-9)
+    assert force == pytest.approx(0.02, abs=1e-5)             # (on the driver's DAC)
     assert a.resimulation["max_difference_of_peak"] < 1e-12
     assert a.resimulation["sensor"]["equal"] == a.resimulation["sensor"]["samples"]
 
@@ -287,3 +289,45 @@ def test_a_stale_answer_after_a_reset_is_held_at_the_next_sample(tmp_path):
     _, y, y_model = a.extras["resim"]
     assert a.extras["data"].rest_starts == (121,) and y[121] != 0.0    # (its static share)
     assert a.resimulation["max_difference_of_peak"] < 1e-12
+
+
+@pytest.mark.parametrize("lost", [False, True])
+def test_commands_between_a_reset_and_the_next_sample_each_act_from_their_arrival(
+        tmp_path, lost):
+    """Two commands (20 mN, then 40 mN 0.4 ms later) between a reset and the next sample,
+    whether that sample was recorded or lost: each acts from its arrival (holding the last
+    for the whole time put it 63 % of the peak off; the lost sample dropped both, 58 %)."""
+    def reset_then_two(run):
+        run.bus.call("/gripper/gripper_sim/reset")
+        t = run.bus.now_ns * 1e-9
+        run.command_at(t + 1e-4, [0.02])
+        run.command_at(t + 5e-4, [0.04])
+
+    bag = recording(tmp_path, closed=False, later=False, reset=reset_then_two)
+    if lost:
+        bag = copy_without(bag, tmp_path / "lossy", lambda m: m.topic.endswith(
+            ("/point_c", "/point_c_measured")) and m.log_time_ns // 1_000_000 == 121)
+    a = analyze(bag, resimulate=True)
+    (slot, held), = a.extras["data"].provenance["grid"]["rest_leads"]
+    assert slot == 121 and [round(t, 9) for t, _ in held] == [6e-4, 2e-4]
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+    assert a.resimulation["sensor"]["equal"] == a.resimulation["sensor"]["samples"]
+
+
+def test_a_pose_on_the_command_topic_is_refused(tmp_path):
+    """A recording whose force_command topic holds poses: refused by name, as before the
+    fast decoders (which made each pose's stamp a force of 1e17 N)."""
+    src = recording(tmp_path, closed=False, later=False)
+    from flexgripper.recording import BagReader
+    from flexgripper.recording.bag import BagWriter
+
+    reader, dst = BagReader(src), tmp_path / "poses"
+    with BagWriter(dst, metadata=reader.run_metadata()) as w:
+        w.add_topic("/gripper/force_command", "geometry_msgs/msg/PoseStamped", "reliable")
+        w.add_topic("/gripper/point_c", "geometry_msgs/msg/PoseStamped", "reliable")
+        for m in reader.messages(["/gripper/point_c"]):
+            w.write("/gripper/point_c", m.msg, m.log_time_ns)
+            w.write("/gripper/force_command", m.msg, m.log_time_ns)
+    with pytest.raises(InputError, match="force_command: message 0 is not a "
+                                         "Float64MultiArray or a JointState"):
+        load_recording(dst)

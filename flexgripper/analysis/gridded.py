@@ -146,12 +146,9 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
 
             Fj[:, 0] = effective_voltages(stack, Fj[:, 0], data.dt,
                                           params["actuators"] == "ideal")
-        sim, lead = eng.new(), 0.0
-        if stack is None and a in leads:   # a command since the reset, from its arrival
-            sim.set_force(list(F[a - 1]))
-            lead = _lead(data, a, own)
-            if lead > 0:
-                sim.step(lead)
+        sim, lead = eng.new(), _lead(data, a, own)
+        if stack is None:                  # the commands since the reset, from their arrival
+            _held_since_reset(sim, leads.get(a, ()), data.rest_force, own)
         traj = sim.run(Fj, data.dt)
         y[a:b], stress[a:b] = traj.outputs[0][:b - a], traj.stress[:b - a]
         if added is not None:             # the lag, the floor and the drift (seeded)
@@ -162,16 +159,30 @@ def _resimulated(eng, model, meta, data, axis: str) -> tuple[np.ndarray, np.ndar
 
 
 def _leads(data) -> dict:
-    """Start slot -> [s] the device ran from rest before that sample, under the first
-    command after the reset (load_recording's ``rest_leads``)."""
-    return {int(s): float(t) for s, t in data.provenance.get("grid", {}).get("rest_leads", ())}
+    """Start slot -> [(s before that sample, force [N])] of the commands the device took
+    after the reset and before it (load_recording's ``rest_leads``)."""
+    return {int(s): [(float(t), float(f)) for t, f in held]
+            for s, held in data.provenance.get("grid", {}).get("rest_leads", ())}
+
+
+def _held_since_reset(sim, held, rest_force: float, own_clock: bool) -> None:
+    """``sim`` from rest through the commands ``held`` (each from its arrival, the lead
+    before the stretch's first sample; on the device's own clock only the last holds, as
+    it steps only at its samples)."""
+    na = sim.command.size
+    for k, (t, f) in enumerate(held):
+        sim.set_force([f - rest_force] + [0.0] * (na - 1))
+        until = held[k + 1][0] if k + 1 < len(held) else 0.0
+        if not own_clock and t > until:
+            sim.step(t - until)
 
 
 def _lead(data, start: int, own_clock: bool) -> float:
     """The device's time at the first sample of the stretch from ``start``: 0, or on the
-    transport's clock the time a command since the reset already acted (a device on its
-    own clock steps only at its samples)."""
-    return 0.0 if own_clock or not start else _leads(data).get(start, 0.0)
+    transport's clock the time since the first command after the reset arrived (a device
+    on its own clock steps only at its samples)."""
+    held = _leads(data).get(start) if start and not own_clock else None
+    return held[0][0] if held else 0.0
 
 
 def _superposer(eng, model, params: dict):

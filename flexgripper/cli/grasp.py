@@ -140,28 +140,52 @@ def run_grasp(obj_name: str, grip: float | None = None, record=None, progress=No
 
 def _objects(args, params) -> list:
     """[(name, ``object`` parameter text or None, grip force [N] or None: the preset's)] to
-    grasp: the sim parameters' object when they name another than the default (a preset,
-    or a mapping of its fields: a preset's changed, or an object of its own), else the
-    --object presets (both by default)."""
+    grasp: the sim parameters' object when it is not the default bead (a preset, a preset
+    changed, or an object of its own), else the --object presets (both by default)."""
     from ..contact.objects import PRESETS, parse_object_text
     from ..nodes.params import SIM_PARAMS
     from ..validate import shown
 
     text = (params or {}).get("object")
     default = next(p.default for p in SIM_PARAMS if p.name == "object")
-    if text is None or str(text).strip() == default:
+    spec = None if text is None else parse_object_text(text, "object")
+    if spec is None or _same(spec, parse_object_text(default)):
         return [(name, None, args.grip_force) for name in args.object or ("bead", "cell")]
     if args.object:
         raise InputError([f"--object {' '.join(args.object)}: the sim parameters name the "
                           f"object too (object: {shown(text)}); give it in one place"])
-    spec = parse_object_text(text, "object")
-    preset = next((k for k, v in PRESETS.items() if v["name"] == spec.name), None)
+    preset = _preset_of(text)
     if preset is None and args.grip_force is None:
         raise InputError([f"--grip-force: needed to grasp the sim parameters' object "
                           f"{spec.name!r}, which is no preset (bead, cell) with a grip force "
                           "of its own"])
     grip = args.grip_force if args.grip_force is not None else GRASP_OBJECTS[preset]
-    return [(preset if str(text).strip() == preset else spec.name, text, grip)]
+    if preset is not None and _same(spec, parse_object_text(preset)):
+        name = preset
+    elif preset is not None and spec.name == PRESETS[preset]["name"]:
+        name = f"{preset}_changed"
+    else:
+        name = spec.name
+    return [(name, text, grip)]
+
+
+def _preset_of(text) -> str | None:
+    """The preset an ``object`` parameter is, or starts from (None: an object of its own)."""
+    from ..contact.objects import PRESETS
+    from ..validate import parse_yaml
+
+    doc = parse_yaml(str(text), "object")
+    name = doc.get("preset") if isinstance(doc, dict) else doc
+    return name if isinstance(name, str) and name in PRESETS else None
+
+
+def _same(a, b) -> bool:
+    """Whether two objects (ObjectSpec) are the same in every field."""
+    from dataclasses import fields
+
+    return all(np.array_equal(x, y) if isinstance(x, np.ndarray) or isinstance(y, np.ndarray)
+               else x == y
+               for x, y in ((getattr(a, f.name), getattr(b, f.name)) for f in fields(a)))
 
 
 def _check_jaws(mechanism) -> None:

@@ -43,7 +43,7 @@ class OnGrid:
     placed: int = 0              # resets that start them (two may start one)
     unplaced: int = 0            # resets whose diagnostics do not say after which sample
     stamps: np.ndarray | None = None   # [ns] header stamp of each slot's sample (-1: none)
-    leads: dict | None = None    # start slot -> [s] the device ran from rest before it
+    leads: dict | None = None    # start slot -> [(s before it, force [N])] held since reset
 
 
 def on_grid(rec: Recorded, dt: float | None = None, rest_force: float | None = None) -> OnGrid:
@@ -127,9 +127,9 @@ def _rest_starts(rec: Recorded, grid: Grid, op, oc, u, held_idx) -> tuple:
 
 
 def _leads(rec: Recorded, grid: Grid, op, placed) -> dict:
-    """Per start slot, how long before its sample the device already held a command that
-    came after the reset (the first one after its report in the file, when it is before
-    that sample in the file too; it acts from its arrival on the device's clock) [s];
+    """Per start slot, [(how long before its sample [s], force [N])] of the commands the
+    device took from their arrival after the reset and before that sample: those after the
+    report and before the sample in the file (the sample lost: dated before its instant);
     starts without one are left out."""
     out = {}
     tl = rec.timeline
@@ -138,11 +138,17 @@ def _leads(rec: Recorded, grid: Grid, op, placed) -> dict:
     first_ns = tl.sample_ns[op[0]]              # (the grid's instants are from it)
     for s, i in placed:                         # i: the first command after the report
         out.pop(s, None)                        # (the latest of two resets decides)
-        at = np.flatnonzero(grid.slot == s)     # the sample of slot s (None if lost)
-        if i >= rec.force.size or not at.size or rec.command_after[i] > op[at[0]]:
-            continue                            # (none, or after that sample)
-        lead = (first_ns + grid.t0_ns + grid.step_ns * s) * 1e-9 - tl.command_t[i]
-        out[s] = float(lead) if math.isfinite(lead) and lead > 0 else 0.0
+        t_s = (first_ns + grid.t0_ns + grid.step_ns * s) * 1e-9
+        at = np.flatnonzero(grid.slot == s)     # the sample of slot s (none if lost)
+        held = []
+        for k in range(i, rec.force.size):
+            t = tl.command_t[k]
+            if (rec.command_after[k] > op[at[0]]) if at.size else not t < t_s:
+                break                           # (after that sample)
+            held.append((float(t_s - t) if math.isfinite(t) and t < t_s else 0.0,
+                         float(rec.force[k])))
+        if held:
+            out[s] = held
     return out
 
 

@@ -121,6 +121,9 @@ def load_recording(path, *, dt: float | None = None, force_topic: str = _FORCE_T
     prov = _provenance(rec, g, reader)
     meta = rec.run_metadata
     g = _driven(rec, g, meta, prov)
+    if g.leads:              # (as the device held them: through its driver)
+        prov["grid"]["rest_leads"] = [[s, [list(x) for x in held]]
+                                      for s, held in sorted(g.leads.items())]
     sensor = _sensor(rec, meta)
     if sensor is not None:
         prov["sensor"] = {"bandwidth": sensor[0], "latency": sensor[1], "note":
@@ -154,15 +157,20 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
                               f"device applied them, saturated")
         prov["notes"].append(prov["saturation"])
     u = np.clip(g.u, lo, hi)
+    leads = {s: [(t, min(max(f, lo), hi)) for t, f in held]
+             for s, held in (g.leads or {}).items()}
     if recorded_parameters(meta).get("actuators", "ideal") == "ideal":
-        return dataclasses.replace(g, u=u) if beyond else g
+        return dataclasses.replace(g, u=u, leads=leads)
     spec = rec.spec.driver or DriverSpec()
     q = Driver([(lo, hi)], spec).counts[0]
     if q:
         u = lo + np.round((u - lo) / q) * q
+        leads = {s: [(t, lo + round((f - lo) / q) * q) for t, f in held]
+                 for s, held in leads.items()}
     shift = spec.latency / g.grid.dt
     n = int(round(shift))
     if n:
+        leads = {}              # (a latency of whole samples: they act from later slots)
         u = np.concatenate([np.full(n, u[0]), u[:-n]])
         for s in g.starts:      # a reset empties the driver's queue: no force until the
             u[s:s + n] = 0.0    # first command after it comes through
@@ -171,7 +179,7 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
     if abs(shift - n) > 1e-6:
         prov["notes"].append(f"the driver's latency ({spec.latency:g} s) is not a whole "
                              f"number of samples: the force is placed {n} sample(s) late")
-    return dataclasses.replace(g, u=u)
+    return dataclasses.replace(g, u=u, leads=leads)
 
 
 def _unit(rec: Recorded) -> str:
@@ -403,8 +411,7 @@ def _provenance(rec: Recorded, g: OnGrid, reader) -> dict:
                      "jitter_rms": float(np.sqrt(np.mean(j ** 2))) if j.size else 0.0,
                      "jitter_max": float(np.abs(j).max()) if j.size else 0.0,
                      "force_commands": int(rec.force.size), "origin": g.origin,
-                     **({"rest_starts": list(g.starts), "resets": g.placed,
-                         "rest_leads": [[s, t] for s, t in sorted((g.leads or {}).items())]}
+                     **({"rest_starts": list(g.starts), "resets": g.placed}
                         if g.starts else {}),
                      **({"unplaced_resets": g.unplaced} if g.unplaced else {})},
             "notes": notes, "damage": rec.damage, "lost_messages": rec.lost}

@@ -57,7 +57,9 @@ def command_values(msg) -> tuple:
     """(values, names, stamp [ns] or None) of a command, whichever decoder read it: a
     Float64MultiArray's data (no names, no stamp), or a JointState's effort, names and
     stamp (a fast decoded JointState is (stamp, names, position, velocity, effort));
-    values None for any other message."""
+    values None for any other message (a fast decoded pose too)."""
+    if isinstance(msg, Pose):
+        return None, (), None
     if isinstance(msg, tuple):
         if len(msg) == 5 and isinstance(msg[1], tuple):
             return msg[4], msg[1], msg[0]
