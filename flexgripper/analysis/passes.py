@@ -123,9 +123,9 @@ class Diagnostics:
         self.stress_series: list = []           # (t, peak) at the diagnostics rate
         self.controller: dict[str, str] = {}
         self.step_mode: str | None = None
-        self.resets = 0                         # the device's resets seen, and the one
-        self.new_resets: list = []              # a report brought, until taken (its stamp
-        self._reset_seen = None                 # [ns], None: unknown); (count, text) of it
+        self.reset_watch = diag.Resets()        # the device's resets seen, and the ones
+        self.new_resets: list = []              # a report brought, until taken (their
+        #                                         stamps [ns], None: unknown)
 
     def add(self, t: float, statuses) -> None:
         self.count += 1
@@ -158,11 +158,9 @@ class Diagnostics:
             self.peak_since_reset = (p if not math.isfinite(self.peak_since_reset)
                                      else max(self.peak_since_reset, p))
         self.yielded |= kv.get(diag.YIELDED) == diag.flag(True)
-        seen = diag.reset_key(kv)
-        if seen is not None and seen != self._reset_seen:       # a reset since the last
-            self._reset_seen = seen
-            self.resets += 1
-            self.new_resets.append(diag.stamp_of_text(seen[1]))
+        new, stamp = self.reset_watch.new(kv)
+        if new:
+            self.new_resets.append(stamp)
         if math.isfinite(peak_now):
             self.stress_series.append((t, peak_now))
 
@@ -196,7 +194,7 @@ class Diagnostics:
                                        else None)),
                 "hinge_peak_stress_ratio": self.hinge_peak,
                 "yielded": self.yielded,
-                "resets": self.resets,
+                "resets": self.reset_watch.count,
                 "saturation_events": self.counters.get("device_saturation_events"),
                 "refused_commands": self.counters.get("device_refused_commands"),
                 "worst_level": {k: ("OK", "WARN", "ERROR", "STALE")[min(v, 3)]

@@ -51,7 +51,7 @@ from ..nodes.topics import TOPICS
 from .accumulators import Envelope, Stats
 from .grasp import GraspMetrics, is_contact_topic
 from ..recording.decoding import Pose, as_pose, command_values, fast_decoders
-from ..recording.timeline import MAX_WAITING, Clock
+from ..recording.timeline import MAX_WAITING, REPORT_LAG, Clock
 from .gridded import grid_work, recorded_engine, recorded_model
 from .passes import Diagnostics, Effort, PointC, Setpoints, Steps
 
@@ -222,8 +222,9 @@ class _Pass:
         self.diag.add(t, statuses)
         for stamp in self.diag.new_resets:
             t_reset = None if stamp is None else self.clock.instant_of_stamp(stamp)
-            if t_reset is None or t_reset > t + 1e-6:    # (a stamp after its report: not
-                t_reset = t                               # the newest sample's)
+            lag = REPORT_LAG * self.clock.period + 1e-6 if self.clock.period else math.inf
+            if t_reset is None or not t - lag <= t_reset <= t + 1e-6:   # (not the newest
+                t_reset = t                                 # sample's: the timeline's rule)
             self.steps.reset(t_reset)
         self.diag.new_resets.clear()
 

@@ -12,16 +12,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from ..recording.timeline import Grid, command_slots, fit_grid, held_index, stamped_slots
+from ..recording.timeline import (REPORT_LAG, Grid, command_slots, fit_grid, held_index,
+                                  stamped_slots)
 from ..validate import time_step
 
 if TYPE_CHECKING:
     from .recorded import Recorded
 
 __all__ = ["OnGrid", "on_grid", "unplaced_note"]
-
-#: samples after a reset the recorder may take before its report (another topic's queue)
-_REORDERED = 10
 
 
 @dataclass(frozen=True)
@@ -157,7 +155,7 @@ def _start_slot(grid: Grid, stamps, logged, stamp) -> int | None:
     newest recorded sample stamped at or before it; None when the report does not place it
     (no stamp, or one the samples recorded around the report contradict)."""
     prev = np.flatnonzero(logged & (stamps <= stamp)) if stamp is not None else ()
-    if not len(prev) or np.count_nonzero(logged & (stamps > stamp)) > _REORDERED:
+    if not len(prev) or np.count_nonzero(logged & (stamps > stamp)) > REPORT_LAG:
         return None            # (the report comes at once after the reset: before them)
     i = prev[-1]
     s = int(grid.slot[i]) + int(round((stamp - stamps[i]) / grid.step_ns)) + 1

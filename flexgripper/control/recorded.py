@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mechanism.description import AXES
+from ..nodes import diag
 from ..nodes.pose import axis_value
 from ..recording.description import recorded_parameters
 from ..recording.timeline import Timeline, build_timeline
@@ -156,17 +157,18 @@ def _driven(rec: Recorded, g: OnGrid, meta: dict | None, prov: dict) -> OnGrid:
                               f"actuator's limits [{lo:g}, {hi:g}] {unit}: taken as the "
                               f"device applied them, saturated")
         prov["notes"].append(prov["saturation"])
-    u = np.clip(g.u, lo, hi)
-    leads = {s: [(t, min(max(f, lo), hi)) for t, f in held]
-             for s, held in (g.leads or {}).items()}
-    if recorded_parameters(meta).get("actuators", "ideal") == "ideal":
-        return dataclasses.replace(g, u=u, leads=leads)
+    modelled = recorded_parameters(meta).get("actuators", "ideal") != "ideal"
     spec = rec.spec.driver or DriverSpec()
-    q = Driver([(lo, hi)], spec).counts[0]
-    if q:
-        u = lo + np.round((u - lo) / q) * q
-        leads = {s: [(t, lo + round((f - lo) / q) * q) for t, f in held]
-                 for s, held in leads.items()}
+    q = Driver([(lo, hi)], spec).counts[0] if modelled else 0.0
+
+    def level(x):              # as the device holds a force: saturated, on the DAC's levels
+        x = np.clip(x, lo, hi)
+        return lo + np.round((x - lo) / q) * q if q else x
+
+    u = level(g.u)
+    leads = {s: [(t, float(level(f))) for t, f in held] for s, held in (g.leads or {}).items()}
+    if not modelled:
+        return dataclasses.replace(g, u=u, leads=leads)
     shift = spec.latency / g.grid.dt
     n = int(round(shift))
     if n:
@@ -317,7 +319,7 @@ class _Read:
     y: list = field(default_factory=list)
     refused: int = 0
     resets: list = field(default_factory=list)
-    reset_seen: tuple | None = None
+    reset_watch: diag.Resets = field(default_factory=diag.Resets)
     after: list = field(default_factory=list)     # per command: the samples before it
 
 
@@ -355,15 +357,12 @@ def _read(reader, ft, pt, st, dg, actuator, act_name, axis, where) -> _Read:
 def _reset_of(out: _Read, m) -> None:
     """A reset of the device its diagnostics report ``m`` tells (the device's stress
     status: the count of resets and the newest sample's stamp before the latest)."""
-    from ..nodes import diag
-
     for name, kv, _ in diag.read(m.msg):
         if diag.part(name) != diag.STRESS:
             continue
-        key = diag.reset_key(kv)
-        if key is not None and key != out.reset_seen:
-            out.reset_seen = key
-            out.resets.append((diag.stamp_of_text(key[1]), len(out.force), len(out.y)))
+        new, stamp = out.reset_watch.new(kv)
+        if new:
+            out.resets.append((stamp, len(out.force), len(out.y)))
 
 
 def _pose_of(m, pt: str, i: int, where: str):

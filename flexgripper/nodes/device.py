@@ -23,9 +23,10 @@ Time, by ``step_mode``:
 - ``lockstep``: sample k (stamped t_k = k / publish_rate, going on after a reset) is
   followed by sample k+1 only once the command answering sample k has arrived, or
   ``lockstep_timeout`` has passed (see :mod:`flexgripper.nodes.lockstep`); the command
-  acts over [t_k, t_k+1). Under ROS the transport calls :meth:`lockstep_poll` after each command and on a wall timer, and the
-  device publishes ``/clock``; on the in-process bus (instantaneous delivery) the period
-  timer calls :meth:`on_timer`, which is the same step. Markers and diagnostics come on
+  acts over [t_k, t_k+1). Under ROS the transport calls :meth:`lockstep_poll` after each
+  command and on a wall timer, and the device publishes ``/clock``; on the in-process bus
+  (instantaneous delivery) the period timer calls :meth:`on_timer`, which is the same
+  step. Markers and diagnostics come on
   the transport's timers as in the other modes (stamped with the newest sample).
 
 Each step is exact for whatever interval elapsed (timer jitter costs no accuracy); a tick

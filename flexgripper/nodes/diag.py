@@ -15,7 +15,7 @@ from ..msgs import time_from_ns
 
 __all__ = ["status", "array", "read", "part", "number", "as_number", "flag",
            "STRESS", "ACTUATOR", "TIMING", "LOOP", "CONTACT", "GRASP", "SENSORS", "STRESS_RATIO",
-           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET", "stamp_text", "stamp_of_text", "reset_key",
+           "PEAK_SINCE_RESET", "RESETS", "LAST_RESET", "stamp_text", "stamp_of_text", "Resets",
            "YIELDED", "REFUSED_COMMANDS", "SATURATION_EVENTS", "REAL_TIME_FACTOR", "OVERRUNS",
            "STEP_MODE", "LATE_COMMANDS", "STALE_COMMANDS", "STEPS", "MEAN_PERIOD",
            "MAX_PERIOD", "CPU_PER_STEP", "SIMULATED_TIME", "REFUSED_SETPOINTS", "FORCE",
@@ -76,12 +76,24 @@ def stamp_of_text(text) -> int | None:
     return int(sec) * 1_000_000_000 + int(frac)
 
 
-def reset_key(values: dict):
-    """(resets, last_reset) texts of a device's stress status, None before its first reset:
-    a key other than the last report's is a reset since (or another run of the device);
-    ``stamp_of_text(key[1])`` is the stamp of the newest sample before it."""
-    key = (values.get(RESETS), values.get(LAST_RESET))
-    return key if key[0] is not None else None
+class Resets:
+    """A device's resets as its stress reports tell them, one report at a time (the
+    analysis and identification both read them so)."""
+
+    def __init__(self):
+        self.count = 0
+        self._last = None                 # (resets, last_reset) texts of the latest
+
+    def new(self, values: dict) -> tuple[bool, int | None]:
+        """(whether the stress status ``values`` tells a reset since the last report (or
+        another run of the device), the stamp [ns] of the newest sample before it, None if
+        the report does not say)."""
+        key = (values.get(RESETS), values.get(LAST_RESET))
+        if key[0] is None or key == self._last:
+            return False, None
+        self._last = key
+        self.count += 1
+        return True, stamp_of_text(key[1])
 
 
 def status(msgs, name: str, level, message: str, hardware_id: str, values) -> object:

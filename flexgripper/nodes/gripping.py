@@ -31,11 +31,6 @@ OBJECT_KEYS = ("grip_force", "touches", "slips", "crushed", "compression",
                "pressure_ratio", "jaw_yield_ratio", "friction_used", "events")
 
 
-def object_from_parameter(text: str):
-    """The ``object`` parameter: a preset's name or a YAML mapping of fields."""
-    return parse_object_text(text, "object")
-
-
 class Gripping:
     """The object part of a :class:`~flexgripper.nodes.device.DeviceNode`."""
 
@@ -46,7 +41,7 @@ class Gripping:
     def on_place(self) -> tuple[bool, str]:
         p = self.device.params
         try:
-            obj = object_from_parameter(p.get("object", "bead"))
+            obj = parse_object_text(p.get("object", "bead"), "object")
             pos = parse_position_text(p.get("object_position"), "object_position")
             if pos is not None:
                 obj = placed(obj, pos)

@@ -17,6 +17,9 @@ and by the replay analysis (``flexgripper analyze``), so they cannot disagree ab
   which decides what came before what); setpoints by their publish time (the publisher's
   clock, whatever order the recorder received things in) placed between the samples
   *published* before and after them, by their log time without one.
+- A reset of the device is after the sample its report names (the newest before it), if
+  that sample is at most :data:`REPORT_LAG` samples before the report and not after it;
+  a reset the report does not place so is not followed (the step ends at the report).
 - The grid (identification): slot k = round((t - t_0) / dt) of each sample, t_0 and dt
   fitted through all samples (:func:`fit_grid`); a command acts over the slots from the one
   of the latest sample logged before it (:func:`command_slots`): a command sent in reply
@@ -39,10 +42,14 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Clock", "Timeline", "Grid", "between", "build_timeline", "fit_grid",
-           "command_slots", "held", "held_index", "stamped_slots"]
+           "command_slots", "held", "held_index", "stamped_slots", "REPORT_LAG"]
 
 #: intervals that give the nominal period of the samples
 LEARN_INTERVALS = 20
+#: samples a reset's report (published at once after it) may reach the recorder after the
+#: newest sample before the reset (another topic's queue); a stamp further back, or after
+#: the report, is not that sample's: the analysis and identification then do not place it
+REPORT_LAG = 10
 #: events that may wait for the next sample (100 s of 1 kHz commands); beyond, the oldest is
 #: dated as after the last sample, so that a recording whose samples stop, or never come,
 #: is read in fixed memory
