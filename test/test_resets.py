@@ -331,3 +331,18 @@ def test_a_pose_on_the_command_topic_is_refused(tmp_path):
     with pytest.raises(InputError, match="force_command: message 0 is not a "
                                          "Float64MultiArray or a JointState"):
         load_recording(dst)
+
+
+def test_a_reset_stamp_long_before_its_report_is_not_taken(tmp_path):
+    """A report whose last_reset names the first sample, 120 samples before it (a corrupt
+    report): neither the step table nor the grid takes it (one rule, the timeline's
+    REPORT_LAG); the step ends at the report."""
+    def early(run):
+        run.device.on_reset()
+        run.device.reset_after = 0
+        run.sim_node.publish_all(run.device.diagnostics(run.bus.now_ns))
+
+    a = analyze(recording(tmp_path, reset=early), resimulate=True)
+    assert a.extras["data"].rest_starts == ()
+    assert any("do not say after which sample" in n for n in a.notes)
+    assert a.steps[0].note.startswith("ended by a reset of the device at 0.12")
