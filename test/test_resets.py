@@ -20,11 +20,12 @@ RESET = 0.1203                 # [s] between the samples at 0.120 and 0.121: a s
 
 
 def recording(tmp_path, over=None, mechanism=None, closed=True, later=True, tf=None,
-              resets=(RESET,), reset=None, first=False):
+              resets=(RESET,), reset=None, first=False, controller=None):
     """A 0.3 s run at 1 kHz, reset at ``resets`` (by ``reset(run)``: the service), and
     before its first sample too with ``first``."""
     bag = tmp_path / "bag"
-    ctrl = controller_parameters(overrides={"tf_file": tf} if tf else None) if closed else None
+    ctrl = controller_parameters(overrides={**({"tf_file": tf} if tf else {}),
+                                            **(controller or {})}) if closed else None
     run = Standalone(mechanism, params=sim_parameters(overrides={"marker_rate": 0.0,
                                                                  **(over or {})}),
                      controller=ctrl, record=bag)
@@ -346,3 +347,38 @@ def test_a_reset_stamp_long_before_its_report_is_not_taken(tmp_path):
     assert a.extras["data"].rest_starts == ()
     assert any("do not say after which sample" in n for n in a.notes)
     assert a.steps[0].note.startswith("ended by a reset of the device at 0.12")
+
+
+def test_samples_the_recorder_files_after_the_reset_report_still_place_it(tmp_path):
+    """The recorder's queues can file the reset's report before the last samples from
+    before the reset (seen under ROS, in lockstep with stamped commands, as here): the
+    reset is still after the sample its report names, for the grid (to round-off) and for
+    the step table, whose step from rest does not take those samples in."""
+    from flexgripper.recording import BagReader
+    from flexgripper.recording.bag import BagWriter
+
+    src = recording(tmp_path, over={"step_mode": "lockstep"},
+                    controller={"command_topic": "joint_command"})
+    reader, dst = BagReader(src), tmp_path / "reordered"
+    held, report_seen = [], False
+    with BagWriter(dst, metadata=reader.run_metadata()) as w:
+        added = set()
+        for m in reader.messages():
+            if m.topic not in added:
+                w.add_topic(m.topic, m.type, "reliable")
+                added.add(m.topic)
+            late = m.log_time_ns // 1_000_000 in (119, 120) and not report_seen
+            if late and m.topic.endswith(("/point_c", "/point_c_measured", "/joint_states",
+                                          "/strain")):
+                held.append(m)                       # (filed after the report)
+                continue
+            w.write(m.topic, m.msg, m.log_time_ns)
+            if m.topic.endswith("/diagnostics") and 120e6 < m.log_time_ns < 121e6:
+                report_seen = True
+                for h in held:
+                    w.write(h.topic, h.msg, m.log_time_ns)
+    plain, a = analyze(src, resimulate=True), analyze(dst, resimulate=True)
+    assert a.extras["data"].rest_starts == (121,)
+    assert a.resimulation["max_difference_of_peak"] < 1e-12
+    assert [(r.time, r.samples) for r in a.steps] == [(r.time, r.samples) for r in plain.steps]
+    assert a.steps[1].metrics.rise_time == plain.steps[1].metrics.rise_time

@@ -56,8 +56,8 @@ class Steps:
 
     def sample(self, t: float, y: float) -> None:
         c = self.current
-        if c is None:
-            return
+        if c is None or c["reset"] and t <= c["time"]:
+            return                  # (a sample from before the reset, filed after its report)
         if t - c["time"] <= self.window:
             c["t"].append(t)
             c["y"].append(y)

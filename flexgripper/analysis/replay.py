@@ -222,9 +222,10 @@ class _Pass:
         self.diag.add(t, statuses)
         for stamp in self.diag.new_resets:
             t_reset = None if stamp is None else self.clock.instant_of_stamp(stamp)
-            lag = REPORT_LAG * self.clock.period + 1e-6 if self.clock.period else math.inf
-            if t_reset is None or not t - lag <= t_reset <= t + 1e-6:   # (not the newest
-                t_reset = t                                 # sample's: the timeline's rule)
+            period = self.clock.period or self.clock.interval or 0.0
+            lag = REPORT_LAG * period + 1e-6         # (the timeline's rule: a queue may
+            if t_reset is None or not t - lag <= t_reset <= t + lag:   # reorder them)
+                t_reset = t
             self.steps.reset(t_reset)
         self.diag.new_resets.clear()
 

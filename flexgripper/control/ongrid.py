@@ -152,17 +152,16 @@ def _leads(rec: Recorded, grid: Grid, op, placed) -> dict:
 
 def _start_slot(grid: Grid, stamps, logged, stamp) -> int | None:
     """The slot after the one of ``stamp`` (the newest sample before a reset), from the
-    newest recorded sample stamped at or before it; None when the report does not place it
-    (no stamp, or one the samples recorded around the report contradict)."""
+    newest sample recorded before the report and stamped at or before it; None when the
+    report does not place it (no stamp, or one the samples around the report contradict:
+    more than REPORT_LAG recorded before it stamped after the reset, or after it stamped
+    before; fewer are a queue's reordering)."""
     prev = np.flatnonzero(logged & (stamps <= stamp)) if stamp is not None else ()
-    if not len(prev) or np.count_nonzero(logged & (stamps > stamp)) > REPORT_LAG:
-        return None            # (the report comes at once after the reset: before them)
-    i = prev[-1]
-    s = int(grid.slot[i]) + int(round((stamp - stamps[i]) / grid.step_ns)) + 1
-    later = np.flatnonzero(~logged)
-    if later.size and s > grid.slot[later].min():
-        return None            # past a sample published after the report: not its stamp
-    return s
+    if not len(prev) or np.count_nonzero(logged & (stamps > stamp)) > REPORT_LAG \
+            or np.count_nonzero(~logged & (stamps <= stamp)) > REPORT_LAG:
+        return None
+    i = prev[np.argmax(stamps[prev])]
+    return int(grid.slot[i]) + int(round((stamp - stamps[i]) / grid.step_ns)) + 1
 
 
 def _held_force(rec: Recorded, grid: Grid, op, oc, slots, rest) -> tuple:

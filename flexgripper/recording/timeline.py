@@ -18,8 +18,9 @@ and by the replay analysis (``flexgripper analyze``), so they cannot disagree ab
   clock, whatever order the recorder received things in) placed between the samples
   *published* before and after them, by their log time without one.
 - A reset of the device is after the sample its report names (the newest before it), if
-  that sample is at most :data:`REPORT_LAG` samples before the report and not after it;
-  a reset the report does not place so is not followed (the step ends at the report).
+  that sample is within :data:`REPORT_LAG` samples of the report (the recorder's queues
+  may reorder them); a reset the report does not place so is not followed (the step ends
+  at the report).
 - The grid (identification): slot k = round((t - t_0) / dt) of each sample, t_0 and dt
   fitted through all samples (:func:`fit_grid`); a command acts over the slots from the one
   of the latest sample logged before it (:func:`command_slots`): a command sent in reply
@@ -46,9 +47,9 @@ __all__ = ["Clock", "Timeline", "Grid", "between", "build_timeline", "fit_grid",
 
 #: intervals that give the nominal period of the samples
 LEARN_INTERVALS = 20
-#: samples a reset's report (published at once after it) may reach the recorder after the
-#: newest sample before the reset (another topic's queue); a stamp further back, or after
-#: the report, is not that sample's: the analysis and identification then do not place it
+#: samples by which a reset's report (published at once after it) and the newest sample
+#: before the reset may reach the recorder apart (another topic's queue); a stamp further
+#: from its report is not that sample's: the analysis and identification do not place it
 REPORT_LAG = 10
 #: events that may wait for the next sample (100 s of 1 kHz commands); beyond, the oldest is
 #: dated as after the last sample, so that a recording whose samples stop, or never come,
