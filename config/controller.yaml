@@ -14,6 +14,7 @@
     settling_time: 0.01           # 2 % settling the nominal step is designed for [s]
     reference_time: 0.0           # shaped setpoint move [s]; 0: 80 % of settling_time
     feedforward_gain: 1.0         # < 1: slower nominal, less overshoot on a softer device
+    loop_delay: 0.0               # [s] the longest sample-to-command delay the feedback stays stable for; 0: lockstep and the in-process run (the launch file sets it in real time)
     design: robust                # robust | pid (the plain baseline)
     yield_fraction: 0.8           # refuse setpoints needing more of the yield force [-]
     initial_setpoint: 0.0         # [m]

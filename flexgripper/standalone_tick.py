@@ -124,7 +124,7 @@ class SampleTick:
             log.measured(t, read)
             if c is None:
                 return
-            c.take(stamp, true if truth else read)
+            c.take(stamp, true if truth else read, now)
             data = c.command(now)
             if data is None:
                 return

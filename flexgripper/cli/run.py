@@ -77,6 +77,11 @@ def add_parser(sub) -> None:
                         "the parameters' default) or a Kalman filter's estimate of point C "
                         "(kalman: finer at rest on the identified device, slower on one "
                         "unlike the model)")
+    p.add_argument("--loop-delay", type=float, default=None, metavar="S",
+                   help="the longest delay [s] from a sample to its command acting that the "
+                        "designed controller's feedback stays stable for (default: the "
+                        "parameters', 0: the in-process loop has none; a mechanism's "
+                        "driver: {latency: ...} gives it one)")
     p.add_argument("--ideal", action="store_true",
                    help="the exact device: the sensors read the truth and the driver holds "
                         "each command as it comes (sensors, actuators: ideal), and the "
@@ -194,6 +199,8 @@ def _controller_params(args, params) -> dict:
         cov["tf_file"] = args.tf
     if args.estimator:
         cov["estimator"] = args.estimator
+    if args.loop_delay is not None:
+        cov["loop_delay"] = args.loop_delay
     if args.ideal:
         cov.update(IDEAL_CONTROLLER)
     cparams = controller_parameters(args.controller_params, cov)

@@ -46,7 +46,8 @@ def closed_loop_report(runs, fines, setpoints, duration, params, cparams) -> dic
                           ("gain_margin_db", "phase_margin_deg", "gain_crossover_hz",
                            "stability_margin", "closed_loop_bandwidth_hz",
                            "nominal_spectral_radius", "worst_spectral_radius",
-                           "predicted_overshoot_percent", "predicted_settling_time")},
+                           "predicted_overshoot_percent", "predicted_settling_time",
+                           "loop_delay")},
             "steps": steps,
             "peak_force": max(s.log.peak_force) if s.log.peak_force else math.nan,
             "peak_stress_ratio": float(s.device.sim.peak_stress_ratio),
@@ -111,8 +112,10 @@ def _robust(p) -> str:
     worst = p["worst_spectral_radius"]
     if worst is None or not math.isfinite(worst):
         return "not checked over the uncertainty set"
-    return (f"{'stable' if worst < 1 else 'NOT stable'} over the uncertainty set (worst "
-            f"spectral radius {worst:.3f})")
+    delay = p.get("loop_delay") or 0.0
+    within = f" and delays up to {delay * 1e3:g} ms" if delay > 0 else ""
+    return (f"{'stable' if worst < 1 else 'NOT stable'} over the uncertainty set{within} "
+            f"(worst spectral radius {worst:.3f})")
 
 
 def print_closed_loop(r) -> None:

@@ -40,6 +40,7 @@ uncertainty set are in :mod:`.plants`, the designed controller and the law that 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -50,8 +51,8 @@ import numpy as np
 
 from ..errors import InputError, Problems
 from .law import ControlLaw, ControllerDesign
-from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, discretize,
-                     scaled_plant)
+from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, delay_grid,
+                     discretize, scaled_plant)
 
 __all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "design_controller",
            "design_pid", "discretize", "predicted_step", "scaled_plant"]
@@ -164,8 +165,8 @@ def _cache_path(key: dict) -> Path | None:
 def design_controller(plant, Ts: float, u_min: float, u_max: float,
                       settling_time: float = 10e-3, reference_time: float | None = None,
                       feedforward_gain: float = 1.0, uncertainty: UncertaintySet | None = None,
-                      seed: int = 0, effort: int = 1, use_cache: bool = True
-                      ) -> ControllerDesign:
+                      seed: int = 0, effort: int = 1, use_cache: bool = True,
+                      loop_delay: float = 0.0) -> ControllerDesign:
     """Design the controller of the module docstring for the identified ``plant``.
 
     ``settling_time``: the 2 % settling the nominal response is designed for; the reference
@@ -174,24 +175,40 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     rings the mode between samples at low control rates). ``feedforward_gain`` scales the
     feedforward (1: the model's inverse static gain; below 1 trades nominal speed for less
     overshoot on a stiffer-than-modelled device). ``effort`` scales the optimiser's
-    iterations (1: the default, a few seconds; results are cached).
+    iterations (1: the default, a few seconds; results are cached). ``loop_delay`` [s]: the
+    feedback stays stable with the command acting up to that much after its sample (a
+    transport's delay, e.g. ROS in real time): every plant of the uncertainty set is also
+    taken with the delays of :func:`~.plants.delay_grid`, and the nominal plant (the
+    shaping, the margins) is the one delayed by half of it, so that a delay anywhere in
+    [0, loop_delay] leaves the reference at most half of it off.
     """
     K0 = _check(plant, Ts, u_min, u_max, settling_time)
+    if not (isinstance(loop_delay, (int, float)) and math.isfinite(loop_delay)
+            and 0.0 <= loop_delay <= settling_time):
+        raise InputError([f"loop_delay: must be a delay [s] from 0 to the settling time "
+                          f"({settling_time:g} s), got {loop_delay!r}"])
     unc = uncertainty or UncertaintySet()
+    if loop_delay > 0.0:
+        unc = dataclasses.replace(unc, delays=delay_grid(loop_delay, Ts, 1))
     t_ref = _reference_time(Ts, settling_time, reference_time)
     if not (math.isfinite(feedforward_gain) and 0.0 <= feedforward_gain <= 1.5):
         raise InputError([f"feedforward_gain: must be in [0, 1.5], got {feedforward_gain!r}"])
+    delay = 0.5 * float(loop_delay)
     key = _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort)
+    if delay:                             # (the nominal loop's margin is tuned on)
+        key["nominal_delay"] = delay
     path = _cache_path(key) if use_cache else None
-    nominal = discretize(plant, Ts)
+    nominal = discretize(plant, Ts, delay)
     theta, worst = _cached_theta(path)
     if theta is None:
         theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
         _store_theta(path, key, theta, worst)
-    d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal)
+    d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal,
+                       delay)
     d.report.update(_report(d, nominal))
     d.report.update({"worst_spectral_radius": worst,
                      "uncertainty": unc.as_dict(), "reference_time": t_ref,
+                     "loop_delay": float(loop_delay),
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
 
@@ -216,7 +233,7 @@ def _cache_key(plant, Ts, u_min, u_max, settling_time, t_ref, unc, seed, effort)
 
 def _tuned(plant, Ts, unc, nominal, K0, seed, effort):
     """(theta, worst spectral radius over the dense grid): the tuned feedback."""
-    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in unc.scales()]
+    plants = unc.plants(plant, Ts)
     dense = _dense_family(plant, Ts, unc)
     theta = _tune_feedback(nominal, _Family(plants), K0, seed, effort)
     theta = _robust_between_points(nominal, plants, dense, theta, K0, effort)
@@ -293,8 +310,9 @@ DENSE_FACTOR = 8
 def _dense_family(plant, Ts, unc: UncertaintySet):
     """(family, its plants): the uncertainty set on a grid DENSE_FACTOR times finer."""
     fine = UncertaintySet(unc.stiffness_range, unc.damping_range,
-                          DENSE_FACTOR * (unc.points - 1) + 1)
-    plants = [discretize(scaled_plant(plant, f, g, z), Ts) for f, g, z in fine.scales()]
+                          DENSE_FACTOR * (unc.points - 1) + 1,
+                          delay_grid(max(unc.delays), Ts, 2) if unc.delays else ())
+    plants = fine.plants(plant, Ts)
     return _Family(plants), plants
 
 
@@ -319,7 +337,7 @@ def _robust_between_points(nominal, plants, dense, theta, K0, effort, rounds=3):
 
 
 def _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max,
-                   nominal) -> ControllerDesign:
+                   nominal, delay: float = 0.0) -> ControllerDesign:
     """The design of feedback ``theta`` with the setpoint shaping and feedforward of a
     reference move of ``t_ref`` [s]: F_u = g A M / B(1), F_y = B M / B(1)."""
     b, a = nominal
@@ -327,7 +345,7 @@ def _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max,
     B1 = b.sum()
     return ControllerDesign(Ts, plant, K0, feedforward_gain * np.convolve(a, M) / B1,
                             np.convolve(b, M) / B1, theta[:4].copy(), _feedback_den(theta),
-                            float(u_min), float(u_max), "robust")
+                            float(u_min), float(u_max), "robust", delay=delay)
 
 
 def predicted_step(d: ControllerDesign, plant_d=None, steps: int | None = None,
@@ -336,7 +354,7 @@ def predicted_step(d: ControllerDesign, plant_d=None, steps: int | None = None,
     on the nominal discretised plant or on ``plant_d`` = (b, a)."""
     from scipy.signal import lfilter
 
-    b, a = plant_d if plant_d is not None else discretize(d.plant, d.Ts)
+    b, a = plant_d if plant_d is not None else discretize(d.plant, d.Ts, d.delay)
     steps = steps or int(round(0.05 / d.Ts))
     rr = np.full(steps, r)
     c, dc = d.ctrl_num, d.ctrl_den
@@ -355,7 +373,11 @@ def _report(d: ControllerDesign, nominal) -> dict:
     import control
 
     b, a = nominal
-    Gd = control.c2d(d.plant, d.Ts, method="zoh")
+    if d.delay:                          # (polynomials in z^-1 of one length: in z alike)
+        m = max(b.size, a.size)
+        Gd = control.tf(np.pad(b, (0, m - b.size)), np.pad(a, (0, m - a.size)), d.Ts)
+    else:
+        Gd = control.c2d(d.plant, d.Ts, method="zoh")
     L = d.feedback_tf * Gd
     # all crossings; the integrator's pole at z = 1 makes python-control report a phase
     # crossing at 0 Hz, which is not a margin: keep the crossings above 0.1 % of Nyquist

@@ -31,6 +31,7 @@ class ControllerDesign:
     u_max: float
     kind: str = "robust"          # "robust" | "pid"
     report: dict = field(default_factory=dict)
+    delay: float = 0.0            # [s] the nominal plant's transport delay (shaping, report)
 
     @property
     def feedback_tf(self):
@@ -49,7 +50,8 @@ class ControllerDesign:
                 "ff": self.ff.tolist(), "ref": self.ref.tolist(),
                 "ctrl_num": self.ctrl_num.tolist(), "ctrl_den": self.ctrl_den.tolist(),
                 "u_min": self.u_min, "u_max": self.u_max,
-                "report": json.loads(json.dumps(self.report, default=float))}
+                "report": json.loads(json.dumps(self.report, default=float)),
+                **({"delay": self.delay} if self.delay else {})}
 
 
 class ControlLaw:

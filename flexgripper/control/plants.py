@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["scaled_plant", "discretize", "UncertaintySet"]
+__all__ = ["scaled_plant", "discretize", "UncertaintySet", "delay_grid"]
 
 
 def _tf_coeffs(tf):
@@ -47,14 +47,55 @@ def scaled_plant(tf, freq: float = 1.0, gain: float = 1.0, damping: float = 1.0)
     return control.tf(n, d)
 
 
-def discretize(tf, Ts: float):
-    """(b, a) of the ZOH discretisation, as polynomials in z^-1 with a[0] = 1."""
+def discretize(tf, Ts: float, delay: float = 0.0):
+    """(b, a) of the ZOH discretisation, as polynomials in z^-1 with a[0] = 1; with
+    ``delay`` [s], of the plant whose held input acts that much later (a transport delay
+    between the sample and the device: :func:`_delayed`)."""
     import control
 
+    if delay > 0.0:
+        return _delayed(tf, Ts, delay)
     d = control.c2d(tf, Ts, method="zoh")
     num, den = _tf_coeffs(d)
     b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
     return b, den / den[0]
+
+
+def _delayed(tf, Ts: float, delay: float):
+    """(b, a) of G(s) e^{-s delay} sampled through a ZOH (the modified z-transform; python-
+    control's c2d has no input delay). With delay = (m + f) Ts, 0 <= f < 1, the sample k+1
+    sees u_{k-m} held over the last (1 - f) Ts of the period and u_{k-m-1} over its first
+    f Ts: x_{k+1} = Phi x_k + G0 u_{k-m} + G1 u_{k-m-1}, with G0 = int_0^{(1-f)Ts} e^{As} B
+    ds and G1 = e^{A(1-f)Ts} int_0^{f Ts} e^{As} B ds."""
+    from scipy.linalg import expm
+    from scipy.signal import ss2tf, tf2ss
+
+    num, den = _tf_coeffs(tf)
+    A, B, C, D = tf2ss(num, den)
+    n = A.shape[0]
+    m = int(math.floor(delay / Ts + 1e-9))
+    f = max(0.0, delay / Ts - m)
+    f = 0.0 if f < 1e-9 else f
+
+    def held(t):                      # (e^{At}, int_0^t e^{As} B ds)
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n:] = A * t, B * t
+        E = expm(M)
+        return E[:n, :n], E[:n, n:]
+
+    Phi, _ = held(Ts)
+    E0, G0 = held((1.0 - f) * Ts)
+    _, Gf = held(f * Ts)
+    G1 = E0 @ Gf
+    _, a = ss2tf(Phi, G0, C, np.zeros((1, 1)))        # det(I - Phi z^-1): a in z^-1
+    b0 = ss2tf(Phi, G0, C, np.zeros((1, 1)))[0][0]
+    b1 = ss2tf(Phi, G1, C, np.zeros((1, 1)))[0][0]
+    b = _zadd(b0, np.r_[0.0, b1])
+    if D[0, 0] != 0.0:                # the feedthrough acts on the input the delay holds
+        b = _zadd(b, np.r_[np.zeros(1 if f > 0 else 0), D[0, 0] * a])
+    b = np.trim_zeros(np.r_[np.zeros(m), b], "b")
+    a = np.asarray(a, float)
+    return b / a[0], a / a[0]
 
 
 def _zadd(p, q):
@@ -77,6 +118,9 @@ class UncertaintySet:
     stiffness_range: tuple = (0.7, 1.35)
     damping_range: tuple = (0.5, 2.0)
     points: int = 9
+    #: transport delays [s] between a sample and its command acting, beyond none, that each
+    #: plant of the set is also taken with (:func:`delay_grid`)
+    delays: tuple = ()
 
     def scales(self):
         lo, hi = self.stiffness_range
@@ -86,9 +130,32 @@ class UncertaintySet:
                 out.append((math.sqrt(s), 1.0 / s, d))
         return out
 
+    def plants(self, plant, Ts: float) -> list:
+        """(b, a) of every plant of the set sampled at Ts: each scale with no delay, then
+        with each of ``delays``."""
+        scaled = [scaled_plant(plant, f, g, z) for f, g, z in self.scales()]
+        return [discretize(p, Ts, tau) for tau in (0.0,) + tuple(self.delays)
+                for p in scaled]
+
     def as_dict(self) -> dict:
-        return {"stiffness_range": list(self.stiffness_range),
-                "damping_range": list(self.damping_range), "points": self.points}
+        out = {"stiffness_range": list(self.stiffness_range),
+               "damping_range": list(self.damping_range), "points": self.points}
+        if self.delays:                   # (a set without: the key of the designs before)
+            out["delays"] = [float(t) for t in self.delays]
+        return out
+
+
+def delay_grid(loop_delay: float, Ts: float, per_period: int = 2) -> tuple:
+    """Delays (0, loop_delay] [s] ``per_period`` to a control period, and loop_delay
+    itself: the transport delays a design tolerating up to ``loop_delay`` is tuned over."""
+    if not loop_delay > 0.0:
+        return ()
+    step = Ts / per_period
+    n = int(math.floor(loop_delay / step + 1e-9))
+    grid = [step * k for k in range(1, n + 1)]
+    if not grid or loop_delay - grid[-1] > 1e-9 * Ts:
+        grid.append(float(loop_delay))
+    return tuple(grid)
 
 
 class _Family:

@@ -61,7 +61,7 @@ class ControllerNode:
             self.design = design_controller(
                 plant, Ts, u_min, u_max, params["settling_time"],
                 reference_time=params["reference_time"] or None,
-                feedforward_gain=params["feedforward_gain"])
+                feedforward_gain=params["feedforward_gain"], loop_delay=params["loop_delay"])
         self.law = self.design.new()
         (f_yield, hinge), = yield_forces(model)[actuator:actuator + 1]
         self.f_yield, self.yield_hinge = f_yield, hinge
@@ -78,6 +78,8 @@ class ControllerNode:
         self.refused = 0
         self.saturations = 0
         self.max_abs_error = 0.0
+        self.age = SampleAge()
+        self._was_late = False
         self.estimator, self.estimator_report = _estimator(model, plant, self.design, params)
         self._levels = None               # the DAC of the device's driver, for the estimator
         if self.estimator is not None:
@@ -144,14 +146,16 @@ class ControllerNode:
 
     def on_point_c(self, msg, now_ns: int = 0) -> list:
         """Take the measurement; with ``trigger`` point_c, the command in reply to it."""
-        self.take(to_ns(msg.header.stamp), self.controlled.displacement(msg.pose))
+        self.take(to_ns(msg.header.stamp), self.controlled.displacement(msg.pose), now_ns)
         if self.params["trigger"] == "point_c":
             return self.on_timer(now_ns)
         return []
 
-    def take(self, stamp_ns: int, y: float) -> None:
+    def take(self, stamp_ns: int, y: float, now_ns: int | None = None) -> None:
         """The sample stamped ``stamp_ns`` of the controlled axis, y [m] from rest (what
-        :meth:`on_point_c` reads off the pose)."""
+        :meth:`on_point_c` reads off the pose), taken at ``now_ns`` (its age counted)."""
+        if now_ns is not None:
+            self.age.add(now_ns - stamp_ns)
         self.sample_ns = stamp_ns
         self.y_measured = y
         if self.estimator is not None:
@@ -243,6 +247,23 @@ class ControllerNode:
         spring = g.jaws.gap_per_c * g.jaws.C_cc * max(g.estimate, 0.0)
         return self.on_gripper_goal(gap + spring + LET_GO, 0.0)
 
+    def _late(self, age_mean: float, n: int) -> bool:
+        """Whether the loop's delay, about twice the samples' mean age, is beyond what the
+        feedback is designed for (``loop_delay``; with none, the sampled design's 5 % of a
+        period: 0.1 ms of delay already destabilises the 1 kHz design); logged as it
+        begins."""
+        allowed = max(self.params["loop_delay"], 0.05 * self.design.Ts)
+        late = n > 0 and 2.0 * age_mean > allowed
+        if late and not self._was_late:
+            self.log("warn", f"the samples reach the controller {age_mean * 1e3:.3g} ms "
+                             f"after their stamps on average: a loop delay of about "
+                             f"{2e3 * age_mean:.3g} ms, beyond the loop_delay of "
+                             f"{self.params['loop_delay'] * 1e3:g} ms the feedback is "
+                             f"designed for, and the loop may go unstable: set loop_delay "
+                             f"(the launch file's in real time: 3 ms) or run in lockstep")
+        self._was_late = late
+        return late
+
     def on_reset(self) -> tuple[bool, str]:
         self.law.reset()
         if self.compensator is not None:
@@ -256,8 +277,12 @@ class ControllerNode:
         m = self.msgs
         S = m.DiagnosticStatus
         err = (self.law.y_ref - self.y) if self.y is not None else math.nan
+        age_mean, age_max, n_age = self.age.report()
+        late = self._late(age_mean, n_age)
         if self.y is None:
             level, message = S.WARN, f"no sample on {self.params['feedback']} yet"
+        elif late:
+            level, message = S.WARN, "samples older than the design's loop_delay allows"
         elif self.law.saturated:
             level, message = S.WARN, "force command saturated"
         else:
@@ -276,6 +301,8 @@ class ControllerNode:
                   ("control_rate", self.params["control_rate"]),
                   ("trigger", self.params["trigger"]),
                   ("design", self.design.kind),
+                  ("loop_delay", self.params["loop_delay"]),
+                  ("sample_age_mean", age_mean), ("sample_age_max", age_max),
                   ("gain_margin_db", rep.get("gain_margin_db", math.nan)),
                   ("phase_margin_deg", rep.get("phase_margin_deg", math.nan)),
                   ("closed_loop_bandwidth_hz", rep.get("closed_loop_bandwidth_hz", math.nan)),
@@ -289,6 +316,28 @@ class ControllerNode:
         st = diag.status(m, f"{CONTROLLER_NODE}: {diag.LOOP}", level, message,
                          f"flexgripper/{self.model.spec.name}", values)
         return [("diagnostics", diag.array(m, now_ns, [st]))]
+
+
+class SampleAge:
+    """How old the samples are when the controller takes them (its clock minus their
+    stamps [ns]), over the window since the last :meth:`report`. Half of the loop's
+    transport delay: the command goes back the same way."""
+
+    def __init__(self):
+        self.sum, self.n, self.max = 0, 0, 0
+
+    def add(self, age_ns: int) -> None:
+        age_ns = max(age_ns, 0)       # (a clock behind the stamps: /clock, no age)
+        self.sum += age_ns
+        self.n += 1
+        if age_ns > self.max:
+            self.max = age_ns
+
+    def report(self) -> tuple[float, float, int]:
+        """(mean [s], max [s], count) of the window, which starts again."""
+        out = (self.sum * 1e-9 / self.n if self.n else 0.0, self.max * 1e-9, self.n)
+        self.sum, self.n, self.max = 0, 0, 0
+        return out
 
 
 def _check_command(model, params: dict) -> None:

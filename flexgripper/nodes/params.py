@@ -190,6 +190,11 @@ CONTROLLER_PARAMS = (
     Param("feedforward_gain", 1.0, "scale of the inverse-static-gain feedforward [-]; < 1 "
                                    "trades nominal speed for robustness to a softer device",
           0.0, 1.5, read_only=True),
+    Param("loop_delay", 0.0, "robust design: the longest delay [s] from a sample to its "
+                             "command acting on the device that the feedback stays stable "
+                             "for (a transport's: ROS in real time); 0: none, the sampled "
+                             "loop of lockstep and the in-process run", 0.0, 0.1,
+          read_only=True),
     Param("design", "robust", "robust (shaping, feedforward, robust feedback) or pid (the "
                               "plain baseline)", choices=("robust", "pid"), read_only=True),
     Param("yield_fraction", 0.8, "setpoints needing more than this fraction of the yield "
