@@ -69,7 +69,9 @@ def test_the_delayed_plant_is_continuous_in_the_delay(plant):
     b1, _ = discretize(plant, TS, TS)
     b_late, _ = discretize(plant, TS, TS * (1 - 1e-7))
     n = max(b_small.size, b0.size)
-    pad = lambda x: np.pad(x, (0, n + 1 - x.size))          # noqa: E731
+
+    def pad(x):
+        return np.pad(x, (0, n + 1 - x.size))
     assert np.abs(pad(b_small) - pad(b0)).max() < 1e-6 * abs(b0).max()
     assert np.abs(pad(b_late) - pad(b1)).max() < 1e-5 * abs(b0).max()
     # and its static gain is the plant's whatever the delay
@@ -157,12 +159,13 @@ def _run(mechanism, loop_delay: float):
 @pytest.mark.parametrize("latency", [0.5e-3, 1e-3, 1.7e-3])
 def test_the_node_logic_closes_the_loop_through_a_late_driver(tmp_path, designs, latency):
     """The device's driver acting each command ``latency`` after its sample (as a transport
-    does): the controller for loop_delay 2 ms is within 2.5 % of the 20 um step 40 ms after it, overshoots
-    less than 8 %, well below yield; the sampled design at 0.5 ms swings past yield."""
+    does): the controller for loop_delay 2 ms is within 2.5 % of the 20 um step 40 ms after
+    it, overshoots less than 8 %, well below yield; the sampled design at 0.5 ms swings past
+    yield."""
     mech = _latent_mechanism(tmp_path, latency)
     s, t, y = _run(mech, DELAY)
     after = t >= 0.01
-    assert y[after].max() < 20e-6 * 1.08          # (predicted: 3.9 % at 1 ms off nominal)
+    assert y[after].max() < 20e-6 * 1.08        # (predicted: 3.9 % at 1 ms off nominal)
     end = t > 0.05                 # (the feedback's slowest pole: 0.989 a sample)
     assert np.abs(y[end] - 20e-6).max() < 0.025 * 20e-6
     stress = s.device.sim.peak_stress_ratio
