@@ -110,6 +110,22 @@ def test_a_design_for_a_loop_delay_is_stable_across_it(plant, designs):
     assert d.report["loop_delay"] == DELAY and d.delay == DELAY / 2
 
 
+def test_the_designs_report_the_delay_they_tolerate(plant, designs):
+    """tolerated_delay: every plant of the set stable at each scanned delay up to it, and
+    some unstable at the next (or the scan's end, the settling time)."""
+    sampled, d = designs
+    assert sampled.report["tolerated_delay"] == 0.0
+    scales = UncertaintySet().scales()
+
+    def worst(design, tau):
+        return max(_radius(design, *discretize(scaled_plant(plant, f, g, z), TS, tau))
+                   for f, g, z in scales)
+    assert worst(sampled, 0.05 * TS) >= 1.0
+    tol = d.report["tolerated_delay"]
+    assert DELAY <= tol <= 0.01 + 1e-12
+    assert all(worst(d, tau) < 1.0 for tau in np.linspace(0.0, tol, 9))
+
+
 def test_the_delayed_design_follows_its_nominal_plant_exactly(plant, designs):
     """The shaping is the nominal plant's (half the loop delay): on it the step has no
     overshoot and reaches the setpoint; a delay anywhere in [0, loop_delay] leaves it a
@@ -185,8 +201,10 @@ def test_the_controller_reports_its_samples_age_and_warns_past_its_loop_delay():
 
     model = load_model(config_path("gripper.yaml"))
     plant = load_identified(config_path("identified_tf.yaml")).tf
+    # (the design for 2 ms stays stable with 10 ms of delay: its tolerated_delay)
     for loop_delay, age_ms, warned in ((0.0, 0.0, False), (0.0, 0.2, True),
-                                       (DELAY, 0.8, False), (DELAY, 1.5, True)):
+                                       (DELAY, 0.8, False), (DELAY, 4.0, False),
+                                       (DELAY, 5.5, True)):
         logs = []
         c = ControllerNode(model, plant, controller_parameters(
             overrides={"loop_delay": loop_delay}), msgs, log=lambda lvl, txt: logs.append(txt))

@@ -47,7 +47,7 @@ def closed_loop_report(runs, fines, setpoints, duration, params, cparams) -> dic
                            "stability_margin", "closed_loop_bandwidth_hz",
                            "nominal_spectral_radius", "worst_spectral_radius",
                            "predicted_overshoot_percent", "predicted_settling_time",
-                           "loop_delay")},
+                           "loop_delay", "tolerated_delay", "control_period")},
             "steps": steps,
             "peak_force": max(s.log.peak_force) if s.log.peak_force else math.nan,
             "peak_stress_ratio": float(s.device.sim.peak_stress_ratio),
@@ -112,10 +112,19 @@ def _robust(p) -> str:
     worst = p["worst_spectral_radius"]
     if worst is None or not math.isfinite(worst):
         return "not checked over the uncertainty set"
-    delay = p.get("loop_delay") or 0.0
+    delay, tolerated = p.get("loop_delay") or 0.0, p.get("tolerated_delay")
     within = f" and delays up to {delay * 1e3:g} ms" if delay > 0 else ""
-    return (f"{'stable' if worst < 1 else 'NOT stable'} over the uncertainty set{within} "
-            f"(worst spectral radius {worst:.3f})")
+    out = (f"{'stable' if worst < 1 else 'NOT stable'} over the uncertainty set{within} "
+           f"(worst spectral radius {worst:.3f})")
+    if tolerated is None:
+        return out
+    if tolerated > 0:
+        return out + f", and with up to {tolerated * 1e3:g} ms of delay"
+    from ..control.controller import DELAY_SCAN
+
+    first = DELAY_SCAN[0] * (p.get("control_period") or math.nan)
+    return out + (f"; {first * 1e3:g} ms of delay between a sample and its command makes it "
+                  f"unstable (--loop-delay designs for one)")
 
 
 def print_closed_loop(r) -> None:

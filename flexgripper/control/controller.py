@@ -199,16 +199,18 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
         key["nominal_delay"] = delay
     path = _cache_path(key) if use_cache else None
     nominal = discretize(plant, Ts, delay)
-    theta, worst = _cached_theta(path)
-    if theta is None:
-        theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
-        _store_theta(path, key, theta, worst)
+    theta, worst, tolerated = _cached_theta(path)
+    if theta is None or tolerated is None:
+        if theta is None:
+            theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
+        tolerated = _tolerated_delay(plant, Ts, unc, theta, settling_time)
+        _store_theta(path, key, theta, worst, tolerated)
     d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal,
                        delay)
     d.report.update(_report(d, nominal))
     d.report.update({"worst_spectral_radius": worst,
                      "uncertainty": unc.as_dict(), "reference_time": t_ref,
-                     "loop_delay": float(loop_delay),
+                     "loop_delay": float(loop_delay), "tolerated_delay": tolerated,
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
 
@@ -240,27 +242,51 @@ def _tuned(plant, Ts, unc, nominal, K0, seed, effort):
     return theta, float(dense[0].radii(theta).max())
 
 
+#: the delays [control periods] a design's tolerance is scanned over, then every half period
+DELAY_SCAN = (0.05, 0.1, 0.25, 0.5)
+
+
+def _tolerated_delay(plant, Ts, unc: UncertaintySet, theta, limit: float) -> float:
+    """The longest delay [s] from a sample to its command, on DELAY_SCAN and every half
+    period after up to ``limit``, to which every plant of the set (stiffness, damping) stays
+    stable with the feedback ``theta``, all shorter ones too (0: not even the first)."""
+    scaled = [scaled_plant(plant, f, g, z) for f, g, z in unc.scales()]
+    steps = sorted(set(DELAY_SCAN) | {0.5 * k for k in range(1, int(2 * limit / Ts) + 1)})
+    tolerated = 0.0
+    for k in steps:
+        tau = k * Ts
+        if tau > limit + 1e-12 * Ts or \
+                _Family([discretize(p, Ts, tau) for p in scaled]).radii(theta).max() >= 1.0:
+            break
+        tolerated = tau
+    return tolerated
+
+
 def _cached_theta(path: Path | None):
-    """(feedback coefficients, worst spectral radius) cached at ``path``, or (None, None)
-    (no cache, or unreadable)."""
+    """(feedback coefficients, worst spectral radius, tolerated delay or None) cached at
+    ``path``, or (None, None, None) (no cache, or unreadable)."""
     from ..diskcache import load_text
 
     text = load_text(path)
     if text is None:
-        return None, None
+        return None, None, None
     try:
         d = json.loads(text)
-        return np.array(d["theta"], dtype=float), float(d["worst_spectral_radius"])
-    except (ValueError, KeyError, TypeError):
-        return None, None
+        tolerated = d.get("tolerated_delay")
+        return (np.array(d["theta"], dtype=float), float(d["worst_spectral_radius"]),
+                None if tolerated is None else float(tolerated))
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None, None, None
 
 
-def _store_theta(path: Path | None, key: dict, theta, worst: float) -> None:
+def _store_theta(path: Path | None, key: dict, theta, worst: float,
+                 tolerated: float) -> None:
     """Cache the feedback coefficients at ``path`` (atomically; a failure only loses it)."""
     from ..diskcache import save_text
 
     save_text(path, json.dumps({"key": key, "theta": theta.tolist(),
-                                "worst_spectral_radius": worst}))
+                                "worst_spectral_radius": worst,
+                                "tolerated_delay": tolerated}))
 
 
 def _feedback_den(theta) -> np.ndarray:

@@ -27,7 +27,7 @@ import math
 from array import array
 from collections import deque
 
-from ..control.controller import design_controller, design_pid
+from ..control.controller import DELAY_SCAN, design_controller, design_pid
 from ..errors import InputError
 from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
@@ -249,18 +249,20 @@ class ControllerNode:
 
     def _late(self, age_mean: float, n: int) -> bool:
         """Whether the loop's delay, about twice the samples' mean age, is beyond what the
-        feedback is designed for (``loop_delay``; with none, the sampled design's 5 % of a
-        period: 0.1 ms of delay already destabilises the 1 kHz design); logged as it
-        begins."""
-        allowed = max(self.params["loop_delay"], 0.05 * self.design.Ts)
+        feedback stays stable for (the design's ``tolerated_delay``, at least loop_delay
+        and the first delay it was checked at); logged as it begins."""
+        rep = self.design.report
+        allowed = max(rep.get("tolerated_delay") or 0.0, self.params["loop_delay"],
+                      DELAY_SCAN[0] * self.design.Ts)
         late = n > 0 and 2.0 * age_mean > allowed
         if late and not self._was_late:
             self.log("warn", f"the samples reach the controller {age_mean * 1e3:.3g} ms "
                              f"after their stamps on average: a loop delay of about "
-                             f"{2e3 * age_mean:.3g} ms, beyond the loop_delay of "
-                             f"{self.params['loop_delay'] * 1e3:g} ms the feedback is "
-                             f"designed for, and the loop may go unstable: set loop_delay "
-                             f"(the launch file's in real time: 3 ms) or run in lockstep")
+                             f"{2e3 * age_mean:.3g} ms, beyond the {allowed * 1e3:.3g} ms "
+                             f"the feedback stays stable for (loop_delay "
+                             f"{self.params['loop_delay'] * 1e3:g} ms), and the loop may go "
+                             f"unstable: set loop_delay (the launch file's in real time: 3 "
+                             f"ms) or run in lockstep")
         self._was_late = late
         return late
 
@@ -282,7 +284,7 @@ class ControllerNode:
         if self.y is None:
             level, message = S.WARN, f"no sample on {self.params['feedback']} yet"
         elif late:
-            level, message = S.WARN, "samples older than the design's loop_delay allows"
+            level, message = S.WARN, "samples older than the feedback's delay tolerance"
         elif self.law.saturated:
             level, message = S.WARN, "force command saturated"
         else:
@@ -302,6 +304,7 @@ class ControllerNode:
                   ("trigger", self.params["trigger"]),
                   ("design", self.design.kind),
                   ("loop_delay", self.params["loop_delay"]),
+                  ("tolerated_delay", rep.get("tolerated_delay", math.nan)),
                   ("sample_age_mean", age_mean), ("sample_age_max", age_max),
                   ("gain_margin_db", rep.get("gain_margin_db", math.nan)),
                   ("phase_margin_deg", rep.get("phase_margin_deg", math.nan)),
