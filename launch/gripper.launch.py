@@ -14,6 +14,9 @@ By default the device runs in lockstep: it publishes /clock, every node follows 
 (use_sim_time), and a sample follows the command that answers the last one, so the loop
 is the designed sampled loop whatever the machine. ``step_mode:=elapsed`` keeps to the
 wall clock instead (a real-time device, no /clock); ``fixed`` steps one period per tick.
+In those two the controller's feedback is designed for up to ``loop_delay`` (3 ms) between
+a sample and its command acting: the transport's delay, which the sampled design alone
+does not survive (half a period of it makes the loop unstable).
 """
 
 import os
@@ -34,6 +37,9 @@ def generate_launch_description():
     step_mode = LaunchConfiguration("step_mode")
     # the device keeps its own clock (and publishes /clock) unless it follows the wall clock
     sim_time = PythonExpression(["'", step_mode, "' != 'elapsed'"])
+    given = LaunchConfiguration("loop_delay")
+    loop_delay = PythonExpression(["(0.0 if '", step_mode, "' == 'lockstep' else 0.003) if '",
+                                   given, "' == 'auto' else float('", given, "')"])
     args = [
         DeclareLaunchArgument("namespace", default_value="gripper",
                               description="namespace of all nodes and topics"),
@@ -53,6 +59,13 @@ def generate_launch_description():
                                           "time on /clock, use_sim_time everywhere (any "
                                           "machine); fixed: a period per tick on /clock; "
                                           "elapsed: real time on the wall clock"),
+        DeclareLaunchArgument("loop_delay", default_value="auto",
+                              description="the longest delay [s] from a sample to its "
+                                          "command acting that the controller's feedback is "
+                                          "designed to stay stable for; auto: 0 in lockstep "
+                                          "(the sampled loop is exact), 3 ms in real time "
+                                          "(elapsed, fixed: three Python processes over DDS "
+                                          "answer a sample in 0.6-2.6 ms on two cores)"),
         DeclareLaunchArgument("controller_params",
                               default_value=os.path.join(config, "controller.yaml"),
                               description="parameters of the controller node"),
@@ -78,6 +91,7 @@ def generate_launch_description():
                       name="gripper_controller", namespace=namespace, output="screen",
                       parameters=[LaunchConfiguration("controller_params"),
                                   {"mechanism": mechanism,
+                                   "loop_delay": loop_delay,
                                    "command_topic": LaunchConfiguration("command_topic"),
                                    "tf_file": LaunchConfiguration("tf_file"),
                                    "use_sim_time": sim_time}],

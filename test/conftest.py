@@ -1,6 +1,7 @@
 """Shared test setup: a private FEM cache for the session, so that results never come from
 (or go to) the user's cache and each FEM shape is solved once per test run."""
 
+import contextlib
 import os
 
 import pytest
@@ -64,6 +65,65 @@ def ros(request):
     for n in nodes:
         n.destroy_node()
     rclpy.try_shutdown(context=context)
+
+
+@contextlib.contextmanager
+def launched(*args, env=None):
+    """``ros2 launch flexgripper gripper.launch.py ARGS`` in a session of its own, stopped
+    as Ctrl-C stops it (SIGINT to the group; SIGKILL if it hangs) when the block ends;
+    yields the process (its output, after: ``.output``)."""
+    import signal
+    import subprocess
+
+    proc = subprocess.Popen(["ros2", "launch", "flexgripper", "gripper.launch.py", *args],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.output = proc.communicate(timeout=20)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.output = proc.communicate()[0]
+
+
+def setpoint_steps(env, hold: float):
+    """A client of the launched nodes: setpoints 20, 40, 20 um, each ``hold`` [s] of the
+    point_c stamps after the one before (a loaded machine may see point_c late: the schedule
+    follows what it saw, not a fixed table), then 1.5 s more for a diagnostics report; the
+    finished process."""
+    import subprocess
+    import sys
+
+    script = (
+        "import time, rclpy\n"
+        "from geometry_msgs.msg import PoseStamped\n"
+        "from rclpy.qos import qos_profile_sensor_data\n"
+        "from std_msgs.msg import Float64\n"
+        "rclpy.init(); n = rclpy.create_node('steps', namespace='gripper')\n"
+        "last = [0]\n"
+        "n.create_subscription(PoseStamped, 'point_c', lambda m: last.__setitem__(0, "
+        "m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)\n"
+        "pub = n.create_publisher(Float64, 'setpoint', 10)\n"
+        "end = time.monotonic() + 120\n"
+        # the controller and the recorder must have discovered the publisher, or the
+        # first setpoints are lost (volatile QoS) before anyone listens
+        "while pub.get_subscription_count() < 2 and time.monotonic() < end:\n"
+        "    rclpy.spin_once(n, timeout_sec=0.01)\n"
+        "t = 0.01\n"
+        "for r in (2e-5, 4e-5, 2e-5, None):\n"
+        "    while last[0] < t and time.monotonic() < end:\n"
+        "        rclpy.spin_once(n, timeout_sec=0.01)\n"
+        f"    t = last[0] + {hold!r}\n"
+        "    if r is not None: pub.publish(Float64(data=r))\n"
+        "t_end = time.monotonic() + 1.5\n"
+        "while time.monotonic() < t_end:\n"
+        "    rclpy.spin_once(n, timeout_sec=0.01)\n"
+        "print('sim time', last[0])\n")
+    return subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=180)
 
 
 def wait_for(predicate, timeout=10.0, poll=0.002):

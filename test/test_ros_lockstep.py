@@ -22,7 +22,8 @@ rclpy = pytest.importorskip(
 
 from rclpy.parameter import Parameter  # noqa: E402
 
-from conftest import lockstep_against_in_process, modal_reference, wait_for  # noqa: E402
+from conftest import (launched, lockstep_against_in_process, modal_reference,  # noqa: E402
+                      setpoint_steps, wait_for)
 
 from flexgripper import msgs as fmsgs  # noqa: E402
 
@@ -261,48 +262,10 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
         pytest.skip("flexgripper is not installed in the ROS workspace (colcon build)")
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN + 1))
     bag = tmp_path / "bag"
-    launch = subprocess.Popen(["ros2", "launch", "flexgripper", "gripper.launch.py",
-                               "controller:=true", f"bag:={bag}"], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              start_new_session=True)
-    try:
-        script = (
-            "import time, rclpy\n"
-            "from geometry_msgs.msg import PoseStamped\n"
-            "from rclpy.qos import qos_profile_sensor_data\n"
-            "from std_msgs.msg import Float64\n"
-            "rclpy.init(); n = rclpy.create_node('steps', namespace='gripper')\n"
-            "last = [0]\n"
-            "n.create_subscription(PoseStamped, 'point_c', lambda m: last.__setitem__(0, "
-            "m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), qos_profile_sensor_data)\n"
-            "pub = n.create_publisher(Float64, 'setpoint', 10)\n"
-            "end = time.monotonic() + 120\n"
-            # the controller and the recorder must have discovered the publisher, or the
-            # first setpoints are lost (volatile QoS) before anyone listens
-            "while pub.get_subscription_count() < 2 and time.monotonic() < end:\n"
-            "    rclpy.spin_once(n, timeout_sec=0.01)\n"
-            # each step 50 ms of simulated time after the one before (a loaded machine may
-            # see point_c late: the schedule follows what it saw, not a fixed table)
-            "t = 0.01\n"
-            "for r in (2e-5, 4e-5, 2e-5, None):\n"
-            "    while last[0] < t and time.monotonic() < end:\n"
-            "        rclpy.spin_once(n, timeout_sec=0.01)\n"
-            "    t = last[0] + 0.05\n"
-            "    if r is not None: pub.publish(Float64(data=r))\n"
-            "t_end = time.monotonic() + 1.5\n"        # a diagnostics report after the steps
-            "while time.monotonic() < t_end:\n"
-            "    rclpy.spin_once(n, timeout_sec=0.01)\n"
-            "print('sim time', last[0])\n")
-        steps = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                               text=True, timeout=180)
+    with launched("controller:=true", f"bag:={bag}", env=env) as launch:
+        steps = setpoint_steps(env, hold=0.05)
         assert steps.returncode == 0, steps.stderr
-    finally:
-        os.killpg(launch.pid, signal.SIGINT)
-        try:
-            out = launch.communicate(timeout=20)[0]
-        except subprocess.TimeoutExpired:
-            os.killpg(launch.pid, signal.SIGKILL)
-            out = launch.communicate()[0]
+    out = launch.output
     res = subprocess.run([sys.executable, "-m", "flexgripper", "analyze", str(bag), "--json",
                           "--resimulate"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr + out

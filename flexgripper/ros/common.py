@@ -54,9 +54,12 @@ def topic_class(topic: str):
     return ros_type(topic_type(topic))
 
 
-def qos_for(topic: str) -> QoSProfile:
-    """The QoS of a topic of the interface (flexgripper.nodes.topics says which and why)."""
+def qos_for(topic: str, depth: int | None = None) -> QoSProfile:
+    """The QoS of a topic of the interface (flexgripper.nodes.topics says which and why);
+    ``depth``: a subscriber's own history instead of the table's."""
     q = topic_qos(topic)
+    if depth is not None:
+        q["depth"] = depth
     reliability = (ReliabilityPolicy.RELIABLE if q["reliability"] == "reliable"
                    else ReliabilityPolicy.BEST_EFFORT)
     durability = (DurabilityPolicy.TRANSIENT_LOCAL if q["durability"] == "transient_local"

@@ -87,7 +87,10 @@ class ControllerRosNode(Node):
                                               qos_for("diagnostics"))
         self.create_subscription(Float64, "setpoint", self._on_setpoint, qos_for("setpoint"))
         fb = params["feedback"]           # point_c_measured (the sensor) or point_c
-        self.create_subscription(PoseStamped, fb, self._on_point_c, qos_for(fb))
+        # the newest sample only: a controller that falls behind answers the sample just
+        # published, not a queue of older ones (with the table's 5, a stall left every later
+        # command 5 samples late: 5 ms at the 90th percentile in real time, 1.6 ms with 1)
+        self.create_subscription(PoseStamped, fb, self._on_point_c, qos_for(fb, depth=1))
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.action = None
         if self.logic.grasp is not None:
