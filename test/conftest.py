@@ -71,10 +71,16 @@ def ros(request):
 def launched(*args, env=None):
     """``ros2 launch flexgripper gripper.launch.py ARGS`` in a session of its own, stopped
     as Ctrl-C stops it (SIGINT to the group; SIGKILL if it hangs) when the block ends;
-    yields the process (its output, after: ``.output``)."""
+    yields the process (its output, after: ``.output``). Skips the test when the package
+    is not built in the sourced ROS workspace (colcon build)."""
     import signal
     import subprocess
 
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        get_package_share_directory("flexgripper")
+    except Exception:
+        pytest.skip("flexgripper is not installed in the ROS workspace (colcon build)")
     proc = subprocess.Popen(["ros2", "launch", "flexgripper", "gripper.launch.py", *args],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)

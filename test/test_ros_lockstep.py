@@ -255,11 +255,6 @@ def test_the_readme_launch_closes_the_loop_at_1khz(tmp_path):
     three setpoints, then ``flexgripper analyze`` on the bag: the step targets."""
     import json
 
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        get_package_share_directory("flexgripper")
-    except Exception:
-        pytest.skip("flexgripper is not installed in the ROS workspace (colcon build)")
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN + 1))
     bag = tmp_path / "bag"
     with launched("controller:=true", f"bag:={bag}", env=env) as launch:

@@ -42,11 +42,6 @@ def test_the_launch_in_real_time_keeps_the_loop_stable(tmp_path):
     from flexgripper.nodes import diag
     from flexgripper.recording import BagReader
 
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        get_package_share_directory("flexgripper")
-    except Exception:
-        pytest.skip("flexgripper is not installed in the ROS workspace (colcon build)")
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN + 1))
     bag = tmp_path / "bag"
     with launched("controller:=true", "step_mode:=elapsed", f"bag:={bag}", env=env) as launch:
