@@ -234,3 +234,23 @@ def test_in_process_samples_have_no_age():
     s.setpoint_at(0.01, 2e-5)
     s.run(0.02)
     assert len(ages) == 21 and set(ages) == {0}
+
+
+def test_the_controller_warns_of_a_driver_slower_than_its_feedback_tolerates(tmp_path, designs):
+    from flexgripper import msgs
+    from flexgripper.mechanism import load_model
+    from flexgripper.nodes.controller import ControllerNode
+    from flexgripper.standalone import controller_parameters
+
+    plant = load_identified(config_path("identified_tf.yaml")).tf
+    model = load_model(_latent_mechanism(tmp_path, 1e-3))
+    for loop_delay, warned in ((0.0, True), (DELAY, False)):
+        logs = []
+        ControllerNode(model, plant, controller_parameters(overrides={"loop_delay": loop_delay}),
+                       msgs, log=lambda lvl, txt: logs.append((lvl, txt)))
+        late = [t for lvl, t in logs if lvl == "warn" and "driver acts about 1 ms" in t]
+        assert bool(late) == warned, logs
+    logs = []
+    ControllerNode(load_model(config_path("gripper.yaml")), plant, controller_parameters(),
+                   msgs, log=lambda lvl, txt: logs.append(txt))
+    assert not [t for t in logs if "driver" in t]

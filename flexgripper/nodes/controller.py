@@ -63,6 +63,7 @@ class ControllerNode:
                 reference_time=params["reference_time"] or None,
                 feedforward_gain=params["feedforward_gain"], loop_delay=params["loop_delay"])
         self.law = self.design.new()
+        self._check_driver_delay(model)
         (f_yield, hinge), = yield_forces(model)[actuator:actuator + 1]
         self.f_yield, self.yield_hinge = f_yield, hinge
         self.u_limits = (u_min, u_max)
@@ -99,6 +100,19 @@ class ControllerNode:
         why = self.refusal(self.setpoint)         # the first setpoint, checked as the others
         if why is not None:
             raise InputError([f"initial_setpoint: {why}"])
+
+    def _check_driver_delay(self, model) -> None:
+        """Warn when the mechanism's driver delays a command (its latency, and its lag's time
+        constant as a delay) by more than the feedback stays stable with."""
+        drv, tolerated = model.spec.driver, self.design.report.get("tolerated_delay")
+        if drv is None or tolerated is None:
+            return
+        delay = drv.latency + (drv.tau or 0.0)
+        if delay > max(tolerated, DELAY_SCAN[0] * self.design.Ts):
+            self.log("warn", f"the mechanism's driver acts about {delay * 1e3:.3g} ms after a "
+                             f"command (latency and lag), beyond the {tolerated * 1e3:g} ms "
+                             f"the feedback stays stable with: the loop may go unstable; "
+                             f"set loop_delay (or identify the device through its driver)")
 
     @property
     def f_allowed(self) -> tuple[float, float]:
