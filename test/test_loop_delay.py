@@ -254,3 +254,57 @@ def test_the_controller_warns_of_a_driver_slower_than_its_feedback_tolerates(tmp
     ControllerNode(load_model(config_path("gripper.yaml")), plant, controller_parameters(),
                    msgs, log=lambda lvl, txt: logs.append(txt))
     assert not [t for t in logs if "driver" in t]
+
+
+def test_a_delayed_plant_keeps_its_delay_as_a_transfer_function(plant):
+    """z_tf (the estimator's check and the margins read the plants through it): its
+    frequency response is the polynomials' in z^-1, delay and all."""
+    from flexgripper.control.plants import _zpoly_at, z_tf
+
+    for tau in (0.0, 0.5e-3, 3e-3):
+        b, a = discretize(plant, TS, tau)
+        G = z_tf(b, a, TS)
+        w = 2 * np.pi * np.array([50.0, 300.0, 480.0])
+        zi = np.exp(-1j * w * TS)
+        np.testing.assert_allclose(G(1 / zi), _zpoly_at(b, zi) / _zpoly_at(a, zi),
+                                   rtol=1e-9)
+        assert len(G.poles()) == max(b.size, a.size) - 1
+
+
+def test_a_pid_controller_warns_at_any_delay_whatever_loop_delay_says():
+    """loop_delay is the robust design's: a PID's diagnostics say 0 and its warning does
+    not trust it."""
+    from flexgripper import msgs
+    from flexgripper.mechanism import load_model
+    from flexgripper.nodes import diag
+    from flexgripper.nodes.controller import ControllerNode
+    from flexgripper.standalone import controller_parameters
+
+    model = load_model(config_path("gripper.yaml"))
+    plant = load_identified(config_path("identified_tf.yaml")).tf
+    logs = []
+    c = ControllerNode(model, plant, controller_parameters(
+        overrides={"loop_delay": 0.003, "design": "pid"}), msgs,
+        log=lambda lvl, txt: logs.append(txt))
+    for k in range(5):
+        c.take(k * 1_000_000, 0.0, k * 1_000_000 + 1_400_000)
+    (_, arr), = c.diagnostics(5_000_000)
+    (_, values, level), = diag.read(arr)
+    assert float(values["loop_delay"]) == 0.0 and level == 1
+    assert any("beyond the 0.05 ms" in t for t in logs), logs
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--loop-delay", "nan"], "--loop-delay: must be a delay in [0, 0.1] s"),
+    (["--loop-delay", "-0.001"], "--loop-delay: must be a delay in [0, 0.1] s"),
+    (["--loop-delay", "0.05"], "--loop-delay: must be a delay [s] from 0 to 10 control "
+                               "periods and the settling time (0.01 s here)"),
+    (["--loop-delay", "0.002", "--rate", "10000"], "(0.001 s here)")])
+def test_a_bad_loop_delay_option_is_refused_by_name_at_once(capsys, monkeypatch, argv, says):
+    """Before the mechanism is loaded (whose FEMs a first run solves for minutes)."""
+    from flexgripper import cli
+
+    monkeypatch.setattr("flexgripper.standalone.load_model",
+                        lambda *a: pytest.fail("the mechanism was loaded"))
+    code = cli.main(["run", "--no-record", *argv])
+    assert code == 2 and says in capsys.readouterr().err

@@ -144,6 +144,11 @@ def _check_numbers(args) -> None:
     lo, hi = next((p.low, p.high) for p in CONTROLLER_PARAMS if p.name == "control_rate")
     if args.rate is not None and not (math.isfinite(args.rate) and lo <= args.rate <= hi):
         problems.append(f"--rate: must be a rate in [{lo:g}, {hi:g}] Hz, got {args.rate:g}")
+    lo, hi = next((p.low, p.high) for p in CONTROLLER_PARAMS if p.name == "loop_delay")
+    if args.loop_delay is not None and not (math.isfinite(args.loop_delay)
+                                            and lo <= args.loop_delay <= hi):
+        problems.append(f"--loop-delay: must be a delay in [{lo:g}, {hi:g}] s, got "
+                        f"{args.loop_delay:g}")
     if not args.max_samples > 0:                       # (inf: no limit; nan is refused)
         problems.append(f"--max-samples: must be a count > 0, got {args.max_samples:g}")
     if args.force_step is not None and not all(math.isfinite(f) for f in args.force_step):
@@ -206,6 +211,12 @@ def _controller_params(args, params) -> dict:
     cparams = controller_parameters(args.controller_params, cov)
     check_controller_mechanism(cparams, args.mechanism or params["mechanism"],
                                str(args.controller_params or "controller parameters"))
+    if cparams["design"] == "robust":       # (before the mechanism's FEMs are solved)
+        from ..control.controller import check_loop_delay
+
+        check_loop_delay(cparams["loop_delay"], 1.0 / cparams["control_rate"],
+                         cparams["settling_time"], "--loop-delay" if args.loop_delay
+                         is not None else "loop_delay")
     return cparams
 
 

@@ -52,10 +52,10 @@ import numpy as np
 from ..errors import InputError, Problems
 from .law import ControlLaw, ControllerDesign
 from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, delay_grid,
-                     discretize, scaled_plant)
+                     discretize, scaled_plant, z_tf)
 
-__all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "design_controller",
-           "design_pid", "discretize", "predicted_step", "scaled_plant"]
+__all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "check_loop_delay",
+           "design_controller", "design_pid", "discretize", "predicted_step", "scaled_plant"]
 
 
 def _check(plant, Ts, u_min, u_max, settling_time):
@@ -183,10 +183,7 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     [0, loop_delay] leaves the reference at most half of it off.
     """
     K0 = _check(plant, Ts, u_min, u_max, settling_time)
-    if not (isinstance(loop_delay, (int, float)) and math.isfinite(loop_delay)
-            and 0.0 <= loop_delay <= settling_time):
-        raise InputError([f"loop_delay: must be a delay [s] from 0 to the settling time "
-                          f"({settling_time:g} s), got {loop_delay!r}"])
+    check_loop_delay(loop_delay, Ts, settling_time)
     unc = uncertainty or UncertaintySet()
     if loop_delay > 0.0:
         unc = dataclasses.replace(unc, delays=delay_grid(loop_delay, Ts, 1))
@@ -203,7 +200,8 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     if theta is None or tolerated is None:
         if theta is None:
             theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
-        tolerated = _tolerated_delay(plant, Ts, unc, theta, settling_time)
+        tolerated = _tolerated_delay(plant, Ts, unc, theta,
+                                     min(settling_time, TOLERANCE_PERIODS * Ts))
         _store_theta(path, key, theta, worst, tolerated)
     d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal,
                        delay)
@@ -213,6 +211,18 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
                      "loop_delay": float(loop_delay), "tolerated_delay": tolerated,
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
+
+
+def check_loop_delay(loop_delay, Ts: float, settling_time: float,
+                     name: str = "loop_delay") -> None:
+    """Refuse, as ``name``, a loop_delay [s] outside [0, MAX_DELAY_PERIODS control periods]
+    or beyond the settling time."""
+    most = min(settling_time, MAX_DELAY_PERIODS * Ts)
+    if not (isinstance(loop_delay, (int, float)) and math.isfinite(loop_delay)
+            and 0.0 <= loop_delay <= most * (1 + 1e-12)):
+        raise InputError([f"{name}: must be a delay [s] from 0 to {MAX_DELAY_PERIODS} "
+                          f"control periods and the settling time ({most:g} s here), got "
+                          f"{loop_delay!r}"])
 
 
 def _reference_time(Ts: float, settling_time: float, reference_time) -> float:
@@ -243,7 +253,10 @@ def _tuned(plant, Ts, unc, nominal, K0, seed, effort):
 
 
 #: the delays [control periods] a design's tolerance is scanned over, then every half period
+#: up to TOLERANCE_PERIODS (or the settling time); a loop_delay is at most MAX_DELAY_PERIODS
+#: (each period of delay is one more pole of every plant the feedback is tuned on)
 DELAY_SCAN = (0.05, 0.1, 0.25, 0.5)
+TOLERANCE_PERIODS, MAX_DELAY_PERIODS = 20, 10
 
 
 def _tolerated_delay(plant, Ts, unc: UncertaintySet, theta, limit: float) -> float:
@@ -399,9 +412,8 @@ def _report(d: ControllerDesign, nominal) -> dict:
     import control
 
     b, a = nominal
-    if d.delay:                          # (polynomials in z^-1 of one length: in z alike)
-        m = max(b.size, a.size)
-        Gd = control.tf(np.pad(b, (0, m - b.size)), np.pad(a, (0, m - a.size)), d.Ts)
+    if d.delay:
+        Gd = z_tf(b, a, d.Ts)
     else:
         Gd = control.c2d(d.plant, d.Ts, method="zoh")
     L = d.feedback_tf * Gd

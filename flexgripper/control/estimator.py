@@ -170,6 +170,8 @@ def loop_radius(est: KalmanEstimator, feedback_tf, plants) -> np.ndarray:
     eigenvalues of the loop 1 + C (E_y G + E_u), in state space."""
     import control
 
+    from .plants import z_tf
+
     n = est.A.shape[0]
     M = np.eye(n) - np.outer(est.K, est.C)
     F = M @ est.A
@@ -181,7 +183,7 @@ def loop_radius(est: KalmanEstimator, feedback_tf, plants) -> np.ndarray:
     Cz = control.ss(feedback_tf)
     out = []
     for b, a in plants:
-        G = control.ss(control.tf(np.asarray(b, float), np.asarray(a, float), est.Ts))
+        G = control.ss(z_tf(b, a, est.Ts))
         loop = control.feedback(Cz * (E[0, 0] * G + E[0, 1]), 1)
         out.append(np.abs(np.linalg.eigvals(loop.A)).max())
     return np.array(out)

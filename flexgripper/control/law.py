@@ -36,11 +36,9 @@ class ControllerDesign:
     @property
     def feedback_tf(self):
         """C(z) as a discrete control.TransferFunction (dt = Ts)."""
-        import control
+        from .plants import z_tf
 
-        n, d = self.ctrl_num, self.ctrl_den
-        m = max(n.size, d.size)
-        return control.tf(np.pad(n, (0, m - n.size)), np.pad(d, (0, m - d.size)), self.Ts)
+        return z_tf(self.ctrl_num, self.ctrl_den, self.Ts)
 
     def new(self) -> "ControlLaw":
         return ControlLaw(self)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["scaled_plant", "discretize", "UncertaintySet", "delay_grid"]
+__all__ = ["scaled_plant", "discretize", "UncertaintySet", "delay_grid", "z_tf"]
 
 
 def _tf_coeffs(tf):
@@ -96,6 +96,17 @@ def _delayed(tf, Ts: float, delay: float):
     b = np.trim_zeros(np.r_[np.zeros(m), b], "b")
     a = np.asarray(a, float)
     return b / a[0], a / a[0]
+
+
+def z_tf(b, a, Ts: float):
+    """The discrete control.TransferFunction of polynomials in z^-1 (b, a): padded to one
+    length, they are its polynomials in z (python-control reads coefficients as powers of
+    z and drops leading zeros, which would drop a delay)."""
+    import control
+
+    b, a = np.asarray(b, float), np.asarray(a, float)
+    m = max(b.size, a.size)
+    return control.tf(np.pad(b, (0, m - b.size)), np.pad(a, (0, m - a.size)), Ts)
 
 
 def _zadd(p, q):

@@ -263,20 +263,19 @@ class ControllerNode:
 
     def _late(self, age_mean: float, n: int) -> bool:
         """Whether the loop's delay, about twice the samples' mean age, is beyond what the
-        feedback stays stable for (the design's ``tolerated_delay``, at least loop_delay
-        and the first delay it was checked at); logged as it begins."""
+        feedback stays stable for (the design's ``tolerated_delay``; a PID's is not known:
+        the first delay a design is checked at); logged as it begins."""
         rep = self.design.report
-        allowed = max(rep.get("tolerated_delay") or 0.0, self.params["loop_delay"],
-                      DELAY_SCAN[0] * self.design.Ts)
+        allowed = max(rep.get("tolerated_delay") or 0.0, DELAY_SCAN[0] * self.design.Ts)
         late = n > 0 and 2.0 * age_mean > allowed
         if late and not self._was_late:
             self.log("warn", f"the samples reach the controller {age_mean * 1e3:.3g} ms "
                              f"after their stamps on average: a loop delay of about "
                              f"{2e3 * age_mean:.3g} ms, beyond the {allowed * 1e3:.3g} ms "
-                             f"the feedback stays stable for (loop_delay "
-                             f"{self.params['loop_delay'] * 1e3:g} ms), and the loop may go "
+                             f"the feedback stays stable for (designed for a loop_delay of "
+                             f"{rep.get('loop_delay', 0.0) * 1e3:g} ms), and the loop may go "
                              f"unstable: set loop_delay (the launch file's in real time: 3 "
-                             f"ms) or run in lockstep")
+                             f"ms; the robust design only) or run in lockstep")
         self._was_late = late
         return late
 
@@ -317,7 +316,7 @@ class ControllerNode:
                   ("control_rate", self.params["control_rate"]),
                   ("trigger", self.params["trigger"]),
                   ("design", self.design.kind),
-                  ("loop_delay", self.params["loop_delay"]),
+                  ("loop_delay", rep.get("loop_delay", 0.0)),        # (the design's)
                   ("tolerated_delay", rep.get("tolerated_delay", math.nan)),
                   ("sample_age_mean", age_mean), ("sample_age_max", age_max),
                   ("gain_margin_db", rep.get("gain_margin_db", math.nan)),
