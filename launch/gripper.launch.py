@@ -38,8 +38,10 @@ def generate_launch_description():
     # the device keeps its own clock (and publishes /clock) unless it follows the wall clock
     sim_time = PythonExpression(["'", step_mode, "' != 'elapsed'"])
     given = LaunchConfiguration("loop_delay")
-    loop_delay = PythonExpression(["(0.0 if '", step_mode, "' == 'lockstep' else 0.003) if '",
-                                   given, "' == 'auto' else float('", given, "')"])
+    # (as '%.9f': YAML reads 5e-05 as a string, not a float)
+    loop_delay = PythonExpression(["'%.9f' % ((0.0 if '", step_mode, "' == 'lockstep' else "
+                                   "0.003) if '", given, "' == 'auto' else float('", given,
+                                   "'))"])
     args = [
         DeclareLaunchArgument("namespace", default_value="gripper",
                               description="namespace of all nodes and topics"),

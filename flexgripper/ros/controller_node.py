@@ -107,7 +107,10 @@ class ControllerRosNode(Node):
             f"{tf_path}: gain margin {rep['gain_margin_db']:.1f} dB, phase margin "
             f"{rep['phase_margin_deg']:.1f} deg, bandwidth "
             f"{rep['closed_loop_bandwidth_hz']:.1f} Hz, predicted settling "
-            f"{rep['predicted_settling_time'] * 1e3:.1f} ms")
+            f"{rep['predicted_settling_time'] * 1e3:.1f} ms" + (
+                f"; designed for a loop delay of {rep['loop_delay'] * 1e3:g} ms, stable with "
+                f"up to {rep['tolerated_delay'] * 1e3:g} ms" if "tolerated_delay" in rep
+                else ""))
 
     def _start_action(self):
         try:
