@@ -10,8 +10,8 @@ from scipy.signal import lfilter
 
 from flexgripper.control.controller import design_controller, predicted_step
 from flexgripper.control.identified import load_identified
-from flexgripper.control.plants import (UncertaintySet, _zadd, delay_grid, discretize,
-                                        scaled_plant)
+from flexgripper.control.delays import delay_grid
+from flexgripper.control.plants import UncertaintySet, _zadd, discretize, scaled_plant
 from flexgripper.errors import InputError
 from flexgripper.paths import config_path
 

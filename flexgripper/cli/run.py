@@ -212,7 +212,7 @@ def _controller_params(args, params) -> dict:
     check_controller_mechanism(cparams, args.mechanism or params["mechanism"],
                                str(args.controller_params or "controller parameters"))
     if cparams["design"] == "robust":       # (before the mechanism's FEMs are solved)
-        from ..control.controller import check_loop_delay
+        from ..control.delays import check_loop_delay
 
         check_loop_delay(cparams["loop_delay"], 1.0 / cparams["control_rate"],
                          cparams["settling_time"], "--loop-delay" if args.loop_delay

@@ -120,7 +120,7 @@ def _robust(p) -> str:
         return out
     if tolerated > 0:
         return out + f", and with up to {tolerated * 1e3:g} ms of delay"
-    from ..control.controller import DELAY_SCAN
+    from ..control.delays import DELAY_SCAN
 
     first = DELAY_SCAN[0] * (p.get("control_period") or math.nan)
     return out + (f"; {first * 1e3:g} ms of delay between a sample and its command makes it "

@@ -51,11 +51,12 @@ import numpy as np
 
 from ..errors import InputError, Problems
 from .law import ControlLaw, ControllerDesign
-from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, delay_grid,
-                     discretize, scaled_plant, z_tf)
+from .delays import TOLERANCE_PERIODS, check_loop_delay, delay_grid, tolerated_delay
+from .plants import (UncertaintySet, _Family, _tf_coeffs, _zadd, _zpoly_at, discretize,
+                     scaled_plant, z_tf)
 
-__all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "check_loop_delay",
-           "design_controller", "design_pid", "discretize", "predicted_step", "scaled_plant"]
+__all__ = ["ControllerDesign", "ControlLaw", "UncertaintySet", "design_controller",
+           "design_pid", "discretize", "predicted_step", "scaled_plant"]
 
 
 def _check(plant, Ts, u_min, u_max, settling_time):
@@ -178,7 +179,7 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     iterations (1: the default, a few seconds; results are cached). ``loop_delay`` [s]: the
     feedback stays stable with the command acting up to that much after its sample (a
     transport's delay, e.g. ROS in real time): every plant of the uncertainty set is also
-    taken with the delays of :func:`~.plants.delay_grid`, and the nominal plant (the
+    taken with the delays of :func:`~.delays.delay_grid`, and the nominal plant (the
     shaping, the margins) is the one delayed by half of it, so that a delay anywhere in
     [0, loop_delay] leaves the reference at most half of it off.
     """
@@ -200,8 +201,8 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
     if theta is None or tolerated is None:
         if theta is None:
             theta, worst = _tuned(plant, Ts, unc, nominal, K0, seed, effort)
-        tolerated = _tolerated_delay(plant, Ts, unc, theta,
-                                     min(settling_time, TOLERANCE_PERIODS * Ts))
+        tolerated = tolerated_delay(plant, Ts, unc, theta,
+                                    min(settling_time, TOLERANCE_PERIODS * Ts))
         _store_theta(path, key, theta, worst, tolerated)
     d = _shaped_design(plant, Ts, K0, theta, t_ref, feedforward_gain, u_min, u_max, nominal,
                        delay)
@@ -211,18 +212,6 @@ def design_controller(plant, Ts: float, u_min: float, u_max: float,
                      "loop_delay": float(loop_delay), "tolerated_delay": tolerated,
                      "settling_target": settling_time, "feedforward_gain": feedforward_gain})
     return d
-
-
-def check_loop_delay(loop_delay, Ts: float, settling_time: float,
-                     name: str = "loop_delay") -> None:
-    """Refuse, as ``name``, a loop_delay [s] outside [0, MAX_DELAY_PERIODS control periods]
-    or beyond the settling time."""
-    most = min(settling_time, MAX_DELAY_PERIODS * Ts)
-    if not (isinstance(loop_delay, (int, float)) and math.isfinite(loop_delay)
-            and 0.0 <= loop_delay <= most * (1 + 1e-12)):
-        raise InputError([f"{name}: must be a delay [s] from 0 to {MAX_DELAY_PERIODS} "
-                          f"control periods and the settling time ({most:g} s here), got "
-                          f"{loop_delay!r}"])
 
 
 def _reference_time(Ts: float, settling_time: float, reference_time) -> float:
@@ -250,29 +239,6 @@ def _tuned(plant, Ts, unc, nominal, K0, seed, effort):
     theta = _tune_feedback(nominal, _Family(plants), K0, seed, effort)
     theta = _robust_between_points(nominal, plants, dense, theta, K0, effort)
     return theta, float(dense[0].radii(theta).max())
-
-
-#: the delays [control periods] a design's tolerance is scanned over, then every half period
-#: up to TOLERANCE_PERIODS (or the settling time); a loop_delay is at most MAX_DELAY_PERIODS
-#: (each period of delay is one more pole of every plant the feedback is tuned on)
-DELAY_SCAN = (0.05, 0.1, 0.25, 0.5)
-TOLERANCE_PERIODS, MAX_DELAY_PERIODS = 20, 10
-
-
-def _tolerated_delay(plant, Ts, unc: UncertaintySet, theta, limit: float) -> float:
-    """The longest delay [s] from a sample to its command, on DELAY_SCAN and every half
-    period after up to ``limit``, to which every plant of the set (stiffness, damping) stays
-    stable with the feedback ``theta``, all shorter ones too (0: not even the first)."""
-    scaled = [scaled_plant(plant, f, g, z) for f, g, z in unc.scales()]
-    steps = sorted(set(DELAY_SCAN) | {0.5 * k for k in range(1, int(2 * limit / Ts) + 1)})
-    tolerated = 0.0
-    for k in steps:
-        tau = k * Ts
-        if tau > limit + 1e-12 * Ts or \
-                _Family([discretize(p, Ts, tau) for p in scaled]).radii(theta).max() >= 1.0:
-            break
-        tolerated = tau
-    return tolerated
 
 
 def _cached_theta(path: Path | None):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["scaled_plant", "discretize", "UncertaintySet", "delay_grid", "z_tf"]
+__all__ = ["scaled_plant", "discretize", "UncertaintySet", "z_tf"]
 
 
 def _tf_coeffs(tf):
@@ -130,7 +130,7 @@ class UncertaintySet:
     damping_range: tuple = (0.5, 2.0)
     points: int = 9
     #: transport delays [s] between a sample and its command acting, beyond none, that each
-    #: plant of the set is also taken with (:func:`delay_grid`)
+    #: plant of the set is also taken with (:func:`.delays.delay_grid`)
     delays: tuple = ()
 
     def scales(self):
@@ -154,19 +154,6 @@ class UncertaintySet:
         if self.delays:                   # (a set without: the key of the designs before)
             out["delays"] = [float(t) for t in self.delays]
         return out
-
-
-def delay_grid(loop_delay: float, Ts: float, per_period: int = 2) -> tuple:
-    """Delays (0, loop_delay] [s] ``per_period`` to a control period, and loop_delay
-    itself: the transport delays a design tolerating up to ``loop_delay`` is tuned over."""
-    if not loop_delay > 0.0:
-        return ()
-    step = Ts / per_period
-    n = int(math.floor(loop_delay / step + 1e-9))
-    grid = [step * k for k in range(1, n + 1)]
-    if not grid or loop_delay - grid[-1] > 1e-9 * Ts:
-        grid.append(float(loop_delay))
-    return tuple(grid)
 
 
 class _Family:

@@ -27,7 +27,8 @@ import math
 from array import array
 from collections import deque
 
-from ..control.controller import DELAY_SCAN, design_controller, design_pid
+from ..control.controller import design_controller, design_pid
+from ..control.delays import DELAY_SCAN
 from ..errors import InputError
 from ..mechanism import yield_forces
 from ..mechanism.assembly import Model
