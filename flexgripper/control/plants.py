@@ -87,9 +87,8 @@ def _delayed(tf, Ts: float, delay: float):
     E0, G0 = held((1.0 - f) * Ts)
     _, Gf = held(f * Ts)
     G1 = E0 @ Gf
-    _, a = ss2tf(Phi, G0, C, np.zeros((1, 1)))        # det(I - Phi z^-1): a in z^-1
-    b0 = ss2tf(Phi, G0, C, np.zeros((1, 1)))[0][0]
-    b1 = ss2tf(Phi, G1, C, np.zeros((1, 1)))[0][0]
+    num0, a = ss2tf(Phi, G0, C, np.zeros((1, 1)))     # a: det(I - Phi z^-1), in z^-1
+    b0, b1 = num0[0], ss2tf(Phi, G1, C, np.zeros((1, 1)))[0][0]
     b = _zadd(b0, np.r_[0.0, b1])
     if D[0, 0] != 0.0:                # the feedthrough acts on the input the delay holds
         b = _zadd(b, np.r_[np.zeros(1 if f > 0 else 0), D[0, 0] * a])
