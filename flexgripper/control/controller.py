@@ -378,11 +378,7 @@ def _report(d: ControllerDesign, nominal) -> dict:
     import control
 
     b, a = nominal
-    if d.delay:
-        Gd = z_tf(b, a, d.Ts)
-    else:
-        Gd = control.c2d(d.plant, d.Ts, method="zoh")
-    L = d.feedback_tf * Gd
+    L = d.feedback_tf * z_tf(b, a, d.Ts)
     # all crossings; the integrator's pole at z = 1 makes python-control report a phase
     # crossing at 0 Hz, which is not a margin: keep the crossings above 0.1 % of Nyquist
     with warnings.catch_warnings():       # (its fallback to the frequency response is fine)
