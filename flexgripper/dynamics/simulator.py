@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..validate import time_step
+from .scalar_step import held_force, scalar_stepper
 from .zoh import oscillator_zoh, zoh_states
 
 if TYPE_CHECKING:
@@ -95,7 +96,7 @@ class Simulator:
 
     __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
                  "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
-                 "_last_dt", "_scalar", "_held", "_scalar_model", "_limit_pairs")
+                 "_last_dt", "_scalar", "_held", "_scalar_model", "_limit_pairs", "_zview")
 
     def __init__(self, engine: Engine):
         self.engine = engine
@@ -106,7 +107,7 @@ class Simulator:
         self._S = engine.stress_matrix
         self._dt = None
         self._last_dt = None
-        self._scalar = self._held = self._scalar_model = None
+        self._scalar = self._held = self._scalar_model = self._zview = None
         self.reset()
 
     def reset(self) -> None:
@@ -213,12 +214,12 @@ class Simulator:
         mode from the closed-form 2 x 2 transitions, exact too, and costs the same for a
         microsecond as for an hour. A model of up to ``SCALAR_MODES`` integrated modes takes
         the cached step in Python floats and evaluates the instants only where the stress
-        bound could pass the peak so far (:meth:`_step_scalar`): the same peak, a quarter
+        bound could pass the peak so far (:mod:`.scalar_step`): the same peak, a quarter
         of the cost.
         """
         if dt == self._dt:
             if self._scalar is not None:
-                peak = self._step_scalar()
+                peak = self._scalar(self)
             else:
                 z = self.z
                 # the stress at every checked instant of the step, its end included, from
@@ -249,16 +250,13 @@ class Simulator:
         self._dt = self._last_dt = dt
         self._scalar = None
         if self._m <= SCALAR_MODES:
-            E, G = oscillator_zoh(self.engine.omega, self.engine.zeta, dt)
-            self._scalar = [tuple(float(x) for x in (E[0, 0, i], E[0, 1, i], E[1, 0, i],
-                                                      E[1, 1, i], G[0, i], G[1, i]))
-                            for i in range(self._m)]
+            eng = self.engine
+            E, G = oscillator_zoh(eng.omega, eng.zeta, dt)
+            self._scalar = scalar_stepper(E, G, 1.0 / eng.omega, eng.stress_weight,
+                                          self._Ssub)
             self._held = None
-            S = self.engine.stress_static
-            self._scalar_model = (self.engine.modal_input.tolist(),
-                                  (self.engine.omega ** 2).tolist(),
-                                  (1.0 / self.engine.omega).tolist(),
-                                  self.engine.stress_weight.tolist(),
+            S = eng.stress_static
+            self._scalar_model = (eng.modal_input.tolist(), (eng.omega ** 2).tolist(),
                                   float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else 0.0)
 
     def take(self, qv, dt: float, peak: float) -> None:
@@ -280,42 +278,11 @@ class Simulator:
             if peak > 1.0:
                 self.yielded = True
 
-    def _step_scalar(self) -> float:
-        """The cached step of a small model in Python floats (numpy's per-call overhead is
-        larger than the work): each mode's 2 x 2 transition, and the stress at the checked
-        instants only when :meth:`Engine.stress_bound` says that they could pass the peak so
-        far, so the peak is the one the instants give."""
-        z, m = self.z, self._m
-        zl = z.tolist()
-        held = self._held
-        if held is None or held[0] != zl[self._m2:]:
-            held = self._held = self._held_force(zl[self._m2:])
-        _, u, qs, winv, weight, bound = held
-        new = zl[:self._m2]
-        for i, (e00, e01, e10, e11, g0, g1) in enumerate(self._scalar):
-            q, v = zl[i], zl[m + i]
-            x, y = q - qs[i], v * winv[i]
-            bound += weight[i] * math.sqrt(x * x + y * y)
-            new[i] = e00 * q + e01 * v + g0 * u[i]
-            new[m + i] = e10 * q + e11 * v + g1 * u[i]
-        peak = float(np.abs(self._Ssub @ z).max()) if bound > self.peak_stress_ratio else 0.0
-        z[:self._m2] = new
-        return peak
-
     def _held_force(self, f: list) -> tuple:
-        """What the scalar step needs of a held force: modal forces, static modal state,
-        1 / w, the modes' stress weights and the static state's peak stress (for one
-        actuator |f| times the largest static stress per newton: no array work)."""
-        eng = self.engine
-        bm, w2, winv, weight, per_newton = self._scalar_model
-        if len(f) == 1:
-            u = [b[0] * f[0] for b in bm]
-            static = abs(f[0]) * per_newton
-        else:
-            fa = np.asarray(f)
-            u = (eng.modal_input @ fa).tolist()
-            static = float(np.abs(eng.stress_static @ fa).max())
-        return f, u, [a / b for a, b in zip(u, w2)], winv, weight, static
+        """What the scalar step (:mod:`.scalar_step`) needs of the held force f [N]."""
+        bm, w2, per_newton = self._scalar_model
+        return held_force(f, self._scalar.gains, bm, w2, self.engine.stress_static,
+                          per_newton)
 
     def _step_new_length(self, dt: float) -> float:
         """One exact step of a length not seen just before, mode by mode, with no matrix
