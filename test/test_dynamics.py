@@ -317,6 +317,44 @@ def test_scalar_step_is_the_matrix_step(model, which):
     np.testing.assert_array_equal(a.command, b.command)
 
 
+@pytest.mark.parametrize("modes", [1, 3, 8])
+def test_the_generated_step_of_any_size_is_the_matrix_step(model, modes):
+    """The unrolled step written for each model size (:mod:`flexgripper.dynamics.
+    scalar_step`) against the matrix step, for 1, 3 and 8 integrated modes under forces
+    that change every step, then held: the same states to round-off, the same peak; and
+    the unrolled held force of one actuator is held_force's, bit for bit."""
+    from flexgripper.dynamics import simulator as engine_module
+    from flexgripper.dynamics.scalar_step import held_force
+
+    eng = Engine.build(model, modes=modes)
+    F = np.random.default_rng(modes).uniform(0.0, 0.5, 600)
+    F[300:] = F[300]
+    runs = []
+    for scalar_modes in (8, 0):
+        saved = engine_module.SCALAR_MODES
+        engine_module.SCALAR_MODES = scalar_modes
+        try:
+            s = eng.new()
+            s.prepare(1e-3)
+        finally:
+            engine_module.SCALAR_MODES = saved
+        assert (s._scalar is not None) == (scalar_modes == 8)
+        Z = []
+        for f in F:
+            s.set_force([float(f)])
+            s.step(1e-3)
+            Z.append(s.z.copy())
+        runs.append((np.array(Z), s))
+    (Za, a), (Zb, b) = runs
+    assert np.abs(Za).max() > 0
+    np.testing.assert_allclose(Za, Zb, rtol=0, atol=1e-12 * np.abs(Zb).max())
+    assert a.peak_stress_ratio == pytest.approx(b.peak_stress_ratio, rel=1e-12)
+    bm, w2, per_newton = a._scalar_model
+    for f in ([0.0], [0.25], [-1e-300], [0.5]):
+        assert a._scalar.held(f) == held_force(f, a._scalar.gains, bm, w2,
+                                               eng.stress_static, per_newton)
+
+
 def test_a_prepared_step_is_the_step_it_caches(model):
     """Simulator.prepare(dt) caches a step of dt before the first one: the same motion and
     peak stress (to round-off) as a simulator that builds its cache on the way, under

@@ -54,18 +54,31 @@ def _source(m: int) -> str:
     for i in range(m):
         lines += [f"        view[{i}] = E00_{i} * q{i} + E01_{i} * v{i} + a{i}",
                   f"        view[{m + i}] = E10_{i} * q{i} + E11_{i} * v{i} + b{i}"]
-    lines += ["        return peak", "    return step"]
+    lines += ["        return peak", "    return step", "",
+              # one actuator's held force: held_force's arithmetic, unrolled
+              "def make_held(B, G, W2, per_newton):",
+              "    (" + ", ".join(f"B_{i}, G0_{i}, G1_{i}, W2_{i}" for i in range(m)) +
+              ",) = [c for i in range(len(B)) for c in (B[i], *G[i], W2[i])]",
+              "    def held(f):",
+              "        f0 = f[0]",
+              "        " + "; ".join(f"u{i} = B_{i} * f0" for i in range(m)),
+              "        return (f, " + ", ".join(
+                  f"G0_{i} * u{i}, G1_{i} * u{i}, u{i} / W2_{i}" for i in range(m)) +
+              ", abs(f0) * per_newton)",
+              "    return held"]
     return "\n".join(lines) + "\n"
 
 
-def scalar_stepper(E, G, winv, weight, Ssub):
+def scalar_stepper(E, G, winv, weight, Ssub, one_actuator=None):
     """The step of a prepared step length: ``step(sim) -> peak`` of the stress at the
     checked instants (0.0 when the bound says that they cannot pass the peak so far).
 
     E (2, 2, m), G (2, m): each mode's transition and force gain (:func:`.zoh.
     oscillator_zoh`); winv, weight (m,): 1 / w and the stress weights; Ssub: the stacked
     stress maps of the instants. The simulator holds ``_zview`` and ``_held`` (the held
-    force's :func:`held_force`)."""
+    force's :func:`held_force`). ``one_actuator``: (modal input per newton (m,), w^2 (m,),
+    the static stress per newton) of a model of one actuator, whose held force the step's
+    ``held(f)`` then gives, unrolled."""
     m = len(winv)
     src = _SOURCE.get(m)
     if src is None:
@@ -78,6 +91,10 @@ def scalar_stepper(E, G, winv, weight, Ssub):
                    float(winv[i]), float(weight[i])]
     step = space["make"](tuple(consts), Ssub, math.sqrt, np.abs)
     step.gains = [(float(G[0, i]), float(G[1, i])) for i in range(m)]
+    step.held = None
+    if one_actuator is not None:
+        b, w2, per_newton = one_actuator
+        step.held = space["make_held"](b, step.gains, w2, per_newton)
     return step
 
 

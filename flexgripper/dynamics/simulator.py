@@ -96,7 +96,8 @@ class Simulator:
 
     __slots__ = ("engine", "z", "time", "command", "saturated", "refused", "peak_stress_ratio",
                  "yielded", "_dt", "_Ad", "_m", "_m2", "_limits", "_S", "_Ssub",
-                 "_last_dt", "_scalar", "_held", "_scalar_model", "_limit_pairs", "_zview")
+                 "_last_dt", "_scalar", "_held", "_scalar_model", "_limit_pairs", "_zview",
+                 "_unsaturated")
 
     def __init__(self, engine: Engine):
         self.engine = engine
@@ -104,6 +105,9 @@ class Simulator:
         self._m2 = 2 * self._m
         self._limits = engine.model.force_limits
         self._limit_pairs = [tuple(x) for x in self._limits.tolist()]
+        # the usual command's saturation, none: one read-only array shared by every status
+        self._unsaturated = np.zeros(len(self._limit_pairs), dtype=bool)
+        self._unsaturated.setflags(write=False)
         self._S = engine.stress_matrix
         self._dt = None
         self._last_dt = None
@@ -196,11 +200,13 @@ class Simulator:
             return None
         f, applied, saturated = listed
         # new arrays each call, never changed in place: the status may share them; the
-        # usual command, within the limits, is all False
-        self.saturated = (np.zeros(len(f), dtype=bool) if applied == f else
+        # usual command, within the limits, is all False (a read-only array)
+        self.saturated = (self._unsaturated if applied == f else
                           np.array(saturated, dtype=bool))
         self.command = np.array(applied)
-        self.z[self._m2:] = applied
+        z, m2 = self.z, self._m2
+        for i, a in enumerate(applied):     # (a slice set from a list costs more)
+            z[m2 + i] = a
         return CommandStatus(f, self.command, self.saturated)
 
     # -- time -------------------------------------------------------------------------
@@ -252,12 +258,14 @@ class Simulator:
         if self._m <= SCALAR_MODES:
             eng = self.engine
             E, G = oscillator_zoh(eng.omega, eng.zeta, dt)
-            self._scalar = scalar_stepper(E, G, 1.0 / eng.omega, eng.stress_weight,
-                                          self._Ssub)
-            self._held = None
             S = eng.stress_static
             self._scalar_model = (eng.modal_input.tolist(), (eng.omega ** 2).tolist(),
                                   float(np.abs(S[:, 0]).max()) if S.shape[1] == 1 else 0.0)
+            bm, w2, per_newton = self._scalar_model
+            self._scalar = scalar_stepper(
+                E, G, 1.0 / eng.omega, eng.stress_weight, self._Ssub,
+                ([b[0] for b in bm], w2, per_newton) if S.shape[1] == 1 else None)
+            self._held = None
 
     def take(self, qv, dt: float, peak: float) -> None:
         """Continue from modal state ``qv`` = [q; v] reached over a step of dt [s] by a
@@ -280,6 +288,8 @@ class Simulator:
 
     def _held_force(self, f: list) -> tuple:
         """What the scalar step (:mod:`.scalar_step`) needs of the held force f [N]."""
+        if self._scalar.held is not None:
+            return self._scalar.held(f)
         bm, w2, per_newton = self._scalar_model
         return held_force(f, self._scalar.gains, bm, w2, self.engine.stress_static,
                           per_newton)
