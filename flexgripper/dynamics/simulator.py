@@ -170,7 +170,8 @@ class Simulator:
         """Hold forces already within the limits (a checked command, or what a driver made
         of it) [N], with the saturation the command had."""
         self.command = np.array(applied, dtype=float)
-        self.saturated = np.array(saturated, dtype=bool)
+        self.saturated = (self._unsaturated if type(saturated) is list and True not in saturated
+                          else np.array(saturated, dtype=bool))
         self.z[self._m2:] = self.command
 
     def _checked_list(self, force):
