@@ -87,8 +87,9 @@ class SampleTick:
             if tuple(head) + tuple(row) != got:
                 return None                     # a message shape this module does not know
             heads[topic] = array("d", head)
+        # a sample's rows alone, and with the command that answers it: one write a tick
         writers = (bag.rows_writer([name(t) for t in topics]),
-                   bag.rows_writer([name(cmd)]) if cmd else None)
+                   bag.rows_writer([name(t) for t in topics + [cmd]]) if cmd else None)
         heads = (heads.get("strain"), heads.get(cmd))
         return self._numbers(topics, writers, heads, cmd)
 
@@ -103,8 +104,9 @@ class SampleTick:
         cmd_full = run.sim_node.resolve(cmd) if cmd else None
         truth = c is not None and c.params["feedback"] == "point_c"
         on_command, apply = run._on_command, dev.command_values
+        w_sample = w_answered = None
         if writers is not None:
-            w_sample, w_cmd = writers
+            w_sample, w_answered = writers
             strain_head, cmd_head = heads
 
         def tick(now: int) -> None:
@@ -114,24 +116,33 @@ class SampleTick:
             js, pc, pm = _sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
             for t in full:                 # (published, then delivered: the bus's order)
                 published[t] = published.get(t, 0) + 1
-            if writers is not None:
-                w_sample((js, pc, pm) if strain is None else
-                         (js, pc, pm, strain_head + array("d", strain)), now, now)
+            rows = None
+            if w_sample is not None:
+                rows = [js, pc, pm] if strain is None else \
+                    [js, pc, pm, strain_head + array("d", strain)]
             t = stamp * 1e-9
             true = axis_value(pc[2], pc[3], pc[7], pc[8], axis) - rest
             read = axis_value(pm[2], pm[3], pm[7], pm[8], axis) - rest
             log.sample(t, true)
             log.measured(t, read)
-            if c is None:
-                return
-            c.take(stamp, true if truth else read, now)
-            data = c.command(now)
+            data = None
+            if c is not None:
+                try:
+                    c.take(stamp, true if truth else read, now)
+                    data = c.command(now)
+                except BaseException:      # the sample is recorded all the same
+                    if rows is not None:
+                        w_sample(rows, now, now)
+                    raise
             if data is None:
+                if rows is not None:
+                    w_sample(rows, now, now)
                 return
             values = array("d", data)
             published[cmd_full] = published.get(cmd_full, 0) + 1
-            if writers is not None:
-                w_cmd((cmd_head + values,), now, now)
+            if rows is not None:           # (the sample's rows and the command's, in order)
+                rows.append(cmd_head + values)
+                w_answered(rows, now, now)
             on_command(values, now)
             apply(list(values), cmd, now)
         return tick
