@@ -355,6 +355,32 @@ def test_the_generated_step_of_any_size_is_the_matrix_step(model, modes):
                                                eng.stress_static, per_newton)
 
 
+def test_a_copy_mid_run_goes_on_as_the_original(model):
+    """copy.deepcopy of a simulator in the middle of a run (its generated step and the view
+    of its state cached): the copy and the original, given the same forces, stay equal bit
+    for bit, and stepping the copy leaves the original where it was."""
+    import copy
+
+    s = Engine.build(model).new()
+    F = np.random.default_rng(7).uniform(0.0, 0.5, 200)
+    for f in F[:100]:
+        s.set_force([float(f)])
+        s.step(1e-3)
+    assert s._scalar is not None and s._zview is not None
+    c = copy.deepcopy(s)
+    before = s.z.copy()
+    c.set_force([0.3])
+    c.step(1e-3)
+    assert np.array_equal(s.z, before) and not np.array_equal(c.z, before)
+    c = copy.deepcopy(s)
+    for f in F[100:]:
+        for sim in (s, c):
+            sim.set_force([float(f)])
+            sim.step(1e-3)
+        assert np.array_equal(s.z, c.z)
+    assert (s.peak_stress_ratio, s.time) == (c.peak_stress_ratio, c.time) and s.peak_stress_ratio > 0
+
+
 def test_a_prepared_step_is_the_step_it_caches(model):
     """Simulator.prepare(dt) caches a step of dt before the first one: the same motion and
     peak stress (to round-off) as a simulator that builds its cache on the way, under

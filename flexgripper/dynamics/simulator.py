@@ -125,6 +125,16 @@ class Simulator:
         self.peak_stress_ratio = 0.0
         self.yielded = False
 
+    def __getstate__(self) -> dict:
+        """A copy (copy.deepcopy) holds every slot but the step's view of z, which the copy
+        makes of its own z at its first step (a memoryview cannot be copied)."""
+        return {k: getattr(self, k) for k in self.__slots__ if k != "_zview"}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            setattr(self, k, v)
+        self._zview = None
+
     # -- input ------------------------------------------------------------------------
     def set_force(self, force) -> CommandStatus:
         """Hold ``force`` [N] (one per actuator) from now on.
