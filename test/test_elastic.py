@@ -176,3 +176,22 @@ def test_a_hinge_off_the_edge_is_refused_with_names():
     assert "link_r" in text and "shuttle" in text and "body_model" in text
     d["body_model"] = "rigid"
     parse_mechanism(d)                                     # rigid plates take it
+
+
+def test_the_bodies_are_the_same_whatever_was_solved_before(monkeypatch):
+    """A body's fixed-interface modes (ARPACK, shift-invert) start from a fixed vector: the
+    gripper assembled twice with the cache off, an unrelated eigsh between them (whose draw
+    advances ARPACK's own generator), is the same to the bit. Two processes that solve it
+    at once (the ROS nodes on an empty cache) then hold one model, and a recording
+    re-simulates exactly: they differed by 2e-8 in the first mode before."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import eigsh
+
+    from flexgripper.mechanism import load_model
+
+    monkeypatch.setenv("FLEXGRIPPER_CACHE", "off")
+    a = load_model(config_path("gripper.yaml"))
+    eigsh(sp.diags(np.arange(1.0, 200.0)).tocsc(), k=3, sigma=0.0)
+    b = load_model(config_path("gripper.yaml"))
+    for name in ("K", "M", "frequencies"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

@@ -19,11 +19,21 @@ import numpy as np
 
 __all__ = ["PlaneFem", "plane_fem", "segment_nodes", "RigidFaces", "rigid_faces",
            "face_constraints",
-           "nodal_stress", "von_mises", "point_map"]
+           "nodal_stress", "von_mises", "point_map", "eigsh_start"]
 
 #: Reference coordinates of the six P2 nodes in scikit-fem's order (vertices, then edges
 #: 0-1, 1-2, 0-2).
 _P2_NODES = np.array([[0.0, 1.0, 0.0, 0.5, 0.5, 0.0], [0.0, 0.0, 1.0, 0.0, 0.5, 0.5]])
+
+
+def eigsh_start(n: int) -> np.ndarray:
+    """ARPACK's starting vector for an eigsh of n dofs, the same in every process.
+
+    Without one, ARPACK draws it from a generator whose state carries over from call to
+    call, so two processes solving the same plate got modes that differ at the solver's
+    tolerance (1e-8 of a lockstep run's response): a fixed seed, not a structured vector,
+    which a symmetric mechanism's antisymmetric modes would be orthogonal to."""
+    return np.random.default_rng(20260509).uniform(-1.0, 1.0, n)
 
 
 @dataclass(frozen=True)

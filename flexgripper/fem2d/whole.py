@@ -173,7 +173,8 @@ def eigen(Kt, Mt, lu, count: int):
 
     count = min(count, Kt.shape[0] - 2)
     inv = LinearOperator(Kt.shape, matvec=lu.solve, dtype=float)
-    lam, V = eigsh(Kt, k=count, M=Mt, sigma=0.0, which="LM", OPinv=inv)
+    lam, V = eigsh(Kt, k=count, M=Mt, sigma=0.0, which="LM", OPinv=inv,
+                   v0=plane.eigsh_start(Kt.shape[0]))
     order = np.argsort(lam)
     lam, V = np.clip(lam[order], 0.0, None), V[:, order]
     return lam, V / np.sqrt(np.einsum("ij,ij->j", V, Mt @ V))

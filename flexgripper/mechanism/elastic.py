@@ -37,7 +37,7 @@ __all__ = ["ElasticBody", "elastic_body", "body_fem", "MESH_DIVISIONS"]
 #: elements across the body's size: h = sqrt(area) / MESH_DIVISIONS away from faces (the
 #: default mesh; tests and ``validate`` measure its error by refining)
 MESH_DIVISIONS = 24
-_VERSION = "body-4"
+_VERSION = "body-5"
 #: what a cache entry holds besides its points
 _ENTRY = {"K", "M", "mode_frequencies", "field", "face_ends", "stress", "nodes", "p", "t"}
 
@@ -94,7 +94,8 @@ def _constraint_and_modes(fem, rf, cut_hz: float):
     Phi, lam = np.zeros((nf, 0)), np.zeros(0)
     k = min(12, nf - 2)
     while k > 0:
-        w, V = eigsh(Kii, k=k, M=Mt[:nf, :nf].tocsc(), sigma=0.0, which="LM")
+        w, V = eigsh(Kii, k=k, M=Mt[:nf, :nf].tocsc(), sigma=0.0, which="LM",
+                     v0=plane.eigsh_start(nf))
         order = np.argsort(w)
         w, V = w[order], V[:, order]
         if w[-1] > lam_cut or k >= min(200, nf - 2):
