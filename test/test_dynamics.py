@@ -378,7 +378,8 @@ def test_a_copy_mid_run_goes_on_as_the_original(model):
             sim.set_force([float(f)])
             sim.step(1e-3)
         assert np.array_equal(s.z, c.z)
-    assert (s.peak_stress_ratio, s.time) == (c.peak_stress_ratio, c.time) and s.peak_stress_ratio > 0
+    assert (s.peak_stress_ratio, s.time) == (c.peak_stress_ratio, c.time)
+    assert s.peak_stress_ratio > 0
 
 
 def test_a_prepared_step_is_the_step_it_caches(model):
