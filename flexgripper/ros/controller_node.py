@@ -38,6 +38,7 @@ from ..nodes.params import CONTROLLER_PARAMS
 from ..nodes.topics import CONTROLLER_NODE, NAMESPACE
 from ..paths import config_path, resolve_mechanism
 from .common import declare, logic_log, main_for, on_set_guard, qos_for, ros_msgs, topic_class
+from .intake import Intake
 
 __all__ = ["ControllerRosNode", "main"]
 
@@ -89,8 +90,12 @@ class ControllerRosNode(Node):
         fb = params["feedback"]           # point_c_measured (the sensor) or point_c
         # the newest sample only: a controller that falls behind answers the sample just
         # published, not a queue of older ones (with the table's 5, a stall left every later
-        # command 5 samples late: 5 ms at the 90th percentile in real time, 1.6 ms with 1)
-        self.create_subscription(PoseStamped, fb, self._on_point_c, qos_for(fb, depth=1))
+        # command 5 samples late: 5 ms at the 90th percentile in real time, 1.6 ms with 1);
+        # taken on a thread of its own (flexgripper.ros.intake: a wake of the executor per
+        # sample took half of a core), which wakes the executor for a running goal's task
+        self._wake = self.create_guard_condition(lambda: None)
+        self.intake = Intake(self, "feedback", after=self._wake_goals)
+        self.intake.subscribe(PoseStamped, fb, self._on_point_c, qos_for(fb, depth=1))
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.action = None
         if self.logic.grasp is not None:
@@ -101,6 +106,7 @@ class ControllerRosNode(Node):
             self.create_timer(1.0 / params["control_rate"], self._tick)
         self.diag_timer = self.create_timer(1.0 / params["diagnostics_rate"], self._diag)
         on_set_guard(self, CONTROLLER_PARAMS, self._on_params)
+        self.intake.start()
         rep = self.logic.design.report
         self.get_logger().info(
             f"{self.logic.design.kind} controller at {params['control_rate']:g} Hz from "
@@ -218,14 +224,17 @@ class ControllerRosNode(Node):
 
     def destroy_node(self):
         self._closing = True
+        self.intake.stop()
         if self.action is not None:
             self.action.destroy()
         return super().destroy_node()
 
     def _on_params(self, valid, changed):
         """Run-time changes: the law reads its parameters when it uses them; the
-        diagnostics timer is rebuilt at its new rate."""
-        self.logic.params.update(valid)
+        diagnostics timer is rebuilt at its new rate (under the lock: the feedback is
+        taken on the intake's thread)."""
+        with self._lock:
+            self.logic.params.update(valid)
         if "diagnostics_rate" in changed:
             self.destroy_timer(self.diag_timer)
             self.diag_timer = self.create_timer(1.0 / valid["diagnostics_rate"], self._diag)
@@ -243,6 +252,12 @@ class ControllerRosNode(Node):
                 self._ended()
         for _, cmd in out:
             self.pub_cmd.publish(cmd)
+
+    def _wake_goals(self):
+        """After the samples the intake took: a running goal's task resumes (it waits for
+        the executor's next wake)."""
+        if self._runs:
+            self._wake.trigger()
 
     def _tick(self):
         with self._lock:

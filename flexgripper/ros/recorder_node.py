@@ -22,6 +22,7 @@ from ..nodes.recorder import default_bag_name, run_metadata
 from ..nodes.topics import NAMESPACE, RECORDER_NODE, TOPICS
 from ..paths import resolve_mechanism
 from .common import declare, main_for, qos_for, topic_class
+from .intake import Intake
 
 __all__ = ["RecorderRosNode", "main"]
 
@@ -56,11 +57,15 @@ class RecorderRosNode(Node):
                                                 node=self.get_fully_qualified_name()),
                                    compression=params["compression"],
                                    chunk_size=params["chunk_size"])
+        # every message on a thread of its own (flexgripper.ros.intake: at 1 kHz the
+        # executor's wake per message took most of a core)
+        self.intake = Intake(self, "recorder")
         for full, key in names:
             qos = qos_for(key)
             qos.depth = max(qos.depth, RECEIVE_DEPTH)
-            self.create_subscription(topic_class(key), full,
-                                     self._writer(full), qos, raw=True)
+            self.intake.subscribe(topic_class(key), full, self._writer(full), qos, raw=True,
+                                  with_info=True)
+        self.intake.start()
         self.get_logger().info(f"recording {', '.join(f for f, _ in names)} to {bag}")
 
     def _writer(self, topic):
@@ -76,9 +81,14 @@ class RecorderRosNode(Node):
     def close(self):
         if self.closed:
             return
+        self.intake.stop()                 # (no message is written while the bag closes)
         self.closed = True
         self.logic.close()
         self.get_logger().info(f"closed the bag {self.logic.path}")
+
+    def destroy_node(self):
+        self.intake.stop()                 # (its thread waits on the subscriptions)
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

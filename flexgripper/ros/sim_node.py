@@ -38,6 +38,7 @@ from ..nodes.params import SIM_PARAMS
 from ..nodes.topics import NAMESPACE, SIM_NODE, contact_topic
 from ..paths import resolve_mechanism
 from .common import declare, logic_log, main_for, on_set_guard, qos_for, ros_msgs, topic_class
+from .intake import Intake
 from .ticker import Ticker
 
 __all__ = ["SimNode", "main"]
@@ -75,11 +76,15 @@ class SimNode(Node):
                 ("object_pose",)
         self.pubs = {name: self.create_publisher(topic_class(name), name, qos_for(name))
                      for name in published}
+        # the commands, at the loop's rate, on a thread of their own (flexgripper.ros.intake:
+        # a wake of the executor per command took half of a core); in lockstep the executor
+        # keeps them, the answers pacing the loop
+        self.intake = Intake(self, "commands", served=not self.lockstep)
         for topic, handler in (("force_command", self.logic.on_force_command),
                                ("joint_command", self.logic.on_joint_command),
                                ("voltage_command", self.logic.on_voltage_command)):
-            self.create_subscription(topic_class(topic), topic, self._command(handler),
-                                     qos_for(topic))
+            self.intake.subscribe(topic_class(topic), topic, self._command(handler),
+                                  qos_for(topic))
         self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         if grip is not None:
             for name, handler in (("place_object", grip.on_place),
@@ -96,6 +101,7 @@ class SimNode(Node):
         # collector's passes, which otherwise walk it all and stall a tick for milliseconds
         gc.collect()
         gc.freeze()
+        self.intake.start()
         self.get_logger().info(
             f"{self.model.spec.name} from {path}: {self.model.ndof} dofs, "
             f"{self.logic.engine.size} modes integrated, first mode "
@@ -191,6 +197,7 @@ class SimNode(Node):
             self._start_timers(valid)
 
     def destroy_node(self):
+        self.intake.stop()
         if self.ticker is not None:
             self.ticker.stop()
         return super().destroy_node()
