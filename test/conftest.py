@@ -159,7 +159,7 @@ def lockstep_against_in_process(ros, ctrl_params: dict, sim_params: dict,
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.parameter import Parameter
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from rclpy.qos import qos_profile_sensor_data
     from std_msgs.msg import Float64
 
     from flexgripper.ros.controller_node import ControllerRosNode
@@ -169,18 +169,9 @@ def lockstep_against_in_process(ros, ctrl_params: dict, sim_params: dict,
     context, add = ros
     probe = add(rclpy.create_node("probe", namespace="gripper", context=context))
     got = []
-    # every sample, in a queue for the whole run: the probe's executor is slower than the
-    # loop, which takes its messages on threads of its own (flexgripper.ros.intake), and a
-    # lost sample must be the device's, not the probe's; the setpoints follow the newest
-    # sample (a queue of one), not that backlog
-    keep = QoSProfile(depth=100000, reliability=qos_profile_sensor_data.reliability)
     probe.create_subscription(PoseStamped, "point_c", lambda m: got.append(
         (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.pose.position.x)),
-        keep)
-    newest = [0]
-    probe.create_subscription(PoseStamped, "point_c", lambda m: newest.__setitem__(
-        0, m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
-        QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability))
+        qos_profile_sensor_data)
     pub = probe.create_publisher(Float64, "setpoint", 10)
     ctrl = add(ControllerRosNode(context=context, parameter_overrides=[
         Parameter("use_sim_time", value=True)] + [
@@ -189,7 +180,7 @@ def lockstep_against_in_process(ros, ctrl_params: dict, sim_params: dict,
         Parameter("step_mode", value="lockstep")] + [
         Parameter(k, value=v) for k, v in sim_params.items()]))
     for t, r in STEPS:
-        assert wait_for(lambda: newest[0] >= t * 1e9, 60.0)
+        assert wait_for(lambda: got and got[-1][0] >= t * 1e9, 60.0)
         pub.publish(Float64(data=r))
     assert wait_for(lambda: got and got[-1][0] >= 0.16e9, 60.0)
     ros_y = dict(got)
