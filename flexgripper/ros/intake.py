@@ -1,11 +1,13 @@
 """A node's high-rate subscriptions served by a thread of their own, not by the executor.
 
-Why: each wake of rclpy's executor costs about half a millisecond of Python on these
-machines: it rebuilds its wait set from every timer, service and subscription of the node
-(its parameter and type-description services alone are seven) and runs the callback as a
-task. A 1 kHz subscription so served kept a node at 47 % of a core (measured on Jazzy,
-Cyclone DDS: 466 us a message); the same subscription on a wait set of its own costs 87 us
-a message (9 %), 59 us taken as CDR bytes. rclpy's ``wait_for_message`` waits the same way.
+Why: each wake of rclpy's executor is a fair amount of Python: it rebuilds its wait set
+from every timer, service and subscription of the node (its parameter and type-description
+services alone are seven) and runs the callback as a task. A 1 kHz PoseStamped
+subscription so served costs 153 us of CPU a message; on a wait set of its own, 47 us
+(``benchmarks/ros_intake.py``, Jazzy, Cyclone DDS; 466 us against 87 us timed by hand
+on a busier day).
+At 1 kHz that was most of a core over three nodes. rclpy's ``wait_for_message`` waits the
+same way; no rclpy executor serves one subscription alone.
 
 The subscriptions are the node's own (the graph, their QoS and ``ros2 topic info`` are as
 before): they are created in a callback group the executor never runs (:class:`_Elsewhere`),
