@@ -1,5 +1,6 @@
 """A grasp over real ROS 2: the controller's gripper_cmd action (control_msgs/GripperCommand)
-and the sim node's object services and contact topics, in lockstep.
+and the sim node's object services and contact topics, in lockstep; the action in real
+time.
 
 Needs ROS 2 Jazzy (rclpy, control_msgs and the message packages); skipped where rclpy or
 control_msgs is not installed.
@@ -188,3 +189,71 @@ def test_gripper_action_cancel_holds_the_jaws(ros):
     assert wait_for(lambda: ctrl.logic.sample_ns > stamp + 50_000_000, 20.0)   # 50 ms later
     assert grasp.gap(ctrl.logic.y) == pytest.approx(held, abs=2e-6)
     assert grasp.gap(ctrl.logic.y) > 0.2e-3
+
+
+def test_gripper_action_in_real_time(ros):
+    """The action in real time (``step_mode: elapsed``, the wall clock; the controller's
+    feedback on its intake thread, which wakes the executor for the goal's task): an open
+    goal reaches its gap within a fraction of a second, with feedback on the way, and a
+    cancelled close holds the jaws."""
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    from flexgripper.ros.controller_node import ControllerRosNode
+
+    context, add = ros
+    ctrl = ControllerRosNode(context=context, parameter_overrides=[
+        Parameter("loop_delay", value=0.003)])
+    assert ctrl.intake.served
+    # the controller on an executor of its own, as in its process: nothing else wakes it
+    # but its 1 Hz diagnostics, its services and the intake's wake for a running goal
+    own, stop = SingleThreadedExecutor(context=context), threading.Event()
+    own.add_node(ctrl)
+
+    def spin():
+        while not stop.is_set():
+            own.spin_once(timeout_sec=0.05)
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        _real_time_goals(context, add, ctrl)
+    finally:
+        stop.set()
+        spinner.join(timeout=10)
+        own.shutdown()
+        ctrl.destroy_node()
+
+
+def _real_time_goals(context, add, ctrl):
+    from action_msgs.msg import GoalStatus
+
+    from flexgripper.ros.sim_node import SimNode
+
+    add(SimNode(context=context, parameter_overrides=[Parameter("step_mode", value="elapsed"),
+                                                      Parameter("marker_rate", value=0.0)]))
+    g = Gripper(context, add)
+    assert g.action.wait_for_server(timeout_sec=10.0)
+    assert wait_for(lambda: ctrl.logic.y is not None, 20.0)
+    status, res, wall = g.run(OPEN_GAP, 0.0, timeout=20.0)
+    assert status == GoalStatus.STATUS_SUCCEEDED, (status, res)
+    assert res.reached_goal and not res.stalled
+    assert res.position == pytest.approx(OPEN_GAP, abs=2e-6)
+    assert g.feedback and wall < 1.0, wall
+    grasp = ctrl.logic.grasp
+    n_fb = len(g.feedback)
+    handle, result = g.send(0.1e-3, GRIP_FORCE)
+    start = grasp.gap(ctrl.logic.y)
+    assert wait_for(lambda: grasp.gap(ctrl.logic.y) < start - 5e-6, 20.0)
+    time.sleep(0.2)
+    # the goal's task runs after each batch of samples the intake takes, not only at the
+    # executor's other wakes: 22 feedback messages in these 0.2 s were measured, 5 without
+    # the intake's wake
+    assert len(g.feedback) - n_fb > 10, len(g.feedback) - n_fb
+    cancel = handle.cancel_goal_async()
+    assert wait_for(cancel.done, 10.0) and len(cancel.result().goals_canceling) == 1
+    assert wait_for(result.done, 10.0)
+    r = result.result()
+    assert r.status == GoalStatus.STATUS_CANCELED, r.status
+    time.sleep(0.1)                          # 100 ms later, the jaws where they were
+    assert grasp.gap(ctrl.logic.y) == pytest.approx(r.result.position, abs=3e-6)
