@@ -16,9 +16,10 @@ def publish_costs(device, median_us, n: int) -> list:
     rclpy.init()
     node = rclpy.create_node("sim_tick_benchmark", namespace="benchmark")
     try:
-        pubs = {t: node.create_publisher(topic_class(t), t, qos_for(t))
-                for t in ("joint_states", "point_c", "markers")}
         dev = device(ros_msgs(), reuse_messages=True)
+        # every topic a tick publishes (the sensors' too), and the markers
+        pubs = {t: node.create_publisher(topic_class(t), t, qos_for(t))
+                for t in [t for t, _ in dev.on_timer(0)] + ["markers"]}
         js, pc = dev.state_messages(0)
         data = dev.markers(0)[0][1]
         k = [0]
@@ -28,9 +29,14 @@ def publish_costs(device, median_us, n: int) -> list:
             for topic, msg in dev.on_timer(k[0] * 1_000_000):
                 pubs[topic].publish(msg)
 
+        measured = dev.measured.messages(0.0, dev.values, 0, 0)
         return [("tick with rclpy messages, published", median_us(tick, n)),
                 ("  joint_states + point_c (rclpy)",
                  median_us(lambda: dev.state_messages(0), n)),
+                ("  the sensors' messages (rclpy)",
+                 median_us(lambda: dev.measured.messages(0.0, dev.values, 0, 0), n)),
+                ("  publish the sensors' messages", median_us(
+                    lambda: [pubs[t].publish(m) for t, m in measured], n)),
                 ("  publish joint_states", median_us(lambda: pubs["joint_states"].publish(js), n)),
                 ("  publish point_c", median_us(lambda: pubs["point_c"].publish(pc), n)),
                 ("markers rendered + published raw",
