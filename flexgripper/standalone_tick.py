@@ -23,7 +23,7 @@ from __future__ import annotations
 from array import array
 
 from .nodes.pose import axis_value
-from .nodes.samples import point_pose
+from .nodes.samples import sample_rows
 
 __all__ = ["SampleTick"]
 
@@ -73,7 +73,7 @@ class SampleTick:
         d, strain, stamp = 3.25e-6, [1e-5 * (i + 1.25) for i in range(k)] or None, (12, 345)
         items = list(zip(("joint_states", "point_c"), dev.state_messages_of(values, *stamp)))
         items += meas.messages_of(d, strain, *stamp)
-        rows = list(_sample_rows(dev, values, stamp, d)) + \
+        rows = list(sample_rows(dev, values, stamp, d)) + \
             ([strain] if strain is not None else [])
         data = [0.25 * (i + 1) for i in range(dev.n_act)]
         if cmd:
@@ -113,7 +113,7 @@ class SampleTick:
             stamp = dev.tick(now)
             y = dev.sample_values(stamp)
             d, strain = meas.read(sim.time, y)
-            js, pc, pm = _sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
+            js, pc, pm = sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
             for t in full:                 # (published, then delivered: the bus's order)
                 published[t] = published.get(t, 0) + 1
             rows = None
@@ -146,17 +146,3 @@ class SampleTick:
             on_command(values, now)
             apply(list(values), cmd, now)
         return tick
-
-
-def _sample_rows(dev, values, stamp, d) -> tuple:
-    """The layout values of joint_states, point_c and point_c_measured of a sample:
-    ``values`` in sample_map's order, ``stamp`` (sec, nanosec), d the displacement sensor's
-    reading."""
-    sec, nanosec = stamp
-    n = len(dev.names)
-    js = array("d", stamp)
-    js.extend(values[:3 * n])
-    x, y, qz, qw = point_pose(dev.rest_xy, values, n)
-    mx, my, mqz, mqw = dev.measured.pose(d)
-    return (js, array("d", (sec, nanosec, x, y, 0.0, 0.0, 0.0, qz, qw)),
-            array("d", (sec, nanosec, mx, my, 0.0, 0.0, 0.0, mqz, mqw)))

@@ -672,8 +672,9 @@ def _random_messages(rng, n):
 
 def test_layout_encodes_what_the_library_encodes():
     """A batch laid out from a learnt layout is, message for message, the bytes of the
-    rosbags serialiser; a message of another shape does not fit; a type with a field a
-    layout cannot fill (DiagnosticStatus' byte level) has none."""
+    rosbags serialiser, and so is each message packed alone (its values as numbers or as
+    an array('d'), the integers' too); a message of another shape does not fit; a type with
+    a field a layout cannot fill (DiagnosticStatus' byte level) has none."""
     from flexgripper.recording.layout import Layout
 
     rng = np.random.default_rng(7)
@@ -683,9 +684,12 @@ def test_layout_encodes_what_the_library_encodes():
         layout = Layout.learn(msgs_[0])
         assert layout is not None and all(layout.fits(x) for x in msgs_)
         rows = layout.encode([layout.values(x) for x in msgs_])
+        pack = layout.packer()
         for x, row in zip(msgs_, rows):
-            assert row.tobytes() == bytes(JAZZY.serialize_cdr(_library_copy(x),
-                                                              type(x).ROS_TYPE))
+            want = bytes(JAZZY.serialize_cdr(_library_copy(x), type(x).ROS_TYPE))
+            assert row.tobytes() == want
+            assert pack(layout.values(x)) == want            # one at a time, by struct
+            assert pack(array("d", layout.values(x))) == want   # (the stamps as floats)
     js = batch[0]
     other = m.JointState(name=js.name[:-1], position=list(js.position)[:-1])
     assert not Layout.learn(js).fits(other)

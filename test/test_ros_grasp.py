@@ -230,8 +230,9 @@ def _real_time_goals(context, add, ctrl):
 
     from flexgripper.ros.sim_node import SimNode
 
-    add(SimNode(context=context, parameter_overrides=[Parameter("step_mode", value="elapsed"),
-                                                      Parameter("marker_rate", value=0.0)]))
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter("step_mode", value="elapsed"), Parameter("marker_rate", value=0.0)]))
+    assert sim._sample_bytes is not None          # (its samples as CDR bytes)
     g = Gripper(context, add)
     assert g.action.wait_for_server(timeout_sec=10.0)
     assert wait_for(lambda: ctrl.logic.y is not None, 20.0)
@@ -240,6 +241,14 @@ def _real_time_goals(context, add, ctrl):
     assert res.reached_goal and not res.stalled
     assert res.position == pytest.approx(OPEN_GAP, abs=2e-6)
     assert g.feedback and wall < 1.0, wall
+    # an object between the open jaws: its topics too (the sample as messages, the object's
+    # with them), and once it is gone they stop
+    assert g.trigger("place_object").success
+    assert wait_for(lambda: len(g.pose) > 20, 5.0)
+    assert g.trigger("remove_object").success
+    n_pose = len(g.pose)
+    time.sleep(0.1)
+    assert len(g.pose) <= n_pose + 2
     grasp = ctrl.logic.grasp
     n_fb = len(g.feedback)
     handle, result = g.send(0.1e-3, GRIP_FORCE)

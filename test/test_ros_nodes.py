@@ -7,6 +7,7 @@ On a Jazzy machine: ``source /opt/ros/jazzy/setup.bash && python3 -m pytest test
 import math
 import time
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip(
@@ -166,3 +167,47 @@ def test_controller_node_positions_point_c_and_refuses_impossible_setpoints(ros)
     assert wait_for(lambda: ctrl.logic.refused == 2)
     assert ctrl.set_parameters([Parameter("diagnostics_rate", value=5.0)])[0].successful
     assert ctrl.diag_timer.timer_period_ns == 200_000_000
+
+
+@pytest.mark.parametrize("mechanism, sim", [("gripper", {}), ("gripper", {"sensors": "ideal"}),
+                                            ("gripper_piezo", {})])
+def test_the_sample_as_bytes_is_rclpys_serialisation_of_the_messages(mechanism, sim):
+    """flexgripper.ros.sample_bytes against the message path: two devices given the same
+    commands at the same jittered instants, one publishing its sample as packed CDR bytes,
+    the other as rclpy messages that rclpy serialises: the same bytes on every topic at
+    every tick (sensors modelled or ideal, a force actuator or a piezo stack); a device in
+    lockstep is not served."""
+    from rclpy.serialization import serialize_message
+
+    from flexgripper.nodes.device import DeviceNode
+    from flexgripper.nodes.params import SIM_PARAMS, validate
+    from flexgripper.ros.common import ros_msgs
+    from flexgripper.ros.sample_bytes import SampleBytes
+
+    model = load_model(config_path(f"{mechanism}.yaml"))
+    params = validate(sim, SIM_PARAMS)
+    a, b = (DeviceNode(model, params, ros_msgs(), log=lambda *_: None,
+                       clock_mode="external", reuse_messages=True) for _ in range(2))
+    tick = SampleBytes(a).tick
+    assert tick is not None
+    command = "voltage_command" if model.stacks else "force_command"
+    rng = np.random.default_rng(5)
+    now, topics = 0, set()
+    for k in range(300):
+        now += int(1e6 + rng.integers(-2e5, 2e5))
+        if k % 50 == 10:
+            level = [float(rng.uniform(0.0, 60.0 if model.stacks else 0.05))]
+            for dev in (a, b):
+                dev.command_values(level, command, now - 1000)
+        got = tick(now)
+        want = [(t, serialize_message(m)) for t, m in b.on_timer(now)]
+        assert [t for t, _ in got] == [t for t, _ in want]
+        for (topic, data), (_, ref) in zip(got, want):
+            assert data == ref, (k, topic)
+        topics.update(t for t, _ in got)
+    assert {"joint_states", "point_c", "point_c_measured"} <= topics
+    assert ("strain" in topics) == bool(a.measured.instruments.gauge_names)
+    assert np.array_equal(a.sim.z, b.sim.z)
+    lockstep = DeviceNode(model, validate({"step_mode": "lockstep"}, SIM_PARAMS), ros_msgs(),
+                          log=lambda *_: None, clock_mode="simulated")
+    assert SampleBytes(lockstep).tick is None

@@ -14,7 +14,7 @@ from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 
 __all__ = ["JOINT_AXES", "joint_names", "plain_pose_stamped", "plain_state_messages",
-           "point_pose", "sample_map"]
+           "point_pose", "sample_map", "sample_rows"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
@@ -39,6 +39,20 @@ def point_pose(rest_xy, values, n_joints: int) -> tuple:
     its displacement x, y, theta after the joints' 3 n values), about ``rest_xy``."""
     (x0, y0), (dx, dy, th) = rest_xy, values[3 * n_joints:]
     return x0 + dx, y0 + dy, math.sin(0.5 * th), math.cos(0.5 * th)
+
+
+def sample_rows(dev, values, stamp, d) -> tuple:
+    """The layout values (:class:`flexgripper.recording.layout.Layout`) of joint_states,
+    point_c and point_c_measured of a sample of the device node ``dev``: ``values`` in
+    sample_map's order, ``stamp`` (sec, nanosec), d the displacement sensor's reading."""
+    sec, nanosec = stamp
+    n = len(dev.names)
+    js = array("d", stamp)
+    js.extend(values[:3 * n])
+    x, y, qz, qw = point_pose(dev.rest_xy, values, n)
+    mx, my, mqz, mqw = dev.measured.pose(d)
+    return (js, array("d", (sec, nanosec, x, y, 0.0, 0.0, 0.0, qz, qw)),
+            array("d", (sec, nanosec, mx, my, 0.0, 0.0, 0.0, mqz, mqw)))
 
 
 def _plain_header(msg, frame: str, sec: int, nanosec: int) -> None:

@@ -83,6 +83,24 @@ class Layout:
             return None
         return layout
 
+    def packer(self):
+        """``pack(values) -> bytes``: one message's CDR bytes from its values (``values``'
+        order), what ``to_cdr`` gives: the prototype's bytes with each run of values packed
+        in place by a struct. A message at a time, where :meth:`encode`'s numpy costs more
+        than the packing (a publisher's sample)."""
+        proto = self.prototype.tobytes()
+        runs = [(struct.Struct("<" + _CODES[self.leaves[first][1]] * count), first,
+                 first + count, offset, dtype.kind in "iu")
+                for first, count, offset, dtype in self._blocks]
+
+        def pack(values) -> bytes:
+            buf = bytearray(proto)
+            for code, a, b, offset, integer in runs:
+                v = values[a:b]
+                code.pack_into(buf, offset, *(map(int, v) if integer else v))
+            return bytes(buf)
+        return pack
+
     def filler(self):
         """``fill(out, msg)``: ``values(msg)`` appended to the array('d') ``out``, whole
         float64 sequences copied at once (see :func:`_filler`)."""

@@ -39,6 +39,7 @@ from ..nodes.topics import NAMESPACE, SIM_NODE, contact_topic
 from ..paths import resolve_mechanism
 from .common import declare, logic_log, main_for, on_set_guard, qos_for, ros_msgs, topic_class
 from .intake import Intake
+from .sample_bytes import SampleBytes
 from .ticker import Ticker
 
 __all__ = ["SimNode", "main"]
@@ -64,6 +65,9 @@ class SimNode(Node):
                                 clock_mode="simulated" if own_clock else "external",
                                 reuse_messages=True)
         self.lockstep = self.logic.gate is not None
+        # the sample as CDR bytes where it can be (flexgripper.ros.sample_bytes): filling
+        # and converting rclpy messages was most of a tick
+        self._sample_bytes = SampleBytes(self.logic).tick
         self._lock = threading.Lock()       # the tick thread and the executor's callbacks
         self.ticker = None
         self._jobs = []
@@ -178,7 +182,11 @@ class SimNode(Node):
     def _tick(self):                       # on the tick thread, under the lock
         try:
             now = self._now()
-            out = self.logic.on_timer(now)
+            fast, grip = self._sample_bytes, self.logic.grip
+            if fast is not None and (grip is None or not self.logic.sim.placed):
+                out = fast(now)
+            else:
+                out = self.logic.on_timer(now)
             mono = time.monotonic()
             for job in self._jobs:         # [due, period, produce]
                 if mono >= job[0]:
@@ -193,6 +201,7 @@ class SimNode(Node):
     def _on_params(self, valid, changed):
         with self._lock:
             self.logic.reconfigure(valid)
+            self._sample_bytes = SampleBytes(self.logic).tick
         if {"publish_rate", "marker_rate", "diagnostics_rate", "lockstep_timeout"} & set(changed):
             self._start_timers(valid)
 

@@ -12,6 +12,7 @@ def publish_costs(device, median_us, n: int) -> list:
     import rclpy
 
     from .common import qos_for, ros_msgs, topic_class
+    from .sample_bytes import SampleBytes
 
     rclpy.init()
     node = rclpy.create_node("sim_tick_benchmark", namespace="benchmark")
@@ -30,7 +31,15 @@ def publish_costs(device, median_us, n: int) -> list:
                 pubs[topic].publish(msg)
 
         measured = dev.measured.messages(0.0, dev.values, 0, 0)
+        as_bytes = SampleBytes(dev).tick
+
+        def tick_bytes():
+            k[0] += 1
+            for topic, data in as_bytes(k[0] * 1_000_000):
+                pubs[topic].publish(data)
+
         return [("tick with rclpy messages, published", median_us(tick, n)),
+                ("tick as CDR bytes, published", median_us(tick_bytes, n)),
                 ("  joint_states + point_c (rclpy)",
                  median_us(lambda: dev.state_messages(0), n)),
                 ("  the sensors' messages (rclpy)",
