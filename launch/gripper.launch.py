@@ -17,14 +17,18 @@ wall clock instead (a real-time device, no /clock); ``fixed`` steps one period p
 In those two the controller's feedback is designed for up to ``loop_delay`` (3 ms) between
 a sample and its command acting: the transport's delay, which the sampled design alone
 does not survive (half a period of it makes the loop unstable).
+
+With a recorder, the controller starts once the recorder has said it records, so that the
+bag holds the loop from its first sample and command.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, RegisterEventHandler
 from launch.conditions import IfCondition
+from launch.event_handlers import OnProcessIO
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
@@ -89,13 +93,33 @@ def generate_launch_description():
                     parameters=[{"bag": LaunchConfiguration("bag"), "mechanism": mechanism,
                                  "use_sim_time": sim_time}],
                     condition=IfCondition(LaunchConfiguration("record")))
-    controller = Node(package="flexgripper", executable="controller_node",
-                      name="gripper_controller", namespace=namespace, output="screen",
-                      parameters=[LaunchConfiguration("controller_params"),
-                                  {"mechanism": mechanism,
-                                   "loop_delay": loop_delay,
-                                   "command_topic": LaunchConfiguration("command_topic"),
-                                   "tf_file": LaunchConfiguration("tf_file"),
-                                   "use_sim_time": sim_time}],
-                      condition=IfCondition(LaunchConfiguration("controller")))
-    return LaunchDescription(args + [sim, recorder, controller])
+    record, with_controller = LaunchConfiguration("record"), LaunchConfiguration("controller")
+
+    def controller(condition):
+        return Node(package="flexgripper", executable="controller_node",
+                    name="gripper_controller", namespace=namespace, output="screen",
+                    parameters=[LaunchConfiguration("controller_params"),
+                                {"mechanism": mechanism,
+                                 "loop_delay": loop_delay,
+                                 "command_topic": LaunchConfiguration("command_topic"),
+                                 "tf_file": LaunchConfiguration("tf_file"),
+                                 "use_sim_time": sim_time}],
+                    condition=condition)
+    # with a recorder, the controller starts once the recorder has said it records (its
+    # subscriptions exist): the loop starts after it, so the bag holds the loop from its
+    # first sample and command (started together, the recorder could match them a few
+    # milliseconds late, and a lockstep bag then began in motion)
+    after_recorder = controller(IfCondition(with_controller))
+    started = []
+
+    def on_output(event):
+        if not started and b"recording " in event.text:
+            started.append(True)
+            return [after_recorder]
+        return None
+    wait = RegisterEventHandler(OnProcessIO(target_action=recorder, on_stdout=on_output,
+                                            on_stderr=on_output),
+                                condition=IfCondition(record))
+    alone = controller(IfCondition(PythonExpression(
+        ["'", with_controller, "' == 'true' and '", record, "' != 'true'"])))
+    return LaunchDescription(args + [sim, recorder, wait, alone])

@@ -246,9 +246,10 @@ def _real_time_goals(context, add, ctrl):
     assert g.trigger("place_object").success
     assert wait_for(lambda: len(g.pose) > 20, 5.0)
     assert g.trigger("remove_object").success
+    time.sleep(0.2)                       # (what was in flight arrives)
     n_pose = len(g.pose)
-    time.sleep(0.1)
-    assert len(g.pose) <= n_pose + 2
+    time.sleep(0.2)                       # 200 more samples, none of them the object's
+    assert len(g.pose) == n_pose
     grasp = ctrl.logic.grasp
     n_fb = len(g.feedback)
     handle, result = g.send(0.1e-3, GRIP_FORCE)
