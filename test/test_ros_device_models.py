@@ -55,8 +55,11 @@ def test_sim_node_takes_volts_and_publishes_the_stacks_force(ros):
     force = load_model(config_path("gripper.yaml"))
     b = force.actuator_matrix[:, 0]
     k_m = 1.0 / (b @ np.linalg.solve(force.K, b))
-    js = got[-1]                 # (the stack 4000 times stiffer: a residue of 1e-6 of its
-    assert js.effort[-1] == pytest.approx(k_m * js.position[-1], rel=5e-3)   # travel, 0.4 %)
+    # (the stack 4000 times stiffer: a residue of 1e-6 of its travel, 0.4 %); over the last
+    # 50 samples, as the creep's effective voltage, held step by step, keeps the modes
+    # ringing by about 0.1 % (0.6 % after a tick the machine delayed by tens of ms)
+    ratio = np.mean([m.effort[-1] / (k_m * m.position[-1]) for m in got[-50:]])
+    assert ratio == pytest.approx(1.0, rel=5e-3)
     stack = sim.logic.stacks.stacks[0]
     v = sim.logic.stacks.voltages[0]                       # (on the DAC's levels)
     assert abs(v - 50.0) < 1e-3
