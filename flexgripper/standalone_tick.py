@@ -23,7 +23,7 @@ from __future__ import annotations
 from array import array
 
 from .nodes.pose import axis_value
-from .nodes.samples import sample_rows
+from .nodes.samples import probe_sample, sample_rows
 
 __all__ = ["SampleTick"]
 
@@ -68,19 +68,13 @@ class SampleTick:
             return self._numbers(topics, None, None, cmd)
         if any(name(t) not in run.recorder.topics for t in topics + ([cmd] if cmd else [])):
             return None                         # (a recorder of other topics)
-        bag, k = run.recorder.writer, len(meas.instruments.gauge_names)
-        values = array("d", [1e-7 * (i + 1.5) for i in range(3 * len(dev.names) + 3)])
-        d, strain, stamp = 3.25e-6, [1e-5 * (i + 1.25) for i in range(k)] or None, (12, 345)
-        items = list(zip(("joint_states", "point_c"), dev.state_messages_of(values, *stamp)))
-        items += meas.messages_of(d, strain, *stamp)
-        rows = list(sample_rows(dev, values, stamp, d)) + \
-            ([strain] if strain is not None else [])
-        data = [0.25 * (i + 1) for i in range(dev.n_act)]
+        bag = run.recorder.writer
+        probes = probe_sample(dev)
         if cmd:
-            items.append((cmd, c.command_message(data)))
-            rows.append(data)
+            data = [0.25 * (i + 1) for i in range(dev.n_act)]
+            probes.append((cmd, c.command_message(data), data))
         heads = {}                              # the constants before a multiarray's data
-        for (topic, msg), row in zip(items, rows):
+        for topic, msg, row in probes:
             layout = bag.learn(name(topic), msg)
             got = layout.values(msg) if layout is not None else ()
             head = got[:len(got) - len(row)] if topic in ("strain", cmd) else ()
@@ -126,17 +120,14 @@ class SampleTick:
             log.sample(t, true)
             log.measured(t, read)
             data = None
-            if c is not None:
-                try:
+            try:
+                if c is not None:
                     c.take(stamp, true if truth else read, now)
                     data = c.command(now)
-                except BaseException:      # the sample is recorded all the same
-                    if rows is not None:
-                        w_sample(rows, now, now)
-                    raise
-            if data is None:
-                if rows is not None:
+            finally:                       # no command (or the controller raised): the
+                if rows is not None and data is None:   # sample alone
                     w_sample(rows, now, now)
+            if data is None:
                 return
             values = array("d", data)
             published[cmd_full] = published.get(cmd_full, 0) + 1

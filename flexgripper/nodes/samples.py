@@ -14,7 +14,7 @@ from ..mechanism.assembly import Model
 from ..mechanism.description import AXES
 
 __all__ = ["JOINT_AXES", "joint_names", "plain_pose_stamped", "plain_state_messages",
-           "point_pose", "sample_map", "sample_rows"]
+           "point_pose", "probe_sample", "sample_map", "sample_rows"]
 
 JOINT_AXES = AXES          # a hinge's joints: its end's deflection along these
 _set = object.__setattr__  # a value of the stored type, without flexgripper.msgs' check
@@ -53,6 +53,21 @@ def sample_rows(dev, values, stamp, d) -> tuple:
     mx, my, mqz, mqw = dev.measured.pose(d)
     return (js, array("d", (sec, nanosec, x, y, 0.0, 0.0, 0.0, qz, qw)),
             array("d", (sec, nanosec, mx, my, 0.0, 0.0, 0.0, mqz, mqw)))
+
+
+def probe_sample(dev) -> list:
+    """[(topic, message, row)] of one sample of test numbers of the device node ``dev``:
+    the messages its own builders make (in its transport's message classes) and the row
+    :func:`sample_rows` makes of the same numbers (the strain's: its readings). A transport
+    that publishes or records a sample by its numbers checks them against these first."""
+    meas = dev.measured
+    values = array("d", [1e-7 * (i + 1.5) for i in range(3 * len(dev.names) + 3)])
+    strain = [1e-5 * (i + 1.25) for i in range(len(meas.instruments.gauge_names))] or None
+    d, stamp = 3.25e-6, (12, 345)
+    items = list(zip(("joint_states", "point_c"), dev.state_messages_of(values, *stamp)))
+    items += meas.messages_of(d, strain, *stamp)
+    rows = list(sample_rows(dev, values, stamp, d)) + ([strain] if strain is not None else [])
+    return [(topic, msg, row) for (topic, msg), row in zip(items, rows)]
 
 
 def _plain_header(msg, frame: str, sec: int, nanosec: int) -> None:

@@ -22,7 +22,7 @@ from array import array
 from rclpy.serialization import serialize_message
 
 from .. import msgs
-from ..nodes.samples import sample_rows
+from ..nodes.samples import probe_sample, sample_rows
 from ..nodes.topics import topic_type
 from ..recording.layout import Layout
 
@@ -41,15 +41,8 @@ class SampleBytes:
 
     def _prepare(self):
         """The tick, once the packed bytes of test numbers are rclpy's own (else None)."""
-        dev, meas = self.dev, self.dev.measured
-        k = len(meas.instruments.gauge_names)
-        values = array("d", [1e-7 * (i + 1.5) for i in range(3 * len(dev.names) + 3)])
-        d, strain, stamp = 3.25e-6, [1e-5 * (i + 1.25) for i in range(k)] or None, (12, 345)
-        items = list(zip(("joint_states", "point_c"), dev.state_messages_of(values, *stamp)))
-        items += meas.messages_of(d, strain, *stamp)
-        rows = list(sample_rows(dev, values, stamp, d)) + ([strain] if strain else [])
         packers, strain_head = {}, None
-        for (topic, msg), row in zip(items, rows):
+        for topic, msg, row in probe_sample(self.dev):
             data = serialize_message(msg)
             layout = Layout.learn(msgs.from_cdr(topic_type(topic), data))
             if layout is None:
