@@ -12,7 +12,8 @@ timer, spun by a SingleThreadedExecutor) takes them:
 1. the executor: the subscription in the node's default callback group (how the nodes
    took their high-rate topics before);
 2. the intake: the same subscription served by an :class:`~flexgripper.ros.intake.Intake`
-   thread, the executor still spinning for the timer and the services.
+   thread, the executor still spinning for the timer and the services
+   (:func:`flexgripper.ros.timing.subscription_cost`).
 
 Per case: the messages taken, this process's CPU time per message [us] and as a share of
 one core (process time over wall time), medians of ``--repeat`` runs of ``--seconds``
@@ -26,78 +27,9 @@ import argparse
 import importlib.util
 import os
 import statistics
-import subprocess
 import sys
-import threading
-import time
 
-TALKER = """
-import sys, time, rclpy
-from geometry_msgs.msg import PoseStamped
-from flexgripper.ros.common import qos_for
-rate, seconds = float(sys.argv[1]), float(sys.argv[2])
-rclpy.init()
-node = rclpy.create_node("intake_bench_talker")
-pub = node.create_publisher(PoseStamped, "/intake_bench/point_c", qos_for("point_c"))
-end = time.monotonic() + 10.0
-while pub.get_subscription_count() < 1 and time.monotonic() < end:
-    time.sleep(0.01)
-msg, period = PoseStamped(), 1.0 / rate
-t = time.monotonic()
-end = t + seconds
-while t < end:
-    t += period
-    time.sleep(max(0.0, t - time.monotonic()))
-    msg.header.stamp.nanosec = int(t * 1e9) % 1_000_000_000
-    pub.publish(msg)
-node.destroy_node()
-rclpy.shutdown()
-"""
-
-
-def one(mode: str, rate: float, seconds: float) -> tuple[int, float, float]:
-    """(messages taken, CPU [s] of this process, wall [s]) of one case."""
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import SingleThreadedExecutor
-
-    from flexgripper.ros.common import qos_for
-    from flexgripper.ros.intake import Intake
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("intake_bench", context=context)
-    node.create_timer(1.0, lambda: None)
-    got = [0]
-
-    def take(msg):
-        got[0] += 1
-    intake = Intake(node, "bench_intake", served=(mode == "intake"))
-    intake.subscribe(PoseStamped, "/intake_bench/point_c", take, qos_for("point_c"))
-    intake.start()
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
-    talker = subprocess.Popen([sys.executable, "-c", TALKER, str(rate), str(seconds)],
-                              env=os.environ)
-    while got[0] == 0 and talker.poll() is None:
-        time.sleep(0.01)
-    n0, c0, w0 = got[0], time.process_time(), time.monotonic()
-    talker.wait()
-    n1, c1, w1 = got[0], time.process_time(), time.monotonic()
-    stop.set()
-    spinner.join()
-    intake.stop()
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-    return n1 - n0, c1 - c0, w1 - w0
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 
 def main(argv=None) -> int:
@@ -111,10 +43,17 @@ def main(argv=None) -> int:
         print("rclpy is not importable: source a ROS 2 Jazzy environment first",
               file=sys.stderr)
         return 2
+    from flexgripper.ros.timing import subscription_cost     # (the rclpy side: ros/)
+
     runs = {"executor": [], "intake": []}
     for _ in range(a.repeat):
         for mode in runs:
-            runs[mode].append(one(mode, a.rate, a.seconds))
+            runs[mode].append(subscription_cost(mode == "intake", a.rate, a.seconds))
+            if runs[mode][-1][0] == 0:
+                print(f"{mode}: no message of the talker arrived (is the talker's ROS "
+                      f"environment this one's? ROS_DOMAIN_ID, RMW_IMPLEMENTATION)",
+                      file=sys.stderr)
+                return 1
     print(f"a {a.rate:g} Hz PoseStamped subscription, {a.seconds:g} s per run, "
           f"median of {a.repeat}")
     print(f"{'':10s} {'messages':>9s} {'us CPU/msg':>11s} {'% of a core':>12s} "

@@ -14,10 +14,14 @@ Medians: the machines are shared and noisy.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import sys
 import time
 
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))    # this checkout's
 
 
 def median_us(fn, n: int) -> float:
