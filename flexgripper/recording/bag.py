@@ -322,6 +322,7 @@ class BagWriter:
         self._check_open()
         self._mcap.end_chunk()
         self._committed_now()
+        self._mcap.sync()
 
     def close(self) -> None:
         """Write the last chunk, the summary and indexes, and the final metadata.yaml."""
@@ -329,18 +330,18 @@ class BagWriter:
             return
         self._closed = True
         try:
-            self._mcap.add_metadata(ROSBAG2_METADATA_NAME,
-                                    {"serialized_metadata": dump_yaml(self._metadata(False))})
-            self._mcap.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-        finally:
-            self._file.close()
-        self._committed = dict(self._counts)
-        self._committed_times = (self._start_ns, self._end_ns)
-        try:
+            try:
+                self._mcap.add_metadata(ROSBAG2_METADATA_NAME, {
+                    "serialized_metadata": dump_yaml(self._metadata(False))})
+                self._mcap.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+            finally:
+                self._file.close()
+            self._committed = dict(self._counts)
+            self._committed_times = (self._start_ns, self._end_ns)
             self._write_metadata_yaml()
-        finally:
+        finally:                    # (a chunk the disk refused: the folder is free again)
             unlock_folder(self._lock)
             self._lock = None
 
@@ -375,12 +376,20 @@ class BagWriter:
         return self._topics[topic]
 
     def _committed_now(self) -> None:
-        """Everything written so far is on disk (a chunk was just written, or a record
-        outside the chunks): flush Python's buffer, and metadata.yaml counts it."""
+        """Everything written so far goes on disk (a chunk was just ended, or a record
+        outside the chunks): once it is there, Python's buffer is flushed and
+        metadata.yaml counts it (on the chunks' worker, after the chunk)."""
+        self._mcap.then(self._commit, dict(self._counts), (self._start_ns, self._end_ns))
+
+    def _commit(self, counts: dict, times: tuple) -> None:
         self._file.flush()
-        self._committed = dict(self._counts)
-        self._committed_times = (self._start_ns, self._end_ns)
+        self._committed, self._committed_times = counts, times
         self._write_metadata_yaml()
+
+    def sync(self) -> None:
+        """Wait until every chunk ended so far is on disk and metadata.yaml counts it (a
+        failure to write one is raised here)."""
+        self._mcap.sync()
 
     def _metadata(self, committed: bool) -> dict:
         counts = self._committed if committed else self._counts

@@ -4,10 +4,12 @@ Why not mcap's Writer for the messages: it takes them one at a time, 3.7 us each
 and a run at 1 kHz writes three a millisecond. Here a message of a fixed-shape topic is
 kept as its values (:class:`~flexgripper.recording.layout.Layout`), any other as its
 bytes, in arrival order; when the chunk is full its Message records are built in one pass
-(the record header by a numpy structured type), compressed, and written with its message
-indexes. Every other record -- header, schemas, channels, metadata, chunk, chunk index,
-statistics, summary offsets, footer -- is written by mcap's own record classes, in the
-order mcap's Writer writes them, and mcap's readers check the files in ``test_recording``.
+(the record header by a numpy structured type), then compressed and written with its
+message indexes on a worker thread (the caller goes on while zstd, which lets go of the
+GIL, compresses it; one chunk at a time, in order). Every other record -- header, schemas,
+channels, metadata, chunk, chunk index, statistics, summary offsets, footer -- is written
+by mcap's own record classes, in the order mcap's Writer writes them, and mcap's readers
+check the files in ``test_recording``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import struct
 import zlib
 from array import array
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
@@ -62,7 +65,9 @@ class _Rows:
 class McapStream:
     """Writes an MCAP file to an open binary ``file``: ``add_schema``, ``add_channel``,
     ``add_metadata``, then messages (``add`` for bytes, ``add_filled`` for a fixed-shape
-    topic's values), ``end_chunk`` to put the chunk in progress on the file, ``finish``."""
+    topic's values), ``end_chunk`` to put the chunk in progress on the file (on the
+    worker: ``sync`` waits until it is there, ``then`` runs a function after it),
+    ``finish``. A chunk the worker could not write fails every call after it."""
 
     def __init__(self, file, *, profile: str, library: str, compression: str = "zstd",
                  chunk_size: int = 1 << 20):
@@ -75,13 +80,57 @@ class McapStream:
                                  attachment_count=0, metadata_count=0, chunk_count=0,
                                  message_start_time=0, message_end_time=0,
                                  channel_message_counts=defaultdict(int))
+        self._worker, self._jobs, self._error = None, [], None
         self._new_chunk()
         file.write(MCAP0_MAGIC)
         self._write(Header(profile=profile, library=library))
 
+    # -- the worker -------------------------------------------------------------------
+    def sync(self) -> None:
+        """Every chunk ended so far is on the file, and what ``then`` ran after it done; a
+        failure of the worker's is raised here (and by every call after)."""
+        jobs, self._jobs = self._jobs, []
+        for job in jobs:
+            try:
+                job.result()
+            except BaseException as exc:
+                self._error = self._error or exc
+        if self._error is not None:
+            raise self._error
+
+    def then(self, fn, *args) -> None:
+        """``fn(*args)`` once the chunks ended so far are on the file: on the worker after
+        them, or now when none is on its way."""
+        if self._error is not None:
+            raise self._error
+        if self._jobs:
+            self._submit(fn, *args)
+        else:
+            fn(*args)
+
+    def _submit(self, fn, *args) -> None:
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunks")
+        self._jobs.append(self._worker.submit(self._job, fn, args))
+
+    def _job(self, fn, args) -> None:
+        """On the worker: ``fn(*args)``, unless a job before failed (then nothing after it
+        is written or counted: the file ends with the chunks before)."""
+        if self._error is not None:
+            raise self._error
+        try:
+            fn(*args)
+        except BaseException as exc:
+            self._error = exc
+            raise
+
     # -- records outside the chunks ---------------------------------------------------
     def _write(self, record) -> int:
-        """Write one record now; its offset in the file."""
+        """Write one record now (after the chunks on their way); its offset in the file."""
+        self.sync()
+        return self._put(record)
+
+    def _put(self, record) -> int:
         builder = RecordBuilder()
         record.write(builder)
         offset = self._file.tell()
@@ -89,6 +138,7 @@ class McapStream:
         return offset
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self.sync()
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
         self._stats.schema_count += 1
@@ -97,6 +147,7 @@ class McapStream:
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int,
                     metadata: dict) -> int:
+        self.sync()
         channel = Channel(id=len(self._channels) + 1, topic=topic, schema_id=schema_id,
                           message_encoding=message_encoding, metadata=metadata)
         self._channels.append(channel)
@@ -105,6 +156,7 @@ class McapStream:
         return channel.id
 
     def add_metadata(self, name: str, data: dict) -> None:
+        self.sync()
         before = self._file.tell()
         offset = self._write(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, name=name,
@@ -173,23 +225,27 @@ class McapStream:
         return True
 
     def end_chunk(self) -> bool:
-        """Write the chunk in progress and its message indexes (nothing if it is empty)."""
+        """The chunk in progress and its message indexes to the file, on the worker once
+        the one before is there (nothing if it is empty)."""
         if not self._n:
             return False
-        data, channel, log, offset = self._records()
-        self._write_chunk(data, channel, log, offset)
+        # laid out here (many small numpy calls: on the worker, each would wait for the GIL
+        # of a caller that runs Python), compressed and written there
+        records = self._records(self._rows, self._bytes, self._n)
+        self.sync()
         self._new_chunk()
+        self._submit(self._write_chunk, *records)
         return True
 
-    def _records(self):
-        """The chunk's Message records in arrival order: (bytes, channel, log time and
+    @staticmethod
+    def _records(chunk_rows, chunk_bytes, n):
+        """A chunk's Message records in arrival order: (bytes, channel, log time and
         offset of each record)."""
-        n = self._n
         size = np.empty(n, dtype=np.int64)
         channel = np.empty(n, dtype=np.int64)
         log = np.empty(n, dtype=np.int64)
         blocks = []
-        for ch, rows in self._rows.items():
+        for ch, rows in chunk_rows.items():
             order = np.asarray(rows.order, dtype=np.int64)
             head = np.zeros(order.size, dtype=_MESSAGE)
             head["op"], head["channel"] = Opcode.MESSAGE, ch
@@ -200,7 +256,7 @@ class McapStream:
             size[order], channel[order], log[order] = block.shape[1], ch, head["log"]
             blocks.append((order, block))
         singles = []
-        for k, ch, lt, pt, data in self._bytes:
+        for k, ch, lt, pt, data in chunk_bytes:
             singles.append((k, _MESSAGE_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data),
                                                   ch, 0, lt, pt) + data))
             size[k], channel[k], log[k] = len(singles[-1][1]), ch, lt
@@ -218,7 +274,7 @@ class McapStream:
         chunk = Chunk(message_start_time=start, message_end_time=end,
                       uncompressed_size=len(data), uncompressed_crc=zlib.crc32(data),
                       compression=self._compression, data=compressed)
-        chunk_start = self._write(chunk)
+        chunk_start = self._put(chunk)
         index_start = self._file.tell()
         index_offsets = {}
         for ch in dict.fromkeys(channel.tolist()):      # channels in order of appearance
@@ -244,6 +300,9 @@ class McapStream:
         and metadata indexes), the summary offsets and the footer, as mcap's Writer."""
         self.end_chunk()
         self._write(DataEnd(data_section_crc=0))
+        self._worker, worker = None, self._worker
+        if worker is not None:
+            worker.shutdown()
         summary_start = self._file.tell()
         builder, offsets = RecordBuilder(), []
         groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
