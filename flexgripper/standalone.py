@@ -177,7 +177,9 @@ class Standalone:
                        lambda m: self.device.on_joint_command(m, self.bus.now_ns))
         node.subscribe("voltage_command",
                        lambda m: self.device.on_voltage_command(m, self.bus.now_ns))
-        node.timer(self.params["publish_rate"], lambda now: self.sampler.tick(now))
+        self.bus.timer(int(round(1e9 / self.params["publish_rate"])),
+                       lambda now: self.sampler.tick(now),
+                       batch=lambda *stretch: self.sampler.batch(*stretch))
         if self.params["marker_rate"] > 0:
             node.timer(self.params["marker_rate"],
                        lambda now: node.publish_all(self.device.markers(now)))
@@ -314,7 +316,7 @@ class Standalone:
             raise InputError([f"duration: must be a finite time > 0 [s], got {duration}"])
         t0 = _time.perf_counter()
         end = int(round(duration * 1e9))
-        chunk = int(1e9 * min(max(0.01, duration / 100), 0.25))   # progress, signals
+        chunk = int(1e9 * min(max(0.05, duration / 100), 0.25))   # progress, signals
         try:
             now = self.bus.now_ns
             with interrupts.deferred():    # Ctrl-C/SIGTERM stop between stretches

@@ -24,22 +24,27 @@ from array import array
 
 from .nodes.pose import axis_value
 from .nodes.samples import probe_sample, sample_rows
+from .standalone_ledger import SampleLedger
 
 __all__ = ["SampleTick"]
 
 _COMMANDS = ("force_command", "voltage_command")
+_STRETCH = 16          # samples worth a ledger (its flush costs a few tens of microseconds)
 
 
 class SampleTick:
     """The device's publish timer of a :class:`~flexgripper.standalone.Standalone`:
-    ``tick(now_ns)`` publishes one sample, by numbers where it can (see the module). Made
-    once the run's own wiring is done: whatever is added after is a user's."""
+    ``tick(now_ns)`` publishes one sample, by numbers where it can (see the module), and
+    ``batch(first_ns, period_ns, count)`` a stretch of them (the bus's batch of the timer:
+    the rows of a long stretch recorded at once, flexgripper.standalone_ledger). Made once
+    the run's own wiring is done: whatever is added after is a user's."""
 
     def __init__(self, run):
         self.run = run
         dev, c = run.device, run.controller
         self.wiring = run.bus.wiring
         self.numeric_ticks = 0
+        self.ledger = None
         eligible = (dev.gate is None and not dev.fixed and dev.clock_mode == "external"
                     and (c is None or (c.params["trigger"] == "point_c"
                                        and c.params["command_topic"] in _COMMANDS
@@ -47,13 +52,50 @@ class SampleTick:
                                                                     "point_c_measured"))))
         self.numbers = self._prepare() if eligible else None
 
-    def tick(self, now_ns: int) -> None:
+    def numeric(self) -> bool:
+        """Whether the next sample can go by numbers."""
         run = self.run
-        if self.numbers is not None and run.bus.wiring == self.wiring and \
-                (run.device.grip is None or not run.device.sim.placed):
+        return self.numbers is not None and run.bus.wiring == self.wiring and \
+            (run.device.grip is None or not run.device.sim.placed)
+
+    def tick(self, now_ns: int) -> None:
+        if self.numeric():
             self.numeric_ticks += 1
-            return self.numbers(now_ns)
-        run.sim_node.publish_all(run.device.on_timer(now_ns))
+            return self.numbers(now_ns, None)
+        self.run.sim_node.publish_all(self.run.device.on_timer(now_ns))
+
+    def batch(self, first: int, period: int, count: int) -> None:
+        """``count`` ticks from ``first`` every ``period`` [ns], nothing else due on the bus
+        in between: each as :meth:`tick` (and what it publishes delivered) as the bus would
+        fire it; a stretch of _STRETCH or more kept in the ledger and recorded at its end
+        (or before a message is published). It stops after a tick that added a timer."""
+        bus, ledger = self.run.bus, self.ledger if count >= _STRETCH else None
+        timers = bus._timers
+        size, now = len(timers), first
+        try:
+            for _ in range(count):
+                bus.now_ns = now
+                bus._delivering = True
+                try:
+                    if self.numeric():
+                        self.numeric_ticks += 1
+                        self.numbers(now, ledger)
+                    else:
+                        if ledger is not None:
+                            ledger.flush()
+                        self.run.sim_node.publish_all(self.run.device.on_timer(now))
+                finally:
+                    bus._delivering = False
+                if bus._pending:
+                    if ledger is not None:
+                        ledger.flush()
+                    bus._deliver()
+                if len(timers) != size:
+                    break
+                now += period
+        finally:
+            if ledger is not None:
+                ledger.flush()
 
     def _prepare(self):
         """The numeric tick; the recorder learns its topics' layouts from messages the
@@ -82,14 +124,19 @@ class SampleTick:
                 return None                     # a message shape this module does not know
             heads[topic] = array("d", head)
         # a sample's rows alone, and with the command that answers it: one write a tick
-        writers = (bag.rows_writer([name(t) for t in topics]),
-                   bag.rows_writer([name(t) for t in topics + [cmd]]) if cmd else None)
+        full = [name(t) for t in topics]
+        writers = (bag.rows_writer(full), bag.rows_writer(full + [name(cmd)]) if cmd else None)
         heads = (heads.get("strain"), heads.get(cmd))
+        self.ledger = SampleLedger(run, topics, cmd,
+                                   bag.block_writer(full + ([name(cmd)] if cmd else [])),
+                                   heads)
         return self._numbers(topics, writers, heads, cmd)
 
     def _numbers(self, topics, writers, heads, cmd):
-        """``tick(now_ns)``: what the message path does for one sample, on numbers (the
-        order of the bus: each message recorded, logged, then taken by its subscriber)."""
+        """``tick(now_ns, ledger)``: what the message path does for one sample, on numbers
+        (the order of the bus: each message recorded, logged, then taken by its
+        subscriber); with a ledger its rows are kept there, to be recorded with the
+        stretch's."""
         run = self.run
         dev, c, log, sim = run.device, run.controller, run.log, run.device.sim
         meas, published = dev.measured, run.bus.published
@@ -103,17 +150,20 @@ class SampleTick:
             w_sample, w_answered = writers
             strain_head, cmd_head = heads
 
-        def tick(now: int) -> None:
+        def tick(now: int, ledger) -> None:
             stamp = dev.tick(now)
             y = dev.sample_values(stamp)
             d, strain = meas.read(sim.time, y)
             js, pc, pm = sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
-            for t in full:                 # (published, then delivered: the bus's order)
-                published[t] = published.get(t, 0) + 1
             rows = None
-            if w_sample is not None:
-                rows = [js, pc, pm] if strain is None else \
-                    [js, pc, pm, strain_head + array("d", strain)]
+            if ledger is not None:
+                ledger.keep(stamp, y, d, strain)
+            else:
+                for t in full:             # (published, then delivered: the bus's order)
+                    published[t] = published.get(t, 0) + 1
+                if w_sample is not None:
+                    rows = [js, pc, pm] if strain is None else \
+                        [js, pc, pm, strain_head + array("d", strain)]
             t = stamp * 1e-9
             true = axis_value(pc[2], pc[3], pc[7], pc[8], axis) - rest
             read = axis_value(pm[2], pm[3], pm[7], pm[8], axis) - rest
@@ -130,10 +180,13 @@ class SampleTick:
             if data is None:
                 return
             values = array("d", data)
-            published[cmd_full] = published.get(cmd_full, 0) + 1
-            if rows is not None:           # (the sample's rows and the command's, in order)
-                rows.append(cmd_head + values)
-                w_answered(rows, now, now)
+            if ledger is not None:
+                ledger.answer(values)
+            else:
+                published[cmd_full] = published.get(cmd_full, 0) + 1
+                if rows is not None:       # (the sample's rows and the command's, in order)
+                    rows.append(cmd_head + values)
+                    w_answered(rows, now, now)
             on_command(values, now)
             apply(list(values), cmd, now)
         return tick

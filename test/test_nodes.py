@@ -442,3 +442,48 @@ def test_publish_all_inside_and_outside_a_callback_keeps_publish_order():
     bus.run_until(0)                                  # inside: queued after b, in order
     assert seen == [("/ns/a", 3), ("/ns/b", 4), ("/ns/c", 13), ("/ns/d", 23)]
     assert bus.published == {"/ns/a": 2, "/ns/b": 2, "/ns/c": 2, "/ns/d": 2}
+
+
+def _fired(batched: bool, add_timer_at=None, fail_at=None):
+    """The callbacks of a 1 ms timer (batched or not) among others, in order."""
+    bus, seen = Bus(), []
+
+    def tick(now):
+        seen.append(("tick", now))
+        if now == add_timer_at:            # a tick that adds a timer due in its stretch
+            bus.at(now + 1_500_000, lambda t: seen.append(("added", t)))
+        if now == fail_at:
+            raise RuntimeError("tick failed")
+
+    def batch(first, period, count):
+        seen.append(("batch", count))
+        now = first
+        for _ in range(count):
+            bus.now_ns = now
+            tick(now)
+            if add_timer_at == now:
+                return
+            now += period
+
+    bus.timer(4_000_000, lambda now: seen.append(("made first", now)), start_ns=2_000_000)
+    bus.timer(1_000_000, tick, batch=batch if batched else None)
+    bus.timer(7_000_000, lambda now: seen.append(("other", now)), start_ns=3_000_000)
+    bus.at(5_000_000, lambda now: seen.append(("once", now)))
+    bus.timer(1_000_000, lambda now: seen.append(("same instant", now)), start_ns=9_000_000)
+    try:
+        bus.run_until(12_000_000)
+    except RuntimeError:
+        bus.run_until(12_000_000)          # the run goes on after the tick that failed
+    return [s for s in seen if s[0] != "batch"], [s[1] for s in seen if s[0] == "batch"]
+
+
+@pytest.mark.parametrize("case", [{}, {"add_timer_at": 6_000_000}, {"fail_at": 4_000_000}])
+def test_a_batched_timer_fires_as_one_by_one(case):
+    """A timer's batch callback gets its firings before any other timer's (the instant of
+    another's left to the heap's order of creation), and the bus goes on after the last
+    that fired: after a tick that added a timer, or one that raised."""
+    one, _ = _fired(False, **case)
+    got, counts = _fired(True, **case)
+    assert got == one and counts and min(counts) >= 2
+    assert [s for s in one if s[0] == "tick"] == [("tick", k * 1_000_000) for k in range(13)]
+    assert ("added", 7_500_000) in one if case.get("add_timer_at") else True

@@ -904,3 +904,72 @@ def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
                                             for _, c, msg in reader.iter_messages()]))
         assert len(out[0][1]) > 5                       # (chunks enough to tell)
         assert out[0] == out[1] == out[2] and len(out[0][2]) == 2 * n
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_a_block_of_rows_is_the_messages_one_by_one_to_the_byte(tmp_path, exact):
+    """block_writer: many messages of learnt layouts at once, in arrival order, with
+    chunks ending inside blocks where one-by-one writes end them (``exact``: a message
+    that fills its chunk to the byte): the same file to the byte, and the same
+    metadata.yaml after every block. Bad blocks are refused whole."""
+    from flexgripper.recording.layout import Layout
+    from flexgripper.recording.mcapstream import McapStream
+
+    rng = np.random.default_rng(7)
+    topics = [JS, FC]
+
+    def message(e, t):
+        if e == 1:
+            return m.Float64MultiArray(data=[float(rng.normal())])
+        msg = m.JointState(name=["a", "b"], position=rng.normal(size=2).tolist(),
+                           velocity=rng.normal(size=2).tolist())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 10**9)
+        return msg
+
+    blocks, now = [], T0
+    for size in (1, 3, 40, 250, 7, 400):                 # (the first one notes the start)
+        kinds = np.ones(size, dtype=int) if exact else rng.integers(0, 2, size)
+        log = now + np.cumsum(rng.integers(0, 3, size)) * 1_000_000
+        now = int(log[-1])
+        blocks.append((kinds, log, [message(e, t) for e, t in zip(kinds.tolist(),
+                                                                   log.tolist())]))
+    layouts = [Layout.learn(blocks[0][2][0] if blocks[0][0][0] == 0 else message(0, T0)),
+               Layout.learn(m.Float64MultiArray(data=[0.0]))]
+    one = int(McapStream._sizes([(1, layouts[1])])[0])
+    chunk = one * 40 if exact else 4096                 # (force_command alone: 40 fill it)
+    out = []
+    for by_block in (False, True):
+        path = tmp_path / str(by_block) / "b"
+        yamls = []
+        with BagWriter(path, chunk_size=chunk) as bag:
+            for t, msg in zip(topics, (message(0, T0), m.Float64MultiArray(data=[0.0]))):
+                bag.add_topic(t, type(msg))
+                bag.learn(t, msg)
+            write = bag.block_writer(topics)
+            for kinds, log, msgs in blocks:
+                if by_block:
+                    write(kinds, log, [[layouts[e].values(x) for k, x in zip(kinds, msgs)
+                                        if k == e] for e in (0, 1)])
+                else:
+                    for e, t, msg in zip(kinds.tolist(), log.tolist(), msgs):
+                        bag.write(topics[e], msg, t)
+                bag.sync()
+                yamls.append((path / "metadata.yaml").read_text())
+            if by_block:
+                n = bag.message_count
+                none = [np.zeros((0, len(layouts[0].leaves))), np.zeros((0, 2))]
+                for bad, match in (((np.array([0, 2]), np.array([now, now]), none),
+                                    "kinds must index"),
+                                   ((np.array([1, 1]), np.array([now, now - 1]),
+                                     [none[0], np.zeros((2, 2))]), "never go back"),
+                                   ((np.array([1]), np.array([now]), [none[0],
+                                                                      np.zeros((1, 3))]),
+                                    "shape"),
+                                   ((np.array([1]), np.array([1.5]), none),
+                                    "integer log times")):
+                    with pytest.raises(InputError, match=match):
+                        write(*bad)
+                assert bag.message_count == n
+        out.append(((path / "b_0.mcap").read_bytes(), yamls))
+    assert len(out[0][0]) > 5 * chunk                # chunks enough to end inside blocks
+    assert out[0] == out[1]

@@ -294,3 +294,29 @@ def test_any_sensor_the_file_accepts_reads_finite_values_or_is_refused_by_name()
 
     del hypothesis
     case()
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_the_straight_line_read_is_the_loops_to_the_bit(k):
+    """A chain without latency reads through one generated straight-line function: over a
+    jittered clock, readings clipped at the range and rounded by the ADC, a held instant
+    and a reset, the same readings, clip counts and noise stream as the channel loop."""
+    args = ("straight", 3, [2e-9 * (i + 1) for i in range(k)], [5e3, 200.0, 40.0][:k],
+            [4e-6, 1e-3, 2e-5][:k], [16, 0, 12][:k], [0] * k, [1e-7, 0.0, -3e-7][:k],
+            [2e-6, 0.0, 1e-5][:k])
+    fast, loop = Chain(*args), Chain(*args)
+    assert "read" in vars(fast)                       # the generated one
+    loop.read = Chain.read.__get__(loop)              # the loop's, as before
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 3000))
+    t[100] = t[99]                                    # no time passed: the filter holds
+    truth = rng.normal(0, 3e-6, (t.size, k))
+    a, b = [], []
+    for j, (tj, x) in enumerate(zip(t.tolist(), truth.tolist())):
+        if j == 2000:
+            fast.reset()
+            loop.reset()
+        a.append(fast.read(tj, x))
+        b.append(loop.read(tj, x))
+    assert a == b and fast._out == loop._out and max(fast._out) > 0
+    assert fast._next == loop._next and fast._state == loop._state

@@ -55,6 +55,7 @@ def test_samples_by_numbers_are_the_message_paths_to_the_byte(tmp_path, name):
     a = _run(tmp_path, name, CASES[name], True)
     b = _run(tmp_path, name, CASES[name], False)
     assert a.sampler.numeric_ticks > 55 and b.sampler.numeric_ticks == 0
+    assert a.sampler.ledger.recorded > 40        # stretches of samples recorded at once
     ma, mb = _messages(a.bag_path), _messages(b.bag_path)
     assert len(ma) == len(mb) > 200
     # the metadata record holds the run's wall time, which differs; every message does not
@@ -119,7 +120,8 @@ def test_the_chunks_and_metadata_yaml_are_the_message_paths(tmp_path):
             s.run(end)
             yaml_mid.append((s.bag_path / "metadata.yaml").read_text())
         s.close()
-        out[numbers] = (yaml_mid, _chunks(s.bag_path), s.sampler.numeric_ticks)
-    assert out[True][2] > 1000 and out[False][2] == 0
+        out[numbers] = (yaml_mid, _chunks(s.bag_path), s.sampler.numeric_ticks,
+                        s.sampler.ledger.recorded if numbers else 0)
+    assert out[True][2] > 1000 and out[False][2] == 0 and out[True][3] > 1000
     assert len(out[True][1]) >= 2 and out[True][1] == out[False][1]
     assert out[True][0] == out[False][0]

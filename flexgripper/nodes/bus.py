@@ -8,7 +8,11 @@ Semantics (all in simulated time, nanoseconds):
 - ``publish`` delivers to every subscriber of the topic at the current instant, after the
   callback that published returns, in the order of publication (no re-entrancy, no loss:
   the bus stands for a reliable, zero-latency transport);
-- a service call runs the server's callback at once and returns its answer.
+- a service call runs the server's callback at once and returns its answer;
+- a timer with a ``batch`` callback is given its firings before the next other timer's in
+  one call, ``batch(first_ns, period_ns, count)``: it fires them in order, setting
+  ``now_ns`` to each, with nothing else due in between (the in-process run's samples:
+  what each would do, without a heap operation and a callback per sample).
 
 Topic names are fully qualified (``/gripper/force_command``); :meth:`Bus.node` gives a view
 that resolves relative names in a namespace, as rclpy does.
@@ -48,6 +52,7 @@ class Bus:
         self._listeners = []               # (callback, the topics it wants or None: all)
         self._routes: dict[str, tuple] = {}   # topic -> (listeners, subscribers), cached
         self.wiring = 0                    # subscriptions and listeners added so far
+        self._batches: dict[int, object] = {}  # a timer's seq -> its batch callback
 
     # -- wiring ---------------------------------------------------------------------
     def subscribe(self, topic: str, callback) -> None:
@@ -75,11 +80,18 @@ class Bus:
             tuple(self._subs.get(topic, ())))
         return route
 
-    def timer(self, period_ns: int, callback, start_ns: int | None = None) -> None:
+    def timer(self, period_ns: int, callback, start_ns: int | None = None,
+              batch=None) -> None:
+        """``callback(now_ns)`` every ``period_ns`` from ``start_ns`` (default now);
+        ``batch(first_ns, period_ns, count)``: its firings before any other timer's, in one
+        call (see the module)."""
         if period_ns <= 0:
             raise InputError([f"timer period: must be > 0 ns, got {period_ns}"])
         due = self.now_ns if start_ns is None else start_ns
-        heapq.heappush(self._timers, (due, next(self._seq), period_ns, callback))
+        seq = next(self._seq)
+        if batch is not None:
+            self._batches[seq] = batch
+        heapq.heappush(self._timers, (due, seq, period_ns, callback))
 
     def at(self, time_ns: int, callback) -> None:
         """Run ``callback(now_ns)`` once at ``time_ns``."""
@@ -120,8 +132,11 @@ class Bus:
 
     def run_until(self, end_ns: int) -> None:
         """Fire every timer due up to and including ``end_ns``."""
-        while self._timers and self._timers[0][0] <= end_ns:
-            due, seq, period, cb = self._timers[0]
+        timers, batches = self._timers, self._batches
+        while timers and timers[0][0] <= end_ns:
+            due, seq, period, cb = timers[0]
+            if seq in batches and self._batch(batches[seq], end_ns):
+                continue
             self.now_ns = due
             if period:                     # the next firing replaces this one: one heap pass
                 heapq.heapreplace(self._timers, (due + period, seq, period, cb))
@@ -134,6 +149,22 @@ class Bus:
                 self._delivering = False
             self._deliver()
         self.now_ns = max(self.now_ns, end_ns)
+
+    def _batch(self, batch, end_ns: int) -> bool:
+        """The firings of the timer on top before any other timer's and up to ``end_ns``,
+        by its batch callback; False when there are fewer than two."""
+        timers = self._timers
+        due, seq, period, cb = timers[0]
+        nxt = min(t[0] for t in timers[1:3]) if len(timers) > 1 else end_ns + 1
+        count = (min(end_ns, nxt - 1) - due) // period + 1     # (a tie: the heap's order)
+        if count < 2:
+            return False
+        self.now_ns = due
+        try:
+            batch(due, period, count)
+        finally:                           # the next firing: after the last that fired
+            heapq.heapreplace(timers, (self.now_ns + period, seq, period, cb))
+        return True
 
     def node(self, name: str, namespace: str = "gripper") -> "BusNode":
         return BusNode(self, name, namespace)

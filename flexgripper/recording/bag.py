@@ -31,13 +31,13 @@ from __future__ import annotations
 
 import operator
 import os
-from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, Problems
 from ..msgs import _class_of, message_class, to_cdr, type_hash
+from .fastwrite import FastWrites
 from .folder import lock_folder, prepare_folder, unlock_folder
 from .layout import Layout
 from .mcapstream import COMPRESSIONS, McapStream
@@ -79,7 +79,7 @@ def _time_ns(value, where: str) -> int:
     return t
 
 
-class BagWriter:
+class BagWriter(FastWrites):
     """Records messages to a rosbag2 bag folder (MCAP storage), crash-tolerant.
 
     ``bag_dir``: the bag folder (created; an existing non-empty one is refused unless
@@ -214,76 +214,6 @@ class BagWriter:
                 self._writers[topic] = self.writer(topic)
         return self._layouts[topic]
 
-    def writer(self, topic: str):
-        """``write(msg, log_time_ns, publish_time_ns) -> bool`` for a topic whose layout is
-        learnt (None before): what :meth:`write` does for a message of that shape, with the
-        lookups done once; False, and nothing written, for anything else."""
-        fast = self._fast.get(topic)
-        if fast is None:
-            return None
-        cls, channel, layout = fast
-        fits, fill = layout.fits, layout.filler()
-        add, counts = self._mcap.add_filled, self._counts
-
-        def write(msg, log_t, pub_t) -> bool:
-            if type(msg) is not cls or self._closed or type(log_t) is not int or \
-                    type(pub_t) is not int or not (0 <= log_t < 2**63 and 0 <= pub_t < 2**63) \
-                    or not fits(msg):
-                return False
-            chunk_written = add(channel, layout, fill, msg, log_t, pub_t)
-            counts[topic] += 1
-            if self._start_ns is None or log_t < self._start_ns:
-                self._note(topic, log_t, chunk_written, counted=True)
-                return True
-            if log_t > self._end_ns:          # time goes on: the end moves, the start stays
-                self._end_ns = log_t
-            if chunk_written:
-                self._committed_now()
-            return True
-        return write
-
-    def rows_writer(self, topics):
-        """``write(rows, log_time_ns, publish_time_ns)`` of messages on ``topics`` at one
-        time, in that order, each given as its numeric fields in :meth:`Layout.values`
-        order (the strings are the learnt shape's): the in-process run's path, whose samples
-        are numbers before they are messages. Each is written as :meth:`write` writes its
-        message, so the chunks and ``metadata.yaml`` are the same. None while a topic's
-        layout is not learnt. A closed bag raises; so does a row that is not numbers of its
-        layout's length (InputError naming its topic), before anything is written."""
-        fast = [self._fast.get(t) for t in topics]
-        if None in fast:
-            return None
-        entries = [(t, channel, layout, len(layout.leaves)) for t, (_, channel, layout)
-                   in zip(topics, fast)]
-        add, note, mcap = self._mcap.add_filled, self._note, self._mcap
-        pairs = [(channel, layout) for _, channel, layout, _ in entries]
-        names, sizes = [t for t, *_ in entries], tuple(k for *_, k in entries)
-        codes = ["d"] * len(entries)
-        size, counts = mcap.rows_size(layout for _, layout in pairs), self._counts
-
-        def one_by_one(rows, log_t: int, pub_t: int) -> None:
-            self._check_open()
-            rows = [_row(r, topic, k) for r, (topic, _, _, k) in _pairs(rows, entries)]
-            log_t, pub_t = self._times(log_t, pub_t)
-            for values, (topic, channel, layout, _) in zip(rows, entries):
-                note(topic, log_t, add(channel, layout, array.extend, values, log_t, pub_t))
-
-        def write(rows, log_t: int, pub_t: int) -> None:
-            # the usual sample: rows of the right lengths, times in order, a chunk that does
-            # not end among them -- all at once; anything else message by message
-            if self._closed or type(log_t) is not int or type(pub_t) is not int or \
-                    not (0 <= pub_t < 2**63) or self._start_ns is None or \
-                    not self._start_ns <= log_t < 2**63 or not sizes or \
-                    type(rows) not in (list, tuple) or not set(map(type, rows)) <= _ARRAY or \
-                    [r.typecode for r in rows] != codes or tuple(map(len, rows)) != sizes or \
-                    not mcap.add_rows(pairs, rows, size, log_t, pub_t):
-                return one_by_one(rows, log_t, pub_t)
-            for topic in names:
-                counts[topic] += 1
-            if log_t > self._end_ns:
-                self._end_ns = log_t
-        return write
-
     def layout(self, topic: str) -> Layout | None:
         """The layout learnt from the topic's first message (None: not yet, or a message
         with no fixed layout)."""
@@ -406,30 +336,6 @@ class BagWriter:
         tmp = self.path / ".metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")    # atomic: never a half-written file
-
-
-_ARRAY = {array}                     # a row's type on the fast path (array('d'))
-
-
-def _pairs(rows, entries):
-    """The rows with their topics' entries (one row per topic, or InputError)."""
-    if len(rows) != len(entries):
-        raise InputError(f"{len(rows)} row(s) for {len(entries)} topic(s) "
-                         f"({', '.join(e[0] for e in entries)})")
-    return zip(rows, entries)
-
-
-def _row(values, topic: str, size: int) -> array:
-    """``values`` as the array('d') a layout's row is, checked: ``size`` numbers."""
-    try:
-        row = values if type(values) is array and values.typecode == "d" else \
-            array("d", values)
-    except TypeError:
-        raise InputError("a row of numbers is expected", where=f"topic {topic!r}") from None
-    if len(row) != size:
-        raise InputError(f"a row of {len(row)} value(s); its layout has {size}",
-                         where=f"topic {topic!r}")
-    return row
 
 
 def _library() -> str:

@@ -224,6 +224,46 @@ class McapStream:
         self._n, self._size = n, end
         return True
 
+    def room(self) -> int:
+        """Bytes the chunk in progress takes before it is full (a message that reaches
+        this ends it)."""
+        return self._chunk_size - self._size
+
+    def add_block(self, entries, kinds, log, rows) -> bool:
+        """Messages of fixed-shape channels in arrival order, as :meth:`add_filled` adds
+        them one by one, at once: message i is of ``entries[kinds[i]]`` (channel, layout),
+        logged and published at ``log[i]``; ``rows[e]`` (n_e, values) are the values of
+        entry e's messages in order (float64, checked by the caller). They must fit in the
+        chunk (:meth:`room`) but for the last, which may fill it: True when it did and the
+        chunk was ended (the caller splits a block where one by one would end chunks)."""
+        kinds = np.asarray(kinds)
+        log = np.asarray(log, dtype=np.int64)
+        sizes = self._sizes(entries)[kinds]
+        size = int(sizes.sum())
+        if kinds.size and size - int(sizes[-1]) >= self.room():
+            raise ValueError("the block fills the chunk in progress before its last message")
+        n, chunk = self._n, self._rows
+        for e, (channel, layout) in enumerate(entries):
+            mine = np.flatnonzero(kinds == e)
+            if not mine.size:
+                continue
+            r = chunk.get(channel)
+            if r is None:
+                r = chunk[channel] = _Rows(layout)
+            elif r.layout is not layout:
+                raise ValueError(f"channel {channel}: one layout per channel")
+            r.values.frombytes(np.ascontiguousarray(rows[e], dtype=np.float64).tobytes())
+            r.order.extend((mine + n).tolist())
+            times = log[mine].tolist()
+            r.log.extend(times)
+            r.publish.extend(times)
+        self._n, self._size = n + kinds.size, self._size + size
+        return self._size >= self._chunk_size and self.end_chunk()
+
+    @staticmethod
+    def _sizes(entries) -> np.ndarray:
+        return np.array([_MESSAGE_SIZE + layout.size for _, layout in entries], dtype=np.int64)
+
     def end_chunk(self) -> bool:
         """The chunk in progress and its message indexes to the file, on the worker once
         the one before is there (nothing if it is empty)."""

@@ -78,6 +78,8 @@ class Chain:
         self.rng = np.random.Generator(np.random.PCG64(list(self.seed)))
         self._normals, self._next = [], 0
         self.reset()
+        if not ideal and self.latency == 0 and self.k:   # the usual chain: read() in one
+            self.read = _straight_read(self)            # straight line (see there)
 
     @property
     def out_of_range(self) -> np.ndarray:
@@ -155,6 +157,50 @@ class Chain:
     def resolution(self) -> np.ndarray:
         """RMS of a reading at rest: the sampled noise and the ADC's quantisation [unit]."""
         return reading_rms(self.density, self.bandwidth, self.span, self.bits)
+
+
+def _straight_read(chain: Chain):
+    """``chain.read`` for a chain without latency, as one straight-line function of its k
+    channels: :meth:`Chain._advance`'s arithmetic operation for operation, each channel's
+    constants (bias, drift, range, ADC) bound by name and the step's weights unpacked, so
+    that a sample of one channel costs a third of the loop's (test_sensing: the same
+    readings, bit for bit, as the loop's)."""
+    k, names = chain.k, {"ch": chain, "round": round, "min": min, "max": max,
+                         "float": float}
+    lines = ["def read(t, truth):",
+             "    last = ch.t",
+             "    if last is None:",
+             "        W = ch._first",
+             "    elif t > last:",
+             "        W = ch._weights.get(t - last) or ch._step_weights(t - last)",
+             "    else:",
+             "        W = ch._hold",
+             "    n = ch._next",
+             "    if n == len(ch._normals):",
+             "        ch._normal_block()",
+             "        n = 0",
+             "    ch._next = n + 1",
+             "    xi = ch._normals[n]",
+             "    st = ch._state"]
+    for i, (b, dr, _, half, q, top) in enumerate(chain._channels):
+        names.update({f"B{i}": b, f"DR{i}": dr, f"H{i}": half, f"Q{i}": q, f"TOP{i}": top,
+                      f"LO{i}": -top - 1})
+        lines += [f"    _, _, _, _, _, _, a, wb, wc, gm = W[{i}]",
+                  f"    s0, x0, e0 = st[{i}]",
+                  f"    xn{i} = float(truth[{i}]) + B{i} + DR{i} * t",
+                  f"    sn{i} = a * s0 + wb * x0 + wc * xn{i}",
+                  f"    en{i} = a * e0 + gm * xi[{i}]",
+                  f"    y{i} = sn{i} + en{i}",
+                  f"    if y{i} > H{i} or y{i} < -H{i}:",
+                  f"        ch._out[{i}] += 1",
+                  f"        y{i} = H{i} if y{i} > 0 else -H{i}"]
+        if q:
+            lines.append(f"    y{i} = min(max(round(y{i} / Q{i}), LO{i}), TOP{i}) * Q{i}")
+    lines += ["    ch.t = t",
+              "    ch._state = [" + ", ".join(f"(sn{i}, xn{i}, en{i})" for i in range(k)) + "]",
+              "    return [" + ", ".join(f"y{i}" for i in range(k)) + "]"]
+    exec("\n".join(lines), names)          # noqa: S102 -- the source is built above
+    return names["read"]
 
 
 def reading_rms(density, bandwidth, span, bits):
