@@ -331,8 +331,6 @@ class Standalone:
             self.sim_node.publish_all(self.device.diagnostics(self.bus.now_ns))
             if self.controller is not None:
                 self.controller_node.publish_all(self.controller.diagnostics(self.bus.now_ns))
-            if self.recorder is not None:  # the chunks ended so far on disk, as they were
-                self.recorder.writer.sync()   # when run() returns
         finally:
             self.wall_time += _time.perf_counter() - t0
         return self.log

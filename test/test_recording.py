@@ -310,38 +310,38 @@ def test_flush_puts_everything_on_disk(tmp_path):
         bag.write(FC, m.Float64MultiArray(), T0)
 
 
-def test_a_chunk_the_disk_refuses_fails_the_writer_and_frees_the_folder(tmp_path):
-    """Chunks are compressed and written on a worker thread: an error there (a full disk)
-    is raised to the writer's caller at its next chance and by every call after, the
-    chunks before it stay readable, and closing frees the folder."""
+def test_a_chunk_the_disk_refuses_is_raised_and_close_frees_the_folder(tmp_path):
+    """A chunk that cannot be written (a full disk) raises from the write that ended it,
+    and every call after (no summary leaves it out); metadata.yaml does not count it, the
+    chunks before stay readable, and closing frees the folder for the next writer."""
     path = tmp_path / "full"
     bag = BagWriter(path, chunk_size=1024)
     bag.add_topic(FC, m.Float64MultiArray)
-    good = bag._mcap._compress
     i = 0
     while bag.committed_message_count == 0:              # the first chunk lands
         bag.write(FC, m.Float64MultiArray(data=[float(i)] * 8), T0 + i)
         i += 1
-        bag.sync()
-    landed = bag.committed_message_count
+    landed, good = bag.committed_message_count, bag._mcap._compress
 
     def full(data):
         raise OSError(28, "No space left on device")
     bag._mcap._compress = full
     with pytest.raises(OSError, match="No space left"):
-        for k in range(i, i + 200):                      # the next chunk fails on the worker
+        for k in range(i, i + 200):
             bag.write(FC, m.Float64MultiArray(data=[float(k)] * 8), T0 + k)
-        bag.sync()
-    bag._mcap._compress = good
-    with pytest.raises(OSError, match="No space left"):
-        bag.flush()                                      # still failed: never silent
     assert bag.committed_message_count == landed          # metadata.yaml claims no more
+    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == landed
+    bag._mcap._compress = good
+    with pytest.raises(OSError, match="No space left"):     # never silent after it
+        bag.write(FC, m.Float64MultiArray(data=[0.0] * 8), T0 + 10**6)
     with pytest.raises(OSError, match="No space left"):
         bag.close()
     assert not (tmp_path / ".full.lock").exists()
     reader = BagReader(path)
     assert [g.msg.data[0] for g in reader.messages()] == [float(k) for k in range(landed)]
     assert reader.truncated
+    BagWriter(path, overwrite=True).close()              # the folder is free
 
 
 def test_split_bag_folder_is_read_in_order(tmp_path):
@@ -878,7 +878,6 @@ def test_rows_of_a_learnt_layout_are_the_messages_bytes(tmp_path):
                     w.write("/a", pose(x), 10 + k)
                     w.write("/b", f, 10 + k)
                 assert w.message_count == 2 * (k + 1)
-                w.sync()                 # (the chunk ended on its way to the disk)
                 yamls.append((path / "metadata.yaml").read_text())
             assert len(fast) > (n // 2 if rows == "arrays" else -1) and \
                 (rows == "arrays" or not fast)
@@ -953,7 +952,6 @@ def test_a_block_of_rows_is_the_messages_one_by_one_to_the_byte(tmp_path, exact)
                 else:
                     for e, t, msg in zip(kinds.tolist(), log.tolist(), msgs):
                         bag.write(topics[e], msg, t)
-                bag.sync()
                 yamls.append((path / "metadata.yaml").read_text())
             if by_block:
                 n = bag.message_count

@@ -252,7 +252,6 @@ class BagWriter(FastWrites):
         self._check_open()
         self._mcap.end_chunk()
         self._committed_now()
-        self._mcap.sync()
 
     def close(self) -> None:
         """Write the last chunk, the summary and indexes, and the final metadata.yaml."""
@@ -306,20 +305,12 @@ class BagWriter(FastWrites):
         return self._topics[topic]
 
     def _committed_now(self) -> None:
-        """Everything written so far goes on disk (a chunk was just ended, or a record
-        outside the chunks): once it is there, Python's buffer is flushed and
-        metadata.yaml counts it (on the chunks' worker, after the chunk)."""
-        self._mcap.then(self._commit, dict(self._counts), (self._start_ns, self._end_ns))
-
-    def _commit(self, counts: dict, times: tuple) -> None:
+        """Everything written so far is on disk (a chunk was just written, or a record
+        outside the chunks): flush Python's buffer, and metadata.yaml counts it."""
         self._file.flush()
-        self._committed, self._committed_times = counts, times
+        self._committed = dict(self._counts)
+        self._committed_times = (self._start_ns, self._end_ns)
         self._write_metadata_yaml()
-
-    def sync(self) -> None:
-        """Wait until every chunk ended so far is on disk and metadata.yaml counts it (a
-        failure to write one is raised here)."""
-        self._mcap.sync()
 
     def _metadata(self, committed: bool) -> dict:
         counts = self._committed if committed else self._counts

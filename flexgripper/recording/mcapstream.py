@@ -4,12 +4,12 @@ Why not mcap's Writer for the messages: it takes them one at a time, 3.7 us each
 and a run at 1 kHz writes three a millisecond. Here a message of a fixed-shape topic is
 kept as its values (:class:`~flexgripper.recording.layout.Layout`), any other as its
 bytes, in arrival order; when the chunk is full its Message records are built in one pass
-(the record header by a numpy structured type), then compressed and written with its
-message indexes on a worker thread (the caller goes on while zstd, which lets go of the
-GIL, compresses it; one chunk at a time, in order). Every other record -- header, schemas,
-channels, metadata, chunk, chunk index, statistics, summary offsets, footer -- is written
-by mcap's own record classes, in the order mcap's Writer writes them, and mcap's readers
-check the files in ``test_recording``.
+(the record header by a numpy structured type), compressed, and written with its message
+indexes (in the caller's thread: on a worker, zstd's compression, which lets go of the GIL,
+cost the caller more in handing the GIL back and forth than it took, on two cores). Every
+other record -- header, schemas, channels, metadata, chunk, chunk index, statistics,
+summary offsets, footer -- is written by mcap's own record classes, in the order mcap's
+Writer writes them, and mcap's readers check the files in ``test_recording``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import struct
 import zlib
 from array import array
 from collections import defaultdict
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
@@ -65,9 +64,9 @@ class _Rows:
 class McapStream:
     """Writes an MCAP file to an open binary ``file``: ``add_schema``, ``add_channel``,
     ``add_metadata``, then messages (``add`` for bytes, ``add_filled`` for a fixed-shape
-    topic's values), ``end_chunk`` to put the chunk in progress on the file (on the
-    worker: ``sync`` waits until it is there, ``then`` runs a function after it),
-    ``finish``. A chunk the worker could not write fails every call after it."""
+    topic's values), ``end_chunk`` to put the chunk in progress on the file, ``finish``. A
+    chunk that could not be written (a full disk) fails every call after it: the file
+    ends with the chunks before, never with a summary that leaves it out."""
 
     def __init__(self, file, *, profile: str, library: str, compression: str = "zstd",
                  chunk_size: int = 1 << 20):
@@ -80,57 +79,15 @@ class McapStream:
                                  attachment_count=0, metadata_count=0, chunk_count=0,
                                  message_start_time=0, message_end_time=0,
                                  channel_message_counts=defaultdict(int))
-        self._worker, self._jobs, self._error = None, [], None
+        self._error = None                  # what failed to write a chunk, raised again
         self._new_chunk()
         file.write(MCAP0_MAGIC)
         self._write(Header(profile=profile, library=library))
 
-    # -- the worker -------------------------------------------------------------------
-    def sync(self) -> None:
-        """Every chunk ended so far is on the file, and what ``then`` ran after it done; a
-        failure of the worker's is raised here (and by every call after)."""
-        jobs, self._jobs = self._jobs, []
-        for job in jobs:
-            try:
-                job.result()
-            except BaseException as exc:
-                self._error = self._error or exc
-        if self._error is not None:
-            raise self._error
-
-    def then(self, fn, *args) -> None:
-        """``fn(*args)`` once the chunks ended so far are on the file: on the worker after
-        them, or now when none is on its way."""
-        if self._error is not None:
-            raise self._error
-        if self._jobs:
-            self._submit(fn, *args)
-        else:
-            fn(*args)
-
-    def _submit(self, fn, *args) -> None:
-        if self._worker is None:
-            self._worker = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunks")
-        self._jobs.append(self._worker.submit(self._job, fn, args))
-
-    def _job(self, fn, args) -> None:
-        """On the worker: ``fn(*args)``, unless a job before failed (then nothing after it
-        is written or counted: the file ends with the chunks before)."""
-        if self._error is not None:
-            raise self._error
-        try:
-            fn(*args)
-        except BaseException as exc:
-            self._error = exc
-            raise
-
     # -- records outside the chunks ---------------------------------------------------
     def _write(self, record) -> int:
-        """Write one record now (after the chunks on their way); its offset in the file."""
-        self.sync()
-        return self._put(record)
-
-    def _put(self, record) -> int:
+        """Write one record now; its offset in the file."""
+        self._check()
         builder = RecordBuilder()
         record.write(builder)
         offset = self._file.tell()
@@ -138,7 +95,6 @@ class McapStream:
         return offset
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        self.sync()
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
         self._stats.schema_count += 1
@@ -147,7 +103,6 @@ class McapStream:
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int,
                     metadata: dict) -> int:
-        self.sync()
         channel = Channel(id=len(self._channels) + 1, topic=topic, schema_id=schema_id,
                           message_encoding=message_encoding, metadata=metadata)
         self._channels.append(channel)
@@ -156,7 +111,6 @@ class McapStream:
         return channel.id
 
     def add_metadata(self, name: str, data: dict) -> None:
-        self.sync()
         before = self._file.tell()
         offset = self._write(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, name=name,
@@ -172,6 +126,7 @@ class McapStream:
 
     def add(self, channel: int, log_time: int, publish_time: int, data: bytes) -> bool:
         """A message as its bytes; True when it filled the chunk and the chunk was written."""
+        self._check()
         self._bytes.append((self._n, channel, log_time, publish_time, data))
         self._n += 1
         self._size += _MESSAGE.itemsize + len(data)
@@ -182,6 +137,7 @@ class McapStream:
         """A message of ``layout`` (one per channel) as the values ``fill(out, msg)``
         appends to the array('d') ``out`` (all of them, or none and an exception); True when
         it filled the chunk and the chunk was written."""
+        self._check()
         rows = self._rows.get(channel)
         if rows is None:
             rows = self._rows[channel] = _Rows(layout)
@@ -206,6 +162,7 @@ class McapStream:
         (array('d') of the layouts' lengths, checked by the caller), ``size`` what they add
         (:meth:`rows_size`). False, and nothing added, when they would fill the chunk: the
         caller then adds them one by one, so that the chunk ends where it would."""
+        self._check()
         end = self._size + size
         if end >= self._chunk_size:
             return False
@@ -236,6 +193,7 @@ class McapStream:
         entry e's messages in order (float64, checked by the caller). They must fit in the
         chunk (:meth:`room`) but for the last, which may fill it: True when it did and the
         chunk was ended (the caller splits a block where one by one would end chunks)."""
+        self._check()
         kinds = np.asarray(kinds)
         log = np.asarray(log, dtype=np.int64)
         sizes = self._sizes(entries)[kinds]
@@ -265,17 +223,22 @@ class McapStream:
         return np.array([_MESSAGE_SIZE + layout.size for _, layout in entries], dtype=np.int64)
 
     def end_chunk(self) -> bool:
-        """The chunk in progress and its message indexes to the file, on the worker once
-        the one before is there (nothing if it is empty)."""
+        """Write the chunk in progress and its message indexes (nothing if it is empty)."""
         if not self._n:
             return False
-        # laid out here (many small numpy calls: on the worker, each would wait for the GIL
-        # of a caller that runs Python), compressed and written there
-        records = self._records(self._rows, self._bytes, self._n)
-        self.sync()
+        self._check()
+        data, channel, log, offset = self._records(self._rows, self._bytes, self._n)
         self._new_chunk()
-        self._submit(self._write_chunk, *records)
+        try:
+            self._write_chunk(data, channel, log, offset)
+        except BaseException as exc:
+            self._error = exc
+            raise
         return True
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise self._error
 
     @staticmethod
     def _records(chunk_rows, chunk_bytes, n):
@@ -314,7 +277,7 @@ class McapStream:
         chunk = Chunk(message_start_time=start, message_end_time=end,
                       uncompressed_size=len(data), uncompressed_crc=zlib.crc32(data),
                       compression=self._compression, data=compressed)
-        chunk_start = self._put(chunk)
+        chunk_start = self._write(chunk)
         index_start = self._file.tell()
         index_offsets = {}
         for ch in dict.fromkeys(channel.tolist()):      # channels in order of appearance
@@ -340,9 +303,6 @@ class McapStream:
         and metadata indexes), the summary offsets and the footer, as mcap's Writer."""
         self.end_chunk()
         self._write(DataEnd(data_section_crc=0))
-        self._worker, worker = None, self._worker
-        if worker is not None:
-            worker.shutdown()
         summary_start = self._file.tell()
         builder, offsets = RecordBuilder(), []
         groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
