@@ -129,6 +129,40 @@ class RunLog:
             self.cmd_t.append(t)
             self.cmd.extend(values)
 
+    # a stretch at a time (flexgripper.standalone_ledger): what sample, measured and
+    # command of each in turn keep, to the bit
+    def samples(self, t, y) -> None:
+        """:meth:`sample` of each (t [s], y [m]) of two float arrays."""
+        self.y_picture.extend(t, y)
+        self._keep_all(t, (self.t, t), (self.y, y))
+
+    def measured_many(self, t, y) -> None:
+        """:meth:`measured` of each (t, y)."""
+        self._keep_all(t, (self.tm, t), (self.ym, y))
+
+    def commands(self, t, values) -> None:
+        """:meth:`command` of each (t [s], values (n, n_act) [N]), finite values only."""
+        if not len(t):
+            return
+        self.force_picture.extend(t, values[:, 0])
+        if self.segments:
+            seg = np.searchsorted(self.segments, t, side="right") - 1
+            for i in np.unique(seg[seg >= 0]).tolist():
+                self.segment_peak[i] = _raised(self.segment_peak[i], values[seg == i])
+        self.peak_force = _raised(self.peak_force, values)
+        self._keep_all(t, (self.cmd_t, t), (self.cmd, values))
+
+    def _keep_all(self, t, *pairs) -> None:
+        """Each array of ``pairs`` (log, values) extended by the values whose time is in
+        a window (all with no windows)."""
+        if self.keep is not None:
+            i = np.searchsorted(self._starts, t, side="right") - 1
+            ends = np.asarray(self._ends + [-math.inf])        # (i = -1: before them all)
+            mask = (i >= 0) & (t <= ends[i])
+            pairs = [(log, v[mask]) for log, v in pairs]
+        for log, v in pairs:
+            log.frombytes(np.ascontiguousarray(v, dtype=np.float64).tobytes())
+
     def arrays(self):
         """numpy views of the kept log, no copy (drop them before running further: an
         array that lends its buffer cannot grow)."""
@@ -137,6 +171,16 @@ class RunLog:
         n = len(self.cmd_t)
         out["cmd"] = out["cmd"].reshape(n, -1) if n else np.empty((0, 1))
         return out
+
+
+def _raised(peaks: list | None, values) -> list:
+    """The per-actuator peaks after rows ``values`` (n, n_act) in turn, as :func:`_raise_to`
+    raises them (a strictly greater value; the first of equal ones: argmax)."""
+    top = values[np.argmax(values, axis=0), np.arange(values.shape[1])].tolist()
+    if peaks is None:
+        return top
+    _raise_to(peaks, top)
+    return peaks
 
 
 def _raise_to(peaks: list, values) -> None:
@@ -256,21 +300,29 @@ class Standalone:
         """What the run's log takes from each topic: topic -> f(topic, msg, now_ns)."""
         name = self.sim_node.resolve
         return {name("point_c"): self._on_point_c,
-                name("point_c_measured"): lambda _, m, now: self.log.measured(
+                name("point_c_measured"): lambda _, m, now: self._logged().measured(
                     msgs.to_ns(m.header.stamp) * 1e-9, self.controlled.displacement(m.pose)),
                 name("force_command"): lambda _, m, now: self._on_command(m.data, now),
                 name("joint_command"): lambda _, m, now: self._on_command(m.effort, now),
                 name("voltage_command"): lambda _, m, now: self._on_command(m.data, now),
                 name("setpoint"): self._on_setpoint, name("diagnostics"): self._on_diagnostics}
 
+    def _logged(self) -> RunLog:
+        """The run's log, with the samples the sampler's ledger keeps logged first (they
+        came before what is logged now)."""
+        ledger = self.sampler.ledger
+        if ledger is not None:
+            ledger.flush_log()
+        return self.log
+
     def _on_point_c(self, topic, msg, now_ns) -> None:
-        self.log.sample(msgs.to_ns(msg.header.stamp) * 1e-9,
-                        self.controlled.displacement(msg.pose))
+        self._logged().sample(msgs.to_ns(msg.header.stamp) * 1e-9,
+                              self.controlled.displacement(msg.pose))
 
     def _on_command(self, vals, now_ns) -> None:
         if len(vals) == self._n_act and all(map(math.isfinite, vals)):  # (others: refused)
             t = now_ns * 1e-9
-            self.log.command(t, vals)
+            self._logged().command(t, vals)
             if self.device.driver is None:  # (else: _on_applied)
                 for f in self.command_listeners:
                     f(t, vals)
@@ -331,7 +383,8 @@ class Standalone:
             self.sim_node.publish_all(self.device.diagnostics(self.bus.now_ns))
             if self.controller is not None:
                 self.controller_node.publish_all(self.controller.diagnostics(self.bus.now_ns))
-        finally:
+        finally:                           # the log holds every sample that ran
+            self._logged()
             self.wall_time += _time.perf_counter() - t0
         return self.log
 

@@ -1,14 +1,17 @@
-"""A stretch of the in-process run's samples kept as numbers, recorded at once.
+"""A stretch of the in-process run's samples kept as numbers, recorded and logged at once.
 
 Why: between two events of the bus that are not samples (a marker, a diagnostics report, a
 setpoint), a sample's messages only go to the bag, and the bag keeps them as values until
-its chunk is full (flexgripper.recording.mcapstream). Putting each sample's five rows
-together costs microseconds a sample in Python; kept here as the numbers they are made of
-(stamp, the sample's values, the sensors' readings, the command that answered) they become
-the bag's rows of the whole stretch in a few numpy passes, before the bus runs anything
-else. Each row's numbers are those :func:`flexgripper.nodes.samples.sample_rows` makes,
-bit for bit (the same additions; the quaternions by math's sin and cos, one by one), and
-the bag is the message path's to the byte (test_standalone_tick).
+its chunk is full (flexgripper.recording.mcapstream); the run's log only appends them.
+Putting each sample's five rows together, and logging each, costs microseconds a sample in
+Python; kept here as the numbers they are made of (stamp, the sample's values, the sensors'
+readings, the command that answered) they become the bag's rows of the whole stretch in a
+few numpy passes before the bus runs anything else (:meth:`SampleLedger.flush`), and the
+log's entries of thousands of samples at once (:meth:`SampleLedger.flush_log`: before the
+log takes anything else, and at the end of every run). Each row's numbers are those
+:func:`flexgripper.nodes.samples.sample_rows` makes, bit for bit (the same additions; the
+quaternions by math's sin and cos, one by one), and the bag and the log are the message
+path's to the bit (test_standalone_tick).
 """
 
 from __future__ import annotations
@@ -20,28 +23,40 @@ import numpy as np
 
 __all__ = ["SampleLedger"]
 
+LOG_STRETCH = 4096          # samples the log's part holds before it logs them
+
 
 class SampleLedger:
-    """The samples of a stretch, kept by :meth:`keep`, recorded by :meth:`flush` (on the
-    bag's block writer ``write``, of the topics' messages in a sample's order, the
-    command's last), their messages counted on the bus as published."""
+    """The samples of a stretch, kept by :meth:`keep` (and :meth:`answer`): recorded by
+    :meth:`flush` on the bag's block writer ``write`` (None: no recording; the topics'
+    messages in a sample's order, the command's last) and counted on the bus as published;
+    logged by :meth:`flush_log`."""
 
     def __init__(self, run, topics: list, cmd: str | None, write, heads):
         dev = run.device
         self.n_values, self.n_joints = 3 * len(dev.names) + 3, len(dev.names)
         self.rest_xy, self.measured, self.n_act = dev.rest_xy, dev.measured, dev.n_act
         self.write, (self.strain_head, self.cmd_head) = write, heads
-        self.published = run.bus.published
+        self.published, self.log = run.bus.published, run.log
         self.names = [run.sim_node.resolve(t) for t in topics]
         self.cmd = run.sim_node.resolve(cmd) if cmd else None
         self.strain = "strain" in topics
+        # the bag's part, until the stretch ends
         self.stamps: list = []              # each sample's stamp [ns] (its log time)
         self.values, self.readings = array("d"), array("d")
         self.strains, self.commands = array("d"), array("d")
         self.answered: list = []            # the samples a command answered (index)
+        # the log's part, up to LOG_STRETCH samples: stamps, the controlled axis in point_c
+        # and point_c_measured, the commands' stamps and values
+        self.log_stamps: list = []
+        self.true, self.read = array("d"), array("d")
+        self.cmd_stamps: list = []
+        self.cmd_values = array("d")
         self.recorded = 0                   # samples recorded through here so far
 
     def keep(self, stamp: int, values, d: float, strain) -> None:
+        """A sample of the stretch: its stamp [ns], values (sample_map's order) and the
+        sensors' readings."""
         self.stamps.append(stamp)
         self.values.extend(values)
         self.readings.append(d)
@@ -53,33 +68,58 @@ class SampleLedger:
         self.answered.append(len(self.stamps) - 1)
         self.commands.extend(values)
 
+    def keep_log(self, stamp: int, true: float, read: float) -> None:
+        """A sample for the run's log: the controlled axis (from rest) in point_c and
+        point_c_measured."""
+        self.log_stamps.append(stamp)
+        self.true.append(true)
+        self.read.append(read)
+
+    def log_command(self, stamp: int, values) -> None:
+        """A command (finite) answering the sample stamped ``stamp``, for the run's log."""
+        self.cmd_stamps.append(stamp)
+        self.cmd_values.extend(values)
+
     def __len__(self) -> int:
         return len(self.stamps)
 
+    # -- the bag ------------------------------------------------------------------------
     def flush(self) -> None:
-        """Record the kept samples (and their commands), in order; the ledger empties."""
+        """Record the stretch's samples (and their commands), in order, and count their
+        messages; the bag's part empties (the log's logs once it is long)."""
         n = len(self.stamps)
         if not n:
             return
-        stamps, answered = np.array(self.stamps, dtype=np.int64), self.answered
+        answered = self.answered
         try:
-            rows = self._rows(stamps)
-            base = len(rows) - (self.cmd is not None)
-            per = np.full(n, base, dtype=np.int64)
-            per[answered] += 1
-            first = np.cumsum(per) - per                # each sample's first message
-            kinds = np.empty(int(per.sum()), dtype=np.intp)
-            for e in range(base):
-                kinds[first + e] = e
-            if self.cmd is not None:
-                kinds[first[answered] + base] = base
-            self.write(kinds, np.repeat(stamps, per), rows)
+            if self.write is not None:
+                self._record(np.array(self.stamps, dtype=np.int64), answered)
         finally:
             self.recorded += n
             self._count(n, len(answered))
             self.stamps, self.answered = [], []
             for buf in (self.values, self.readings, self.strains, self.commands):
                 del buf[:]
+        self.log_due()
+
+    def log_due(self) -> None:
+        """The log's part logged once it holds LOG_STRETCH samples."""
+        if len(self.log_stamps) >= LOG_STRETCH:
+            self.flush_log()
+
+    def _record(self, stamps, answered) -> None:
+        n = stamps.size
+        rows = self._rows(stamps)
+        base = len(rows) - (self.cmd is not None)
+        per = np.full(n, base, dtype=np.int64)
+        per[answered] += 1
+        first = np.cumsum(per) - per                # each sample's first message
+        kinds = np.empty(int(per.sum()), dtype=np.intp)
+        for e in range(base):
+            kinds[first + e] = e
+        if self.cmd is not None:
+            kinds[first[answered] + base] = base
+        self.write(kinds, np.repeat(stamps, per), rows)
 
     def _count(self, n: int, answered: int) -> None:
         published = self.published
@@ -95,12 +135,11 @@ class SampleLedger:
         sec, nanosec = np.divmod(stamps, 1_000_000_000)
         head = np.column_stack([sec, nanosec]).astype(np.float64)
         v = np.frombuffer(self.values, dtype=np.float64).reshape(n, self.n_values)
-        zeros = np.zeros((n, 3))
         x0, y0 = self.rest_xy
-        px, py = x0 + v[:, 3 * nj], y0 + v[:, 3 * nj + 1]
         qz, qw = _half_angle(v[:, 3 * nj + 2])
         rows = [np.hstack([head, v[:, :3 * nj]]),
-                np.column_stack([head, px, py, zeros, qz, qw]),
+                np.column_stack([head, x0 + v[:, 3 * nj], y0 + v[:, 3 * nj + 1],
+                                 np.zeros((n, 3)), qz, qw]),
                 np.column_stack([head, *self._measured_pose(n)])]
         if self.strain:
             s = np.frombuffer(self.strains, dtype=np.float64).reshape(n, -1)
@@ -120,6 +159,27 @@ class SampleLedger:
         qz, qw = _half_angle(d if axis == 2 else np.zeros(n))
         z = np.zeros(n)
         return [x, y, z, z, z, qz, qw]
+
+    # -- the run's log ------------------------------------------------------------------
+    def flush_log(self) -> None:
+        """Log the samples (and commands) kept since the last time: what the run's log's
+        sample, measured and command keep of each in turn (a command that is not finite is
+        not logged, as the message path's collector ignores it); the log's part empties."""
+        if not self.log_stamps:
+            return
+        t = np.array(self.log_stamps, dtype=np.int64) * 1e-9
+        true, read = (np.frombuffer(b, dtype=np.float64).copy() for b in (self.true,
+                                                                          self.read))
+        ct = np.array(self.cmd_stamps, dtype=np.int64) * 1e-9
+        c = np.frombuffer(self.cmd_values, dtype=np.float64).reshape(-1, self.n_act).copy()
+        self.log_stamps, self.cmd_stamps = [], []
+        for buf in (self.true, self.read, self.cmd_values):
+            del buf[:]
+        log = self.log
+        log.samples(t, true)
+        log.measured_many(t, read)
+        ok = np.isfinite(c).all(axis=1)
+        log.commands(ct[ok], c[ok])
 
 
 def _half_angle(theta) -> tuple:

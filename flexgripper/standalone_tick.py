@@ -20,9 +20,9 @@ be those messages' values.
 
 from __future__ import annotations
 
+import math
 from array import array
 
-from .nodes.pose import axis_value
 from .nodes.samples import probe_sample, sample_rows
 from .standalone_ledger import SampleLedger
 
@@ -61,7 +61,7 @@ class SampleTick:
     def tick(self, now_ns: int) -> None:
         if self.numeric():
             self.numeric_ticks += 1
-            return self.numbers(now_ns, None)
+            return self.numbers(now_ns, False)
         self.run.sim_node.publish_all(self.run.device.on_timer(now_ns))
 
     def batch(self, first: int, period: int, count: int) -> None:
@@ -69,7 +69,8 @@ class SampleTick:
         in between: each as :meth:`tick` (and what it publishes delivered) as the bus would
         fire it; a stretch of _STRETCH or more kept in the ledger and recorded at its end
         (or before a message is published). It stops after a tick that added a timer."""
-        bus, ledger = self.run.bus, self.ledger if count >= _STRETCH else None
+        bus, stretch = self.run.bus, count >= _STRETCH
+        ledger = self.ledger if stretch else None
         timers = bus._timers
         size, now = len(timers), first
         try:
@@ -79,7 +80,7 @@ class SampleTick:
                 try:
                     if self.numeric():
                         self.numeric_ticks += 1
-                        self.numbers(now, ledger)
+                        self.numbers(now, stretch)
                     else:
                         if ledger is not None:
                             ledger.flush()
@@ -107,6 +108,7 @@ class SampleTick:
         topics = ["joint_states", "point_c", "point_c_measured"] + \
             (["strain"] if meas.strain_layout is not None else [])
         if run.recorder is None:
+            self.ledger = SampleLedger(run, topics, cmd, None, (None, None))
             return self._numbers(topics, None, None, cmd)
         if any(name(t) not in run.recorder.topics for t in topics + ([cmd] if cmd else [])):
             return None                         # (a recorder of other topics)
@@ -133,42 +135,50 @@ class SampleTick:
         return self._numbers(topics, writers, heads, cmd)
 
     def _numbers(self, topics, writers, heads, cmd):
-        """``tick(now_ns, ledger)``: what the message path does for one sample, on numbers
-        (the order of the bus: each message recorded, logged, then taken by its
-        subscriber); with a ledger its rows are kept there, to be recorded with the
-        stretch's."""
+        """``tick(now_ns, stretch)``: what the message path does for one sample, on
+        numbers (the order of the bus: each message recorded, logged, then taken by its
+        subscriber); the run's log takes it from the ledger, and so do the bag's rows in a
+        ``stretch`` (else they are written now)."""
         run = self.run
-        dev, c, log, sim = run.device, run.controller, run.log, run.device.sim
+        dev, c, sim, ledger = run.device, run.controller, run.device.sim, self.ledger
         meas, published = dev.measured, run.bus.published
         axis, rest = run.controlled.axis, run.controlled.rest
         full = [run.sim_node.resolve(t) for t in topics]
         cmd_full = run.sim_node.resolve(cmd) if cmd else None
         truth = c is not None and c.params["feedback"] == "point_c"
-        on_command, apply = run._on_command, dev.command_values
+        apply = dev.command_values
         w_sample = w_answered = None
         if writers is not None:
             w_sample, w_answered = writers
             strain_head, cmd_head = heads
 
-        def tick(now: int, ledger) -> None:
+        n3, rest_xy = 3 * len(dev.names), dev.rest_xy
+        listeners = run.command_listeners
+        direct = dev.driver is None           # (else the listeners hear the driver's forces)
+
+        def tick(now: int, stretch) -> None:
             stamp = dev.tick(now)
             y = dev.sample_values(stamp)
             d, strain = meas.read(sim.time, y)
-            js, pc, pm = sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
+            t = stamp * 1e-9
+            if axis == 2:                  # the point's axis as axis_value reads it
+                th = 0.5 * y[n3 + 2]
+                true = 2.0 * math.atan2(math.sin(th), math.cos(th)) - rest
+                read = 2.0 * math.atan2(math.sin(0.5 * d), math.cos(0.5 * d)) - rest
+            else:
+                true = (rest_xy[axis] + y[n3 + axis]) - rest
+                read = (rest_xy[axis] + d) - rest
+            ledger.keep_log(stamp, true, read)
             rows = None
-            if ledger is not None:
+            if stretch:                    # recorded with the stretch's
                 ledger.keep(stamp, y, d, strain)
             else:
-                for t in full:             # (published, then delivered: the bus's order)
-                    published[t] = published.get(t, 0) + 1
+                for name in full:          # (published, then delivered: the bus's order)
+                    published[name] = published.get(name, 0) + 1
                 if w_sample is not None:
+                    js, pc, pm = sample_rows(dev, y, divmod(stamp, 1_000_000_000), d)
                     rows = [js, pc, pm] if strain is None else \
                         [js, pc, pm, strain_head + array("d", strain)]
-            t = stamp * 1e-9
-            true = axis_value(pc[2], pc[3], pc[7], pc[8], axis) - rest
-            read = axis_value(pm[2], pm[3], pm[7], pm[8], axis) - rest
-            log.sample(t, true)
-            log.measured(t, read)
             data = None
             try:
                 if c is not None:
@@ -177,16 +187,21 @@ class SampleTick:
             finally:                       # no command (or the controller raised): the
                 if rows is not None and data is None:   # sample alone
                     w_sample(rows, now, now)
+                ledger.log_due()
             if data is None:
                 return
             values = array("d", data)
-            if ledger is not None:
+            if stretch:
                 ledger.answer(values)
             else:
                 published[cmd_full] = published.get(cmd_full, 0) + 1
                 if rows is not None:       # (the sample's rows and the command's, in order)
                     rows.append(cmd_head + values)
                     w_answered(rows, now, now)
-            on_command(values, now)
+            if all(map(math.isfinite, values)):     # (what the run's collector logs)
+                ledger.log_command(stamp, values)
+                if direct:
+                    for f in listeners:
+                        f(t, values)
             apply(list(values), cmd, now)
         return tick

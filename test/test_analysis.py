@@ -7,6 +7,8 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from conftest import closed_loop_run
 
 from flexgripper import msgs as m
@@ -328,6 +330,31 @@ def test_envelope_keeps_extremes_and_mean_in_fixed_memory():
     np.testing.assert_allclose(arr["mean"][:-1], y[:width * (env.bins - 1)]
                                .reshape(-1, width).mean(axis=1), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(arr["t"], np.arange(env.bins) * width * 1e-3)
+
+
+def _envelope_state(env):
+    a = env.arrays()
+    return repr((env.width, env.bins, env.count, env._open, env._ot, env._olo, env._ohi,
+                 env._osum, [a[k].tolist() for k in sorted(a)]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(capacity=st.integers(2, 12),
+       ys=st.lists(st.sampled_from([0.0, -0.0, 1.0, -1.0, 2.5, math.nan]) |
+                   st.floats(-1e3, 1e3), max_size=300),
+       cuts=st.lists(st.integers(0, 300), max_size=5))
+def test_envelope_extended_by_stretches_is_added_one_by_one_to_the_bit(capacity, ys, cuts):
+    """Envelope.extend (the in-process run's log, thousands at once): the same bins,
+    extremes (the first of equal ones: -0.0 and 0.0), sums in order, merges and open bin
+    as add of each in turn, wherever the stretches are cut; a NaN too."""
+    ts = np.cumsum(np.linspace(0.5, 1.5, len(ys))) if ys else np.empty(0)
+    a, b = Envelope(capacity), Envelope(capacity)
+    for t, y in zip(ts.tolist(), ys):
+        a.add(t, y)
+    cuts = sorted(min(c, len(ys)) for c in cuts)
+    for lo, hi in zip([0] + cuts, cuts + [len(ys)]):
+        b.extend(ts[lo:hi], np.array(ys[lo:hi], dtype=float))
+    assert _envelope_state(a) == _envelope_state(b)
 
 
 # ------------------------------------------------------------------------------ fast CDR

@@ -11,7 +11,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 
 from flexgripper.nodes.params import IDEAL_SIM
 from flexgripper.paths import config_path
-from flexgripper.standalone import Standalone, controller_parameters, sim_parameters
+from flexgripper.standalone import RunLog, Standalone, controller_parameters, sim_parameters
 
 CASES = {
     "designed": ({}, {}, None),
@@ -29,7 +29,8 @@ def _run(tmp_path, name, case, numbers: bool):
     sim, ctrl, mech = case
     bag = os.path.join(tmp_path, f"{name}_{numbers}")
     s = Standalone(mech, params=sim_parameters(overrides=sim), record=bag,
-                   controller=None if ctrl is None else controller_parameters(overrides=ctrl))
+                   controller=None if ctrl is None else controller_parameters(overrides=ctrl),
+                   log=RunLog(keep=[(0.012, 0.021), (0.04, 0.1)], segments=[0.005, 0.03]))
     if not numbers:                        # a listener of one's own: the message path
         s.bus.listen(lambda *a: None, topics=["/gripper/nothing"])
     if ctrl is None:
@@ -51,7 +52,10 @@ def _messages(bag):
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_samples_by_numbers_are_the_message_paths_to_the_byte(tmp_path, name):
+def test_samples_by_numbers_are_the_message_paths_to_the_byte(tmp_path, name, monkeypatch):
+    from flexgripper import standalone_ledger
+
+    monkeypatch.setattr(standalone_ledger, "LOG_STRETCH", 37)   # logged in many stretches
     a = _run(tmp_path, name, CASES[name], True)
     b = _run(tmp_path, name, CASES[name], False)
     assert a.sampler.numeric_ticks > 55 and b.sampler.numeric_ticks == 0
@@ -64,6 +68,12 @@ def test_samples_by_numbers_are_the_message_paths_to_the_byte(tmp_path, name):
     la, lb = a.log.arrays(), b.log.arrays()
     for key in la:
         assert np.array_equal(la[key], lb[key]), key
+    assert la["t"].size and la["cmd_t"].size or la["t"].size and name == "open loop"
+    for picture in ("y_picture", "force_picture"):
+        pa, pb = (getattr(x.log, picture).arrays() for x in (a, b))
+        assert repr({k: v.tolist() for k, v in pa.items()}) == \
+            repr({k: v.tolist() for k, v in pb.items()}), picture
+    assert (a.log.segment_peak, a.log.peak_force) == (b.log.segment_peak, b.log.peak_force)
     assert a.log.logs == b.log.logs
     assert a.bus.published == b.bus.published
     for attr in ("refused", "saturation_events", "overruns"):

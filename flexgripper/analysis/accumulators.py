@@ -34,13 +34,7 @@ class Envelope:
         # the bin being filled is kept in plain floats (a numpy element costs 0.1 us a touch)
         self.count += 1
         if self._open >= self.width:           # full: into the arrays, merged when full
-            b = self._stored
-            self._t[b], self._lo[b], self._hi[b] = self._ot, self._olo, self._ohi
-            self._sum[b], self._n[b] = self._osum, self._open
-            self._stored = b + 1
-            self._open = 0
-            if self._stored == self.capacity:
-                self._merge()
+            self._store_open()
         if not self._open:
             self._ot, self._olo, self._ohi, self._osum, self._open = t, y, y, y, 1
             return
@@ -50,6 +44,66 @@ class Envelope:
             self._ohi = y
         self._osum += y
         self._open += 1
+
+    def _store_open(self) -> None:
+        b = self._stored
+        self._t[b], self._lo[b], self._hi[b] = self._ot, self._olo, self._ohi
+        self._sum[b], self._n[b] = self._osum, self._open
+        self._stored = b + 1
+        self._open = 0
+        if self._stored == self.capacity:
+            self._merge()
+
+    def extend(self, ts, ys) -> None:
+        """:meth:`add` of each (t, y) in turn, a stretch at a time: the same bins to the bit
+        (a bin's first minimum and maximum by argmin/argmax, its sum accumulated in order
+        by cumsum); a stretch with a value that is not finite goes sample by sample."""
+        ts, ys = np.asarray(ts, dtype=float), np.asarray(ys, dtype=float)
+        i, n = 0, ys.size
+        if not np.isfinite(ys).all():
+            for t, y in zip(ts.tolist(), ys.tolist()):
+                self.add(t, y)
+            return
+        while i < n:
+            if 0 < self._open < self.width:          # the open bin takes what it holds
+                k = min(n - i, self.width - self._open)
+                self._fold(ys[i:i + k])
+                i += k
+                continue
+            if self._open:                            # full, and a sample follows
+                self._store_open()
+            if (n - i) // self.width >= 2 and self._stored < self.capacity:
+                i = self._whole_bins(ts, ys, i)
+            else:                                     # the next bin opened
+                self.add(float(ts[i]), float(ys[i]))
+                i += 1
+
+    def _fold(self, seg) -> None:
+        lo, hi = seg[int(np.argmin(seg))], seg[int(np.argmax(seg))]
+        if lo < self._olo:
+            self._olo = float(lo)
+        if hi > self._ohi:
+            self._ohi = float(hi)
+        self._osum = float(np.cumsum(np.concatenate(([self._osum], seg)))[-1])
+        self._open += seg.size
+        self.count += seg.size
+
+    def _whole_bins(self, ts, ys, i: int) -> int:
+        """Bins of whole stretches from sample i, each stored as add stores it once the
+        next opens (up to a merge); the index after them."""
+        w = self.width
+        q = min((ys.size - i) // w - 1, self.capacity - self._stored)
+        block = ys[i:i + q * w].reshape(q, w)
+        rows, b = np.arange(q), self._stored
+        self._t[b:b + q] = ts[i:i + q * w:w]
+        self._lo[b:b + q] = block[rows, np.argmin(block, axis=1)]
+        self._hi[b:b + q] = block[rows, np.argmax(block, axis=1)]
+        self._sum[b:b + q] = np.cumsum(block, axis=1)[:, -1]
+        self._n[b:b + q] = w
+        self._stored, self.count = b + q, self.count + q * w
+        if self._stored == self.capacity:
+            self._merge()
+        return i + q * w
 
     @property
     def bins(self) -> int:

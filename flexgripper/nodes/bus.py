@@ -9,8 +9,8 @@ Semantics (all in simulated time, nanoseconds):
   callback that published returns, in the order of publication (no re-entrancy, no loss:
   the bus stands for a reliable, zero-latency transport);
 - a service call runs the server's callback at once and returns its answer;
-- a timer with a ``batch`` callback is given its firings before the next other timer's in
-  one call, ``batch(first_ns, period_ns, count)``: it fires them in order, setting
+- a timer with a ``batch`` callback is given its firings before the next other timer's
+  (at its instant too, if it was made first) in one call, ``batch(first_ns, period_ns, count)``: it fires them in order, setting
   ``now_ns`` to each, with nothing else due in between (the in-process run's samples:
   what each would do, without a heap operation and a callback per sample).
 
@@ -155,8 +155,11 @@ class Bus:
         by its batch callback; False when there are fewer than two."""
         timers = self._timers
         due, seq, period, cb = timers[0]
-        nxt = min(t[0] for t in timers[1:3]) if len(timers) > 1 else end_ns + 1
-        count = (min(end_ns, nxt - 1) - due) // period + 1     # (a tie: the heap's order)
+        last = end_ns
+        if len(timers) > 1:                # the next other: its instant is this timer's
+            nxt_due, nxt_seq = min(timers[1:3])[:2]     # too if this one was made first
+            last = min(last, nxt_due if seq < nxt_seq else nxt_due - 1)
+        count = (last - due) // period + 1
         if count < 2:
             return False
         self.now_ns = due
