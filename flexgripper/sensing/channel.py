@@ -165,42 +165,62 @@ def _straight_read(chain: Chain):
     constants (bias, drift, range, ADC) bound by name and the step's weights unpacked, so
     that a sample of one channel costs a third of the loop's (test_sensing: the same
     readings, bit for bit, as the loop's)."""
-    k, names = chain.k, {"ch": chain, "round": round, "min": min, "max": max,
-                         "float": float}
-    lines = ["def read(t, truth):",
-             "    last = ch.t",
+    names: dict = {}
+    lines = ["def read(t, truth):"]
+    lines += straight_lines(chain, "c", [f"truth[{i}]" for i in range(chain.k)], names)
+    lines.append("    return [" + ", ".join(f"c_y{i}" for i in range(chain.k)) + "]")
+    return compiled(lines, names)["read"]
+
+
+def straight_lines(chain: Chain, name: str, truth: list, names: dict) -> list:
+    """The body lines of :func:`_straight_read` for ``chain``, bound as ``name`` in
+    ``names`` (with its constants), reading the expressions ``truth`` at ``t``: its
+    readings are left in ``{name}_y0`` ... (a caller may join several chains' in one
+    function)."""
+    p = name
+    names.update({p: chain})
+    lines = [f"    last = {p}.t",
              "    if last is None:",
-             "        W = ch._first",
+             f"        W = {p}._first",
              "    elif t > last:",
-             "        W = ch._weights.get(t - last) or ch._step_weights(t - last)",
+             f"        W = {p}._weights.get(t - last) or {p}._step_weights(t - last)",
              "    else:",
-             "        W = ch._hold",
-             "    n = ch._next",
-             "    if n == len(ch._normals):",
-             "        ch._normal_block()",
+             f"        W = {p}._hold",
+             f"    n = {p}._next",
+             f"    if n == len({p}._normals):",
+             f"        {p}._normal_block()",
              "        n = 0",
-             "    ch._next = n + 1",
-             "    xi = ch._normals[n]",
-             "    st = ch._state"]
+             f"    {p}._next = n + 1",
+             f"    xi = {p}._normals[n]",
+             f"    st = {p}._state"]
     for i, (b, dr, _, half, q, top) in enumerate(chain._channels):
-        names.update({f"B{i}": b, f"DR{i}": dr, f"H{i}": half, f"Q{i}": q, f"TOP{i}": top,
-                      f"LO{i}": -top - 1})
+        c = f"{p}_{i}"
+        names.update({f"B{c}": b, f"DR{c}": dr, f"H{c}": half, f"Q{c}": q, f"TOP{c}": top,
+                      f"LO{c}": -top - 1})
+        y = f"{p}_y{i}"
         lines += [f"    _, _, _, _, _, _, a, wb, wc, gm = W[{i}]",
                   f"    s0, x0, e0 = st[{i}]",
-                  f"    xn{i} = float(truth[{i}]) + B{i} + DR{i} * t",
-                  f"    sn{i} = a * s0 + wb * x0 + wc * xn{i}",
-                  f"    en{i} = a * e0 + gm * xi[{i}]",
-                  f"    y{i} = sn{i} + en{i}",
-                  f"    if y{i} > H{i} or y{i} < -H{i}:",
-                  f"        ch._out[{i}] += 1",
-                  f"        y{i} = H{i} if y{i} > 0 else -H{i}"]
+                  f"    xn{c} = float({truth[i]}) + B{c} + DR{c} * t",
+                  f"    sn{c} = a * s0 + wb * x0 + wc * xn{c}",
+                  f"    en{c} = a * e0 + gm * xi[{i}]",
+                  f"    {y} = sn{c} + en{c}",
+                  f"    if {y} > H{c} or {y} < -H{c}:",
+                  f"        {p}._out[{i}] += 1",
+                  f"        {y} = H{c} if {y} > 0 else -H{c}"]
         if q:
-            lines.append(f"    y{i} = min(max(round(y{i} / Q{i}), LO{i}), TOP{i}) * Q{i}")
-    lines += ["    ch.t = t",
-              "    ch._state = [" + ", ".join(f"(sn{i}, xn{i}, en{i})" for i in range(k)) + "]",
-              "    return [" + ", ".join(f"y{i}" for i in range(k)) + "]"]
-    exec("\n".join(lines), names)          # noqa: S102 -- the source is built above
-    return names["read"]
+            lines.append(f"    {y} = min(max(round({y} / Q{c}), LO{c}), TOP{c}) * Q{c}")
+    lines += [f"    {p}.t = t",
+              f"    {p}._state = [" + ", ".join(f"(sn{p}_{i}, xn{p}_{i}, en{p}_{i})"
+                                        for i in range(chain.k)) + "]"]
+    return lines
+
+
+def compiled(lines: list, names: dict) -> dict:
+    """The namespace of ``lines`` run as Python with ``names`` (and the builtins the
+    straight lines call)."""
+    names.update({"round": round, "min": min, "max": max, "float": float})
+    exec("\n".join(lines), names)          # noqa: S102 -- the source is built by this module
+    return names
 
 
 def reading_rms(density, bandwidth, span, bits):

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .channel import Chain
+from .channel import Chain, compiled, straight_lines
 from .spec import SensorsSpec
 
 __all__ = ["Instruments"]
@@ -74,6 +74,32 @@ class Instruments:
                             field("bandwidth"), field("range"), field("adc_bits"),
                             field("latency"), field("bias"), field("drift"), ideal) \
             if gauges else None
+        if "read" in vars(self.displacement) and (self.strain is None or
+                                                   "read" in vars(self.strain)):
+            self.read = self._straight_read()        # both chains in one straight line
+
+    def _straight_read(self):
+        """:meth:`read` of chains without latency as one generated function: the
+        displacement chain's and the strain chain's straight lines
+        (flexgripper.sensing.channel) with the gauges' strains of the sample inline, in
+        the order read takes them (test_sensing: the same readings to the bit)."""
+        names: dict = {}
+        lines = ["def read(t, values):"]
+        lines += straight_lines(self.displacement, "d", [f"values[{self.index}]"], names)
+        if self.strain is None:
+            lines.append("    return d_y0, None")
+        else:
+            truth = []
+            for i, ((r0, r1, r2), c) in enumerate(self._strain):
+                names.update({f"R{i}_0": r0, f"R{i}_1": r1, f"R{i}_2": r2})
+                truth.append(f"R{i}_0 * values[{c}] + R{i}_1 * values[{c + 1}] + "
+                             f"R{i}_2 * values[{c + 2}]")
+            lines += [f"    g{i} = {e}" for i, e in enumerate(truth)]
+            lines += straight_lines(self.strain, "s", [f"g{i}" for i in range(len(truth))],
+                                    names)
+            lines.append("    return d_y0, [" + ", ".join(
+                f"s_y{i}" for i in range(self.strain.k)) + "]")
+        return compiled(lines, names)["read"]
 
     def reset(self) -> None:
         self.displacement.reset()
