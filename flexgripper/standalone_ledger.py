@@ -27,7 +27,7 @@ LOG_STRETCH = 4096          # samples the log's part holds before it logs them
 
 
 class SampleLedger:
-    """The samples of a stretch, kept by :meth:`keep` (and :meth:`answer`): recorded by
+    """The samples of a stretch, kept by :meth:`sample` (and :meth:`command`): recorded by
     :meth:`flush` on the bag's block writer ``write`` (None: no recording; the topics'
     messages in a sample's order, the command's last) and counted on the bus as published;
     logged by :meth:`flush_log`."""
@@ -54,31 +54,35 @@ class SampleLedger:
         self.cmd_values = array("d")
         self.recorded = 0                   # samples recorded through here so far
 
-    def keep(self, stamp: int, values, d: float, strain) -> None:
-        """A sample of the stretch: its stamp [ns], values (sample_map's order) and the
-        sensors' readings."""
-        self.stamps.append(stamp)
-        self.values.extend(values)
-        self.readings.append(d)
-        if strain is not None:
-            self.strains.extend(strain)
-
-    def answer(self, values) -> None:
-        """The newest sample's answering command (its values)."""
-        self.answered.append(len(self.stamps) - 1)
-        self.commands.extend(values)
-
-    def keep_log(self, stamp: int, true: float, read: float) -> None:
-        """A sample for the run's log: the controlled axis (from rest) in point_c and
-        point_c_measured."""
-        self.log_stamps.append(stamp)
+    def sample(self, stamp: int, values, d: float, strain, true: float, read: float,
+               stretch: bool) -> None:
+        """A sample: its stamp [ns] and the controlled axis (from rest) in point_c and
+        point_c_measured for the run's log (logged first if the log's part is full), and,
+        of a ``stretch``, its values (sample_map's order) and the sensors' readings for
+        the bag."""
+        log_stamps = self.log_stamps
+        if len(log_stamps) >= LOG_STRETCH:
+            self.flush_log()
+            log_stamps = self.log_stamps
+        log_stamps.append(stamp)
         self.true.append(true)
         self.read.append(read)
+        if stretch:
+            self.stamps.append(stamp)
+            self.values.extend(values)
+            self.readings.append(d)
+            if strain is not None:
+                self.strains.extend(strain)
 
-    def log_command(self, stamp: int, values) -> None:
-        """A command (finite) answering the sample stamped ``stamp``, for the run's log."""
-        self.cmd_stamps.append(stamp)
-        self.cmd_values.extend(values)
+    def command(self, stamp: int, values, stretch: bool, finite: bool) -> None:
+        """The command answering the newest sample: for the run's log when ``finite`` (the
+        message path's collector logs no other), and for the bag in a ``stretch``."""
+        if finite:
+            self.cmd_stamps.append(stamp)
+            self.cmd_values.extend(values)
+        if stretch:
+            self.answered.append(len(self.stamps) - 1)
+            self.commands.extend(values)
 
     def __len__(self) -> int:
         return len(self.stamps)
@@ -86,7 +90,7 @@ class SampleLedger:
     # -- the bag ------------------------------------------------------------------------
     def flush(self) -> None:
         """Record the stretch's samples (and their commands), in order, and count their
-        messages; the bag's part empties (the log's logs once it is long)."""
+        messages; the bag's part empties."""
         n = len(self.stamps)
         if not n:
             return
@@ -100,12 +104,6 @@ class SampleLedger:
             self.stamps, self.answered = [], []
             for buf in (self.values, self.readings, self.strains, self.commands):
                 del buf[:]
-        self.log_due()
-
-    def log_due(self) -> None:
-        """The log's part logged once it holds LOG_STRETCH samples."""
-        if len(self.log_stamps) >= LOG_STRETCH:
-            self.flush_log()
 
     def _record(self, stamps, answered) -> None:
         n = stamps.size

@@ -168,11 +168,9 @@ class SampleTick:
             else:
                 true = (rest_xy[axis] + y[n3 + axis]) - rest
                 read = (rest_xy[axis] + d) - rest
-            ledger.keep_log(stamp, true, read)
+            ledger.sample(stamp, y, d, strain, true, read, stretch)
             rows = None
-            if stretch:                    # recorded with the stretch's
-                ledger.keep(stamp, y, d, strain)
-            else:
+            if not stretch:                # (else recorded with the stretch's)
                 for name in full:          # (published, then delivered: the bus's order)
                     published[name] = published.get(name, 0) + 1
                 if w_sample is not None:
@@ -187,21 +185,18 @@ class SampleTick:
             finally:                       # no command (or the controller raised): the
                 if rows is not None and data is None:   # sample alone
                     w_sample(rows, now, now)
-                ledger.log_due()
             if data is None:
                 return
             values = array("d", data)
-            if stretch:
-                ledger.answer(values)
-            else:
+            finite = all(map(math.isfinite, values))    # (what the run's collector logs)
+            ledger.command(stamp, values, stretch, finite)
+            if not stretch:
                 published[cmd_full] = published.get(cmd_full, 0) + 1
                 if rows is not None:       # (the sample's rows and the command's, in order)
                     rows.append(cmd_head + values)
                     w_answered(rows, now, now)
-            if all(map(math.isfinite, values)):     # (what the run's collector logs)
-                ledger.log_command(stamp, values)
-                if direct:
-                    for f in listeners:
-                        f(t, values)
+            if finite and direct:
+                for f in listeners:
+                    f(t, values)
             apply(list(values), cmd, now)
         return tick
