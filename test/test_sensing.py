@@ -320,3 +320,27 @@ def test_the_straight_line_read_is_the_loops_to_the_bit(k):
         b.append(loop.read(tj, x))
     assert a == b and fast._out == loop._out and max(fast._out) > 0
     assert fast._next == loop._next and fast._state == loop._state
+
+
+def test_the_instruments_straight_line_read_is_the_chains_reads_to_the_bit():
+    """The instruments read both chains and the gauges' strains in one generated function:
+    over a run's samples (values of the mechanism's sample layout, a jittered clock), the
+    same displacement and strain readings, noise streams and clip counts as the chains'
+    own loops reading the gauges' true strains."""
+    model = load_model(config_path("gripper.yaml"))
+    fast = Instruments(model, model.spec.sensors, seed=5)
+    slow = Instruments(model, model.spec.sensors, seed=5)
+    assert "read" in vars(fast) and fast.strain is not None and fast.strain.k >= 2
+    for ch in (slow.displacement, slow.strain):         # the loops, as before
+        ch.read = Chain.read.__get__(ch)
+    rng = np.random.default_rng(8)
+    n = 3 * (3 * len(model.hinges) + len(model.actuator_names)) + 3
+    t = np.cumsum(rng.uniform(0.7e-3, 1.3e-3, 2500))
+    scale = np.where(np.arange(n) < n - 3, 1e-3, 1e-5)
+    for tk in t.tolist():
+        values = (rng.normal(size=n) * scale).tolist()
+        d, s = slow.displacement.read(tk, (values[slow.index],))[0], \
+            slow.strain.read(tk, slow.true_strain(values))
+        assert fast.read(tk, values) == (d, s)
+    for a, b in ((fast.displacement, slow.displacement), (fast.strain, slow.strain)):
+        assert (a._state, a._next, a._out) == (b._state, b._next, b._out)
