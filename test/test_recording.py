@@ -930,8 +930,8 @@ def test_a_block_of_rows_is_the_messages_one_by_one_to_the_byte(tmp_path, exact)
         kinds = np.ones(size, dtype=int) if exact else rng.integers(0, 2, size)
         log = now + np.cumsum(rng.integers(0, 3, size)) * 1_000_000
         now = int(log[-1])
-        blocks.append((kinds, log, [message(e, t) for e, t in zip(kinds.tolist(),
-                                                                   log.tolist())]))
+        pairs = zip(kinds.tolist(), log.tolist())
+        blocks.append((kinds, log, [message(e, t) for e, t in pairs]))
     layouts = [Layout.learn(blocks[0][2][0] if blocks[0][0][0] == 0 else message(0, T0)),
                Layout.learn(m.Float64MultiArray(data=[0.0]))]
     one = int(McapStream._sizes([(1, layouts[1])])[0])

@@ -10,9 +10,10 @@ Semantics (all in simulated time, nanoseconds):
   the bus stands for a reliable, zero-latency transport);
 - a service call runs the server's callback at once and returns its answer;
 - a timer with a ``batch`` callback is given its firings before the next other timer's
-  (at its instant too, if it was made first) in one call, ``batch(first_ns, period_ns, count)``: it fires them in order, setting
-  ``now_ns`` to each, with nothing else due in between (the in-process run's samples:
-  what each would do, without a heap operation and a callback per sample).
+  (at its instant too, if it was made first) in one call, ``batch(first_ns, period_ns,
+  count)``: it fires them in order, setting ``now_ns`` to each, with nothing else due in
+  between (the in-process run's samples: what each would do, without a heap operation and
+  a callback per sample).
 
 Topic names are fully qualified (``/gripper/force_command``); :meth:`Bus.node` gives a view
 that resolves relative names in a namespace, as rclpy does.

@@ -209,9 +209,8 @@ def straight_lines(chain: Chain, name: str, truth: list, names: dict) -> list:
                   f"        {y} = H{c} if {y} > 0 else -H{c}"]
         if q:
             lines.append(f"    {y} = min(max(round({y} / Q{c}), LO{c}), TOP{c}) * Q{c}")
-    lines += [f"    {p}.t = t",
-              f"    {p}._state = [" + ", ".join(f"(sn{p}_{i}, xn{p}_{i}, en{p}_{i})"
-                                        for i in range(chain.k)) + "]"]
+    states = ", ".join(f"(sn{p}_{i}, xn{p}_{i}, en{p}_{i})" for i in range(chain.k))
+    lines += [f"    {p}.t = t", f"    {p}._state = [{states}]"]
     return lines
 
 

@@ -74,8 +74,8 @@ class Instruments:
                             field("bandwidth"), field("range"), field("adc_bits"),
                             field("latency"), field("bias"), field("drift"), ideal) \
             if gauges else None
-        if "read" in vars(self.displacement) and (self.strain is None or
-                                                   "read" in vars(self.strain)):
+        straight = [c is None or "read" in vars(c) for c in (self.displacement, self.strain)]
+        if all(straight):
             self.read = self._straight_read()        # both chains in one straight line
 
     def _straight_read(self):
