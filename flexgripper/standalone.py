@@ -61,7 +61,9 @@ class RunLog:
     8 bytes a value (array('d')). Whatever the windows, fixed-size pictures of the whole
     run (``y_picture``, ``force_picture``: min/max/mean bins) and each segment's peak force
     (``segments``: times [s] that split the run) are kept, so memory does not grow with a
-    long run's length."""
+    long run's length. Samples taken by numbers (flexgripper.standalone_ledger) are logged
+    thousands at a time: the log is whole when ``Standalone.run`` returns (a callback that
+    reads it during the run may find the newest samples not there yet)."""
 
     keep: list | None = None
     segments: list = field(default_factory=list)
