@@ -242,8 +242,8 @@ class McapStream:
 
     @staticmethod
     def _records(chunk_rows, chunk_bytes, n):
-        """A chunk's Message records in arrival order: (bytes, channel, log time and
-        offset of each record)."""
+        """A chunk's Message records in arrival order: (their bytes as a uint8 array,
+        channel, log time and offset of each record)."""
         size = np.empty(n, dtype=np.int64)
         channel = np.empty(n, dtype=np.int64)
         log = np.empty(n, dtype=np.int64)
@@ -258,20 +258,22 @@ class McapStream:
                                rows.layout.encode(rows.values)])
             size[order], channel[order], log[order] = block.shape[1], ch, head["log"]
             blocks.append((order, block))
-        singles = []
         for k, ch, lt, pt, data in chunk_bytes:
-            singles.append((k, _MESSAGE_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data),
-                                                  ch, 0, lt, pt) + data))
-            size[k], channel[k], log[k] = len(singles[-1][1]), ch, lt
+            size[k], channel[k], log[k] = _MESSAGE_SIZE + len(data), ch, lt
         offset = np.concatenate([[0], np.cumsum(size)[:-1]])
         out = np.empty(int(size.sum()), dtype=np.uint8)
         for order, block in blocks:
             _scatter(out, offset[order], block)
-        for k, record in singles:
-            out[offset[k]:offset[k] + len(record)] = np.frombuffer(record, dtype=np.uint8)
-        return out.tobytes(), channel, log, offset
+        for k, ch, lt, pt, data in chunk_bytes:      # (header and data copied in place)
+            at = int(offset[k])
+            _MESSAGE_HEAD.pack_into(out, at, Opcode.MESSAGE, _MESSAGE_FIXED + len(data), ch, 0,
+                                    lt, pt)
+            out[at + _MESSAGE_SIZE:at + _MESSAGE_SIZE + len(data)] = \
+                np.frombuffer(data, dtype=np.uint8)
+        return out, channel, log, offset
 
-    def _write_chunk(self, data: bytes, channel, log, offset) -> None:
+    def _write_chunk(self, data, channel, log, offset) -> None:
+        """``data``: the records (bytes-like: compressed and checked without a copy)."""
         start, end = int(log.min()), int(log.max())
         compressed = self._compress(data)
         chunk = Chunk(message_start_time=start, message_end_time=end,
