@@ -128,35 +128,40 @@ class SampleLedger:
 
     def _rows(self, stamps) -> list:
         """The stretch's rows, per topic: joint_states, point_c, point_c_measured (strain)
-        (and the commands)."""
+        (and the commands), each filled column by column."""
         n, nj = stamps.size, self.n_joints
         sec, nanosec = np.divmod(stamps, 1_000_000_000)
-        head = np.column_stack([sec, nanosec]).astype(np.float64)
         v = np.frombuffer(self.values, dtype=np.float64).reshape(n, self.n_values)
+        js = np.empty((n, 2 + 3 * nj))
+        js[:, 0], js[:, 1], js[:, 2:] = sec, nanosec, v[:, :3 * nj]
         x0, y0 = self.rest_xy
-        qz, qw = _half_angle(v[:, 3 * nj + 2])
-        rows = [np.hstack([head, v[:, :3 * nj]]),
-                np.column_stack([head, x0 + v[:, 3 * nj], y0 + v[:, 3 * nj + 1],
-                                 np.zeros((n, 3)), qz, qw]),
-                np.column_stack([head, *self._measured_pose(n)])]
+        pc = np.zeros((n, 9))                       # sec, nanosec, x, y, z, qx, qy, qz, qw
+        pc[:, :2] = js[:, :2]
+        pc[:, 2], pc[:, 3] = x0 + v[:, 3 * nj], y0 + v[:, 3 * nj + 1]
+        pc[:, 7], pc[:, 8] = _half_angle(v[:, 3 * nj + 2])
+        rows = [js, pc, self._measured_pose(js[:, :2])]
         if self.strain:
-            s = np.frombuffer(self.strains, dtype=np.float64).reshape(n, -1)
-            rows.append(np.hstack([np.tile(self.strain_head, (n, 1)), s]))
+            rows.append(_headed(self.strain_head, np.frombuffer(self.strains, np.float64)
+                                .reshape(n, -1)))
         if self.cmd is not None:
-            c = np.frombuffer(self.commands, dtype=np.float64).reshape(-1, self.n_act)
-            rows.append(np.hstack([np.tile(self.cmd_head, (c.shape[0], 1)), c]))
+            rows.append(_headed(self.cmd_head, np.frombuffer(self.commands, np.float64)
+                                .reshape(-1, self.n_act)))
         return rows
 
-    def _measured_pose(self, n: int) -> list:
-        """x, y, z, qx, qy, qz, qw of point_c_measured (Measurements.pose, per reading)."""
+    def _measured_pose(self, head) -> np.ndarray:
+        """point_c_measured's rows (Measurements.pose of each reading) after ``head``."""
         d = np.frombuffer(self.readings, dtype=np.float64)
         x0, y0 = self.rest_xy
         axis = self.measured.axis
-        x = x0 + d if axis == 0 else np.full(n, x0)
-        y = y0 + d if axis == 1 else np.full(n, y0)
-        qz, qw = _half_angle(d if axis == 2 else np.zeros(n))
-        z = np.zeros(n)
-        return [x, y, z, z, z, qz, qw]
+        pm = np.zeros((d.size, 9))
+        pm[:, :2] = head
+        pm[:, 2] = x0 + d if axis == 0 else x0
+        pm[:, 3] = y0 + d if axis == 1 else y0
+        if axis == 2:
+            pm[:, 7], pm[:, 8] = _half_angle(d)
+        else:                                       # (math's sin and cos of 0.0)
+            pm[:, 7], pm[:, 8] = math.sin(0.0), math.cos(0.0)
+        return pm
 
     # -- the run's log ------------------------------------------------------------------
     def flush_log(self) -> None:
@@ -178,6 +183,14 @@ class SampleLedger:
         log.measured_many(t, read)
         ok = np.isfinite(c).all(axis=1)
         log.commands(ct[ok], c[ok])
+
+
+def _headed(head, values) -> np.ndarray:
+    """Rows of the constant ``head`` followed by each row of ``values``."""
+    out = np.empty((values.shape[0], len(head) + values.shape[1]))
+    out[:, :len(head)] = head
+    out[:, len(head):] = values
+    return out
 
 
 def _half_angle(theta) -> tuple:
