@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
@@ -971,3 +973,49 @@ def test_a_block_of_rows_is_the_messages_one_by_one_to_the_byte(tmp_path, exact)
         out.append(((path / "b_0.mcap").read_bytes(), yamls))
     assert len(out[0][0]) > 5 * chunk                # chunks enough to end inside blocks
     assert out[0] == out[1]
+
+
+@settings(max_examples=80, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(kinds=st.lists(st.integers(0, 1), min_size=2, max_size=40),
+       steps=st.lists(st.integers(0, 3), min_size=40, max_size=40),
+       bad=st.sampled_from([None, None, None, "kind", "back", "width", "count", "float"]))
+def test_a_bad_block_is_refused_whole_and_a_good_one_reads_back(tmp_path_factory, kinds, steps,
+                                                                bad):
+    """Fuzzed blocks of force_command and setpoint rows, good or with one thing wrong (a
+    kind that is no topic, a time that goes back, rows of the wrong width or count, times
+    that are not integers): a good one is written and reads back in order, across chunk
+    ends; a bad one is refused with InputError before anything is written, and the bag
+    still closes and reads."""
+    path = tmp_path_factory.mktemp("fuzz") / "b"
+    with BagWriter(path, chunk_size=1024) as bag:
+        topics = [FC, "/gripper/setpoint"]
+        bag.add_topic(FC, m.Float64MultiArray)
+        bag.add_topic(topics[1], m.Float64)
+        bag.learn(FC, m.Float64MultiArray(data=[0.0]))
+        bag.learn(topics[1], m.Float64(data=0.0))
+        bag.write(topics[1], m.Float64(data=-1.0), T0)     # (the bag's start: a block
+        write = bag.block_writer(topics)                   # after it goes all at once)
+        k = np.array(kinds)
+        log = T0 + np.cumsum(np.array(steps[:k.size], dtype=np.int64)) * 1000
+        rows = [np.full(((k == e).sum(), len(bag.layout(t).leaves)), float(e))
+                for e, t in enumerate(topics)]
+        if bad == "kind":
+            k[-1] = 2
+        elif bad == "back":
+            log[-1] = log[0] - 1
+        elif bad == "width":
+            rows[0] = np.zeros((rows[0].shape[0], rows[0].shape[1] + 1))
+        elif bad == "count":
+            rows[1] = np.zeros((rows[1].shape[0] + 1, rows[1].shape[1]))
+        elif bad == "float":
+            log = log.astype(float)
+        if bad is None:
+            write(k, log, rows)
+        else:
+            with pytest.raises(InputError):
+                write(k, log, rows)
+        assert bag.message_count == 1 + (k.size if bad is None else 0)
+    got = [(g.topic, g.log_time_ns) for g in BagReader(path).messages()][1:]
+    assert got == ([(topics[e], int(t)) for e, t in zip(k.tolist(), log.tolist())]
+                   if bad is None else [])
