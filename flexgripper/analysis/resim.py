@@ -114,8 +114,6 @@ class BetweenSamples:
         it."""
         if type(force) is array and force.typecode == "d":
             f = force.tolist()                 # floats already (what the run's log passes)
-        elif type(force) is list and all(type(x) is float for x in force):
-            f = force[:]                       # (what a driver holds)
         else:
             try:
                 f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
