@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from array import array
 
+from .nodes.pose import axis_value, sample_axis
 from .nodes.samples import probe_sample, sample_rows
 from .standalone_ledger import SampleLedger
 
@@ -152,7 +153,7 @@ class SampleTick:
             w_sample, w_answered = writers
             strain_head, cmd_head = heads
 
-        n3, rest_xy = 3 * len(dev.names), dev.rest_xy
+        nj, rest_xy = len(dev.names), dev.rest_xy
         listeners = run.command_listeners
         direct = dev.driver is None           # (else the listeners hear the driver's forces)
 
@@ -161,13 +162,8 @@ class SampleTick:
             y = dev.sample_values(stamp)
             d, strain = meas.read(sim.time, y)
             t = stamp * 1e-9
-            if axis == 2:                  # the point's axis as axis_value reads it
-                th = 0.5 * y[n3 + 2]
-                true = 2.0 * math.atan2(math.sin(th), math.cos(th)) - rest
-                read = 2.0 * math.atan2(math.sin(0.5 * d), math.cos(0.5 * d)) - rest
-            else:
-                true = (rest_xy[axis] + y[n3 + axis]) - rest
-                read = (rest_xy[axis] + d) - rest
+            true = sample_axis(rest_xy, y, nj, axis) - rest
+            read = axis_value(*meas.pose(d), axis) - rest
             ledger.sample(stamp, y, d, strain, true, read, stretch)
             rows = None
             if not stretch:                # (else recorded with the stretch's)

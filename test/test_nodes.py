@@ -487,3 +487,18 @@ def test_a_batched_timer_fires_as_one_by_one(case):
     assert got == one and counts and min(counts) >= 2
     assert [s for s in one if s[0] == "tick"] == [("tick", k * 1_000_000) for k in range(13)]
     assert ("added", 7_500_000) in one if case.get("add_timer_at") else True
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_the_axis_read_off_a_samples_values_is_the_poses_to_the_bit(axis):
+    """sample_axis (the in-process run's feedback, no pose made) against axis_value of the
+    pose point_pose makes of the same values, on every axis."""
+    from flexgripper.nodes.pose import axis_value, sample_axis
+    from flexgripper.nodes.samples import point_pose
+
+    rng = np.random.default_rng(axis)
+    rest, nj = (0.0123, -0.0045), 7
+    for _ in range(500):
+        values = (rng.normal(size=3 * nj + 3) * 10.0 ** rng.integers(-9, 0)).tolist()
+        assert sample_axis(rest, values, nj, axis) == \
+            axis_value(*point_pose(rest, values, nj), axis)

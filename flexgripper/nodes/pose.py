@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["axis_value", "pose_axis", "rest_point", "ControlledAxis"]
+__all__ = ["axis_value", "pose_axis", "rest_point", "sample_axis", "ControlledAxis"]
 
 
 def axis_value(x: float, y: float, qz: float, qw: float, axis: int) -> float:
@@ -21,6 +21,17 @@ def axis_value(x: float, y: float, qz: float, qw: float, axis: int) -> float:
     if axis == 2:
         return 2.0 * math.atan2(qz, qw)
     return float(x if axis == 0 else y)
+
+
+def sample_axis(rest_xy, values, n_joints: int, axis: int) -> float:
+    """:func:`axis_value` of point C's pose in a sample's ``values`` (sample_map's order,
+    about ``rest_xy``; see flexgripper.nodes.samples.point_pose), with the same arithmetic
+    and no pose made: the in-process run's feedback, a sample at a time."""
+    at = 3 * n_joints
+    if axis == 2:
+        half = 0.5 * values[at + 2]
+        return 2.0 * math.atan2(math.sin(half), math.cos(half))
+    return float(rest_xy[axis] + values[at + axis])
 
 
 def pose_axis(pose, axis: int) -> float:
