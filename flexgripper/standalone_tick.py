@@ -121,11 +121,10 @@ class SampleTick:
         heads = {}                              # the constants before a multiarray's data
         for topic, msg, row in probes:
             layout = bag.learn(name(topic), msg)
-            got = layout.values(msg) if layout is not None else ()
-            head = got[:len(got) - len(row)] if topic in ("strain", cmd) else ()
-            if tuple(head) + tuple(row) != got:
+            head = layout.head(msg, row) if layout is not None else None
+            if head is None or (topic not in ("strain", cmd) and len(head)):
                 return None                     # a message shape this module does not know
-            heads[topic] = array("d", head)
+            heads[topic] = head
         # a sample's rows alone, and with the command that answers it: one write a tick
         full = [name(t) for t in topics]
         writers = (bag.rows_writer(full), bag.rows_writer(full + [name(cmd)]) if cmd else None)

@@ -1019,3 +1019,18 @@ def test_a_bad_block_is_refused_whole_and_a_good_one_reads_back(tmp_path_factory
     got = [(g.topic, g.log_time_ns) for g in BagReader(path).messages()][1:]
     assert got == ([(topics[e], int(t)) for e, t in zip(k.tolist(), log.tolist())]
                    if bad is None else [])
+
+
+def test_a_layouts_head_is_what_comes_before_the_row_or_none():
+    """Layout.head: a multiarray's layout constants before its data when the data is the
+    row a transport would send, None when it is not (another row, or a longer one)."""
+    from flexgripper.recording.layout import Layout
+
+    msg = m.Float64MultiArray(data=[0.5, 0.25])
+    msg.layout.data_offset = 3
+    layout = Layout.learn(msg)
+    head = layout.head(msg, [0.5, 0.25])
+    assert head is not None and tuple(head) + (0.5, 0.25) == layout.values(msg)
+    assert 3.0 in head
+    assert layout.head(msg, [0.5, 0.5]) is None
+    assert layout.head(msg, [0.0] * (len(layout.values(msg)) + 1)) is None

@@ -106,6 +106,14 @@ class Layout:
         float64 sequences copied at once (see :func:`_filler`)."""
         return _filler(self)
 
+    def head(self, msg, row) -> array | None:
+        """The values of ``msg`` before its last ``len(row)`` ones when those are ``row``
+        (a multiarray's layout constants before its data), as array('d'); None when they
+        are not: a transport that sends ``head + row`` by numbers checks its rows so."""
+        got = self.values(msg)
+        head = got[:len(got) - len(row)]
+        return array("d", head) if tuple(head) + tuple(row) == got else None
+
     def fits(self, msg) -> bool:
         try:
             return self._shape_of(msg) == self._shape

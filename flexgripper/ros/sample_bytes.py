@@ -44,17 +44,16 @@ class SampleBytes:
         packers, strain_head = {}, None
         for topic, msg, row in probe_sample(self.dev):
             data = serialize_message(msg)
-            layout = Layout.learn(msgs.from_cdr(topic_type(topic), data))
-            if layout is None:
-                return None
-            head = ()
-            if topic == "strain":          # the constants before a multiarray's data
-                got = layout.values(layout.message)
-                head = tuple(got[:len(got) - len(row)])
-                strain_head = array("d", head)
-            pack = layout.packer()
-            if pack(array("d", head) + array("d", row)) != data:
+            ours = msgs.from_cdr(topic_type(topic), data)
+            layout = Layout.learn(ours)
+            head = layout.head(ours, row) if layout is not None else None
+            if head is None or (topic != "strain" and len(head)):
                 return None                # a shape this module does not know
+            pack = layout.packer()
+            if pack(head + array("d", row)) != data:
+                return None                # (not rclpy's bytes)
+            if topic == "strain":          # the constants before a multiarray's data
+                strain_head = head
             packers[topic] = pack
         return self._ticker(packers, strain_head)
 
