@@ -35,6 +35,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- scikit-fem has no rosdep key: pip install scikit-fem (see README) -->
+  <!-- threadpoolctl (pip): only the in-process run's second process takes it (BLAS on one
+       thread there); without it that run is slower, never different -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

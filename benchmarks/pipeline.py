@@ -10,8 +10,11 @@ real-time factor (simulated time / wall time, the median of --repeat runs):
    (through its sensors), no controller;
 3. + the controller node (the designed controller answering every sample);
 4. + the recorder (every message encoded as CDR and written to an MCAP bag);
-5. + the run's log and the re-simulation between the samples (``flexgripper run`` itself);
-6. line 5 again with every sample's traffic as messages on the bus (a listener of the
+5. + the run's log and the re-simulation between the samples (``flexgripper run`` itself;
+   lines 4 and 5 hand the bag and the re-simulation to a second process, as a run does on
+   a machine of two CPUs: flexgripper.standalone_offload);
+6. line 5 in one process: the baseline of the second process, in the same run;
+7. line 6 with every sample's traffic as messages on the bus (a listener of the
    benchmark's own turns flexgripper.standalone_tick's numbers off): the baseline of the
    numeric path, in the same run.
 
@@ -52,13 +55,14 @@ def engine_alone(duration: float) -> float:
 
 
 def pipeline(duration: float, controller: bool, record: bool, full: bool,
-             messages: bool = False) -> float:
+             messages: bool = False, offload: bool | None = None) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         windows = [(0.01, duration)]
         s = Standalone(params=sim_parameters(),
                        controller=controller_parameters() if controller else None,
                        record=os.path.join(tmp, "bag") if record else None,
-                       log=RunLog(keep=windows, segments=[0.01]) if full else None)
+                       log=RunLog(keep=windows, segments=[0.01]) if full else None,
+                       offload=offload)
         if messages:
             s.bus.listen(lambda *a: None, topics=["/benchmark/nothing"])
         if controller:
@@ -66,13 +70,12 @@ def pipeline(duration: float, controller: bool, record: bool, full: bool,
         else:
             s.command_at(0.01, [0.02])
         if full:
-            between = BetweenSamples(between_engine(s.model, FINE_DT), duration, windows,
-                                     FINE_DT)
-            s.command_listeners.append(between.add)
+            s.resimulate(BetweenSamples(between_engine(s.model, FINE_DT), duration, windows,
+                                        FINE_DT))
         t0 = time.perf_counter()
         s.run(duration)
         if full:
-            between.finish()
+            s.between.finish()
         wall = time.perf_counter() - t0
         s.close()
         return wall
@@ -91,7 +94,8 @@ def main(argv=None) -> int:
         ("+ controller node", lambda: pipeline(T, True, False, False)),
         ("+ recorder (CDR, MCAP)", lambda: pipeline(T, True, True, False)),
         ("+ log, between samples (run)", lambda: pipeline(T, True, True, True)),
-        ("the run, samples as messages", lambda: pipeline(T, True, True, True, True)),
+        ("the run in one process", lambda: pipeline(T, True, True, True, False, False)),
+        ("the run, samples as messages", lambda: pipeline(T, True, True, True, True, False)),
     ]
     print(f"closed loop at 1 kHz, {T:g} s simulated per run, median of {args.repeat}")
     print(f"{'':34s} {'wall s':>8s} {'x real time':>12s} {'vs engine':>10s}")

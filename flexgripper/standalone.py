@@ -198,11 +198,14 @@ class Standalone:
     def __init__(self, mechanism=None, params: dict | None = None, record=None,
                  overwrite=False, extra_metadata: dict | None = None,
                  controller: dict | None = None, plant=None, log: RunLog | None = None,
-                 contact: bool = False):
+                 contact: bool = False, offload: bool | None = None):
         """``controller``: controller node parameters (closed loop); ``plant``: its
         transfer function (default: loaded from the parameters' tf_file); ``log``: what
         to keep of the run (default: everything); ``contact``: record the object's and
-        the jaws' contact topics too (a grasp)."""
+        the jaws' contact topics too (a grasp); ``offload``: hand the recording and the
+        re-simulation (:meth:`resimulate`) to a second process (None: when the machine
+        has two CPUs for it, fork exists, and a run of 1 s or more goes by numbers --
+        flexgripper.standalone_offload; the files are the same either way)."""
         self.params = params if params is not None else sim_parameters()
         self.mechanism_path = resolve_mechanism(mechanism or self.params["mechanism"] or
                                                 "gripper")
@@ -262,6 +265,8 @@ class Standalone:
         node.publish_all(self.device.description(str(self.mechanism_path)))
         self.sampler = SampleTick(self)    # (after the run's own wiring: any more is a user's)
         self.wall_time = 0.0
+        self.between = None                # the re-simulation between the samples, if any
+        self.offload, self._offload = offload, None
 
     def _reset(self, node) -> tuple:
         """``~/reset``: the device back at rest, and its diagnostics at once (the reset, in a
@@ -294,6 +299,33 @@ class Standalone:
         if params["trigger"] == "timer":
             node.timer(params["control_rate"], lambda now: node.publish_all(c.on_timer(now)))
         node.timer(params["diagnostics_rate"], lambda now: node.publish_all(c.diagnostics(now)))
+
+    def resimulate(self, between) -> None:
+        """Re-simulate between the samples as the run goes: ``between`` (a
+        :class:`~flexgripper.analysis.resim.BetweenSamples`) takes every command applied.
+        Read :attr:`between` for its result after the run: a run that hands the work to a
+        second process puts the remote one there."""
+        self.between = between
+        self.command_listeners.append(between.add)
+
+    def _hand_off(self, duration: float) -> None:
+        """Give the recording and the re-simulation to a second process now, if a run of
+        ``duration`` [s] more is to (see ``offload``)."""
+        if self._offload is not None or self.offload is False or \
+                (self.recorder is None and self.between is None):
+            return
+        from . import offload as _offload
+
+        if not _offload.available():
+            return
+        if self.offload is None:
+            by_numbers = self.sampler.numeric() and \
+                (self.recorder is None or self.sampler.targets())
+            if duration < 1.0 or not by_numbers:
+                return
+        from .standalone_offload import hand_off
+
+        self._offload = hand_off(self)
 
     def _log(self, node, level, text):
         self.log.logs.append((self.bus.now_ns * 1e-9, node, level, text))
@@ -369,6 +401,7 @@ class Standalone:
         if not (np.isfinite(duration) and duration > 0):
             raise InputError([f"duration: must be a finite time > 0 [s], got {duration}"])
         t0 = _time.perf_counter()
+        self._hand_off(duration - self.bus.now_ns * 1e-9)
         end = int(round(duration * 1e9))
         chunk = int(1e9 * min(max(0.05, duration / 100), 0.25))   # progress, signals
         try:
@@ -385,6 +418,8 @@ class Standalone:
             self.sim_node.publish_all(self.device.diagnostics(self.bus.now_ns))
             if self.controller is not None:
                 self.controller_node.publish_all(self.controller.diagnostics(self.bus.now_ns))
+            if self._offload is not None:  # what the run recorded is in the other process
+                self._offload.send()       # when it returns (a failure there raised here)
         finally:                           # the log holds every sample that ran
             self._logged()
             self.wall_time += _time.perf_counter() - t0

@@ -97,7 +97,8 @@ class SampleLedger:
         answered = self.answered
         try:
             if self.write is not None:
-                self._record(np.array(self.stamps, dtype=np.int64), answered)
+                self.record(self.stamps, answered, self.values, self.readings, self.strains,
+                            self.commands)
         finally:
             self.recorded += n
             self._count(n, len(answered))
@@ -105,9 +106,15 @@ class SampleLedger:
             for buf in (self.values, self.readings, self.strains, self.commands):
                 del buf[:]
 
-    def _record(self, stamps, answered) -> None:
+    def record(self, stamps: list, answered: list, values, readings, strains,
+               commands) -> None:
+        """Write a stretch: each sample's stamp [ns], the samples a command answered, and
+        the samples' values, readings, strains and commands (flat float arrays, in turn)
+        on the bag's block writer (the run's second process hands this call over:
+        flexgripper.standalone_offload)."""
+        stamps = np.array(stamps, dtype=np.int64)
         n = stamps.size
-        rows = self._rows(stamps)
+        rows = self._rows(stamps, values, readings, strains, commands)
         base = len(rows) - (self.cmd is not None)
         per = np.full(n, base, dtype=np.int64)
         per[answered] += 1
@@ -126,12 +133,12 @@ class SampleLedger:
         if answered:
             published[self.cmd] = published.get(self.cmd, 0) + answered
 
-    def _rows(self, stamps) -> list:
+    def _rows(self, stamps, values, readings, strains, commands) -> list:
         """The stretch's rows, per topic: joint_states, point_c, point_c_measured (strain)
         (and the commands), each filled column by column."""
         n, nj = stamps.size, self.n_joints
         sec, nanosec = np.divmod(stamps, 1_000_000_000)
-        v = np.frombuffer(self.values, dtype=np.float64).reshape(n, self.n_values)
+        v = np.frombuffer(values, dtype=np.float64).reshape(n, self.n_values)
         js = np.empty((n, 2 + 3 * nj))
         js[:, 0], js[:, 1], js[:, 2:] = sec, nanosec, v[:, :3 * nj]
         x0, y0 = self.rest_xy
@@ -139,18 +146,18 @@ class SampleLedger:
         pc[:, :2] = js[:, :2]
         pc[:, 2], pc[:, 3] = x0 + v[:, 3 * nj], y0 + v[:, 3 * nj + 1]
         pc[:, 7], pc[:, 8] = _half_angle(v[:, 3 * nj + 2])
-        rows = [js, pc, self._measured_pose(js[:, :2])]
+        rows = [js, pc, self._measured_pose(js[:, :2], readings)]
         if self.strain:
-            rows.append(_headed(self.strain_head, np.frombuffer(self.strains, np.float64)
+            rows.append(_headed(self.strain_head, np.frombuffer(strains, np.float64)
                                 .reshape(n, -1)))
         if self.cmd is not None:
-            rows.append(_headed(self.cmd_head, np.frombuffer(self.commands, np.float64)
+            rows.append(_headed(self.cmd_head, np.frombuffer(commands, np.float64)
                                 .reshape(-1, self.n_act)))
         return rows
 
-    def _measured_pose(self, head) -> np.ndarray:
+    def _measured_pose(self, head, readings) -> np.ndarray:
         """point_c_measured's rows (Measurements.pose of each reading) after ``head``."""
-        d = np.frombuffer(self.readings, dtype=np.float64)
+        d = np.frombuffer(readings, dtype=np.float64)
         x0, y0 = self.rest_xy
         axis = self.measured.axis
         pm = np.zeros((d.size, 9))

@@ -46,6 +46,7 @@ class SampleTick:
         self.wiring = run.bus.wiring
         self.numeric_ticks = 0
         self.ledger = None
+        self._writing = None                  # (topics, writers, heads, command topic)
         eligible = (dev.gate is None and not dev.fixed and dev.clock_mode == "external"
                     and (c is None or (c.params["trigger"] == "point_c"
                                        and c.params["command_topic"] in _COMMANDS
@@ -132,7 +133,31 @@ class SampleTick:
         self.ledger = SampleLedger(run, topics, cmd,
                                    bag.block_writer(full + ([name(cmd)] if cmd else [])),
                                    heads)
+        self._writing = (topics, writers, heads, cmd)
         return self._numbers(topics, writers, heads, cmd)
+
+    # -- a run's second process (flexgripper.standalone_offload) ------------------------
+    def targets(self) -> dict:
+        """What the bag's part of a numeric sample calls, by name, for a second process to
+        make (nothing without a recording by numbers)."""
+        if self.numbers is None or self._writing is None:
+            return {}
+        w_sample, w_answered = self._writing[1]
+        return {"tick.sample": w_sample, "tick.answered": w_answered,
+                "ledger.record": self.ledger.record}
+
+    def hand_off(self, offload) -> None:
+        """From now on the bag's part of each sample is handed to ``offload``'s process,
+        which holds the writers of :meth:`targets`."""
+        if not self.targets():
+            return
+        topics, _, heads, cmd = self._writing
+
+        def handed(name):
+            return lambda *args: offload.call(name, *args)
+        self.ledger.record = handed("ledger.record")
+        self.numbers = self._numbers(topics, (handed("tick.sample"), handed("tick.answered")),
+                                     heads, cmd)
 
     def _numbers(self, topics, writers, heads, cmd):
         """``tick(now_ns, stretch)``: what the message path does for one sample, on

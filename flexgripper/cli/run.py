@@ -311,7 +311,7 @@ def _closed_loop(args, params, record) -> int:
                        log=RunLog(keep=windows, segments=[t for t, _ in setpoints]))
         for t, v in setpoints:
             s.setpoint_at(t, v)
-        between = _between(s, windows, duration)
+        _resimulate(s, windows, duration)
         try:
             with Progress(f"simulating ({label})", duration) as bar:
                 s.run(duration, progress=bar)
@@ -321,6 +321,7 @@ def _closed_loop(args, params, record) -> int:
             s.close()                      # the bag is finished either way
         if interrupted is not None and label != "designed":
             break
+        between = s.between                # (the second process's, if the run had one)
         s.wall_time -= between.wall_time   # the pipeline's speed, not the analysis'
         rest = (interrupted or duration) - between.done
         with interrupts.deferred(), \
@@ -383,10 +384,8 @@ def _windows(setpoints, duration):
     return [(t, min(e - 1e-9, t + FINE_WINDOW)) for (t, _), e in zip(setpoints, ends)]
 
 
-def _between(s, windows, duration) -> BetweenSamples:
+def _resimulate(s, windows, duration) -> None:
     """The motion between the samples, re-simulated while the run goes, from the commands
-    as the device received them (see BetweenSamples)."""
-    acc = BetweenSamples(between_engine(s.model, FINE_DT), duration, windows, FINE_DT,
-                         max_window=FINE_WINDOW)
-    s.command_listeners.append(acc.add)
-    return acc
+    as the device received them (see BetweenSamples): ``s.between``."""
+    s.resimulate(BetweenSamples(between_engine(s.model, FINE_DT), duration, windows, FINE_DT,
+                                max_window=FINE_WINDOW))
