@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from array import array
 
-from .nodes.pose import axis_value, sample_axis
+from .nodes.pose import reading_axis, sample_axis
 from .nodes.samples import probe_sample, sample_rows
 from .standalone_ledger import SampleLedger
 
@@ -71,32 +71,34 @@ class SampleTick:
         in between: each as :meth:`tick` (and what it publishes delivered) as the bus would
         fire it; a stretch of _STRETCH or more kept in the ledger and recorded at its end
         (or before a message is published). It stops after a tick that added a timer."""
-        bus, stretch = self.run.bus, count >= _STRETCH
+        run = self.run
+        bus, dev, stretch = run.bus, run.device, count >= _STRETCH
         ledger = self.ledger if stretch else None
-        timers = bus._timers
-        size, now = len(timers), first
+        numbers, wiring, timers = self.numbers, self.wiring, bus._timers
+        size, now, numeric = len(timers), first, 0
+        bus._delivering = True             # (what a tick publishes waits for its end)
         try:
             for _ in range(count):
                 bus.now_ns = now
-                bus._delivering = True
-                try:
-                    if self.numeric():
-                        self.numeric_ticks += 1
-                        self.numbers(now, stretch)
-                    else:
-                        if ledger is not None:
-                            ledger.flush()
-                        self.run.sim_node.publish_all(self.run.device.on_timer(now))
-                finally:
-                    bus._delivering = False
+                if numbers is not None and bus.wiring == wiring and \
+                        (dev.grip is None or not dev.sim.placed):    # (numeric(), inline)
+                    numeric += 1
+                    numbers(now, stretch)
+                else:
+                    if ledger is not None:
+                        ledger.flush()
+                    run.sim_node.publish_all(dev.on_timer(now))
                 if bus._pending:
                     if ledger is not None:
                         ledger.flush()
                     bus._deliver()
+                    bus._delivering = True
                 if len(timers) != size:
                     break
                 now += period
         finally:
+            bus._delivering = False
+            self.numeric_ticks += numeric
             if ledger is not None:
                 ledger.flush()
 
@@ -187,7 +189,7 @@ class SampleTick:
             d, strain = meas.read(sim.time, y)
             t = stamp * 1e-9
             true = sample_axis(rest_xy, y, nj, axis) - rest
-            read = axis_value(*meas.pose(d), axis) - rest
+            read = reading_axis(rest_xy, d, axis) - rest
             ledger.sample(stamp, y, d, strain, true, read, stretch)
             rows = None
             if not stretch:                # (else recorded with the stretch's)
@@ -218,5 +220,5 @@ class SampleTick:
             if finite and direct:
                 for f in listeners:
                     f(t, values)
-            apply(list(values), cmd, now)
+            apply(data, cmd, now)          # (a list the controller made: copied there)
         return tick

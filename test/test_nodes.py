@@ -502,3 +502,18 @@ def test_the_axis_read_off_a_samples_values_is_the_poses_to_the_bit(axis):
         values = (rng.normal(size=3 * nj + 3) * 10.0 ** rng.integers(-9, 0)).tolist()
         assert sample_axis(rest, values, nj, axis) == \
             axis_value(*point_pose(rest, values, nj), axis)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_the_axis_of_a_reading_is_the_measured_poses_to_the_bit(axis):
+    """reading_axis (the in-process run's measured feedback) against axis_value of the pose
+    Measurements.pose makes of the same reading, on every axis, zeros of both signs too."""
+    from flexgripper.nodes.measured import Measurements
+    from flexgripper.nodes.pose import axis_value, reading_axis
+
+    meas = Measurements.__new__(Measurements)
+    meas.rest_xy, meas.axis = (0.0123, -0.0045), axis
+    rng = np.random.default_rng(10 + axis)
+    for d in [0.0, -0.0] + (rng.normal(size=500) * 10.0 ** rng.integers(-9, 0, 500)).tolist():
+        got, want = reading_axis(meas.rest_xy, d, axis), axis_value(*meas.pose(d), axis)
+        assert got == want and math.copysign(1, got) == math.copysign(1, want)

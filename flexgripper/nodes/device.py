@@ -140,6 +140,7 @@ class DeviceNode(CommandIntake):
         self._window = _Window(wall_clock(), 0.0)
         self.last_rtf = math.nan
         self._state_map = sample_map(self.engine, ctrl)
+        self._sample_out = np.empty(self._state_map.shape[0])   # (dot's out: see sample_values)
         self.values = self.stamp = None   # the newest sample (sample_values) and its stamp
         self._contact_map = self._contact_map_of = None
         self._markers = None              # the drawing's template, built before the loop
@@ -362,7 +363,10 @@ class DeviceNode(CommandIntake):
         kept with its stamp (sec, nanosec) for the messages; a stack's overload is counted
         here."""
         z = self.sim.z
-        v = self._state_map @ (z if self.added.lag is None else self.added.state(z))
+        # dot into a kept buffer, copied at once below: a third of matmul's cost at this
+        # size, and the same BLAS product
+        v = self._state_map.dot(z if self.added.lag is None else self.added.state(z),
+                                out=self._sample_out)
         if self.added.disturbed:
             v = v + self.added.disturbance(self.sim.time, self._state_map.shape[0])
         if self.grip is not None and self.sim.placed and self.sim.lam.any():

@@ -97,6 +97,28 @@ class GraspGoal:
     message: str = ""
 
 
+def _model_step(A: list, B: list, C: list, D: float):
+    """``step(x, u) -> (x', y')``: the free-air model's state after a period of u, and its
+    output there, in floats. Of an order up to 2 (the gripper's) written out: a sum of two
+    products is sum()'s to the bit on every Python (3.12's compensated sum rounds two
+    terms as one addition), at a fifth of the comprehension's cost; of a higher order, the
+    comprehension of sum()s."""
+    if len(A) == 2:
+        (a00, a01), (a10, a11), (b0, b1), (c0, c1) = A[0], A[1], B, C
+
+        def step(x, u):
+            x0, x1 = x
+            n0 = 0.0 + a00 * x0 + a01 * x1 + b0 * u
+            n1 = 0.0 + a10 * x0 + a11 * x1 + b1 * u
+            return [n0, n1], 0.0 + c0 * n0 + c1 * n1 + D * u
+        return step
+
+    def general(x, u):
+        x = [sum(map(mul, row, x)) + b * u for row, b in zip(A, B)]
+        return x, sum(map(mul, C, x)) + D * u
+    return general
+
+
 class GraspLogic:
     """The grasp state machine of a :class:`~flexgripper.nodes.controller.ControllerNode`."""
 
@@ -185,15 +207,13 @@ class GraspLogic:
         """The free-air model's point C at this sample: its state advanced over the last
         period by the command held over it (from rest under that command at first)."""
         if self._rows is None:             # plain floats: a step is a handful of products
-            self._rows = (self.A.tolist(), self.B.tolist(), self.C.tolist())
-        A, B, C = self._rows
+            self._rows = _model_step(self.A.tolist(), self.B.tolist(), self.C.tolist(), self.D)
         if self.xp is None:
             n = self.A.shape[0]
             self.xp = (np.linalg.solve(np.eye(n) - self.A, self.B) * u_applied).tolist()
-        else:
-            x = self.xp
-            self.xp = [sum(map(mul, row, x)) + b * u_applied for row, b in zip(A, B)]
-        return sum(map(mul, C, self.xp)) + self.D * u_applied
+            return sum(map(mul, self.C.tolist(), self.xp)) + self.D * u_applied
+        self.xp, y = self._rows(self.xp, u_applied)
+        return y
 
     def step(self, y: float) -> float | None:
         """The command for this sample while a grasp phase runs; None: the node's law."""

@@ -34,6 +34,16 @@ def sample_axis(rest_xy, values, n_joints: int, axis: int) -> float:
     return float(rest_xy[axis] + values[at + axis])
 
 
+def reading_axis(rest_xy, d: float, axis: int) -> float:
+    """:func:`axis_value` of point_c_measured's pose for the sensor's reading ``d`` (the
+    rest pose of point C, d added along the axis: Measurements.pose), with the same
+    arithmetic and no pose made: the in-process run's measured feedback."""
+    if axis == 2:
+        half = 0.5 * d
+        return 2.0 * math.atan2(math.sin(half), math.cos(half))
+    return float(rest_xy[axis] + d)
+
+
 def pose_axis(pose, axis: int) -> float:
     """:func:`axis_value` of a Pose (ours, rclpy's or a decoder's)."""
     p, q = pose.position, pose.orientation
