@@ -22,6 +22,7 @@ import contextlib
 import gc
 import os
 import pickle
+import select
 import signal
 import sys
 import warnings
@@ -32,7 +33,7 @@ __all__ = ["Offload", "OffloadError", "available"]
 
 # calls are held until they are this many, or this many bytes (a send costs tens of
 # microseconds; a stretch of samples is some tens of kB and goes at once)
-_BATCH, _BATCH_BYTES = 64, 8192
+_BATCH, _BATCH_BYTES = 64, 1 << 16
 _PROTOCOL = pickle.HIGHEST_PROTOCOL
 _ROOM = 4 << 20             # bytes the pipe holds each way (the system may give less)
 
@@ -85,6 +86,8 @@ class Offload:
         signal.pthread_sigmask(signal.SIG_SETMASK, held)   # (one that came: the parent's)
         there.close()
         self.pid, self._conn = pid, here
+        self._waiting = select.poll()       # (the child's word waiting on the pipe)
+        self._waiting.register(here.fileno(), select.POLLIN)
         self._calls: list = []              # pickled, not yet sent (_held bytes)
         self._held = 0
         self.error: BaseException | None = None     # a call's there, raised at every call
@@ -160,8 +163,8 @@ class Offload:
                                f"an answer ({exc or 'end of pipe'})") from None
 
     def _take_errors(self) -> None:
-        while self.error is None and self._conn.poll():
-            kind, value = self._recv()
+        while self.error is None and self._waiting.poll(0):   # (Connection.poll builds a
+            kind, value = self._recv()                        # selector each time: 5 us)
             if kind == "error":
                 self.error = value
 

@@ -208,7 +208,10 @@ def straight_lines(chain: Chain, name: str, truth: list, names: dict) -> list:
                   f"        {p}._out[{i}] += 1",
                   f"        {y} = H{c} if {y} > 0 else -H{c}"]
         if q:
-            lines.append(f"    {y} = min(max(round({y} / Q{c}), LO{c}), TOP{c}) * Q{c}")
+            # min(max(round(y / q), lo), top) * q, the builtins' choices as comparisons
+            lines += [f"    r = round({y} / Q{c})",
+                      f"    r = LO{c} if LO{c} > r else r",
+                      f"    {y} = (TOP{c} if TOP{c} < r else r) * Q{c}"]
     states = ", ".join(f"(sn{p}_{i}, xn{p}_{i}, en{p}_{i})" for i in range(chain.k))
     lines += [f"    {p}.t = t", f"    {p}._state = [{states}]"]
     return lines
