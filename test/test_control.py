@@ -216,3 +216,31 @@ def test_variant_files_are_the_gripper_but_for_what_they_change():
     assert k(thick) / k(nominal) == pytest.approx(1.30, abs=0.03)
     assert thin.frequencies[0] < nominal.frequencies[0] < thick.frequencies[0]
     assert math.isclose(nominal.frequencies[0], 888.7, rel_tol=1e-3)
+
+
+def test_a_held_setpoints_sums_are_reused_to_the_bit(designs):
+    """The law reuses its setpoint sums while the setpoint fills its whole history: the
+    same commands and references, bit for bit, as a law that sums every step, across held
+    and changing setpoints, zeros of both signs, a hold and a reset."""
+    d = designs[1e-3]
+    fast, every = d.new(), d.new()
+    rng = np.random.default_rng(3)
+    n = fast.r_hist.maxlen
+    r, y = 0.0, 0.0
+    reused = 0
+    for k in range(3000):
+        if rng.random() < 0.02:                          # a new setpoint, held a while
+            r = float(rng.choice([0.0, -0.0, 1e-5, 2e-5, rng.normal() * 1e-5]))
+        if k == 1000:
+            fast.hold(r, 0.05)
+            every.hold(r, 0.05)
+        if k == 2000:
+            fast.reset()
+            every.reset()
+        y = 0.9 * y + 0.1 * r + rng.normal() * 1e-8
+        every._held_n = 0                                # (sums this step afresh)
+        reused += fast._held_n >= n
+        u_fast, u_every = fast.step(r, y), every.step(r, y)
+        assert (u_fast, fast.y_ref, fast.w) == (u_every, every.y_ref, every.w)
+        assert math.copysign(1, u_fast) == math.copysign(1, u_every)
+    assert reused > 1500                                 # (most steps reuse them)

@@ -80,19 +80,32 @@ class ControlLaw:
         self.saturated = False
         self.u = 0.0
         self.y_ref = 0.0
+        self._held_r = None                        # the setpoint held the last _held_n steps
+        self._held_n = 0
+        self._ff_now = 0.0
 
     def hold(self, r: float, u: float) -> None:
         """Continue from rest at setpoint r with force u (e.g. after a reset or a restart)."""
         for hist, value in ((self.r_hist, r), (self.e_hist, 0.0), (self.v_hist, 0.0)):
             hist.extend([float(value)] * hist.maxlen)
+        self._held_n = 0                           # (the setpoint's sums afresh)
         self.w = u - self.ff_sum * r
         self.u = u
 
     def step(self, r: float, y: float) -> float:
         """Force command [N] for setpoint r [m] and measurement y [m] at this sample."""
         self.r_hist.appendleft(r)
-        ff = sum(map(mul, self._ff, self.r_hist))
-        self.y_ref = sum(map(mul, self._ref, self.r_hist))
+        if r == self._held_r:
+            self._held_n += 1
+        else:
+            self._held_r, self._held_n = r, 1
+        # the setpoint's two sums change only while its history does: a setpoint held over
+        # the whole history gives the last step's sums again (of equal numbers; a zero's
+        # sign does not reach a sum of zeros)
+        if self._held_n <= self.r_hist.maxlen:
+            self._ff_now = sum(map(mul, self._ff, self.r_hist))
+            self.y_ref = sum(map(mul, self._ref, self.r_hist))
+        ff = self._ff_now
         e = self.y_ref - y
         self.e_hist.appendleft(e)
         v = sum(map(mul, self._num, self.e_hist))
