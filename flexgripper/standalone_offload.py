@@ -14,6 +14,7 @@ files are those of one process to the byte (test_standalone_offload).
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import tempfile
@@ -28,6 +29,7 @@ from .offload import Offload
 __all__ = ["hand_off", "RemoteBag", "RemoteBetween"]
 
 _COMMANDS = 1024            # commands held before they go to the re-simulation
+_RESERVE = 64 << 20         # bytes of fine samples the child takes ahead, at most
 
 
 def hand_off(run) -> Offload:
@@ -55,6 +57,7 @@ def hand_off(run) -> Offload:
         rec.writer = RemoteBag(offload, rec.writer.path, parts)
         run.sampler.hand_off(offload)
     if between is not None:
+        offload.call("between.reserve")
         remote = RemoteBetween(offload, shared, parts)
         run.command_listeners[:] = [remote.add if f == between.add else f
                                     for f in run.command_listeners]
@@ -125,30 +128,49 @@ def _shared_file() -> int:
 
 def _between_targets(between, fd: int) -> dict:
     """The re-simulation's calls in the child: commands in batches, done, and finish,
-    whose fine samples go into the shared file ``fd`` (their lengths and the rest of the
-    result by the pipe)."""
+    whose fine samples are joined into the shared file ``fd`` (their sizes and the rest of
+    the result go by the pipe); ``reserve`` takes the file's pages while the child waits
+    for work, so that the finish does not."""
     def add_many(commands):
         for t, force in commands:
             between.add(t, force)
 
+    def reserve():
+        allocate = getattr(os, "posix_fallocate", None)
+        if allocate is not None:
+            with contextlib.suppress(OSError):  # (a speed-up only)
+                allocate(fd, 0, min(16 * between.fine_samples(), _RESERVE))
+
     def finish(end=None, progress=None):
-        out = between.finish(end=end, progress=progress)
-        parts = [a for pair in out.windows for a in pair]
-        size = sum(a.nbytes for a in parts)
-        os.ftruncate(fd, size)
-        if size:
-            with mmap.mmap(fd, size) as m:
-                at = 0
-                for a in parts:
-                    if a.size:
-                        view = np.frombuffer(m, dtype=np.float64, count=a.size, offset=at)
-                        view[:] = a
-                        del view                # (the map closes with no view left)
-                    at += a.nbytes
-        return [a.size for a in parts], out.peak_stress_ratio, out.picture
+        maps = []
+
+        def into(sizes):
+            total = 8 * sum(sizes)
+            os.ftruncate(fd, total)
+            if not total:
+                return [np.empty(0) for _ in sizes]
+            maps.append(mmap.mmap(fd, total))
+            return _views(maps[0], sizes)
+        out = between.finish(end=end, progress=progress, into=into)
+        result = [a.size for pair in out.windows for a in pair], out.peak_stress_ratio, \
+            out.picture
+        del out, into                           # (no view left when the map closes)
+        for m in maps:
+            m.close()
+        return result
 
     return {"between.add_many": add_many, "between.finish": finish,
-            "between.done": lambda: between.done}
+            "between.reserve": reserve, "between.done": lambda: between.done}
+
+
+def _views(buffer, sizes: list) -> list:
+    """Float arrays of ``sizes`` one after another in ``buffer``."""
+    out, at = [], 0
+    for n in sizes:
+        out.append(np.frombuffer(buffer, dtype=np.float64, count=n, offset=at) if n else
+                   np.empty(0))
+        at += 8 * n
+    return out
 
 
 class RemoteBetween:
@@ -200,10 +222,4 @@ class RemoteBetween:
         total = 8 * sum(sizes)
         if not total:
             return [np.empty(0) for _ in sizes]
-        m = mmap.mmap(self._fd, total, access=mmap.ACCESS_COPY)
-        out, at = [], 0
-        for n in sizes:
-            out.append(np.frombuffer(m, dtype=np.float64, count=n, offset=at) if n else
-                       np.empty(0))
-            at += 8 * n
-        return out
+        return _views(mmap.mmap(self._fd, total, access=mmap.ACCESS_COPY), sizes)

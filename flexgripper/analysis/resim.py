@@ -130,17 +130,30 @@ class BetweenSamples:
         if len(queue) >= self.chunk:
             self._advance(final=False)
 
-    def finish(self, end: float | None = None, progress=None) -> Between:
+    def finish(self, end: float | None = None, progress=None, into=None) -> Between:
         """Re-simulate the rest of the run (to ``end`` [s] if it was cut short); the
-        result. ``progress(done, total)``: simulated seconds of that rest."""
+        result. ``progress(done, total)``: simulated seconds of that rest. ``into(sizes)``:
+        the float arrays of those sizes (t and y of each window in turn) the fine samples
+        are joined into (default: new ones; flexgripper.standalone_offload: shared)."""
         if end is not None:
             self._end_ns = max(self._t_ns, min(self._end_ns, _ns(end)))
         self._progress = progress
         self._advance(final=True)
         self._progress = None
-        windows = [(np.concatenate(kt) if kt else np.empty(0),
-                    np.concatenate(ky) if ky else np.empty(0)) for kt, ky in self._kept]
-        return Between(windows, float(self._sim.peak_stress_ratio), self._bins.picture())
+        pieces = [p for pair in self._kept for p in pair]
+        sizes = [sum(a.size for a in p) for p in pieces]
+        out = into(sizes) if into is not None else [np.empty(n) for n in sizes]
+        for p, joined in zip(pieces, out):
+            if p:
+                np.concatenate(p, out=joined)
+        return Between(list(zip(out[0::2], out[1::2])), float(self._sim.peak_stress_ratio),
+                       self._bins.picture())
+
+    def fine_samples(self) -> int:
+        """How many fine samples the windows will hold, about (a grid fine_dt apart over
+        each, within the run)."""
+        return sum(int((min(b, self.duration) - a) / self.fine_dt) + 2
+                   for a, b in self.windows if b > a)
 
     # -- the work ---------------------------------------------------------------------
     def _advance(self, final: bool) -> None:
