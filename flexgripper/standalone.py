@@ -32,6 +32,12 @@ from .standalone_tick import SampleTick
 
 __all__ = ["Standalone", "RunLog", "sim_parameters", "controller_parameters"]
 
+# simulated seconds a run must have ahead to hand work to a second process: below, the
+# child's first touches of the memory it shares (copied on write) and the re-simulation's
+# last batch, which waits for the run's end, cost more than it saves (at 1 kHz: 4 s 25 x
+# in one process, 25 x handed off; 6 s 26 x, 31 x; 10 s 30 x, 44 x)
+_HAND_OFF = 5.0
+
 
 def sim_parameters(params_file=None, overrides=None) -> dict:
     """Simulation node parameters: the file's (default config/sim.yaml), then overrides."""
@@ -204,8 +210,8 @@ class Standalone:
         to keep of the run (default: everything); ``contact``: record the object's and
         the jaws' contact topics too (a grasp); ``offload``: hand the recording and the
         re-simulation (:meth:`resimulate`) to a second process (None: when the machine
-        has two CPUs for it, fork exists, and a run of 1 s or more goes by numbers --
-        flexgripper.standalone_offload; the files are the same either way)."""
+        has two CPUs for it, fork exists, and a run of _HAND_OFF or more goes by numbers
+        -- flexgripper.standalone_offload; the files are the same either way)."""
         self.params = params if params is not None else sim_parameters()
         self.mechanism_path = resolve_mechanism(mechanism or self.params["mechanism"] or
                                                 "gripper")
@@ -321,7 +327,7 @@ class Standalone:
         if self.offload is None:
             by_numbers = self.sampler.numeric() and \
                 (self.recorder is None or self.sampler.targets())
-            if duration < 1.0 or not by_numbers:
+            if duration < _HAND_OFF or not by_numbers:
                 return
         from .standalone_offload import hand_off
 

@@ -82,16 +82,20 @@ def test_a_handed_off_run_writes_the_same_bag_and_resimulates_the_same(tmp_path)
     assert np.array_equal(a.device.sim.z, b.device.sim.z)
 
 
-def test_a_run_of_a_second_or_more_hands_off_by_itself_and_a_short_one_does_not(tmp_path):
+def test_a_long_run_hands_off_by_itself_and_a_short_one_does_not(tmp_path):
+    from flexgripper.standalone import _HAND_OFF
+
     short = Standalone(params=sim_parameters(), record=tmp_path / "short")
     short.run(0.5)
     assert short._offload is None
-    short.run(1.6)                                      # 1.1 s more: now it does
+    short.run(0.5 + _HAND_OFF - 0.01)                   # not quite enough more
+    assert short._offload is None
+    short.run(short.bus.now_ns * 1e-9 + _HAND_OFF)      # now it does
     assert short._offload is not None
     short.close()
     assert BagReader(tmp_path / "short").summary().message_count > 0
     kept = Standalone(params=sim_parameters(), record=tmp_path / "kept", offload=False)
-    kept.run(1.2)
+    kept.run(_HAND_OFF)
     kept.close()
     assert kept._offload is None
 
