@@ -65,7 +65,6 @@ class Offload:
         sys.stdout.flush()
         sys.stderr.flush()
         here, there = _pipe()
-        gc.freeze()                         # (no collection touches the pages shared)
         stops = {signal.SIGINT, signal.SIGTERM}
         held = signal.pthread_sigmask(signal.SIG_BLOCK, stops)   # (none lands in between)
         with warnings.catch_warnings():     # (3.12 warns of a fork beside threads: the
@@ -75,6 +74,7 @@ class Offload:
             code = 1
             try:
                 here.close()
+                gc.freeze()                 # (no collection here touches the pages shared)
                 for stop in stops:
                     signal.signal(stop, signal.SIG_IGN)
                 signal.pthread_sigmask(signal.SIG_SETMASK, held)
