@@ -2,6 +2,7 @@
 (flexgripper.offload, flexgripper.standalone_offload) against one process: the same files
 to the byte, the same result to the bit, and errors that are never lost."""
 
+import gc
 import os
 import signal
 import subprocess
@@ -63,6 +64,7 @@ def test_a_handed_off_run_writes_the_same_bag_and_resimulates_the_same(tmp_path)
     b, fine_b = _run(tmp_path / "two" / "bag", True)
     assert a._offload is None and b._offload is not None
     assert b._offload.pid is None                       # ended once both parts were done
+    assert gc.get_freeze_count() == 0                   # (its collections frozen till then)
     one, two = tmp_path / "one" / "bag", tmp_path / "two" / "bag"
     assert sorted(os.listdir(one)) == sorted(os.listdir(two)) == ["bag_0.mcap", "metadata.yaml"]
     assert _messages(one) == _messages(two)
