@@ -236,8 +236,7 @@ class Standalone:
                        lambda now: self.sampler.tick(now),
                        batch=lambda *stretch: self.sampler.batch(*stretch))
         if self.params["marker_rate"] > 0:
-            node.timer(self.params["marker_rate"],
-                       lambda now: node.publish_all(self.device.markers(now)))
+            node.timer(self.params["marker_rate"], lambda now: self.sampler.markers(now))
         node.timer(self.params["diagnostics_rate"],
                    lambda now: node.publish_all(self.device.diagnostics(now)))
         node.service("~/reset", lambda *_: self._reset(node))

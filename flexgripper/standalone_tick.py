@@ -47,6 +47,7 @@ class SampleTick:
         self.numeric_ticks = 0
         self.ledger = None
         self._writing = None                  # (topics, writers, heads, command topic)
+        self._markers = run.sim_node.resolve("markers")
         eligible = (dev.gate is None and not dev.fixed and dev.clock_mode == "external"
                     and (c is None or (c.params["trigger"] == "point_c"
                                        and c.params["command_topic"] in _COMMANDS
@@ -65,6 +66,18 @@ class SampleTick:
             self.numeric_ticks += 1
             return self.numbers(now_ns, False)
         self.run.sim_node.publish_all(self.run.device.on_timer(now_ns))
+
+    def markers(self, now: int) -> None:
+        """The device's marker timer. By numbers nobody but the run's recorder takes the
+        markers (:meth:`numeric`): without a recording they are counted on the bus, not
+        drawn; anything else publishes them. (Drawn in the run's second process instead,
+        they made it the slower of the two: 0.5 s against 0.4 s of a 20 s run.)"""
+        run = self.run
+        if run.recorder is None and self.numeric():
+            published = run.bus.published
+            published[self._markers] = published.get(self._markers, 0) + 1
+            return
+        run.sim_node.publish_all(run.device.markers(now))
 
     def batch(self, first: int, period: int, count: int) -> None:
         """``count`` ticks from ``first`` every ``period`` [ns], nothing else due on the bus

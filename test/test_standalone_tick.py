@@ -135,3 +135,30 @@ def test_the_chunks_and_metadata_yaml_are_the_message_paths(tmp_path):
     assert out[True][2] > 1000 and out[False][2] == 0 and out[True][3] > 1000
     assert len(out[True][1]) >= 2 and out[True][1] == out[False][1]
     assert out[True][0] == out[False][0]
+
+
+def test_without_a_recording_the_markers_are_counted_not_drawn(monkeypatch):
+    """By numbers and with no recorder nobody takes the markers: the bus counts them as the
+    message path does, and the picture is not drawn (its 60 us at 20 Hz saved); a listener
+    of one's own gets them drawn, each the device's picture of its modal state."""
+    from flexgripper.nodes.markers import MarkerTemplate
+
+    drawn = []
+    real = MarkerTemplate.render_state
+    monkeypatch.setattr(MarkerTemplate, "render_state",
+                        lambda self, *a: drawn.append(a[3]) or real(self, *a))
+    runs = []
+    for numbers in (True, False):
+        s = Standalone(params=sim_parameters(), controller=controller_parameters())
+        got = []
+        if not numbers:
+            s.bus.listen(lambda topic, msg, now: got.append((now, msg)),
+                         topics=["/gripper/markers"])
+        s.setpoint_at(0.005, 2e-5)
+        s.run(0.3)
+        runs.append((s, got))
+    (a, _), (b, got) = runs
+    assert a.sampler.numeric_ticks == 301 and b.sampler.numeric_ticks == 0
+    assert a.bus.published == b.bus.published and a.bus.published["/gripper/markers"] == 7
+    assert np.array_equal(a.device.sim.z, b.device.sim.z)
+    assert drawn == [now for now, _ in got] and len(got) == 7     # (only the listened run's)
