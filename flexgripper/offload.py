@@ -24,9 +24,9 @@ import os
 import pickle
 import select
 import signal
+import socket
 import sys
 import warnings
-import socket
 from multiprocessing.connection import Connection
 
 __all__ = ["Offload", "OffloadError", "available"]
@@ -61,7 +61,7 @@ class Offload:
     the parent goes without closing."""
 
     def __init__(self, targets: dict, at_eof: str | None = None):
-        self._targets = targets
+        """Fork the child now (an OSError if the system refuses, nothing changed)."""
         sys.stdout.flush()
         sys.stderr.flush()
         here, there = _pipe()
@@ -72,9 +72,17 @@ class Offload:
         gc.freeze()
         stops = {signal.SIGINT, signal.SIGTERM}
         held = signal.pthread_sigmask(signal.SIG_BLOCK, stops)   # (none lands in between)
-        with warnings.catch_warnings():     # (3.12 warns of a fork beside threads: the
-            warnings.simplefilter("ignore", DeprecationWarning)   # BLAS pool's are idle)
-            pid = os.fork()
+        try:
+            with warnings.catch_warnings():     # (3.12 warns of a fork beside threads:
+                warnings.simplefilter("ignore", DeprecationWarning)   # BLAS's are idle)
+                pid = os.fork()
+        except OSError:                     # (too many processes, no memory: as before)
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            if self._froze:
+                gc.unfreeze()
+            here.close()
+            there.close()
+            raise
         if pid == 0:                        # the child: serve, and never return
             code = 1
             try:
@@ -140,8 +148,8 @@ class Offload:
         try:
             self._calls.append(pickle.dumps((None, (), False)))
             self._send()
-        except OSError:
-            pass                            # (gone already)
+        except OffloadError:
+            pass                            # (gone already: nothing more to say to it)
         finally:
             self._conn.close()
             os.waitpid(self.pid, 0)

@@ -331,6 +331,8 @@ class Standalone:
         from .standalone_offload import hand_off
 
         self._offload = hand_off(self)
+        if self._offload is None:          # (the system refused: one process from now on)
+            self.offload = False
 
     def _log(self, node, level, text):
         self.log.logs.append((self.bus.now_ns * 1e-9, node, level, text))

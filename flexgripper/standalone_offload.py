@@ -32,10 +32,10 @@ _COMMANDS = 1024            # commands held before they go to the re-simulation
 _RESERVE = 64 << 20         # bytes of fine samples the child takes ahead, at most
 
 
-def hand_off(run) -> Offload:
+def hand_off(run) -> Offload | None:
     """Fork the second process for ``run`` (a Standalone) and hand it the recording (its
     bag and the numeric tick's writers) and ``run.between``; the run's references to them
-    become the remote ones."""
+    become the remote ones. None, and nothing changed, if the system refuses a process."""
     targets, rec, between = {}, run.recorder, run.between
     if rec is not None:
         bag = rec.writer
@@ -50,7 +50,12 @@ def hand_off(run) -> Offload:
     if between is not None:
         shared = _shared_file()
         targets.update(_between_targets(between, shared))
-    offload = Offload(targets, at_eof="bag.close" if rec is not None else None)
+    try:
+        offload = Offload(targets, at_eof="bag.close" if rec is not None else None)
+    except OSError:                         # (a limit on processes, or on memory)
+        if shared is not None:
+            os.close(shared)
+        return None
     parts = [rec is not None, between is not None]
     if rec is not None:
         _disown(rec.writer)

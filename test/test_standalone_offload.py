@@ -217,10 +217,29 @@ def test_the_second_process_ignores_ctrl_c_and_its_end_is_an_error_here():
         os.kill(off.pid, signal.SIGTERM)
         assert off.ask("echo", 7) == 7
         os.kill(off.pid, signal.SIGKILL)
-        os.waitpid(off.pid, 0)
         with pytest.raises(OffloadError, match="second process"):
             for _ in range(200):                        # (until the pipe says so)
                 off.call("echo", b"x" * 100_000)
             off.ask("echo", 1)
     finally:
-        off.pid = None
+        off.close()                                     # (waits for it, says nothing)
+    assert off.pid is None and gc.get_freeze_count() == 0
+
+
+def test_a_fork_the_system_refuses_leaves_the_run_in_one_process(tmp_path, monkeypatch):
+    """No process to be had (a limit on processes or memory): the run goes on in one, with
+    its collections and signals as they were, and writes its bag."""
+    def refused():
+        raise OSError(11, "Resource temporarily unavailable")
+    monkeypatch.setattr(os, "fork", refused)
+    s = Standalone(params=sim_parameters(), record=tmp_path / "bag",
+                   controller=controller_parameters(), offload=True)
+    s.setpoint_at(0.01, 2e-5)
+    s.resimulate(BetweenSamples(between_engine(s.model, FINE_DT), 0.3, [(0.01, 0.3)], FINE_DT))
+    s.run(0.3)
+    s.close()
+    assert s._offload is None and s.offload is False
+    assert isinstance(s.between, BetweenSamples) and s.between.finish().windows[0][0].size
+    assert gc.get_freeze_count() == 0
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == set()
+    assert sum(1 for _ in BagReader(tmp_path / "bag").messages()) > 900
