@@ -597,3 +597,25 @@ def test_the_grasp_job_refuses_a_mechanism_without_jaws(capsys, tmp_path):
                  str(tmp_path / "b"), "--mechanism", "fourbar"]) == 2
     assert "has no jaws to grip with" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_free_air_models_step_of_order_two_is_the_comprehensions_to_the_bit():
+    """GraspLogic's model step written out for order two against the comprehension of
+    sum()s it stands for (any other order's), on random models, states and commands,
+    signed zeros too."""
+    from operator import mul
+
+    from flexgripper.nodes.grasp import _model_step
+
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        A = (rng.normal(size=(2, 2)) * 10.0 ** rng.integers(-3, 3)).tolist()
+        B, C = rng.normal(size=2).tolist(), rng.normal(size=2).tolist()
+        D = float(rng.choice([0.0, -0.0, rng.normal()]))
+        x = [float(v) for v in rng.choice([0.0, -0.0, 1e-9, rng.normal()], size=2)]
+        u = float(rng.choice([0.0, -0.0, rng.normal() * 0.1]))
+        want = [sum(map(mul, row, x)) + b * u for row, b in zip(A, B)]
+        want_y = sum(map(mul, C, want)) + D * u
+        got, got_y = _model_step(A, B, C, D)(x, u)
+        assert np.array_equal(np.array(got).view(np.int64), np.array(want).view(np.int64))
+        assert np.float64(got_y).view(np.int64) == np.float64(want_y).view(np.int64)

@@ -99,9 +99,9 @@ class GraspGoal:
 
 def _model_step(A: list, B: list, C: list, D: float):
     """``step(x, u) -> (x', y')``: the free-air model's state after a period of u, and its
-    output there, in floats. Of an order up to 2 (the gripper's) written out: a sum of two
+    output there, in floats. Of order two (the gripper's) written out: a sum of two
     products is sum()'s to the bit on every Python (3.12's compensated sum rounds two
-    terms as one addition), at a fifth of the comprehension's cost; of a higher order, the
+    terms as one addition), at a fifth of the comprehension's cost; of any other order, the
     comprehension of sum()s."""
     if len(A) == 2:
         (a00, a01), (a10, a11), (b0, b1), (c0, c1) = A[0], A[1], B, C
@@ -136,7 +136,7 @@ class GraspLogic:
         dc = float(self.C @ np.linalg.solve(np.eye(self.A.shape[0]) - self.A, self.B) + self.D)
         self.C, self.D = self.C * self.jaws.K / dc, self.D * self.jaws.K / dc
         self.xp = None
-        self._rows = None
+        self._model = None            # the free-air model's step (_model_step), made once
         self.phase = "idle"           # idle | approach | force | release | open
         self.goal: GraspGoal | None = None
         self.estimate = 0.0           # grip force per jaw [N]
@@ -206,13 +206,14 @@ class GraspLogic:
     def predict(self, u_applied: float) -> float:
         """The free-air model's point C at this sample: its state advanced over the last
         period by the command held over it (from rest under that command at first)."""
-        if self._rows is None:             # plain floats: a step is a handful of products
-            self._rows = _model_step(self.A.tolist(), self.B.tolist(), self.C.tolist(), self.D)
+        if self._model is None:            # plain floats: a step is a handful of products
+            self._model = _model_step(self.A.tolist(), self.B.tolist(), self.C.tolist(),
+                                      self.D)
         if self.xp is None:
             n = self.A.shape[0]
             self.xp = (np.linalg.solve(np.eye(n) - self.A, self.B) * u_applied).tolist()
             return sum(map(mul, self.C.tolist(), self.xp)) + self.D * u_applied
-        self.xp, y = self._rows(self.xp, u_applied)
+        self.xp, y = self._model(self.xp, u_applied)
         return y
 
     def step(self, y: float) -> float | None:
