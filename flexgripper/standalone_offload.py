@@ -158,7 +158,7 @@ def _between_targets(between, fd: int) -> dict:
             return _views(maps[0], sizes)
         out = between.finish(end=end, progress=progress, into=into)
         result = [a.size for pair in out.windows for a in pair], out.peak_stress_ratio, \
-            out.picture
+            out.picture, between.done
         del out, into                           # (no view left when the map closes)
         for m in maps:
             m.close()
@@ -188,6 +188,7 @@ class RemoteBetween:
         self._offload, self._fd, self._parts = offload, fd, parts
         self._queue: list = []
         self.wall_time = 0.0
+        self._finished = None               # (done, the result) once finished
 
     def add(self, t: float, force) -> None:
         if type(force) is array:
@@ -208,19 +209,26 @@ class RemoteBetween:
 
     @property
     def done(self) -> float:
+        if self._finished is not None:
+            return self._finished[0]
         self._hand()
         return self._offload.ask("between.done")
 
     def finish(self, end: float | None = None, progress=None) -> Between:
+        """The result (the second process ends once the bag is closed too); asked again,
+        the same result."""
+        if self._finished is not None:
+            return self._finished[1]
         self._hand()
         try:
-            sizes, peak, picture = self._offload.ask("between.finish", end, progress=progress)
+            sizes, peak, picture, done = self._offload.ask("between.finish", end,
+                                                           progress=progress)
             arrays = self._read(sizes)
         finally:
             os.close(self._fd)
             _release(self._offload, self._parts, 1)
-        windows = list(zip(arrays[0::2], arrays[1::2]))
-        return Between(windows, peak, picture)
+        self._finished = done, Between(list(zip(arrays[0::2], arrays[1::2])), peak, picture)
+        return self._finished[1]
 
     def _read(self, sizes: list) -> list:
         """The fine samples' arrays from the shared file, mapped (copied on write)."""

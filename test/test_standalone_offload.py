@@ -38,7 +38,12 @@ def _run(bag, handed: bool, duration=1.4, mechanism=None):
                                 chunk=512))
     s.run(duration)
     s.close()
-    return s, s.between.finish()
+    fine = s.between.finish()
+    again = s.between.finish()                          # (asked again: the same)
+    assert again.peak_stress_ratio == fine.peak_stress_ratio
+    assert s.between.done == pytest.approx(duration, abs=1e-9)
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(again.windows, fine.windows))
+    return s, fine
 
 
 def _chunks(bag):
