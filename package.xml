@@ -35,8 +35,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- scikit-fem has no rosdep key: pip install scikit-fem (see README) -->
-  <!-- threadpoolctl (pip): only the in-process run's second process takes it (BLAS on one
-       thread there); without it that run is slower, never different -->
+  <!-- threadpoolctl (pip): the re-simulation between samples keeps BLAS on one thread
+       with it (the same bits on any machine); without it BLAS runs as it is -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -35,7 +35,7 @@ setup(
         "PyYAML>=6.0",
         "matplotlib>=3.6",
         "scikit-fem>=10",
-        "threadpoolctl>=3.1",            # BLAS on one thread in the run's second process
+        "threadpoolctl>=3.1",            # the re-simulation's BLAS on one thread
     ],
     extras_require={"test": ["pytest>=7", "hypothesis>=6.80"]},
     tests_require=["pytest"],

@@ -67,19 +67,18 @@ class Offload:
         here, there = _pipe()
         # no full collection while the child lives: it would touch every old object's page,
         # each then copied for this process (the 20 s run: 0.48 s with collections, 0.39 s
-        # frozen); unfrozen when the child ends, unless frozen before (not ours to undo)
-        self._froze = gc.get_freeze_count() == 0
+        # frozen); unfrozen when the child ends, with whatever was frozen before (the
+        # collector cannot tell them apart; 3.12 starts with a few hundred)
         gc.freeze()
         stops = {signal.SIGINT, signal.SIGTERM}
         held = signal.pthread_sigmask(signal.SIG_BLOCK, stops)   # (none lands in between)
         try:
             with warnings.catch_warnings():     # (3.12 warns of a fork beside threads:
-                warnings.simplefilter("ignore", DeprecationWarning)   # BLAS's are idle)
+                warnings.simplefilter("ignore", DeprecationWarning)   # BLAS's, idle)
                 pid = os.fork()
         except OSError:                     # (too many processes, no memory: as before)
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
-            if self._froze:
-                gc.unfreeze()
+            gc.unfreeze()
             here.close()
             there.close()
             raise
@@ -90,7 +89,6 @@ class Offload:
                 for stop in stops:
                     signal.signal(stop, signal.SIG_IGN)
                 signal.pthread_sigmask(signal.SIG_SETMASK, held)
-                _one_blas_thread()
                 _serve(there, targets, at_eof)
                 code = 0
             finally:
@@ -154,8 +152,7 @@ class Offload:
             self._conn.close()
             os.waitpid(self.pid, 0)
             self.pid = None
-            if self._froze:
-                gc.unfreeze()
+            gc.unfreeze()
 
     # -- the pipe ---------------------------------------------------------------------
     def _send(self) -> None:
@@ -193,17 +190,6 @@ def _pipe() -> tuple:
             with contextlib.suppress(OSError):
                 end.setsockopt(socket.SOL_SOCKET, option, _ROOM)
     return tuple(Connection(end.detach()) for end in ends)
-
-
-def _one_blas_thread() -> None:
-    """BLAS on one thread in the child: the parent's thread has the other core, and a
-    BLAS pool's second thread spinning there slowed both (the re-simulation took twice as
-    long, and the run no less than alone)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:                     # (the limit is for speed only)
-        return
-    threadpool_limits(limits=1, user_api="blas")
 
 
 def _serve(conn, targets: dict, at_eof: str | None) -> None:

@@ -676,3 +676,28 @@ def test_a_reset_of_the_device_splits_the_step_it_cuts(tmp_path):
     assert a.device["resets"] == 2
     assert a.resimulation["stretches"] == 3
     assert a.resimulation["max_difference_of_peak"] < 1e-12
+
+
+def test_the_resimulation_is_the_same_to_the_bit_on_one_blas_thread_or_many():
+    """The re-simulation keeps BLAS on one thread: the same fine samples and peak stress
+    whatever the threads BLAS is given around it (numpy 1.26's OpenBLAS sums a product
+    otherwise with two threads than with one)."""
+    from threadpoolctl import threadpool_limits
+
+    from flexgripper.analysis.resim import between_engine, between_samples
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    model = load_model(config_path("gripper.yaml"))
+    eng = between_engine(model, 1e-5)
+    rng = np.random.default_rng(8)
+    t = np.arange(3000) * 1e-3
+    f = np.repeat(rng.uniform(0.0, 0.05, 30), 100)[:, None]
+    out = []
+    for threads in (1, 2, 4):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            out.append(between_samples(eng, t, f, 3.0, 1e-5, [(0.1, 1.2), (2.0, 2.9)]))
+    for other in out[1:]:
+        assert other.peak_stress_ratio == out[0].peak_stress_ratio > 0
+        for (ta, ya), (tb, yb) in zip(out[0].windows, other.windows):
+            assert ya.size > 50_000 and np.array_equal(ta, tb) and np.array_equal(ya, yb)

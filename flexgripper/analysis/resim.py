@@ -8,6 +8,7 @@ device should have done (``flexgripper analyze --resimulate``).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time as _time
 from array import array
@@ -168,8 +169,9 @@ class BetweenSamples:
         starts, stops, F = edges[:-1][keep], edges[1:][keep], F[keep]
         if not final:
             self._f = np.asarray(forces[-1], dtype=float)
-        for a, b, fine in _runs(starts, stops, self._fine_mask(starts, stops)):
-            (self._fine if fine else self._coarse)(starts[a:b], stops[a:b], F[a:b])
+        with one_blas_thread():
+            for a, b, fine in _runs(starts, stops, self._fine_mask(starts, stops)):
+                (self._fine if fine else self._coarse)(starts[a:b], stops[a:b], F[a:b])
         self._t_ns = int(edges[-1])
         self.wall_time += _time.perf_counter() - t0
 
@@ -261,6 +263,26 @@ def between_samples(engine: Engine, cmd_t, cmd, duration: float, dt: float, wind
     if progress is not None:
         progress(duration, duration)
     return out
+
+
+_BLAS: list = []            # the threadpoolctl controller (made once: it reads the libraries)
+
+
+def one_blas_thread():
+    """A context in which BLAS runs on one thread: the re-simulation's products are then
+    the same to the bit on any machine (OpenBLAS as numpy 1.26 bundles it splits them
+    otherwise with two threads than with one), and the in-process run's second process,
+    which re-simulates, spins no thread on the run's core. Without threadpoolctl, BLAS as
+    it is."""
+    if not _BLAS:
+        try:
+            from threadpoolctl import ThreadpoolController
+            _BLAS.append(ThreadpoolController())
+        except ImportError:
+            _BLAS.append(None)
+    if _BLAS[0] is None:
+        return contextlib.nullcontext()
+    return _BLAS[0].limit(limits=1, user_api="blas")
 
 
 def _ns(t: float) -> int:
