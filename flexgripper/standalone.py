@@ -319,15 +319,14 @@ class Standalone:
         if self._offload is not None or self.offload is False or \
                 (self.recorder is None and self.between is None):
             return
+        if self.offload is None and (      # (before any import: a short run's time counts)
+                duration < _HAND_OFF or not self.sampler.numeric() or
+                (self.recorder is not None and not self.sampler.targets())):
+            return
         from . import offload as _offload
 
         if not _offload.available():
             return
-        if self.offload is None:
-            by_numbers = self.sampler.numeric() and \
-                (self.recorder is None or self.sampler.targets())
-            if duration < _HAND_OFF or not by_numbers:
-                return
         from .standalone_offload import hand_off
 
         self._offload = hand_off(self)
