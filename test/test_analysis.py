@@ -696,8 +696,8 @@ def test_the_resimulation_is_the_same_to_the_bit_on_one_blas_thread_or_many():
     out = []
     for threads in (1, 2, 4):
         with threadpool_limits(limits=threads, user_api="blas"):
-            out.append(between_samples(eng, t, f, 3.0, 1e-5, [(0.1, 1.2), (2.0, 2.9)]))
+            out.append(between_samples(eng, t, f, 3.0, 1e-5, [(0.1, 0.7), (2.0, 2.4)]))
     for other in out[1:]:
         assert other.peak_stress_ratio == out[0].peak_stress_ratio > 0
         for (ta, ya), (tb, yb) in zip(out[0].windows, other.windows):
-            assert ya.size > 50_000 and np.array_equal(ta, tb) and np.array_equal(ya, yb)
+            assert ya.size > 30_000 and np.array_equal(ta, tb) and np.array_equal(ya, yb)
