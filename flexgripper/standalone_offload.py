@@ -9,7 +9,8 @@
   shared memory (a 10 s window of them is 16 MB, tens of milliseconds through a pipe).
 
 The run's own state -- its log, the nodes, the bus's counts -- stays in the run, and the
-files are those of one process to the byte (test_standalone_offload).
+files are what one process writes of the same messages, to the byte
+(test_standalone_offload).
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """The in-process run's recording and re-simulation in a second process
-(flexgripper.offload, flexgripper.standalone_offload) against one process: the same files
-to the byte, the same result to the bit, and errors that are never lost."""
+(flexgripper.offload, flexgripper.standalone_offload) against one process: the same
+messages, chunks and metadata.yaml (the diagnostics' wall-clock figures aside, which any two
+runs differ in), the same result to the bit, and errors that are never lost."""
 
 import gc
 import os
