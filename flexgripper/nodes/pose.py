@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["axis_value", "pose_axis", "rest_point", "sample_axis", "ControlledAxis"]
+__all__ = ["axis_value", "pose_axis", "reading_axis", "rest_point", "sample_axis",
+           "ControlledAxis"]
 
 
 def axis_value(x: float, y: float, qz: float, qw: float, axis: int) -> float:
@@ -27,11 +28,7 @@ def sample_axis(rest_xy, values, n_joints: int, axis: int) -> float:
     """:func:`axis_value` of point C's pose in a sample's ``values`` (sample_map's order,
     about ``rest_xy``; see flexgripper.nodes.samples.point_pose), with the same arithmetic
     and no pose made: the in-process run's feedback, a sample at a time."""
-    at = 3 * n_joints
-    if axis == 2:
-        half = 0.5 * values[at + 2]
-        return 2.0 * math.atan2(math.sin(half), math.cos(half))
-    return float(rest_xy[axis] + values[at + axis])
+    return reading_axis(rest_xy, values[3 * n_joints + axis], axis)   # (the same sums)
 
 
 def reading_axis(rest_xy, d: float, axis: int) -> float:

@@ -138,11 +138,7 @@ class McapStream:
         appends to the array('d') ``out`` (all of them, or none and an exception); True when
         it filled the chunk and the chunk was written."""
         self._check()
-        rows = self._rows.get(channel)
-        if rows is None:
-            rows = self._rows[channel] = _Rows(layout)
-        elif rows.layout is not layout:
-            raise ValueError(f"channel {channel}: one layout per channel")
+        rows = self._rows_of(channel, layout)
         fill(rows.values, msg)
         rows.order.append(self._n)
         rows.log.append(log_time)
@@ -150,6 +146,15 @@ class McapStream:
         self._n += 1
         self._size += _MESSAGE_SIZE + layout.size
         return self._size >= self._chunk_size and self.end_chunk()
+
+    def _rows_of(self, channel: int, layout) -> _Rows:
+        """The chunk's rows of ``channel`` (made on its first message), of one layout."""
+        rows = self._rows.get(channel)
+        if rows is None:
+            rows = self._rows[channel] = _Rows(layout)
+        elif rows.layout is not layout:
+            raise ValueError(f"channel {channel}: one layout per channel")
+        return rows
 
     def rows_size(self, layouts) -> int:
         """What messages of these layouts, one each, add to the chunk [B] (for
@@ -166,13 +171,9 @@ class McapStream:
         end = self._size + size
         if end >= self._chunk_size:
             return False
-        n, chunk = self._n, self._rows
+        n = self._n
         for (channel, layout), values in zip(entries, rows):
-            r = chunk.get(channel)
-            if r is None:
-                r = chunk[channel] = _Rows(layout)
-            elif r.layout is not layout:
-                raise ValueError(f"channel {channel}: one layout per channel")
+            r = self._rows_of(channel, layout)
             r.values.extend(values)
             r.order.append(n)
             r.log.append(log_time)
@@ -200,16 +201,12 @@ class McapStream:
         size = int(sizes.sum())
         if kinds.size and size - int(sizes[-1]) >= self.room():
             raise ValueError("the block fills the chunk in progress before its last message")
-        n, chunk = self._n, self._rows
+        n = self._n
         for e, (channel, layout) in enumerate(entries):
             mine = np.flatnonzero(kinds == e)
             if not mine.size:
                 continue
-            r = chunk.get(channel)
-            if r is None:
-                r = chunk[channel] = _Rows(layout)
-            elif r.layout is not layout:
-                raise ValueError(f"channel {channel}: one layout per channel")
+            r = self._rows_of(channel, layout)
             r.values.frombytes(np.ascontiguousarray(rows[e], dtype=np.float64).tobytes())
             r.order.extend((mine + n).tolist())
             times = log[mine].tolist()
@@ -227,7 +224,7 @@ class McapStream:
         if not self._n:
             return False
         self._check()
-        data, channel, log, offset = self._records(self._rows, self._bytes, self._n)
+        data, channel, log, offset = self._records()
         self._new_chunk()
         try:
             self._write_chunk(data, channel, log, offset)
@@ -240,10 +237,10 @@ class McapStream:
         if self._error is not None:
             raise self._error
 
-    @staticmethod
-    def _records(chunk_rows, chunk_bytes, n):
-        """A chunk's Message records in arrival order: (their bytes as a uint8 array,
+    def _records(self):
+        """The chunk's Message records in arrival order: (their bytes as a uint8 array,
         channel, log time and offset of each record)."""
+        n, chunk_rows, chunk_bytes = self._n, self._rows, self._bytes
         size = np.empty(n, dtype=np.int64)
         channel = np.empty(n, dtype=np.int64)
         log = np.empty(n, dtype=np.int64)

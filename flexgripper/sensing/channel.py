@@ -220,7 +220,7 @@ def straight_lines(chain: Chain, name: str, truth: list, names: dict) -> list:
 def compiled(lines: list, names: dict) -> dict:
     """The namespace of ``lines`` run as Python with ``names`` (and the builtins the
     straight lines call)."""
-    names.update({"round": round, "min": min, "max": max, "float": float})
+    names.update({"round": round, "float": float})
     exec("\n".join(lines), names)          # noqa: S102 -- the source is built by this module
     return names
 
