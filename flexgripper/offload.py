@@ -101,6 +101,7 @@ class Offload:
         self._calls: list = []              # pickled, not yet sent (_held bytes)
         self._held = 0
         self.error: BaseException | None = None     # a call's there, raised at every call
+        self.closing: list = []             # f(): called here once the child has ended
 
     def call(self, name: str, *args) -> None:
         """``targets[name](*args)`` in the child, after every call handed over before, with
@@ -153,6 +154,8 @@ class Offload:
             os.waitpid(self.pid, 0)
             self.pid = None
             gc.unfreeze()
+            for f in self.closing:
+                f()
 
     # -- the pipe ---------------------------------------------------------------------
     def _send(self) -> None:

@@ -5,7 +5,7 @@
   it their calls (:class:`RemoteBag`; a stretch of samples as the numbers it is made of:
   its rows are made there, flexgripper.standalone_ledger).
 - The re-simulation between the samples (:meth:`Standalone.resimulate`): the commands go a
-  thousand at a time (:class:`RemoteBetween`), and the fine samples come back through
+  thousand at a time as two float arrays (:class:`RemoteBetween`), and the fine samples come back through
   shared memory (a 10 s window of them is 16 MB, tens of milliseconds through a pipe).
 
 The run's own state -- its log, the nodes, the bus's counts -- stays in the run, and the
@@ -24,7 +24,7 @@ from array import array
 
 import numpy as np
 
-from .analysis.resim import Between
+from .analysis.resim import Between, blas_on_one_thread, floats
 from .offload import Offload
 
 __all__ = ["hand_off", "RemoteBag", "RemoteBetween"]
@@ -51,12 +51,20 @@ def hand_off(run) -> Offload | None:
     if between is not None:
         shared = _shared_file()
         targets.update(_between_targets(between, shared))
+    # the child's BLAS on one thread from its start (the same bits as one process, no
+    # thread spinning on the run's core), the run's too while the child lives (its
+    # products are small)
+    blas = blas_on_one_thread()
     try:
         offload = Offload(targets, at_eof="bag.close" if rec is not None else None)
     except OSError:                         # (a limit on processes, or on memory)
         if shared is not None:
             os.close(shared)
+        if blas is not None:
+            blas.restore_original_limits()
         return None
+    if blas is not None:
+        offload.closing.append(blas.restore_original_limits)
     parts = [rec is not None, between is not None]
     if rec is not None:
         _disown(rec.writer)
@@ -64,7 +72,7 @@ def hand_off(run) -> Offload | None:
         run.sampler.hand_off(offload)
     if between is not None:
         offload.call("between.reserve")
-        remote = RemoteBetween(offload, shared, parts)
+        remote = RemoteBetween(offload, shared, parts, between.engine.modal_input.shape[1])
         run.command_listeners[:] = [remote.add if f == between.add else f
                                     for f in run.command_listeners]
         run.between = remote
@@ -137,9 +145,8 @@ def _between_targets(between, fd: int) -> dict:
     whose fine samples are joined into the shared file ``fd`` (their sizes and the rest of
     the result go by the pipe); ``reserve`` takes the file's pages while the child waits
     for work, so that the finish does not."""
-    def add_many(commands):
-        for t, force in commands:
-            between.add(t, force)
+    def add_many(t, forces):
+        between.add_many(np.frombuffer(t), np.frombuffer(forces).reshape(len(t), -1))
 
     def reserve():
         allocate = getattr(os, "posix_fallocate", None)
@@ -181,31 +188,38 @@ def _views(buffer, sizes: list) -> list:
 
 class RemoteBetween:
     """:class:`~flexgripper.analysis.resim.BetweenSamples` once the second process holds
-    it: ``add`` keeps each command (a copy) and hands them over a thousand at a time,
+    it: ``add`` keeps each command's time and values (of ``actuators`` numbers: others are
+    ignored here, as there) and hands them over a thousand at a time, to its ``add_many``;
     ``finish`` the result, ``done`` the time re-simulated there. ``wall_time`` is the time
     the run spent handing commands over (the re-simulation's own is the other process's)."""
 
-    def __init__(self, offload: Offload, fd: int, parts: list):
+    def __init__(self, offload: Offload, fd: int, parts: list, actuators: int):
         self._offload, self._fd, self._parts = offload, fd, parts
-        self._queue: list = []
+        self._na = actuators
+        self._t, self._f = array("d"), array("d")
         self.wall_time = 0.0
         self._finished = None               # (done, the result) once finished
 
     def add(self, t: float, force) -> None:
-        if type(force) is array:
-            force = force.tolist()
-        elif isinstance(force, (list, np.ndarray)):
-            force = force.copy()
-        queue = self._queue
-        queue.append((t, force))
-        if len(queue) >= _COMMANDS:
+        values = self._f
+        try:
+            if type(force) is not list or len(force) != self._na:
+                raise TypeError
+            values.fromlist(force)          # (all of them or, on an error, none)
+        except TypeError:
+            force = floats(force)
+            if force is None or len(force) != self._na:
+                return
+            values.fromlist(force)
+        self._t.append(t)
+        if len(self._t) >= _COMMANDS:
             self._hand()
 
     def _hand(self) -> None:
-        if self._queue:
+        if self._t:
             t0 = time.perf_counter()
-            self._offload.call("between.add_many", self._queue)
-            self._queue = []
+            self._offload.call("between.add_many", self._t, self._f)
+            self._t, self._f = array("d"), array("d")
             self.wall_time += time.perf_counter() - t0
 
     @property

@@ -626,6 +626,52 @@ def test_between_samples_irregular_intervals_equal_a_fine_batch():
     assert got.peak_stress_ratio == pytest.approx(float(ref.stress.max()), rel=1e-9)
 
 
+def test_between_samples_takes_commands_in_arrays_as_one_by_one():
+    """``add_many`` against ``add`` one by one, on commands in batches of random sizes:
+    some out of order, some not finite, one after the end. The same batches (their edges
+    change the last bits, as another chunk shows) and so the same samples, peak and
+    picture, to the bit."""
+    from flexgripper.analysis.resim import BetweenSamples, between_engine
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+
+    eng = between_engine(load_model(config_path("gripper.yaml")), 1e-5)
+    rng = np.random.default_rng(3)
+    n, T = 400, 0.4
+    t = np.arange(n) * 1e-3 + rng.choice([0.0, 2e-5], n)
+    t[[50, 51, 200]] = t[[50, 51, 200]] - 3e-3                 # back in time
+    f = rng.uniform(0, 0.05, (n, 1))
+    f[[10, 300]], f[77] = np.nan, np.inf
+    t[-1] = T + 1e-3                                           # after the end
+
+    def run(many: bool, chunk: int):
+        b = BetweenSamples(eng, T, [(0.0, 0.12), (0.25, T)], 1e-5, bins=200, chunk=chunk)
+        if many:
+            cuts = np.r_[0, np.sort(rng.choice(np.arange(1, n), 30, replace=False)), n]
+            b.add_many([], np.zeros((0, 1)))
+            for a, z in zip(cuts[:-1], cuts[1:]):
+                b.add_many(t[a:z], f[a:z])
+        else:
+            for ti, fi in zip(t, f):
+                b.add(float(ti), fi.tolist())
+        return b.finish()
+
+    def same(x, y):
+        assert x.peak_stress_ratio == y.peak_stress_ratio
+        for (t1, y1), (t2, y2) in zip(x.windows, y.windows):
+            np.testing.assert_array_equal(t1, t2)
+            np.testing.assert_array_equal(y1, y2)
+        for k in x.picture:
+            np.testing.assert_array_equal(x.picture[k], y.picture[k])
+
+    one = run(False, 37)
+    same(run(True, 37), one)
+    other = run(False, 64)
+    assert any(not np.array_equal(a[1], b[1]) for a, b in zip(other.windows, one.windows))
+    with pytest.raises(ValueError, match="finite"):
+        BetweenSamples(eng, T, [(0.0, T)], 1e-5).add_many([np.nan], [[0.01]])
+
+
 def test_a_step_row_is_a_dataclass_that_reads_as_its_json_row(closed_loop):
     from flexgripper.analysis.metrics import StepMetrics, StepRow
 

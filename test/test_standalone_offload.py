@@ -108,6 +108,31 @@ def test_a_long_run_hands_off_by_itself_and_a_short_one_does_not(tmp_path):
     assert kept._offload is None
 
 
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="threads read from /proc")
+def test_the_second_process_starts_no_blas_thread_and_the_run_gets_its_own_back(tmp_path):
+    """The child re-simulates on one BLAS thread without starting OpenBLAS's others (each
+    would spin on a core, the run's too); the run's BLAS is on one thread while the child
+    lives, and as it was once it has ended."""
+    from threadpoolctl import threadpool_info
+
+    def blas_threads():
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    s = Standalone(params=sim_parameters(), record=tmp_path / "bag", offload=True,
+                   controller=controller_parameters())
+    before = blas_threads()                            # (the model loaded scipy's too)
+    s.setpoint_at(0.01, 2e-5)
+    s.resimulate(BetweenSamples(between_engine(s.model, FINE_DT), 1.0, [(0.01, 1.0)],
+                                FINE_DT, chunk=256))
+    s.run(1.0)
+    assert s.between.done > 0.7                        # (batches re-simulated there)
+    assert len(os.listdir(f"/proc/{s._offload.pid}/task")) == 1
+    assert set(blas_threads()) == {1}
+    s.between.finish()
+    s.close()
+    assert blas_threads() == before
+
+
 def test_a_chunk_the_disk_refuses_there_is_raised_here_and_the_folder_is_freed(tmp_path):
     """The second process's full disk: raised by the run (or at the latest by close), as
     in one process; metadata.yaml counts only the chunks on disk, which stay readable."""

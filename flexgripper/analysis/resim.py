@@ -19,7 +19,8 @@ import numpy as np
 from ..dynamics import Engine
 from ..errors import InputError
 
-__all__ = ["resimulate", "between_samples", "between_engine", "BetweenSamples", "Between"]
+__all__ = ["resimulate", "between_samples", "between_engine", "BetweenSamples", "Between",
+           "floats", "one_blas_thread", "blas_on_one_thread"]
 
 _BATCH_MIN = 16     # intervals of one length worth their own instant maps
 
@@ -113,14 +114,9 @@ class BetweenSamples:
         """A command that arrived at t [s]; one that the device refuses (NaN/inf, a wrong
         number of values) or that arrives after the end is ignored, as the device ignores
         it."""
-        if type(force) is array and force.typecode == "d":
-            f = force.tolist()                 # floats already (what the run's log passes)
-        else:
-            try:
-                f = [float(x) for x in (force if isinstance(force, (list, tuple, array))
-                                        else np.ravel(force))]
-            except (TypeError, ValueError, OverflowError):
-                return
+        f = floats(force)
+        if f is None:
+            return
         k = _ns(t)
         if len(f) != self._na or not all(map(math.isfinite, f)) or k >= self._end_ns:
             return
@@ -130,6 +126,32 @@ class BetweenSamples:
         self._queue_f.append(f)
         if len(queue) >= self.chunk:
             self._advance(final=False)
+
+    def add_many(self, t, forces) -> None:
+        """Commands that arrived at t (n,) [s], forces (n, actuators) [N], taken as
+        :meth:`add` takes them one by one: the same ones ignored, and the same batches
+        (the batches' edges change the last bits), so the same result to the bit."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if not t.size:
+            return
+        F = np.asarray(forces, dtype=float).reshape(t.size, -1)
+        if F.shape[1] != self._na:
+            return
+        if not np.isfinite(t).all():
+            raise ValueError(f"t: must be finite times [s], got {t[~np.isfinite(t)][0]}")
+        k = np.rint(t * 1e9).astype(np.int64)           # (_ns: round() is to even too)
+        ok = np.isfinite(F).all(axis=1) & (k < self._end_ns)
+        last = self._queue_t[-1] if self._queue_t else self._t_ns
+        k = np.maximum.accumulate(np.maximum(k[ok], last)).tolist()     # never back
+        F = F[ok].tolist()
+        at = 0
+        while at < len(k):
+            room = self.chunk - len(self._queue_t)
+            self._queue_t.extend(k[at:at + room])
+            self._queue_f.extend(F[at:at + room])
+            at += room
+            if len(self._queue_t) >= self.chunk:
+                self._advance(final=False)
 
     def finish(self, end: float | None = None, progress=None, into=None) -> Between:
         """Re-simulate the rest of the run (to ``end`` [s] if it was cut short); the
@@ -271,18 +293,44 @@ _BLAS: list = []            # the threadpoolctl controller (made once: it reads 
 def one_blas_thread():
     """A context in which BLAS runs on one thread: the re-simulation's products are then
     the same to the bit on any machine (OpenBLAS as numpy 1.26 bundles it splits them
-    otherwise with two threads than with one), and the in-process run's second process,
-    which re-simulates, spins no thread on the run's core. Without threadpoolctl, BLAS as
-    it is."""
+    otherwise with two threads than with one). Nothing to do where BLAS is on one thread
+    already (the run's second process: there a limit's end would start OpenBLAS's threads,
+    each spinning some 40 ms on either core). Without threadpoolctl, BLAS as it is."""
+    blas = _blas()
+    if blas is None or all(lib.num_threads == 1 for lib in blas.lib_controllers
+                           if lib.user_api == "blas"):
+        return contextlib.nullcontext()
+    return blas.limit(limits=1, user_api="blas")
+
+
+def blas_on_one_thread():
+    """BLAS on one thread until the result's ``restore_original_limits()`` (None without
+    threadpoolctl): what a process forked meanwhile inherits, and keeps, with no thread
+    started (flexgripper.standalone_offload)."""
+    blas = _blas()
+    return None if blas is None else blas.limit(limits=1, user_api="blas")
+
+
+def _blas():
+    """The threadpoolctl controller, made once (it reads the libraries); None without."""
     if not _BLAS:
         try:
             from threadpoolctl import ThreadpoolController
             _BLAS.append(ThreadpoolController())
         except ImportError:
             _BLAS.append(None)
-    if _BLAS[0] is None:
-        return contextlib.nullcontext()
-    return _BLAS[0].limit(limits=1, user_api="blas")
+    return _BLAS[0]
+
+
+def floats(force) -> list | None:
+    """A command's values as a list of floats (None: not numbers)."""
+    if type(force) is array and force.typecode == "d":
+        return force.tolist()                  # floats already (what the run's log passes)
+    try:
+        return [float(x) for x in (force if isinstance(force, (list, tuple, array))
+                                   else np.ravel(force))]
+    except (TypeError, ValueError, OverflowError):
+        return None
 
 
 def _ns(t: float) -> int:
