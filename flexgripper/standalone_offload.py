@@ -5,8 +5,9 @@
   it their calls (:class:`RemoteBag`; a stretch of samples as the numbers it is made of:
   its rows are made there, flexgripper.standalone_ledger).
 - The re-simulation between the samples (:meth:`Standalone.resimulate`): the commands go a
-  thousand at a time as two float arrays (:class:`RemoteBetween`), and the fine samples come back through
-  shared memory (a 10 s window of them is 16 MB, tens of milliseconds through a pipe).
+  thousand at a time as two float arrays (:class:`RemoteBetween`), and the fine samples
+  come back through shared memory (a 10 s window of them is 16 MB, tens of milliseconds
+  through a pipe).
 
 The run's own state -- its log, the nodes, the bus's counts -- stays in the run, and the
 files are what one process writes of the same messages, to the byte
