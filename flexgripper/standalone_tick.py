@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from array import array
 
+import numpy as np
+
 from .nodes.pose import reading_axis, sample_axis
 from .nodes.samples import probe_sample, sample_rows
 from .standalone_ledger import SampleLedger
@@ -48,6 +50,7 @@ class SampleTick:
         self.ledger = None
         self._writing = None                  # (topics, writers, heads, command topic)
         self._markers = run.sim_node.resolve("markers")
+        self._draw_there = None               # the markers' call in a second process
         eligible = (dev.gate is None and not dev.fixed and dev.clock_mode == "external"
                     and (c is None or (c.params["trigger"] == "point_c"
                                        and c.params["command_topic"] in _COMMANDS
@@ -70,12 +73,19 @@ class SampleTick:
     def markers(self, now: int) -> None:
         """The device's marker timer. By numbers nobody but the run's recorder takes the
         markers (:meth:`numeric`): without a recording they are counted on the bus, not
-        drawn; anything else publishes them. (Drawn in the run's second process instead,
-        they made it the slower of the two: 0.5 s against 0.4 s of a 20 s run.)"""
+        drawn; handed to a second process, they are drawn and recorded there, from the
+        state (40 bytes where the picture is 32 kB; :meth:`hand_off`); anything else
+        publishes them."""
         run = self.run
-        if run.recorder is None and self.numeric():
-            published = run.bus.published
+        bus = run.bus
+        if self.numeric() and (run.recorder is None or self._draw_there is not None and
+                               not bus._pending):     # (else recorded after those)
+            published = bus.published
             published[self._markers] = published.get(self._markers, 0) + 1
+            if run.recorder is not None:   # (recorded there as the recorder would, now)
+                dev = run.device
+                self._draw_there(dev.sim.z.tobytes(), dev.params["marker_exaggeration"],
+                                 dev.stamp_ns(now), now)
             return
         run.sim_node.publish_all(run.device.markers(now))
 
@@ -158,8 +168,17 @@ class SampleTick:
         if self.numbers is None or self._writing is None:
             return {}
         w_sample, w_answered = self._writing[1]
-        return {"tick.sample": w_sample, "tick.answered": w_answered,
-                "ledger.record": self.ledger.record}
+        out = {"tick.sample": w_sample, "tick.answered": w_answered,
+               "ledger.record": self.ledger.record}
+        run = self.run
+        if self._markers in run.recorder.topics:
+            dev, bag, topic = run.device, run.recorder.writer, self._markers
+
+            def markers(z: bytes, scale: float, stamp: int, now: int) -> None:
+                data = dev.free_markers(np.frombuffer(z), scale, stamp)
+                bag.write_cdr(topic, data, now, now)
+            out["tick.markers"] = markers
+        return out
 
     def hand_off(self, offload) -> None:
         """From now on the bag's part of each sample is handed to ``offload``'s process,
@@ -171,6 +190,8 @@ class SampleTick:
         def handed(name):
             return lambda *args: offload.call(name, *args)
         self.ledger.record = handed("ledger.record")
+        if self._markers in self.run.recorder.topics:      # (targets() gave it there)
+            self._draw_there = handed("tick.markers")
         self.numbers = self._numbers(topics, (handed("tick.sample"), handed("tick.answered")),
                                      heads, cmd)
 

@@ -414,16 +414,22 @@ class DeviceNode(CommandIntake):
         """visualization_msgs/MarkerArray of the deformed mechanism, exaggerated, as CDR
         bytes (:class:`~flexgripper.nodes.markers.MarkerTemplate`: built once, updated in
         place; the transports publish bytes as they are)."""
-        if self._markers is None:
-            self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
         scale, stamp = self.params["marker_exaggeration"], self.stamp_ns(now_ns)
         if self.grip is None or not self.sim.placed:   # free: the modal state's picture
-            return [("markers", self._markers.render_state(self.engine, self.sim.z, scale,
-                                                           stamp))]
+            return [("markers", self.free_markers(self.sim.z, scale, stamp))]
+        if self._markers is None:
+            self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
         u = self.sim.state()[:self.model.ndof]
         out = [("markers", self._markers.render(u, scale, stamp))]
         grip = self.grip.markers(stamp, u, scale)
         return out + ([("markers", grip)] if grip is not None else [])
+
+    def free_markers(self, z, scale: float, stamp_ns: int) -> bytes:
+        """The MarkerArray's CDR bytes of the simulator state ``z`` free of contact,
+        exaggerated ``scale`` times, stamped ``stamp_ns``."""
+        if self._markers is None:
+            self._markers = MarkerTemplate(self.model, self.point_name, self.frame)
+        return self._markers.render_state(self.engine, z, scale, stamp_ns)
 
     def diagnostics(self, now_ns: int):
         """diagnostic_msgs/DiagnosticArray: stress, actuator, timing, sensors (and the
