@@ -108,6 +108,26 @@ def test_a_long_run_hands_off_by_itself_and_a_short_one_does_not(tmp_path):
     assert kept._offload is None
 
 
+def test_a_handed_off_run_draws_its_markers_there(tmp_path, monkeypatch):
+    """The markers of a handed-off run are drawn in the second process (none here), and
+    the bag holds every one of them (the same bytes as one process's: the test above)."""
+    from flexgripper.nodes.device import DeviceNode
+
+    drawn = []
+    draw = DeviceNode.free_markers
+    monkeypatch.setattr(DeviceNode, "free_markers",
+                        lambda self, *a: drawn.append(a[2]) or draw(self, *a))
+    counts = []
+    for handed in (False, True):
+        drawn.clear()
+        s, _ = _run(tmp_path / str(handed) / "bag", handed)
+        counts.append(sum(1 for _ in BagReader(tmp_path / str(handed) / "bag").messages(
+            "/gripper/markers", decode=False)))
+        assert counts[-1] == s.bus.published["/gripper/markers"] > 20
+        assert len(drawn) == (0 if handed else counts[-1])
+    assert counts[0] == counts[1]
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="threads read from /proc")
 def test_the_second_process_starts_no_blas_thread_and_the_run_gets_its_own_back(tmp_path):
     """The child re-simulates on one BLAS thread without starting OpenBLAS's others (each
