@@ -52,6 +52,44 @@ def test_the_dac_holds_each_force_on_its_levels():
     assert Driver([(0.0, 0.5)], DriverSpec()).counts == [pytest.approx(7.63e-6, rel=1e-3)]
 
 
+def test_a_command_through_the_dac_at_once_takes_the_short_path_to_the_same_state():
+    """The device's short path for a DAC that holds at once (the default driver) against
+    its general path, command by command: within the limits, saturated both ways, ints,
+    a tuple, an array('d'), a NaN, a wrong count and a string (refused by the general
+    path, with its message): the same held forces, state, saturation, counts, logs and
+    forces heard, to the bit."""
+    from array import array
+
+    from flexgripper import msgs
+    from flexgripper.mechanism import load_model
+    from flexgripper.nodes.device import DeviceNode
+    from flexgripper.nodes.params import SIM_PARAMS, validate
+
+    model = load_model(config_path("gripper.yaml"))
+    commands = [[0.02], [0.7], [-0.1], [0], (0.031,), array("d", [0.012]), [float("nan")],
+                [0.01, 0.02], ["x"], [0.4999999], [1e300]]
+
+    def run(short: bool):
+        logs, heard = [], []
+        node = DeviceNode(model, validate({}, SIM_PARAMS), msgs,
+                          log=lambda lvl, txt: logs.append((lvl, txt)))
+        assert node._at_once is not None
+        if not short:
+            node._at_once = None
+        node.on_applied.append(lambda t, f: heard.append((t, list(f))))
+        states = []
+        for k, c in enumerate(commands):
+            node.command_values(c, "force_command", k * 1_000_000)
+            states.append((node.sim.z.tolist(), node.sim.command.tolist(),
+                           node.sim.saturated.tolist()))
+        return states, heard, logs, (node.refused, node.saturation_events)
+
+    short, general = run(True), run(False)
+    assert short == general
+    assert short[3] == (3, 3) and len(short[1]) == len(commands) - 3
+    assert short[1][1][1] == [0.5] and short[1][2][1] == [0.0]
+
+
 def test_a_latency_is_the_command_sent_that_much_later(tmp_path):
     """A 0.3 ms driver latency: point C moves exactly as the exact device's does when each
     command is sent 0.3 ms later (no DAC here, so the forces are the same)."""

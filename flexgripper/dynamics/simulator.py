@@ -152,7 +152,7 @@ class Simulator:
 
     def check_force(self, force) -> CommandStatus:
         """What :meth:`set_force` would hold, without holding it (a refusal counts)."""
-        listed = self._checked_list(force)
+        listed = self.checked_list(force)
         if listed is not None:
             return CommandStatus(*listed)
         names = self.engine.model.actuator_names
@@ -182,9 +182,11 @@ class Simulator:
         self.command = np.array(applied, dtype=float)
         self.saturated = (self._unsaturated if type(saturated) is list and True not in saturated
                           else np.array(saturated, dtype=bool))
-        self.z[self._m2:] = self.command
+        z, m2 = self.z, self._m2
+        for i, a in enumerate(applied if type(applied) is list else self.command.tolist()):
+            z[m2 + i] = a                   # (a list's: a slice set costs twice as much)
 
-    def _checked_list(self, force):
+    def checked_list(self, force):
         """(requested, applied, saturated) lists of a list of finite numbers of the right
         length, the applied within the limits, and None for anything else (the general path
         then refuses it with its message): no array work, one pass."""
@@ -204,9 +206,9 @@ class Simulator:
         return f, applied, saturated
 
     def _set_listed(self, force) -> CommandStatus | None:
-        """set_force of a list of finite numbers of the right length (:meth:`_checked_list`);
+        """set_force of a list of finite numbers of the right length (:meth:`checked_list`);
         None for anything else."""
-        listed = self._checked_list(force)
+        listed = self.checked_list(force)
         if listed is None:
             return None
         f, applied, saturated = listed

@@ -131,6 +131,11 @@ class DeviceNode(CommandIntake):
         # f(time [s], inputs): each input the engine holds (forces [N]; a stack's effective
         # voltages [V])
         self.on_applied = []
+        # the engine's own simulator where a command goes through the DAC at once (no
+        # latency, lag or stacks): CommandIntake's short path
+        self._at_once = (self.sim.sim if self.grip is not None else self.sim) if (
+            self.driver is not None and self.driver.latency == 0.0 and not self.stacks
+            and self.added.lag is None) else None
         self._last_now = None
         self._last_tick = None
         self._bad_burst = 0

@@ -112,29 +112,52 @@ class CommandIntake:
             self._advance_to(now_ns)
 
     def _apply(self, forces) -> bool:
-        try:
-            if self.driver is None and not self.stacks:
-                status = self.sim.set_force(forces)
-            elif self.driver is None:      # a linear stack: the voltage itself
-                status = self.sim.check_force(forces)
-                self._hold(list(status.applied), status.saturated)
-            else:                          # through the driver: its levels, when it is due
-                status = self.sim.check_force(forces)
-                levels = self.driver.level(status.applied)
-                if self.driver.latency == 0.0:
-                    self._hold(levels, status.saturated)
-                else:
-                    self.driver.send(self.sim.time, levels, status.saturated)
-        except CommandError as exc:
-            self._refuse(exc)
-            return False
+        saturated = self._at_once_applied(forces) if self._at_once is not None else None
+        if saturated is None:
+            try:
+                saturated = self._applied(forces)
+            except CommandError as exc:
+                self._refuse(exc)
+                return False
         if self._bad_burst > 1:
             self.log("info", f"good command again after {self._bad_burst} malformed force "
                              f"commands in a row")
         self._bad_burst = 0
-        if True in status.saturated:
+        if True in saturated:
             self.saturation_events += 1
         return True
+
+    def _applied(self, forces):
+        """Check ``forces``, and hold them (or queue them in the driver); their saturation
+        (a CommandError if refused)."""
+        if self.driver is None and not self.stacks:
+            return self.sim.set_force(forces).saturated
+        status = self.sim.check_force(forces)
+        if self.driver is None:            # a linear stack: the voltage itself
+            self._hold(list(status.applied), status.saturated)
+            return status.saturated
+        levels = self.driver.level(status.applied)     # through the driver: its levels,
+        if self.driver.latency == 0.0:                 # when it is due
+            self._hold(levels, status.saturated)
+        else:
+            self.driver.send(self.sim.time, levels, status.saturated)
+        return status.saturated
+
+    def _at_once_applied(self, forces):
+        """:meth:`_applied` of a driver that holds its levels at once (``_at_once``: no
+        latency, lag or stacks), for a list of finite numbers, one per actuator: the same
+        steps on the engine's simulator, without the checked status and the wrappers
+        between (half the cost); None for anything else (the general path takes it)."""
+        sim = self._at_once
+        listed = sim.checked_list(forces)
+        if listed is None:
+            return None
+        levels = self.driver.level(listed[1])
+        sim.hold(levels, listed[2])
+        t = sim.time
+        for f in self.on_applied:
+            f(t, levels)
+        return listed[2]
 
     def _drive(self, end: float) -> None:
         """Step to each change of the driver's force due before ``end`` and hold it there."""
