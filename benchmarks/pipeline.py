@@ -11,8 +11,8 @@ real-time factor (simulated time / wall time, the median of --repeat runs):
 3. + the controller node (the designed controller answering every sample);
 4. + the recorder (every message encoded as CDR and written to an MCAP bag);
 5. + the run's log and the re-simulation between the samples (``flexgripper run`` itself;
-   lines 4 and 5 hand the bag and the re-simulation to a second process, as a run does on
-   a machine of two CPUs: flexgripper.standalone_offload);
+   lines 4 and 5 hand the bag, the markers and the re-simulation to a second process, as a
+   run does on a machine of two CPUs: flexgripper.standalone_offload);
 6. line 5 in one process: the baseline of the second process, in the same run;
 7. line 6 with every sample's traffic as messages on the bus (a listener of the
    benchmark's own turns flexgripper.standalone_tick's numbers off): the baseline of the
