@@ -211,7 +211,8 @@ class Standalone:
         the jaws' contact topics too (a grasp); ``offload``: hand the recording and the
         re-simulation (:meth:`resimulate`) to a second process (None: when the machine
         has two CPUs for it, fork exists, and a run of _HAND_OFF or more goes by numbers
-        -- flexgripper.standalone_offload; the files are the same either way)."""
+        -- flexgripper.standalone_offload; the files are the same either way; while that
+        process lives, BLAS here runs on one thread)."""
         self.params = params if params is not None else sim_parameters()
         self.mechanism_path = resolve_mechanism(mechanism or self.params["mechanism"] or
                                                 "gripper")
