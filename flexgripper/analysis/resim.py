@@ -260,7 +260,15 @@ class BetweenSamples:
         self._keep(t, y)
 
     def _keep(self, t, y) -> None:
+        """Keep what of the samples (t increasing, y: arrays of their own) lies in each
+        window."""
         for (a, b), (kt, ky) in zip(self.windows, self._kept):
+            if not t.size or t[-1] < a - 1e-12 or t[0] > b + 1e-12:
+                continue                        # (t increases: none of them)
+            if t[0] >= a - 1e-12 and t[-1] <= b + 1e-12:
+                kt.append(t)                    # all of them: no copy
+                ky.append(y)
+                continue
             w = (t >= a - 1e-12) & (t <= b + 1e-12)
             if w.any():
                 kt.append(t[w])
