@@ -132,16 +132,18 @@ class Layout:
                 return None
         return self._struct.unpack_from(data)
 
-    def encode(self, rows) -> np.ndarray:
+    def encode(self, rows, out=None) -> np.ndarray:
         """(N, size) uint8: the CDR bytes of the N messages whose values are ``rows``: N
         tuples of ``values(msg)``, or all of them one after another in a flat
-        ``array('d')`` (what a writer keeps: no per-value conversion)."""
+        ``array('d')`` (what a writer keeps: no per-value conversion); written into
+        ``out`` (N, size) if given (a view of a larger block, say)."""
         if isinstance(rows, array):
             vals = np.frombuffer(rows, dtype=np.float64) if len(rows) else np.empty(0)
         else:
             vals = np.array(rows, dtype=np.float64)
         vals = vals.reshape(-1, len(self.leaves))
-        out = np.empty((vals.shape[0], self.size), dtype=np.uint8)
+        if out is None:
+            out = np.empty((vals.shape[0], self.size), dtype=np.uint8)
         out[:] = self.prototype
         for first, count, offset, dtype in self._blocks:
             col = vals[:, first:first + count].astype(dtype)

@@ -251,8 +251,9 @@ class McapStream:
             head["op"], head["channel"] = Opcode.MESSAGE, ch
             head["length"] = _MESSAGE_FIXED + rows.layout.size
             head["log"], head["publish"] = rows.log, rows.publish
-            block = np.hstack([head.view(np.uint8).reshape(order.size, -1),
-                               rows.layout.encode(rows.values)])
+            block = np.empty((order.size, _MESSAGE_SIZE + rows.layout.size), np.uint8)
+            block[:, :_MESSAGE_SIZE] = head.view(np.uint8).reshape(order.size, -1)
+            rows.layout.encode(rows.values, out=block[:, _MESSAGE_SIZE:])
             size[order], channel[order], log[order] = block.shape[1], ch, head["log"]
             blocks.append((order, block))
         for k, ch, lt, pt, data in chunk_bytes:
