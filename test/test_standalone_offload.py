@@ -108,6 +108,43 @@ def test_a_long_run_hands_off_by_itself_and_a_short_one_does_not(tmp_path):
     assert kept._offload is None
 
 
+def test_the_remote_resimulation_takes_the_commands_the_local_one_takes():
+    """RemoteBetween's commands, handed over as arrays to ``add_many``, against ``add`` of
+    the same commands one by one: lists, a tuple, an array('d'), a numpy array, ints, a
+    number as a string, NaN (all taken as add takes them), two values for one actuator
+    and a word (ignored): the same fine samples and peak, to the bit."""
+    from array import array
+
+    from flexgripper.mechanism import load_model
+    from flexgripper.paths import config_path
+    from flexgripper.standalone_offload import RemoteBetween
+
+    handed = []
+
+    class Calls:
+        def call(self, name, *args):
+            handed.append((name, [bytes(a) for a in args]))
+
+    commands = [[0.01], (0.02,), array("d", [0.03]), np.array([0.04]), [0], ["0.05"],
+                [float("nan")], [0.01, 0.02], ["x"], [0.025]] * 8
+    remote = RemoteBetween(Calls(), -1, [False, True], 1)
+    for k, f in enumerate(commands):
+        remote.add(k * 1e-3, f)
+    remote._hand()
+    eng = between_engine(load_model(config_path("gripper.yaml")), FINE_DT)
+    one, many = (BetweenSamples(eng, 0.1, [(0.0, 0.1)], FINE_DT, chunk=16) for _ in "ab")
+    for k, f in enumerate(commands):
+        one.add(k * 1e-3, f)
+    for name, (t, f) in handed:
+        assert name == "between.add_many"
+        many.add_many(np.frombuffer(t), np.frombuffer(f).reshape(-1, 1))
+    assert len(np.frombuffer(handed[0][1][0])) == 8 * 8
+    a, b = one.finish(), many.finish()
+    assert a.peak_stress_ratio == b.peak_stress_ratio > 0
+    assert np.array_equal(a.windows[0][0], b.windows[0][0])
+    assert np.array_equal(a.windows[0][1], b.windows[0][1])
+
+
 def test_a_handed_off_run_draws_its_markers_there(tmp_path, monkeypatch):
     """The markers of a handed-off run are drawn in the second process (none here), and
     the bag holds every one of them (the same bytes as one process's: the test above)."""
