@@ -202,16 +202,17 @@ class RemoteBetween:
         self._finished = None               # (done, the result) once finished
 
     def add(self, t: float, force) -> None:
-        values = self._f
-        try:
-            if type(force) is not list or len(force) != self._na:
-                raise TypeError
-            values.fromlist(force)          # (all of them or, on an error, none)
-        except TypeError:
+        if type(force) is not list:
             force = floats(force)
-            if force is None or len(force) != self._na:
+        if force is None or len(force) != self._na:
+            return
+        try:
+            self._f.fromlist(force)         # (all of them or, on an error, none)
+        except TypeError:                   # (numbers as strings, say: as add takes them)
+            force = floats(force)
+            if force is None:
                 return
-            values.fromlist(force)
+            self._f.fromlist(force)
         self._t.append(t)
         if len(self._t) >= _COMMANDS:
             self._hand()

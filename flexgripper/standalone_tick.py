@@ -170,9 +170,8 @@ class SampleTick:
         w_sample, w_answered = self._writing[1]
         out = {"tick.sample": w_sample, "tick.answered": w_answered,
                "ledger.record": self.ledger.record}
-        run = self.run
-        if self._markers in run.recorder.topics:
-            dev, bag, topic = run.device, run.recorder.writer, self._markers
+        if self._records_markers():
+            dev, bag, topic = self.run.device, self.run.recorder.writer, self._markers
 
             def markers(z: bytes, scale: float, stamp: int, now: int) -> None:
                 data = dev.free_markers(np.frombuffer(z), scale, stamp)
@@ -180,17 +179,20 @@ class SampleTick:
             out["tick.markers"] = markers
         return out
 
+    def _records_markers(self) -> bool:
+        return self._markers in self.run.recorder.topics
+
     def hand_off(self, offload) -> None:
         """From now on the bag's part of each sample is handed to ``offload``'s process,
         which holds the writers of :meth:`targets`."""
-        if not self.targets():
+        if self.numbers is None or self._writing is None:
             return
         topics, _, heads, cmd = self._writing
 
         def handed(name):
             return lambda *args: offload.call(name, *args)
         self.ledger.record = handed("ledger.record")
-        if self._markers in self.run.recorder.topics:      # (targets() gave it there)
+        if self._records_markers():                          # (targets() gave it there)
             self._draw_there = handed("tick.markers")
         self.numbers = self._numbers(topics, (handed("tick.sample"), handed("tick.answered")),
                                      heads, cmd)

@@ -152,12 +152,13 @@ class CommandIntake:
         listed = sim.checked_list(forces)
         if listed is None:
             return None
-        levels = self.driver.level(listed[1])
-        sim.hold(levels, listed[2])
+        _, applied, saturated = listed
+        levels = self.driver.level(applied)
+        sim.hold(levels, saturated)
         t = sim.time
         for f in self.on_applied:
             f(t, levels)
-        return listed[2]
+        return saturated
 
     def _drive(self, end: float) -> None:
         """Step to each change of the driver's force due before ``end`` and hold it there."""
