@@ -132,6 +132,14 @@ def setpoint_steps(env, hold: float):
                           text=True, timeout=180)
 
 
+def calls_of(monkeypatch, cls, name: str) -> list:
+    """The argument tuples (self left out) of every call of ``cls.name`` from now on in
+    this process, which still makes them (a process forked after keeps its own list)."""
+    calls, real = [], getattr(cls, name)
+    monkeypatch.setattr(cls, name, lambda self, *a: calls.append(a) or real(self, *a))
+    return calls
+
+
 def wait_for(predicate, timeout=10.0, poll=0.002):
     """Poll ``predicate`` until it holds or ``timeout`` [s] passes; its last value."""
     import time

@@ -16,6 +16,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
+from conftest import calls_of
 from flexgripper import offload
 from flexgripper.analysis.resim import BetweenSamples, between_engine
 from flexgripper.cli.run import FINE_DT
@@ -150,10 +151,7 @@ def test_a_handed_off_run_draws_its_markers_there(tmp_path, monkeypatch):
     the bag holds every one of them (the same bytes as one process's: the test above)."""
     from flexgripper.nodes.device import DeviceNode
 
-    drawn = []
-    draw = DeviceNode.free_markers
-    monkeypatch.setattr(DeviceNode, "free_markers",
-                        lambda self, *a: drawn.append(a[2]) or draw(self, *a))
+    drawn = calls_of(monkeypatch, DeviceNode, "free_markers")
     counts = []
     for handed in (False, True):
         drawn.clear()

@@ -9,6 +9,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from conftest import calls_of
 from flexgripper.nodes.params import IDEAL_SIM
 from flexgripper.paths import config_path
 from flexgripper.standalone import RunLog, Standalone, controller_parameters, sim_parameters
@@ -143,10 +144,7 @@ def test_without_a_recording_the_markers_are_counted_not_drawn(monkeypatch):
     of one's own gets them drawn, each the device's picture of its modal state."""
     from flexgripper.nodes.markers import MarkerTemplate
 
-    drawn = []
-    real = MarkerTemplate.render_state
-    monkeypatch.setattr(MarkerTemplate, "render_state",
-                        lambda self, *a: drawn.append(a[3]) or real(self, *a))
+    drawn = calls_of(monkeypatch, MarkerTemplate, "render_state")
     runs = []
     for numbers in (True, False):
         s = Standalone(params=sim_parameters(), controller=controller_parameters())
@@ -161,4 +159,4 @@ def test_without_a_recording_the_markers_are_counted_not_drawn(monkeypatch):
     assert a.sampler.numeric_ticks == 301 and b.sampler.numeric_ticks == 0
     assert a.bus.published == b.bus.published and a.bus.published["/gripper/markers"] == 7
     assert np.array_equal(a.device.sim.z, b.device.sim.z)
-    assert drawn == [now for now, _ in got] and len(got) == 7     # (only the listened run's)
+    assert [a[3] for a in drawn] == [now for now, _ in got] and len(got) == 7   # (the listened's)
